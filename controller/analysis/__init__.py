@@ -1,0 +1,1 @@
+"""Post-run analysis: load-emulation error mu, tracking, windows, model validation, energy."""

@@ -1,0 +1,1 @@
+"""Dynamometer control laws at the bench's sample rate (500 Hz): speed tracking and IMD."""

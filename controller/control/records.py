@@ -1,0 +1,75 @@
+"""Controller parameters and state as numpy records, shared by numba and Python code.
+
+A record is one element of a structured array (``np.void``); numba reads and writes its
+fields in compiled code, Python reads them by name. Per-side fields are arrays of two,
+index 0 = left, 1 = right.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+LEFT, RIGHT = 0, 1
+
+LAW_SPEED_TRACKING = 0
+LAW_SPEED_TRACKING_PAPER = 1
+LAW_IMD = 2
+
+LAWS: dict[str, int] = {
+    "speed-tracking": LAW_SPEED_TRACKING,
+    "speed-tracking-paper": LAW_SPEED_TRACKING_PAPER,
+    "imd": LAW_IMD,
+}
+"""Public controller names (``--controller``) and their codes."""
+
+CONTROLLER_PARAMS_DTYPE = np.dtype(
+    [
+        ("law", np.int64),
+        # emulated vehicle (reference model, eqs. 2, 19-20)
+        ("j_total_kg_m2", np.float64),
+        ("delta", np.float64, (2,)),
+        ("mass_kg", np.float64),
+        ("radius_m", np.float64),
+        ("rolling_resistance", np.float64),
+        ("drag_area_m2", np.float64),
+        ("air_density_kg_m3", np.float64),
+        ("gravity_m_s2", np.float64),
+        ("sign_speed_m_s", np.float64),
+        # the bench as the controller knows it (eqs. 21-22)
+        ("j_bench_kg_m2", np.float64),
+        ("damping_nm_s_rad", np.float64),
+        # PID (N m s/rad, N m/rad, N m s^2/rad, s)
+        ("kp", np.float64),
+        ("ki", np.float64),
+        ("kd", np.float64),
+        ("derivative_filter_s", np.float64),
+        # dynamometer rating
+        ("torque_limit_nm", np.float64),
+        ("power_limit_w", np.float64),
+    ]
+)
+
+CONTROLLER_STATE_DTYPE = np.dtype(
+    [
+        ("omega_ref_rad_s", np.float64),
+        ("alpha_ref_rad_s2", np.float64),
+        ("road_load_nm", np.float64),
+        ("integral_nm", np.float64, (2,)),
+        ("derivative_nm", np.float64, (2,)),
+        ("prev_error_rad_s", np.float64, (2,)),
+        ("prev_omega_rad_s", np.float64, (2,)),
+        ("saturated", np.float64, (2,)),
+        ("command_nm", np.float64, (2,)),
+    ]
+)
+
+
+def new_record(dtype: np.dtype[np.void]) -> np.void:
+    """A zeroed record of ``dtype`` (a view into its own one-element array)."""
+    return np.zeros(1, dtype=dtype)[0]  # type: ignore[no-any-return]
+
+Record = Any
+"""A numpy record of one of the dtypes above. Its fields are only known at run time, so the
+static type is ``Any``; the dtype named in each docstring is the contract."""

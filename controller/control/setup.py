@@ -1,0 +1,87 @@
+"""Build the controller's parameter and state records from a profile and a bench."""
+
+from __future__ import annotations
+
+from controller.control.records import (
+    CONTROLLER_PARAMS_DTYPE,
+    CONTROLLER_STATE_DTYPE,
+    LAW_IMD,
+    LAW_SPEED_TRACKING,
+    LAWS,
+    Record,
+    new_record,
+)
+from controller.data.bench import BenchConfig
+from controller.data.errors import InputError
+from controller.data.profile import VehicleProfile
+from controller.physics.constants import GRAVITY_M_S2, SIGN_SPEED_M_S
+from controller.physics.eri import eri_breakdown
+
+
+def law_code(name: str) -> int:
+    """The code of controller ``name``; an unknown name is an :class:`InputError`."""
+    try:
+        return LAWS[name]
+    except KeyError:
+        raise InputError("--controller", name, f"unknown controller (known: {', '.join(LAWS)})"
+                         ) from None
+
+
+def controller_params(
+    profile: VehicleProfile,
+    bench: BenchConfig,
+    law: str = "speed-tracking",
+    *,
+    paper_literal_eri: bool = False,
+    delta: tuple[float, float] = (0.5, 0.5),
+) -> Record:
+    """A ``CONTROLLER_PARAMS_DTYPE`` record: what the bench software knows of vehicle and bench.
+
+    The inertia is the bench's nominal J_t (the controller does not know the true value);
+    J_total is the profile's ERI (eq. 13).
+    """
+    p = new_record(CONTROLLER_PARAMS_DTYPE)
+    p["law"] = law_code(law)
+    p["j_total_kg_m2"] = eri_breakdown(profile, paper_literal=paper_literal_eri).total
+    p["delta"] = delta
+    p["mass_kg"] = profile.mass_kg
+    p["radius_m"] = profile.drive_wheel_radius_m
+    p["rolling_resistance"] = profile.rolling_resistance
+    p["drag_area_m2"] = profile.drag_area_m2
+    p["air_density_kg_m3"] = profile.air_density_kg_m3
+    p["gravity_m_s2"] = GRAVITY_M_S2
+    p["sign_speed_m_s"] = SIGN_SPEED_M_S
+    p["j_bench_kg_m2"] = bench.inertia.total_kg_m2
+    p["damping_nm_s_rad"] = bench.damping_nm_s_rad
+    p["kp"] = bench.kp_nm_s_rad
+    p["ki"] = bench.ki_nm_rad
+    p["kd"] = bench.gains.kd_nm_s2_rad
+    p["derivative_filter_s"] = bench.gains.derivative_filter_s
+    p["torque_limit_nm"] = bench.dynamometer.torque_limit_nm
+    p["power_limit_w"] = bench.dynamometer.power_limit_w
+    return p
+
+
+def initial_controller_state(
+    p: Record,
+    omega0_rad_s: float,
+    drive_torque0_nm: tuple[float, float],
+    dyno_torque0_nm: tuple[float, float],
+    alpha0_rad_s2: float,
+) -> Record:
+    """A state record that continues a bench already running at ``omega0_rad_s``.
+
+    The PID integrals are preset so that the first command equals the dynamometer's present
+    torque (bumpless start), given the measured drive torques and the reference acceleration.
+    """
+    s = new_record(CONTROLLER_STATE_DTYPE)
+    s["omega_ref_rad_s"] = omega0_rad_s
+    s["prev_omega_rad_s"] = (omega0_rad_s, omega0_rad_s)
+    if int(p["law"]) != LAW_IMD:
+        for side in (0, 1):
+            feedforward = -p["j_bench_kg_m2"] * alpha0_rad_s2 - p["damping_nm_s_rad"] * omega0_rad_s
+            if int(p["law"]) == LAW_SPEED_TRACKING:
+                feedforward += drive_torque0_nm[side]
+            s["integral_nm"][side] = dyno_torque0_nm[side] - feedforward
+    s["command_nm"] = dyno_torque0_nm
+    return s

@@ -1,0 +1,146 @@
+"""The controller step: measurements in, dynamometer torque commands out.
+
+This is the one function the real-time worker calls every sample (2 ms) and the batch
+simulator calls in its loop, so what the tests check is what runs on the bench. It is pure:
+the caller owns the state record, the clock and the I/O.
+
+Reference model, eqs. (19)-(20) with NOTES 10: for straight-line running one reference speed
+omega_r is driven by the sum of both measured drive torques,
+
+    J_total d(omega_r)/dt = T_d^l + T_d^r - T_R(omega_r, theta)
+
+integrated with forward Euler, omega_r[k+1] = omega_r[k] + dt alpha_r[k]; each side gets
+J_e,side = delta_side J_total and T_R,side = delta_side T_R, so alpha_r is common to both.
+
+Speed tracking with feedforward compensation (Fig. 6 and 8; NOTES 5, realisable form)::
+
+    T_D* = T_d,meas - J_t alpha_r - B omega_r + C(z)[omega_t - omega_r]
+
+with alpha_r from the reference model itself (no numerical differentiation). The tracking
+error e = omega_t - omega_r then obeys (J_t s + B + C(s)) e = 0 for any vehicle inertia.
+``speed-tracking-paper`` drops the T_d,meas term: that is eq. (17) with
+G_comp = [C G_t / (1 + C G_t)]^-1 worked out, C(s)(omega_t - omega_r*) with
+omega_r* = G_comp omega_r = omega_r + (J_t s + B) omega_r / C(s); the drive torque is then a
+disturbance that C alone must reject.
+
+Inverse mechanical dynamics, eq. (16), derivative form, with G_r^-1 = J_e,side s and
+G_t^-1 = J_t s + B and T_n assumed zero (the controller does not know it)::
+
+    T_D* = (J_e,side - J_t) (omega_t[k] - omega_t[k-1]) / dt - B omega_t + delta T_R(omega_t)
+
+Every command is limited to the dynamometer rating, |T_D*| <= min(T_max, P_max / |omega|),
+with conditional-integration anti-windup. Signs: T_D is positive when it brakes.
+"""
+
+from __future__ import annotations
+
+from controller.control.pid import clamp, filtered_derivative, integrate_unless_winding_up
+from controller.control.records import LAW_IMD, LAW_SPEED_TRACKING, Record
+from controller.jit import jit
+from controller.physics.road_load import road_load_torque_nm
+
+
+@jit
+def command_limit_nm(p: Record, omega_rad_s: float) -> float:
+    """Largest |T_D*| the dynamometer may be asked for at ``omega_rad_s``: torque and power."""
+    limit: float = p.torque_limit_nm
+    speed = abs(omega_rad_s)
+    if speed * limit > p.power_limit_w:
+        limit = p.power_limit_w / speed
+    return limit
+
+
+@jit
+def vehicle_road_load_nm(p: Record, omega_rad_s: float, slope_rad: float) -> float:
+    """T_R (N m) of the whole emulated vehicle at drive-wheel speed ``omega_rad_s``, eq. (2)."""
+    return road_load_torque_nm(  # type: ignore[no-any-return]
+        omega_rad_s,
+        slope_rad,
+        p.mass_kg,
+        p.radius_m,
+        p.rolling_resistance,
+        p.drag_area_m2,
+        p.air_density_kg_m3,
+        p.gravity_m_s2,
+        p.sign_speed_m_s,
+    )
+
+
+@jit
+def _tracking_side(
+    s: Record, p: Record, side: int, torque_meas_nm: float, omega_meas_rad_s: float,
+    alpha_ref_rad_s2: float, dt_s: float,
+) -> float:
+    omega_ref = s.omega_ref_rad_s
+    error = omega_meas_rad_s - omega_ref
+    derivative = 0.0
+    if p.kd > 0.0:
+        derivative = filtered_derivative(
+            s.derivative_nm[side], error, s.prev_error_rad_s[side],
+            p.kd, p.derivative_filter_s, dt_s,
+        )
+    feedforward = -p.j_bench_kg_m2 * alpha_ref_rad_s2 - p.damping_nm_s_rad * omega_ref
+    if p.law == LAW_SPEED_TRACKING:
+        feedforward += torque_meas_nm
+    integral = s.integral_nm[side]
+    unsaturated = feedforward + p.kp * error + integral + derivative
+    command = clamp(unsaturated, command_limit_nm(p, omega_meas_rad_s))
+    s.integral_nm[side] = integrate_unless_winding_up(
+        integral, p.ki, error, dt_s, unsaturated, command
+    )
+    s.derivative_nm[side] = derivative
+    s.prev_error_rad_s[side] = error
+    s.saturated[side] = 1.0 if command != unsaturated else 0.0
+    return command
+
+
+@jit
+def _imd_side(
+    s: Record, p: Record, side: int, omega_meas_rad_s: float, slope_rad: float, dt_s: float
+) -> float:
+    delta = p.delta[side]
+    j_side = delta * p.j_total_kg_m2
+    accel = (omega_meas_rad_s - s.prev_omega_rad_s[side]) / dt_s
+    unsaturated = (
+        (j_side - p.j_bench_kg_m2) * accel
+        - p.damping_nm_s_rad * omega_meas_rad_s
+        + delta * vehicle_road_load_nm(p, omega_meas_rad_s, slope_rad)
+    )
+    command = clamp(unsaturated, command_limit_nm(p, omega_meas_rad_s))
+    s.saturated[side] = 1.0 if command != unsaturated else 0.0
+    return command
+
+
+@jit
+def controller_step(
+    s: Record,
+    p: Record,
+    torque_meas_l_nm: float,
+    torque_meas_r_nm: float,
+    omega_meas_l_rad_s: float,
+    omega_meas_r_rad_s: float,
+    slope_rad: float,
+    dt_s: float,
+) -> tuple[float, float]:
+    """One control sample. Returns the dynamometer torque commands (T_D*_l, T_D*_r) in N m.
+
+    ``s`` is a ``CONTROLLER_STATE_DTYPE`` record (updated in place), ``p`` a
+    ``CONTROLLER_PARAMS_DTYPE`` record; torques are the torque-sensor readings (N m), speeds
+    the speed-sensor readings (rad/s), ``dt_s`` the true time since the previous step (s).
+    """
+    road_load = vehicle_road_load_nm(p, s.omega_ref_rad_s, slope_rad)
+    alpha = (torque_meas_l_nm + torque_meas_r_nm - road_load) / p.j_total_kg_m2
+    if p.law == LAW_IMD:
+        cmd_l = _imd_side(s, p, 0, omega_meas_l_rad_s, slope_rad, dt_s)
+        cmd_r = _imd_side(s, p, 1, omega_meas_r_rad_s, slope_rad, dt_s)
+    else:
+        cmd_l = _tracking_side(s, p, 0, torque_meas_l_nm, omega_meas_l_rad_s, alpha, dt_s)
+        cmd_r = _tracking_side(s, p, 1, torque_meas_r_nm, omega_meas_r_rad_s, alpha, dt_s)
+    s.prev_omega_rad_s[0] = omega_meas_l_rad_s
+    s.prev_omega_rad_s[1] = omega_meas_r_rad_s
+    s.road_load_nm = road_load
+    s.alpha_ref_rad_s2 = alpha
+    s.omega_ref_rad_s = s.omega_ref_rad_s + alpha * dt_s
+    s.command_nm[0] = cmd_l
+    s.command_nm[1] = cmd_r
+    return cmd_l, cmd_r

@@ -1,0 +1,146 @@
+"""Bench configuration: the load-emulation hardware, its controller and the simulated test object.
+
+Bench JSON (public format; every section and field is optional except ``name``, defaults are
+the paper's Table 1 bench)::
+
+    {"name": "paper", "sample_rate_hz": 500, "substeps": 4, "seed": 0,
+     "inertia": {"gearbox_kg_m2": 491.10, "dynamometer_kg_m2": 42.60, "shaft_kg_m2": 7.95},
+     "damping_nm_s_rad": 27.0,
+     "dynamometer": {"time_constant_s": 0.001, "torque_limit_nm": 40000,
+                     "power_limit_w": 1200000},
+     "delays": {"command_samples": 0, "measurement_samples": 0},
+     "gains": {"bandwidth_rad_s": 50, "integral_ratio": 0.2,
+               "kp_nm_s_rad": null, "ki_nm_rad": null, "kd_nm_s2_rad": 0,
+               "derivative_filter_s": 0.004},
+     "nonideal": {"torque_noise_nm": 0, "encoder_pulses_per_rev": 0,
+                  "coulomb_friction_nm": 0, "viscous_friction_nm_s_rad": 0,
+                  "true_inertia_factor": 1.0},
+     "test_object": {"motor_torque_limit_nm": 666.667, "motor_power_limit_w": 400000,
+                     "motor_time_constant_s": 0.01, "driver_kp_nm_s_rad": 4000,
+                     "driver_ki_nm_rad": 3000},
+     "divergence": {"speed_error_rad_s": 5.0, "command_activity_ratio": 0.1}}
+
+All inertias, torques and damping are referred to the drive-wheel shaft (NOTES conventions),
+so J_t = J_gb + J_D + J_c = 541.65 kg m^2 for the paper's bench. Default PID gains follow
+NOTES 5: Kp = J_t * bandwidth, Ki = integral_ratio * Kp * bandwidth.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from pydantic import BaseModel, ConfigDict, Field
+
+Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+Samples = Annotated[int, Field(ge=0, le=50)]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Inertia(_Strict):
+    """Rotating parts of one bench side (kg m^2), at the drive-wheel shaft, eq. (21)."""
+
+    gearbox_kg_m2: Positive = 491.10
+    dynamometer_kg_m2: Positive = 42.60
+    shaft_kg_m2: NonNegative = 7.95
+
+    @property
+    def total_kg_m2(self) -> float:
+        """J_t = J_gb + J_D + J_c, eq. (22)."""
+        return self.gearbox_kg_m2 + self.dynamometer_kg_m2 + self.shaft_kg_m2
+
+
+class Dynamometer(_Strict):
+    """Dynamometer torque response (eq. 23) and rating, at the drive-wheel shaft."""
+
+    time_constant_s: NonNegative = 0.001
+    torque_limit_nm: Positive = 40_000.0
+    power_limit_w: Positive = 1_200_000.0
+
+
+class Delays(_Strict):
+    """Whole-sample transport delays (CAN and computation), NOTES 6."""
+
+    command_samples: Samples = 0
+    measurement_samples: Samples = 0
+
+
+class Gains(_Strict):
+    """Speed-tracking PID gains. ``None`` means derived from J_t and the bandwidth."""
+
+    bandwidth_rad_s: Positive = 50.0
+    integral_ratio: NonNegative = 0.2
+    kp_nm_s_rad: NonNegative | None = None
+    ki_nm_rad: NonNegative | None = None
+    kd_nm_s2_rad: NonNegative = 0.0
+    derivative_filter_s: Positive = 0.004
+
+
+class NonIdeal(_Strict):
+    """Non-idealities of the real bench that the controller does not know about."""
+
+    torque_noise_nm: NonNegative = 0.0
+    """Standard deviation of each torque sensor's white noise (N m)."""
+    encoder_pulses_per_rev: Annotated[int, Field(ge=0, le=10_000_000)] = 0
+    """Speed-sensor resolution; 0 means an ideal speed sensor."""
+    coulomb_friction_nm: NonNegative = 0.0
+    viscous_friction_nm_s_rad: NonNegative = 0.0
+    true_inertia_factor: Annotated[float, Field(gt=0.1, lt=10.0, allow_inf_nan=False)] = 1.0
+    """True bench inertia divided by the J_t the controller uses."""
+
+
+class TestObject(_Strict):
+    """The simulated vehicle drive system on the bench: driver model and drive motors (eq. 18)."""
+
+    motor_torque_limit_nm: Positive = 20_000.0 / 30.0
+    motor_power_limit_w: Positive = 400_000.0
+    motor_time_constant_s: NonNegative = 0.010
+    driver_kp_nm_s_rad: NonNegative = 4000.0
+    driver_ki_nm_rad: NonNegative = 3000.0
+
+
+class Divergence(_Strict):
+    """When a batch run is declared unstable (IMD beyond its limit, or a runaway)."""
+
+    speed_error_rad_s: Positive = 5.0
+    """|omega_t - omega_r| above this on either side."""
+    command_activity_ratio: Positive = 0.1
+    """Mean |T_D*[k] - T_D*[k-1]| over ~0.2 s above this fraction of the torque limit."""
+
+
+class BenchConfig(_Strict):
+    """One bench: plant, controller settings, non-idealities and the simulated test object."""
+
+    name: Annotated[str, Field(min_length=1, max_length=64)]
+    sample_rate_hz: Annotated[float, Field(gt=0, le=20_000, allow_inf_nan=False)] = 500.0
+    substeps: Annotated[int, Field(ge=1, le=64)] = 4
+    seed: Annotated[int, Field(ge=0)] = 0
+    inertia: Inertia = Inertia()
+    damping_nm_s_rad: NonNegative = 27.0
+    dynamometer: Dynamometer = Dynamometer()
+    delays: Delays = Delays()
+    gains: Gains = Gains()
+    nonideal: NonIdeal = NonIdeal()
+    test_object: TestObject = TestObject()
+    divergence: Divergence = Divergence()
+
+    @property
+    def sample_time_s(self) -> float:
+        return 1.0 / self.sample_rate_hz
+
+    @property
+    def kp_nm_s_rad(self) -> float:
+        g = self.gains
+        return g.kp_nm_s_rad if g.kp_nm_s_rad is not None else (
+            self.inertia.total_kg_m2 * g.bandwidth_rad_s
+        )
+
+    @property
+    def ki_nm_rad(self) -> float:
+        g = self.gains
+        return g.ki_nm_rad if g.ki_nm_rad is not None else (
+            g.integral_ratio * self.kp_nm_s_rad * g.bandwidth_rad_s
+        )

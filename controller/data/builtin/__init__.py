@@ -1,0 +1,88 @@
+"""Built-in profiles, benches and cycles, and name-or-path resolution.
+
+Wherever a profile, bench or cycle is named (CLI, worker, API) a built-in name or a file path
+works: a name is looked up here first, anything else is read as a file.
+"""
+
+from __future__ import annotations
+
+import json
+from functools import cache
+from importlib import resources
+from pathlib import Path
+from typing import TypeVar
+
+from pydantic import BaseModel, ValidationError
+
+from controller.data.bench import BenchConfig
+from controller.data.cycle import Cycle, parse_cycle_csv
+from controller.data.errors import InputError, from_validation_error
+from controller.data.profile import VehicleProfile
+
+_ROOT = resources.files("controller.data") / "builtin"
+M = TypeVar("M", bound=BaseModel)
+
+
+def _names(kind: str, suffix: str) -> list[str]:
+    return sorted(p.name[: -len(suffix)] for p in (_ROOT / kind).iterdir()
+                  if p.name.endswith(suffix))
+
+
+def profile_names() -> list[str]:
+    return _names("profiles", ".json")
+
+
+def bench_names() -> list[str]:
+    return _names("benches", ".json")
+
+
+def cycle_names() -> list[str]:
+    return _names("cycles", ".csv")
+
+
+def _read(kind: str, suffix: str, ref: str) -> tuple[str, bytes]:
+    if ref in _names(kind, suffix):
+        return ref, (_ROOT / kind / f"{ref}{suffix}").read_bytes()
+    path = Path(ref)
+    if not path.is_file():
+        what = kind[:-1]
+        known = ", ".join(_names(kind, suffix))
+        raise InputError(ref, "(file)", f"no such file and no built-in {what} (built-in: {known})")
+    return str(path), path.read_bytes()
+
+
+def parse_json_model(source: str, data: bytes, model: type[M]) -> M:
+    """Validate JSON ``data`` as ``model``; any problem is one :class:`InputError`."""
+    try:
+        doc = json.loads(data)
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise InputError(source, "(document)", f"not valid JSON: {exc}") from None
+    if not isinstance(doc, dict):
+        raise InputError(source, "(document)", "must be a JSON object")
+    try:
+        return model.model_validate(doc)
+    except ValidationError as exc:
+        raise from_validation_error(source, exc) from None
+
+
+def load_profile(ref: str) -> VehicleProfile:
+    """A built-in profile name (``20t``, ``30t``) or a profile JSON file."""
+    return parse_json_model(*_read("profiles", ".json", ref), VehicleProfile)
+
+
+def load_bench(ref: str) -> BenchConfig:
+    """A built-in bench name (``paper``, ``combined``) or a bench JSON file."""
+    return parse_json_model(*_read("benches", ".json", ref), BenchConfig)
+
+
+@cache
+def _builtin_cycle(name: str, sample_rate_hz: float) -> Cycle:
+    source, data = _read("cycles", ".csv", name)
+    return parse_cycle_csv(source, data, sample_rate_hz)
+
+
+def load_cycle(ref: str, sample_rate_hz: float = 500.0) -> Cycle:
+    """A built-in cycle name (``straight``, ``slopes``) or a cycle CSV file."""
+    if ref in cycle_names():
+        return _builtin_cycle(ref, sample_rate_hz)
+    return parse_cycle_csv(*_read("cycles", ".csv", ref), sample_rate_hz)

@@ -1,0 +1,91 @@
+"""Vehicle profile: the emulated DDTV (Table 1, with running-gear defaults from NOTES).
+
+Profile JSON (public format)::
+
+    {"name": "30t", "mass_kg": 30000, "drive_wheel_radius_m": 0.286,
+     "frontal_area_m2": 4.84, "drag_coefficient": 1.0, "air_density_kg_m3": 1.22,
+     "rolling_resistance": 0.05, "approach_angle_deg": 28.3, "departure_angle_deg": 30.1,
+     "wheel_reducer_ratio": 30,
+     "track": {"front_kg": 152.3, "upper_kg": 731.2, "rear_kg": 144.0, "lower_kg": 472.6},
+     "roadwheels": {"count_per_side": 6, "mass_kg": 110, "outer_radius_m": 0.33,
+                    "inner_radius_m": 0.22}}
+
+``mass_kg`` is the whole vehicle including both tracks; track masses are per side.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class TrackMasses(_Strict):
+    """Mass of each run of one track (kg, per side). Fig. 2: front, upper, rear, lower."""
+
+    front_kg: NonNegative
+    upper_kg: NonNegative
+    rear_kg: NonNegative
+    lower_kg: NonNegative
+
+    @property
+    def total_kg(self) -> float:
+        return self.front_kg + self.upper_kg + self.rear_kg + self.lower_kg
+
+
+class RoadWheels(_Strict):
+    """Road wheels of one side: ring-shaped, eq. (11)."""
+
+    count_per_side: Annotated[int, Field(ge=0, le=20)]
+    mass_kg: NonNegative
+    outer_radius_m: Positive
+    inner_radius_m: NonNegative
+
+    @model_validator(mode="after")
+    def _inner_below_outer(self) -> RoadWheels:
+        if self.inner_radius_m >= self.outer_radius_m:
+            raise ValueError("inner_radius_m must be smaller than outer_radius_m (r2 < r1)")
+        return self
+
+
+class VehicleProfile(_Strict):
+    """Parameters of the emulated vehicle (Table 1). Units in the field names."""
+
+    name: Annotated[str, Field(min_length=1, max_length=64)]
+    mass_kg: Positive
+    drive_wheel_radius_m: Positive
+    frontal_area_m2: Positive
+    drag_coefficient: NonNegative
+    air_density_kg_m3: NonNegative
+    rolling_resistance: Annotated[float, Field(ge=0, le=1, allow_inf_nan=False)]
+    approach_angle_deg: float
+    departure_angle_deg: float
+    wheel_reducer_ratio: Positive
+    track: TrackMasses
+    roadwheels: RoadWheels
+
+    @field_validator("approach_angle_deg", "departure_angle_deg")
+    @classmethod
+    def _angle_range(cls, value: float) -> float:
+        if not (math.isfinite(value) and 0.0 < value < 90.0):
+            raise ValueError("angle must be between 0 and 90 degrees (exclusive)")
+        return value
+
+    @model_validator(mode="after")
+    def _body_mass_positive(self) -> VehicleProfile:
+        if self.mass_kg <= 2.0 * self.track.total_kg:
+            raise ValueError("mass_kg must exceed the mass of both tracks (2 x track total)")
+        return self
+
+    @property
+    def drag_area_m2(self) -> float:
+        """C_D * A (m^2)."""
+        return self.drag_coefficient * self.frontal_area_m2

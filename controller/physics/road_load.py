@@ -1,0 +1,78 @@
+"""Road load of a tracked vehicle, eq. (2), as a torque at the drive wheels.
+
+    F_R = m g f cos(theta) sgn(v) + m g sin(theta) + 1/2 rho C_D A v |v|        (eq. 2)
+    T_R = F_R R,  v = omega R
+
+Corrections to the printed equation (NOTES 1):
+
+* the aero term is in newtons only with ``v`` in m/s (the text says km/h; read literally the
+  drag would be 3.6^2 = 12.96 times too large);
+* rolling resistance and drag oppose motion, so they carry the sign of ``v``: ``sgn(v)`` is
+  smoothly regularised as ``tanh(v / v_s)`` (``constants.SIGN_SPEED_M_S``) and drag is
+  ``v |v|``. Braking to rest and reversing therefore work, and going downhill gives a negative
+  road load (gravity drives the vehicle).
+
+The functions are compiled with numba and accept floats or numpy arrays alike.
+"""
+
+from __future__ import annotations
+
+from typing import TypeVar
+
+import numpy as np
+import numpy.typing as npt
+
+from controller.jit import jit
+
+FloatOrArray = TypeVar("FloatOrArray", float, npt.NDArray[np.float64])
+
+
+@jit
+def road_load_force_n(
+    speed_m_s: FloatOrArray,
+    slope_rad: FloatOrArray,
+    mass_kg: float,
+    rolling_resistance: float,
+    drag_area_m2: float,
+    air_density_kg_m3: float,
+    gravity_m_s2: float,
+    sign_speed_m_s: float,
+) -> FloatOrArray:
+    """Total road resistance force F_R (N), eq. (2), positive when it opposes forward motion.
+
+    ``drag_area_m2`` is C_D * A. ``slope_rad`` is positive uphill.
+    """
+    sgn = np.tanh(speed_m_s / sign_speed_m_s)
+    rolling = mass_kg * gravity_m_s2 * rolling_resistance * np.cos(slope_rad) * sgn
+    grade = mass_kg * gravity_m_s2 * np.sin(slope_rad)
+    aero = 0.5 * air_density_kg_m3 * drag_area_m2 * speed_m_s * np.abs(speed_m_s)
+    return rolling + grade + aero  # type: ignore[no-any-return]
+
+
+@jit
+def road_load_torque_nm(
+    speed_rad_s: FloatOrArray,
+    slope_rad: FloatOrArray,
+    mass_kg: float,
+    radius_m: float,
+    rolling_resistance: float,
+    drag_area_m2: float,
+    air_density_kg_m3: float,
+    gravity_m_s2: float,
+    sign_speed_m_s: float,
+) -> FloatOrArray:
+    """Road-load torque T_R (N m) at both drive wheels together, eqs. (2)-(3): T_R = F_R R.
+
+    ``speed_rad_s`` is the drive-wheel speed; the vehicle speed is ``speed_rad_s * radius_m``.
+    """
+    force = road_load_force_n(
+        speed_rad_s * radius_m,
+        slope_rad,
+        mass_kg,
+        rolling_resistance,
+        drag_area_m2,
+        air_density_kg_m3,
+        gravity_m_s2,
+        sign_speed_m_s,
+    )
+    return force * radius_m  # type: ignore[no-any-return]
