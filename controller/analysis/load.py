@@ -55,12 +55,20 @@ class LoadModel:
         return road_load_torque_nm(
             np.ascontiguousarray(omega_rad_s, dtype=np.float64),
             np.ascontiguousarray(slope_rad, dtype=np.float64),
-            self.mass_kg, self.radius_m, self.rolling_resistance, self.drag_area_m2,
-            self.air_density_kg_m3, self.gravity_m_s2, self.sign_speed_m_s,
+            self.mass_kg,
+            self.radius_m,
+            self.rolling_resistance,
+            self.drag_area_m2,
+            self.air_density_kg_m3,
+            self.gravity_m_s2,
+            self.sign_speed_m_s,
         )
 
     def reference_load_nm(
-        self, omega_rad_s: FloatArray, slope_rad: FloatArray, dt_s: float,
+        self,
+        omega_rad_s: FloatArray,
+        slope_rad: FloatArray,
+        dt_s: float,
         omega_next_rad_s: float | None = None,
     ) -> FloatArray:
         """T_ref (N m), eq. (24), per sample. ``omega_next_rad_s`` is the speed one sample

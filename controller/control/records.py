@@ -70,6 +70,7 @@ def new_record(dtype: np.dtype[np.void]) -> np.void:
     """A zeroed record of ``dtype`` (a view into its own one-element array)."""
     return np.zeros(1, dtype=dtype)[0]  # type: ignore[no-any-return]
 
+
 Record = Any
 """A numpy record of one of the dtypes above. Its fields are only known at run time, so the
 static type is ``Any``; the dtype named in each docstring is the contract."""

@@ -23,8 +23,9 @@ def law_code(name: str) -> int:
     try:
         return LAWS[name]
     except KeyError:
-        raise InputError("--controller", name, f"unknown controller (known: {', '.join(LAWS)})"
-                         ) from None
+        raise InputError(
+            "--controller", name, f"unknown controller (known: {', '.join(LAWS)})"
+        ) from None
 
 
 def controller_params(

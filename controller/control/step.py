@@ -53,7 +53,7 @@ def command_limit_nm(p: Record, omega_rad_s: float) -> float:
 @jit
 def vehicle_road_load_nm(p: Record, omega_rad_s: float, slope_rad: float) -> float:
     """T_R (N m) of the whole emulated vehicle at drive-wheel speed ``omega_rad_s``, eq. (2)."""
-    return road_load_torque_nm(  # type: ignore[no-any-return]
+    return road_load_torque_nm(
         omega_rad_s,
         slope_rad,
         p.mass_kg,
@@ -68,16 +68,25 @@ def vehicle_road_load_nm(p: Record, omega_rad_s: float, slope_rad: float) -> flo
 
 @jit
 def _tracking_side(
-    s: Record, p: Record, side: int, torque_meas_nm: float, omega_meas_rad_s: float,
-    alpha_ref_rad_s2: float, dt_s: float,
+    s: Record,
+    p: Record,
+    side: int,
+    torque_meas_nm: float,
+    omega_meas_rad_s: float,
+    alpha_ref_rad_s2: float,
+    dt_s: float,
 ) -> float:
     omega_ref = s.omega_ref_rad_s
     error = omega_meas_rad_s - omega_ref
     derivative = 0.0
     if p.kd > 0.0:
         derivative = filtered_derivative(
-            s.derivative_nm[side], error, s.prev_error_rad_s[side],
-            p.kd, p.derivative_filter_s, dt_s,
+            s.derivative_nm[side],
+            error,
+            s.prev_error_rad_s[side],
+            p.kd,
+            p.derivative_filter_s,
+            dt_s,
         )
     feedforward = -p.j_bench_kg_m2 * alpha_ref_rad_s2 - p.damping_nm_s_rad * omega_ref
     if p.law == LAW_SPEED_TRACKING:

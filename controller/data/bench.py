@@ -134,13 +134,17 @@ class BenchConfig(_Strict):
     @property
     def kp_nm_s_rad(self) -> float:
         g = self.gains
-        return g.kp_nm_s_rad if g.kp_nm_s_rad is not None else (
-            self.inertia.total_kg_m2 * g.bandwidth_rad_s
+        return (
+            g.kp_nm_s_rad
+            if g.kp_nm_s_rad is not None
+            else (self.inertia.total_kg_m2 * g.bandwidth_rad_s)
         )
 
     @property
     def ki_nm_rad(self) -> float:
         g = self.gains
-        return g.ki_nm_rad if g.ki_nm_rad is not None else (
-            g.integral_ratio * self.kp_nm_s_rad * g.bandwidth_rad_s
+        return (
+            g.ki_nm_rad
+            if g.ki_nm_rad is not None
+            else (g.integral_ratio * self.kp_nm_s_rad * g.bandwidth_rad_s)
         )

@@ -90,17 +90,23 @@ def validate_cycle(
     if off.any():
         if np.abs(np.median(dt) - expected) > TIME_TOLERANCE_S:
             raise InputError(
-                source, "t_s",
-                f"sample rate is {1.0 / float(np.median(dt)):.6g} Hz, must be {sample_rate_hz:g} Hz",
+                source,
+                "t_s",
+                f"sample rate is {1.0 / float(np.median(dt)):.6g} Hz, "
+                f"must be {sample_rate_hz:g} Hz",
             )
         row = int(np.argmax(off)) + 3
-        raise InputError(source, "t_s", f"row {row}: irregular time step {dt[row - 3]:.6g} s, "
-                         f"must be {expected:g} s")
+        raise InputError(
+            source,
+            "t_s",
+            f"row {row}: irregular time step {dt[row - 3]:.6g} s, must be {expected:g} s",
+        )
     _check_range(source, "slope_deg", columns["slope_deg"], MAX_SLOPE_DEG)
     if names == TARGET_COLUMNS:
         _check_range(source, "v_target_kmh", columns["v_target_kmh"], MAX_SPEED_KMH)
-        return Cycle(source, t, columns["slope_deg"], v_target_kmh=columns["v_target_kmh"],
-                     sha256=sha256)
+        return Cycle(
+            source, t, columns["slope_deg"], v_target_kmh=columns["v_target_kmh"], sha256=sha256
+        )
     for name in ("T_d_l_Nm", "T_d_r_Nm"):
         _check_range(source, name, columns[name], MAX_TORQUE_NM)
     torque = np.column_stack([columns["T_d_l_Nm"], columns["T_d_r_Nm"]])
@@ -116,7 +122,8 @@ def _raise_for_header(source: str, names: tuple[str, ...]) -> None:
         if name not in names:
             raise InputError(source, name, "required column is missing")
     raise InputError(
-        source, "(header)",
+        source,
+        "(header)",
         f"columns must be exactly {', '.join(TARGET_COLUMNS)} or {', '.join(REPLAY_COLUMNS)}",
     )
 
@@ -141,8 +148,9 @@ def parse_cycle_csv(source: str, data: bytes, sample_rate_hz: float = 500.0) -> 
     try:
         table = np.loadtxt(io.StringIO(body), delimiter=",", ndmin=2, dtype=np.float64)
     except ValueError as exc:
-        raise InputError(source, "(rows)", f"every row must hold {len(names)} numbers: {exc}"
-                         ) from None
+        raise InputError(
+            source, "(rows)", f"every row must hold {len(names)} numbers: {exc}"
+        ) from None
     if table.shape[0] > 0 and table.shape[1] != len(names):
         raise InputError(source, "(rows)", f"every row must hold {len(names)} numbers")
     columns = {name: np.ascontiguousarray(table[:, i]) for i, name in enumerate(names)}

@@ -75,4 +75,4 @@ def road_load_torque_nm(
         gravity_m_s2,
         sign_speed_m_s,
     )
-    return force * radius_m  # type: ignore[no-any-return]
+    return force * radius_m

@@ -10,7 +10,9 @@ import numpy.typing as npt
 from controller.jit import jit
 
 
-def torque_noise_nm(seed: int, n_samples: int, sigma_nm: float, offset: int = 0) -> npt.NDArray[np.float64]:
+def torque_noise_nm(
+    seed: int, n_samples: int, sigma_nm: float, offset: int = 0
+) -> npt.NDArray[np.float64]:
     """White Gaussian torque-sensor noise (N m), shape (n_samples, 2) for left and right.
 
     Seeded and chunk-independent: the samples from ``offset`` on are the same whether they are

@@ -109,8 +109,14 @@ def run_samples(
         row[C_OMEGA_REF] = cs.omega_ref_rad_s
         # 3. controller
         cmd_l, cmd_r = controller_step(
-            cs, cp, meas_ring[r, 0], meas_ring[r, 1], meas_ring[r, 2], meas_ring[r, 3],
-            slope_rad[k], h,
+            cs,
+            cp,
+            meas_ring[r, 0],
+            meas_ring[r, 1],
+            meas_ring[r, 2],
+            meas_ring[r, 3],
+            slope_rad[k],
+            h,
         )
         # 4. command delay
         wc = k % n_cmd
@@ -124,8 +130,13 @@ def run_samples(
             else:
                 limit = drive_torque_limit_nm(x[side, OMEGA], driver[2], driver[3], driver[4])
                 demand, loop[L_DRIVER_INT + side] = driver_step(
-                    loop[L_DRIVER_INT + side], target_rad_s[k], x[side, OMEGA],
-                    driver[0], driver[1], limit, h,
+                    loop[L_DRIVER_INT + side],
+                    target_rad_s[k],
+                    x[side, OMEGA],
+                    driver[0],
+                    driver[1],
+                    limit,
+                    h,
                 )
             # 6. record
             row[C_OMEGA_ACT + side] = x[side, OMEGA]
@@ -136,9 +147,16 @@ def run_samples(
             row[C_TDYN + side] = x[side, DYNO_TORQUE]
             # 7. plant
             plant_advance(
-                x[side], phi[side], gamma[side], cmd_ring[rc, side], demand,
-                plant_scalars[side, 0], plant_scalars[side, 1], substeps,
-                plant_flags[side, 0], plant_flags[side, 1],
+                x[side],
+                phi[side],
+                gamma[side],
+                cmd_ring[rc, side],
+                demand,
+                plant_scalars[side, 0],
+                plant_scalars[side, 1],
+                substeps,
+                plant_flags[side, 0],
+                plant_flags[side, 1],
             )
         row[C_VTARGET] = target_rad_s[k]
         # divergence monitor: runaway speed error, or a torque command that chatters

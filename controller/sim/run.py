@@ -23,16 +23,30 @@ from controller.data.errors import InputError
 from controller.data.profile import VehicleProfile
 from controller.physics.plant import COULOMB_SPEED_RAD_S, PlantSide, discretise
 from controller.physics.sensors import torque_noise_nm
-from controller.sim import loop as L
+from controller.sim import loop as L  # noqa: N812 (short prefix for the loop constants)
 
 FloatArray = npt.NDArray[np.float64]
 
 SIM_COLUMNS = (
-    "t_s", "slope_deg", "v_target_kmh", "omega_ref_rad_s",
-    "omega_act_l_rad_s", "omega_act_r_rad_s", "omega_meas_l_rad_s", "omega_meas_r_rad_s",
-    "T_d_l_Nm", "T_d_r_Nm", "T_d_meas_l_Nm", "T_d_meas_r_Nm",
-    "T_D_cmd_l_Nm", "T_D_cmd_r_Nm", "T_D_l_Nm", "T_D_r_Nm",
-    "T_ref_total_Nm", "T_act_total_Nm", "mu_pct",
+    "t_s",
+    "slope_deg",
+    "v_target_kmh",
+    "omega_ref_rad_s",
+    "omega_act_l_rad_s",
+    "omega_act_r_rad_s",
+    "omega_meas_l_rad_s",
+    "omega_meas_r_rad_s",
+    "T_d_l_Nm",
+    "T_d_r_Nm",
+    "T_d_meas_l_Nm",
+    "T_d_meas_r_Nm",
+    "T_D_cmd_l_Nm",
+    "T_D_cmd_r_Nm",
+    "T_D_l_Nm",
+    "T_D_r_Nm",
+    "T_ref_total_Nm",
+    "T_act_total_Nm",
+    "mu_pct",
 )
 """Columns of a simulation row (``ddtv simulate --out``): 500 Hz, SI units in the names.
 
@@ -103,8 +117,9 @@ class BatchSimulator:
         self.profile, self.bench, self.cycle, self.law = profile, bench, cycle, law
         self.chunk_samples = chunk_samples
         self.mu_exclusion_nm = mu_exclusion_nm
-        self.cp: Record = controller_params(profile, bench, law,
-                                            paper_literal_eri=paper_literal_eri)
+        self.cp: Record = controller_params(
+            profile, bench, law, paper_literal_eri=paper_literal_eri
+        )
         self.load = LoadModel.from_profile(profile, paper_literal=paper_literal_eri)
         self.h = bench.sample_time_s
         self.n = cycle.n_samples
@@ -159,13 +174,19 @@ class BatchSimulator:
         self.loop = np.zeros(L.N_LOOP)
         self.loop[L.L_PREV_CMD : L.L_PREV_CMD + 2] = tD0
         self.loop[L.L_DRIVER_INT : L.L_DRIVER_INT + 2] = td0
-        self.driver = np.array([to.driver_kp_nm_s_rad, to.driver_ki_nm_rad,
-                                to.motor_torque_limit_nm, to.motor_power_limit_w,
-                                self.profile.wheel_reducer_ratio])
+        self.driver = np.array(
+            [
+                to.driver_kp_nm_s_rad,
+                to.driver_ki_nm_rad,
+                to.motor_torque_limit_nm,
+                to.motor_power_limit_w,
+                self.profile.wheel_reducer_ratio,
+            ]
+        )
         dv = b.divergence
-        self.divergence = np.array([dv.speed_error_rad_s,
-                                    dv.command_activity_ratio * b.dynamometer.torque_limit_nm,
-                                    0.2])
+        self.divergence = np.array(
+            [dv.speed_error_rad_s, dv.command_activity_ratio * b.dynamometer.torque_limit_nm, 0.2]
+        )
 
     def _raw_chunk(self) -> FloatArray:
         """Simulate the next chunk; raw loop columns (see ``loop``)."""
@@ -174,11 +195,29 @@ class BatchSimulator:
         out = np.empty((k1 - k0, L.N_RAW))
         noise = torque_noise_nm(self.bench.seed, k1 - k0, self.bench.nonideal.torque_noise_nm, k0)
         done, status = L.run_samples(
-            k0, k1, self.cycle.t_s, self.slope_rad, self.target_rad_s, self.replay_nm,
-            self.replay, noise, self.cs, self.cp, self.x, self.phi, self.gamma,
-            self.plant_scalars, self.plant_flags, self.substeps, self.meas_ring, self.cmd_ring,
-            self.loop, self.driver, self.bench.nonideal.encoder_pulses_per_rev,
-            self.divergence, out,
+            k0,
+            k1,
+            self.cycle.t_s,
+            self.slope_rad,
+            self.target_rad_s,
+            self.replay_nm,
+            self.replay,
+            noise,
+            self.cs,
+            self.cp,
+            self.x,
+            self.phi,
+            self.gamma,
+            self.plant_scalars,
+            self.plant_flags,
+            self.substeps,
+            self.meas_ring,
+            self.cmd_ring,
+            self.loop,
+            self.driver,
+            self.bench.nonideal.encoder_pulses_per_rev,
+            self.divergence,
+            out,
         )
         self.k = k0 + done
         if status == L.STATUS_UNSTABLE:
@@ -198,7 +237,9 @@ class BatchSimulator:
             if pending is not None:
                 rows = np.vstack([pending, rows])
             last = rows[-1]
-            next_omega = 0.5 * float(last[COL["omega_meas_l_rad_s"]] + last[COL["omega_meas_r_rad_s"]])
+            next_omega = 0.5 * float(
+                last[COL["omega_meas_l_rad_s"]] + last[COL["omega_meas_r_rad_s"]]
+            )
             self._fill_load(rows[:-1], next_omega=next_omega)
             if rows.shape[0] > 1:
                 yield rows[:-1]
@@ -217,11 +258,14 @@ class BatchSimulator:
             rows[:, COL["v_target_kmh"]] = self.cycle.v_target_kmh[k0 : self.k]
         else:
             rows[:, COL["v_target_kmh"]] = np.nan
-        rows[:, COL["T_act_total_Nm"]] = rows[:, COL["T_d_meas_l_Nm"]] + rows[:, COL["T_d_meas_r_Nm"]]
+        rows[:, COL["T_act_total_Nm"]] = (
+            rows[:, COL["T_d_meas_l_Nm"]] + rows[:, COL["T_d_meas_r_Nm"]]
+        )
         return rows
 
-    def _fill_load(self, rows: FloatArray, next_omega: float | None,
-                   prev: float | None = None) -> None:
+    def _fill_load(
+        self, rows: FloatArray, next_omega: float | None, prev: float | None = None
+    ) -> None:
         if rows.shape[0] == 0:
             return
         omega = 0.5 * (rows[:, COL["omega_meas_l_rad_s"]] + rows[:, COL["omega_meas_r_rad_s"]])
@@ -234,8 +278,9 @@ class BatchSimulator:
         rows[:, COL["T_ref_total_Nm"]] = tref
         tact = rows[:, COL["T_act_total_Nm"]]
         with np.errstate(divide="ignore", invalid="ignore"):
-            mu = np.where(np.abs(tref) >= self.mu_exclusion_nm, (tref - tact) / tref * 100.0,
-                          np.nan)
+            mu = np.where(
+                np.abs(tref) >= self.mu_exclusion_nm, (tref - tact) / tref * 100.0, np.nan
+            )
         rows[:, COL["mu_pct"]] = mu
         self._last_omega = float(omega[-1])
 
@@ -252,11 +297,20 @@ def simulate(
     chunk_samples: int = DEFAULT_CHUNK,
 ) -> SimRun:
     """Run ``cycle`` on the bench; every chunk of ``SIM_COLUMNS`` rows goes to ``sink``."""
-    sim = BatchSimulator(profile, bench, cycle, law, initial_speed_kmh=initial_speed_kmh,
-                         paper_literal_eri=paper_literal_eri, chunk_samples=chunk_samples)
+    sim = BatchSimulator(
+        profile,
+        bench,
+        cycle,
+        law,
+        initial_speed_kmh=initial_speed_kmh,
+        paper_literal_eri=paper_literal_eri,
+        chunk_samples=chunk_samples,
+    )
     n = cycle.n_samples
-    keep = {name: np.empty(n) for name in ("omega_ref", "omega_l", "omega_r", "omega_meas",
-                                           "t_act", "t_ref")}
+    keep = {
+        name: np.empty(n)
+        for name in ("omega_ref", "omega_l", "omega_r", "omega_meas", "t_act", "t_ref")
+    }
     energy = {"drive_l_kwh": 0.0, "drive_r_kwh": 0.0, "regen_l_kwh": 0.0, "regen_r_kwh": 0.0}
     k = 0
     h = sim.h
@@ -265,8 +319,9 @@ def simulate(
         keep["omega_ref"][k : k + m] = rows[:, COL["omega_ref_rad_s"]]
         keep["omega_l"][k : k + m] = rows[:, COL["omega_act_l_rad_s"]]
         keep["omega_r"][k : k + m] = rows[:, COL["omega_act_r_rad_s"]]
-        keep["omega_meas"][k : k + m] = 0.5 * (rows[:, COL["omega_meas_l_rad_s"]]
-                                               + rows[:, COL["omega_meas_r_rad_s"]])
+        keep["omega_meas"][k : k + m] = 0.5 * (
+            rows[:, COL["omega_meas_l_rad_s"]] + rows[:, COL["omega_meas_r_rad_s"]]
+        )
         keep["t_act"][k : k + m] = rows[:, COL["T_act_total_Nm"]]
         keep["t_ref"][k : k + m] = rows[:, COL["T_ref_total_Nm"]]
         for side in ("l", "r"):
@@ -278,10 +333,15 @@ def simulate(
         k += m
     unstable = sim.status == L.STATUS_UNSTABLE
     return SimRun(
-        profile=profile, bench=bench, cycle=cycle, law=law, load=sim.load,
+        profile=profile,
+        bench=bench,
+        cycle=cycle,
+        law=law,
+        load=sim.load,
         status="unstable" if unstable else "completed",
         n_samples=k,
-        t_s=cycle.t_s[:k], slope_rad=sim.slope_rad[:k],
+        t_s=cycle.t_s[:k],
+        slope_rad=sim.slope_rad[:k],
         omega_ref_rad_s=keep["omega_ref"][:k],
         omega_act_rad_s=np.column_stack([keep["omega_l"][:k], keep["omega_r"][:k]]),
         omega_meas_mean_rad_s=keep["omega_meas"][:k],

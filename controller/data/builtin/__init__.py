@@ -24,8 +24,9 @@ M = TypeVar("M", bound=BaseModel)
 
 
 def _names(kind: str, suffix: str) -> list[str]:
-    return sorted(p.name[: -len(suffix)] for p in (_ROOT / kind).iterdir()
-                  if p.name.endswith(suffix))
+    return sorted(
+        p.name[: -len(suffix)] for p in (_ROOT / kind).iterdir() if p.name.endswith(suffix)
+    )
 
 
 def profile_names() -> list[str]:

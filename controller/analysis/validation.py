@@ -1,0 +1,95 @@
+"""Model validation like Section 6.2: replay recorded drive torques, compare bench speeds.
+
+The recorded drive torques of both sides drive the bench model (reference model, controller,
+plant) as the test object; the simulated bench speeds are compared with the recorded ones
+per side: RMSE, max |error| and NRMSE (RMSE divided by the recorded speed's range).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from controller.data.bench import BenchConfig
+from controller.data.cycle import validate_cycle
+from controller.data.profile import VehicleProfile
+from controller.sim.run import COL, simulate
+
+FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class SpeedFit:
+    """Simulated vs recorded bench speed of one side."""
+
+    rmse_rad_s: float
+    max_abs_rad_s: float
+    nrmse: float
+    rmse_kmh: float
+    max_abs_kmh: float
+
+    def as_dict(self) -> dict[str, float]:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class ModelValidation:
+    status: str
+    left: SpeedFit
+    right: SpeedFit
+    t_s: FloatArray
+    simulated_rad_s: FloatArray  # (n, 2)
+    recorded_rad_s: FloatArray  # (n, 2)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"status": self.status, "left": self.left.as_dict(), "right": self.right.as_dict()}
+
+
+def speed_fit(simulated: FloatArray, recorded: FloatArray, radius_m: float) -> SpeedFit:
+    err = simulated - recorded
+    rmse = float(np.sqrt(np.mean(err * err)))
+    span = float(np.ptp(recorded))
+    mx = float(np.max(np.abs(err)))
+    kmh = radius_m * 3.6
+    return SpeedFit(rmse, mx, rmse / span if span > 0 else float("nan"), rmse * kmh, mx * kmh)
+
+
+def validate_model(
+    profile: VehicleProfile,
+    bench: BenchConfig,
+    t_s: FloatArray,
+    slope_deg: FloatArray,
+    drive_torque_nm: FloatArray,
+    omega_recorded_rad_s: FloatArray,
+    law: str = "speed-tracking",
+    source: str = "recorded data",
+) -> ModelValidation:
+    """Replay ``drive_torque_nm`` (n, 2) and compare with ``omega_recorded_rad_s`` (n, 2)."""
+    cycle = validate_cycle(
+        source,
+        {
+            "t_s": np.ascontiguousarray(t_s, dtype=np.float64),
+            "slope_deg": np.ascontiguousarray(slope_deg, dtype=np.float64),
+            "T_d_l_Nm": np.ascontiguousarray(drive_torque_nm[:, 0], dtype=np.float64),
+            "T_d_r_Nm": np.ascontiguousarray(drive_torque_nm[:, 1], dtype=np.float64),
+        },
+        bench.sample_rate_hz,
+    )
+    v0_kmh = float(np.mean(omega_recorded_rad_s[0])) * profile.drive_wheel_radius_m * 3.6
+    chunks: list[FloatArray] = []
+    run = simulate(profile, bench, cycle, law, initial_speed_kmh=v0_kmh, sink=chunks.append)
+    rows = np.vstack(chunks)
+    sim = rows[:, [COL["omega_act_l_rad_s"], COL["omega_act_r_rad_s"]]]
+    rec = np.asarray(omega_recorded_rad_s[: sim.shape[0]], dtype=np.float64)
+    R = profile.drive_wheel_radius_m
+    return ModelValidation(
+        status=run.status,
+        left=speed_fit(sim[:, 0], rec[:, 0], R),
+        right=speed_fit(sim[:, 1], rec[:, 1], R),
+        t_s=rows[:, COL["t_s"]],
+        simulated_rad_s=sim,
+        recorded_rad_s=rec,
+    )

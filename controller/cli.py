@@ -1,0 +1,290 @@
+"""The ``ddtv`` command line.
+
+Exit status: 0 success; 2 bad input (one line on stderr naming the file, field and rule);
+3 the run went unstable (reported in the output, not a crash).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+
+from controller import __version__
+from controller.control.records import LAWS
+from controller.data.builtin import load_bench, load_cycle, load_profile
+from controller.data.errors import InputError
+from controller.physics.eri import eri_breakdown
+
+EXIT_OK, EXIT_INPUT, EXIT_UNSTABLE = 0, 2, 3
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # type: ignore[override]
+        raise InputError("command line", self.prog, message)
+
+
+def _json_default(value: object) -> object:
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
+
+
+def _clean(value: Any) -> Any:
+    """NaN and infinity become null so the output is strict JSON."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _clean(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_clean(v) for v in value]
+    return value
+
+
+def dump_json(doc: Any, out: TextIO) -> None:
+    json.dump(_clean(doc), out, indent=2, default=_json_default, allow_nan=False)
+    out.write("\n")
+
+
+def _parse_windows(text: str) -> list[tuple[float, float]]:
+    windows = []
+    for part in text.split(","):
+        try:
+            a, b = (float(x) for x in part.split("-"))
+        except ValueError:
+            raise InputError("--windows", part, "each window is START-END in seconds") from None
+        if not b > a:
+            raise InputError("--windows", part, "END must be after START")
+        windows.append((a, b))
+    return windows
+
+
+def cmd_eri(args: argparse.Namespace) -> int:
+    breakdown = eri_breakdown(load_profile(args.profile), paper_literal=args.paper_literal)
+    if args.json:
+        dump_json(breakdown.as_dict(), sys.stdout)
+        return EXIT_OK
+    rows = [
+        (
+            "body",
+            breakdown.body,
+            "(m - 2 m_track) R^2" + ("" if not args.paper_literal else " [paper: m R^2]"),
+        ),
+        ("track front (per side)", breakdown.track_front, "2 m_f R^2 (1 - cos phi_A)"),
+        ("track upper (per side)", breakdown.track_upper, "4 m_u R^2"),
+        ("track rear (per side)", breakdown.track_rear, "2 m_r R^2 (1 - cos phi_D)"),
+        ("track lower (per side)", breakdown.track_lower, "ground run at rest"),
+        ("track (per side)", breakdown.track_side, "eq. (10)"),
+        (
+            "road wheels (per side)",
+            breakdown.roadwheels_side,
+            "eq. (12)" + (" [paper: r2^2/r1^2]" if args.paper_literal else ", (R/r1)^2"),
+        ),
+        ("total", breakdown.total, "eq. (13)"),
+        ("per side (delta = 0.5)", breakdown.side, "eq. (20)"),
+    ]
+    print(f"ERI of {args.profile} at the drive wheels (kg m^2)")
+    for name, value, note in rows:
+        print(f"  {name:<24} {value:>10.2f}   {note}")
+    return EXIT_OK
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from controller.analysis.summary import summarise
+    from controller.io.csv_out import CsvSink
+    from controller.sim.run import simulate
+
+    if args.initial_speed_kmh is not None and not abs(args.initial_speed_kmh) <= 150.0:
+        raise InputError("command line", "--initial-speed-kmh", "must be a number within +-150")
+    profile = load_profile(args.profile)
+    bench = load_bench(args.bench)
+    cycle = load_cycle(args.cycle, bench.sample_rate_hz)
+    windows = _parse_windows(args.windows) if args.windows else None
+    sink = CsvSink(Path(args.out)) if args.out else None
+    try:
+        run = simulate(
+            profile,
+            bench,
+            cycle,
+            args.controller,
+            initial_speed_kmh=args.initial_speed_kmh,
+            paper_literal_eri=args.paper_literal_eri,
+            sink=sink.write if sink else None,
+        )
+    finally:
+        if sink:
+            sink.close()
+    summary = summarise(run, windows)
+    if args.json:
+        dump_json(summary, sys.stdout)
+    else:
+        print_summary(summary, sys.stdout)
+    return EXIT_UNSTABLE if run.status == "unstable" else EXIT_OK
+
+
+def print_summary(s: dict[str, Any], out: TextIO) -> None:
+    """A human-readable summary of one run."""
+    head = f"{s['profile']} on {s['bench']}, cycle {s['cycle']}, {s['controller']}"
+    out.write(f"{head}: {s['status']}")
+    if s["status"] == "unstable":
+        out.write(f" at t = {s['unstable_at_s']:.3f} s")
+    out.write(f" ({s['duration_s']:.1f} s, {s['n_samples']} samples)\n")
+    mu = s["mu"]
+    for kind in ("raw", "filtered"):
+        m = mu[kind]
+        out.write(
+            f"  mu {kind:<8} within +-2 %: {100 * m['within_2pct']:7.3f} %   "
+            f"+-5 %: {100 * m['within_5pct']:7.3f} %   mean {m['mean_pct']:+.4f} %   "
+            f"RMS {m['rms_pct']:.4f} %   max |mu| {m['max_abs_pct']:.3f} %\n"
+        )
+    out.write(
+        f"  ({mu['filter']}; samples with |T_ref| < {mu['exclusion_nm']:g} N m excluded: "
+        f"{mu['raw']['n_excluded']})\n"
+    )
+    for side, t in s["tracking"].items():
+        out.write(
+            f"  tracking {side:<5} RMS {t['rms_kmh']:.6f} km/h   max {t['max_abs_kmh']:.5f} "
+            f"km/h   lag {t['lag_ms']:.2f} ms\n"
+        )
+    e = s["energy_kwh"]
+    out.write(
+        f"  energy   drive {e['drive_l_kwh']:.4f} / {e['drive_r_kwh']:.4f} kWh, regenerated "
+        f"{e['regen_l_kwh']:.4f} / {e['regen_r_kwh']:.4f} kWh (left / right)\n"
+    )
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog="ddtv",
+        description="DDTV Bench: dynamic load emulation for "
+        "dual-motor electric-drive tracked vehicles",
+    )
+    parser.add_argument("--version", action="version", version=f"ddtv {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    eri = sub.add_parser("eri", help="equivalent rotational inertia breakdown, eqs. (4)-(13)")
+    eri.add_argument("profile", metavar="PROFILE", help="built-in name (20t, 30t) or JSON file")
+    eri.add_argument("--json", action="store_true", help="print the breakdown as JSON")
+    eri.add_argument(
+        "--paper-literal",
+        action="store_true",
+        help="use the printed eqs. (5) and (12) instead of the corrected physics",
+    )
+    eri.set_defaults(func=cmd_eri)
+
+    sim = sub.add_parser("simulate", help="run a cycle on the simulated bench, print the analysis")
+    sim.add_argument("--profile", required=True, help="built-in name or profile JSON file")
+    sim.add_argument("--cycle", required=True, help="built-in name (straight, slopes) or CSV")
+    sim.add_argument("--bench", default="paper", help="built-in name (paper, combined) or JSON")
+    sim.add_argument("--controller", default="speed-tracking", choices=list(LAWS))
+    sim.add_argument("--out", metavar="OUT.csv", help="write every 500 Hz sample to OUT.csv")
+    sim.add_argument("--json", action="store_true", help="print the analysis summary as JSON")
+    sim.add_argument(
+        "--initial-speed-kmh",
+        type=float,
+        default=None,
+        help="start speed (default: first target speed; rest for replay)",
+    )
+    sim.add_argument(
+        "--paper-literal-eri",
+        action="store_true",
+        help="emulate the inertia of the printed eqs. (5) and (12)",
+    )
+    sim.add_argument("--windows", help="Table 3 style windows, e.g. 3-4,20-21 (seconds)")
+    sim.set_defaults(func=cmd_simulate)
+
+    camp = sub.add_parser("campaign", help="run the paper's Table 2 campaign and print mu")
+    camp.add_argument("--bench", default="paper")
+    camp.add_argument("--controller", default="speed-tracking", choices=list(LAWS))
+    camp.add_argument("--json", action="store_true")
+    camp.set_defaults(func=cmd_campaign)
+
+    val = sub.add_parser(
+        "validate-model", help="Section 6.2: replay recorded drive torques and compare bench speeds"
+    )
+    val.add_argument("--profile", required=True)
+    val.add_argument("--recorded", required=True, help="recorded-run CSV (see README)")
+    val.add_argument("--bench", default="paper")
+    val.add_argument("--controller", default="speed-tracking", choices=list(LAWS))
+    val.add_argument("--json", action="store_true")
+    val.set_defaults(func=cmd_validate_model)
+    return parser
+
+
+TABLE2 = (("1", "20t", "straight"), ("2", "30t", "straight"), ("3", "30t", "slopes"))
+"""The paper's Table 2 test groups: (group, profile, cycle)."""
+
+
+def cmd_campaign(args: argparse.Namespace) -> int:
+    from controller.analysis.summary import summarise
+    from controller.sim.run import simulate
+
+    bench = load_bench(args.bench)
+    results = []
+    for group, profile_name, cycle_name in TABLE2:
+        run = simulate(load_profile(profile_name), bench, load_cycle(cycle_name), args.controller)
+        summary = summarise(run)
+        summary["group"] = group
+        results.append(summary)
+    if args.json:
+        dump_json(results, sys.stdout)
+    else:
+        print(f"Table 2 campaign on bench {bench.name}, controller {args.controller}")
+        for s in results:
+            sys.stdout.write(f"\nGroup {s['group']}: ")
+            print_summary(s, sys.stdout)
+    return EXIT_UNSTABLE if any(s["status"] == "unstable" for s in results) else EXIT_OK
+
+
+def cmd_validate_model(args: argparse.Namespace) -> int:
+    from controller.analysis.validation import validate_model
+    from controller.data.recorded import load_recorded
+
+    profile = load_profile(args.profile)
+    bench = load_bench(args.bench)
+    rec = load_recorded(Path(args.recorded), bench.sample_rate_hz)
+    result = validate_model(
+        profile,
+        bench,
+        rec.t_s,
+        rec.slope_deg,
+        rec.drive_torque_nm,
+        rec.omega_rad_s,
+        args.controller,
+        source=args.recorded,
+    )
+    doc: dict[str, Any] = result.as_dict()
+    if args.json:
+        dump_json(doc, sys.stdout)
+    else:
+        print(
+            f"Model validation of {args.recorded} ({profile.name} on {bench.name}): {result.status}"
+        )
+        for side in ("left", "right"):
+            f = doc[side]
+            print(
+                f"  {side:<5} RMSE {f['rmse_kmh']:.4f} km/h   max {f['max_abs_kmh']:.4f} km/h"
+                f"   NRMSE {100 * f['nrmse']:.3f} %"
+            )
+    return EXIT_UNSTABLE if result.status == "unstable" else EXIT_OK
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    try:
+        args = build_parser().parse_args(argv)
+        return int(args.func(args))
+    except InputError as err:
+        print(f"ddtv: error: {err}", file=sys.stderr)
+        return EXIT_INPUT
+    except BrokenPipeError:
+        return EXIT_OK
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

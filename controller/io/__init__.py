@@ -1,0 +1,1 @@
+"""File sinks for run data."""
