@@ -11,15 +11,13 @@ from controller.data.builtin import load_bench, load_profile
 from controller.data.profile import VehicleProfile
 
 REPO = Path(__file__).resolve().parents[1]
-SHARED_REFERENCE = REPO.parent / "shared" / "reference"
+REFERENCE = REPO / "tests" / "data" / "reference"
 
 
 @pytest.fixture
 def reference_dir() -> Path:
-    """``../shared/reference`` beside the project (CI has it too); skip if it is absent."""
-    if not SHARED_REFERENCE.is_dir():
-        pytest.skip("../shared/reference is not present")
-    return SHARED_REFERENCE
+    """Outputs of the independent reference simulation (copied from shared/reference)."""
+    return REFERENCE
 
 
 @pytest.fixture

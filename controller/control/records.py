@@ -66,9 +66,10 @@ CONTROLLER_STATE_DTYPE = np.dtype(
 )
 
 
-def new_record(dtype: np.dtype[np.void]) -> np.void:
-    """A zeroed record of ``dtype`` (a view into its own one-element array)."""
-    return np.zeros(1, dtype=dtype)[0]  # type: ignore[no-any-return]
+def new_record(dtype: np.dtype[np.void]) -> Any:
+    """A zeroed record of ``dtype``: a ``np.record`` (fields by name or attribute, in
+    Python and in numba alike) viewing its own one-element array."""
+    return np.zeros(1, dtype=dtype).view(np.recarray)[0]
 
 
 Record = Any

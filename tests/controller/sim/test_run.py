@@ -1,0 +1,150 @@
+"""Batch simulation: agreement with the reference simulation, fidelity, determinism."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from controller.analysis.summary import summarise
+from controller.data.bench import BenchConfig
+from controller.data.builtin import load_bench, load_cycle, load_profile
+from controller.data.cycle import validate_cycle
+from controller.data.profile import VehicleProfile
+from controller.data.synthetic import demanding_cycle
+from controller.sim import simulate
+from controller.sim.run import COL, SIM_COLUMNS
+
+REPLAY_MAX_RAD_S = 0.02
+REPLAY_RMS_RAD_S = 0.01
+
+
+def rows_of(profile: VehicleProfile, bench: BenchConfig, cycle_name: str, **kw: object
+            ) -> np.ndarray:
+    chunks: list[np.ndarray] = []
+    simulate(profile, bench, load_cycle(cycle_name), sink=chunks.append, **kw)  # type: ignore[arg-type]
+    return np.vstack(chunks)
+
+
+@pytest.mark.parametrize("name", ["a_20t_nominal", "a_30t_nominal", "b_20t_nominal",
+                                  "b_30t_nominal"])
+def test_replaying_reference_drive_torques_reproduces_its_speeds(
+    reference_dir: Path, name: str
+) -> None:
+    """Section 6.2 style check against the independent reference simulation: its recorded
+    T_d_side_Nm (50 Hz, linearly interpolated to 500 Hz) on both sides gives its reference
+    and bench speeds within 0.02 rad/s max (0.02 km/h) and 0.01 rad/s RMS over 100 s. The
+    residual is the 50 Hz, 6-digit recording integrated over 100 s, not the model."""
+    ref = np.genfromtxt(reference_dir / f"ref_out_{name}.csv", delimiter=",", names=True)
+    t = np.round(np.arange(0.0, ref["t_s"][-1] + 1e-9, 0.002), 6)
+    torque = np.interp(t, ref["t_s"], ref["T_d_side_Nm"])
+    slope = ref["slope_deg"][np.searchsorted(ref["t_s"], t, side="right") - 1]
+    cycle = validate_cycle(name, {"t_s": t, "slope_deg": slope, "T_d_l_Nm": torque,
+                                  "T_d_r_Nm": torque.copy()})
+    chunks: list[np.ndarray] = []
+    run = simulate(load_profile(name.split("_")[1]), load_bench("paper"), cycle,
+                   initial_speed_kmh=float(ref["v_act_kmh"][0]), sink=chunks.append)
+    rows = np.vstack(chunks)[::10]
+    assert run.status == "completed"
+    for ours, theirs in (("omega_ref_rad_s", "omega_r_rad_s"),
+                         ("omega_act_l_rad_s", "omega_t_rad_s"),
+                         ("omega_act_r_rad_s", "omega_t_rad_s")):
+        err = rows[:, COL[ours]] - ref[theirs]
+        assert np.max(np.abs(err)) < REPLAY_MAX_RAD_S
+        assert np.sqrt(np.mean(err**2)) < REPLAY_RMS_RAD_S
+
+
+@pytest.mark.parametrize(("cycle", "mass"), [("straight", "20t"), ("straight", "30t"),
+                                             ("slopes", "30t")])
+def test_target_speed_runs_match_the_reference_closely(reference_dir: Path, cycle: str,
+                                                        mass: str) -> None:
+    """Same driver model as the reference (README of shared/reference): speeds agree to the
+    recording's precision and drive torques to 0.5 N m."""
+    letter = "a" if cycle == "straight" else "b"
+    ref = np.genfromtxt(reference_dir / f"ref_out_{letter}_{mass}_nominal.csv", delimiter=",",
+                        names=True)
+    rows = rows_of(load_profile(mass), load_bench("paper"), cycle)[::10]
+    assert np.max(np.abs(rows[:, COL["omega_act_l_rad_s"]] - ref["omega_t_rad_s"])) < 2e-4
+    assert np.max(np.abs(rows[:, COL["T_d_l_Nm"]] - ref["T_d_side_Nm"])) < 0.5
+
+
+@pytest.mark.parametrize(("cycle", "mass"), [("straight", "20t"), ("straight", "30t"),
+                                             ("slopes", "30t"), ("slopes", "20t")])
+def test_fidelity_nominal_shared_cycles(cycle: str, mass: str, paper_bench: BenchConfig) -> None:
+    s = summarise(simulate(load_profile(mass), paper_bench, load_cycle(cycle)))
+    assert s["mu"]["filtered"]["within_2pct"] >= 0.995
+    for side in ("left", "right"):
+        assert s["tracking"][side]["rms_kmh"] < 0.005
+    for row in s["windows"]:
+        assert abs(row["error_pct"]) < 0.05
+
+
+@pytest.mark.parametrize("mass", ["20t", "30t"])
+def test_fidelity_steps_stops_and_downhill(mass: str, paper_bench: BenchConfig) -> None:
+    cycle = demanding_cycle()
+    assert cycle.v_target_kmh is not None
+    assert (cycle.v_target_kmh == 0).any() and (cycle.slope_deg < 0).any()
+    s = summarise(simulate(load_profile(mass), paper_bench, cycle))
+    assert s["status"] == "completed"
+    assert s["mu"]["filtered"]["within_2pct"] >= 0.985
+    assert s["tracking"]["left"]["rms_kmh"] < 0.005
+    assert s["energy_kwh"]["regen_l_kwh"] > 0  # downhill and braking regenerate
+
+
+@pytest.mark.parametrize("cycle", ["straight", "slopes"])
+def test_fidelity_with_combined_non_idealities(cycle: str) -> None:
+    s = summarise(simulate(load_profile("30t"), load_bench("combined"), load_cycle(cycle)))
+    assert s["mu"]["filtered"]["within_2pct"] >= 0.99
+    noise = s["mu"]["noise"]
+    # most of the raw scatter is fast, i.e. sensor noise and its echo through the loop
+    assert noise["high_frequency_share"] > 0.9
+    assert noise["sensor_noise_expected_rms_pct"] > 0
+    assert s["mu"]["raw"]["within_2pct"] < s["mu"]["filtered"]["within_2pct"]
+
+
+def test_mu_with_the_reference_model_speed_is_zero(paper_bench: BenchConfig) -> None:
+    """NOTES 8: eq. (24) evaluated with omega_r instead of omega_t equals eq. (25) to rounding,
+    because the reference model is eq. (19) integrated with the same forward difference."""
+    profile = load_profile("30t")
+    for cycle in ("straight", "slopes"):
+        rows = rows_of(profile, paper_bench, cycle)
+        run_load = simulate(profile, paper_bench, load_cycle(cycle)).load
+        t_ref = run_load.reference_load_nm(rows[:, COL["omega_ref_rad_s"]],
+                                           np.radians(rows[:, COL["slope_deg"]]), 0.002)
+        t_act = rows[:, COL["T_act_total_Nm"]]
+        np.testing.assert_allclose(t_ref[:-1], t_act[:-1], rtol=0, atol=1e-8 * 40_000)
+
+
+def test_deterministic_and_independent_of_chunk_size() -> None:
+    profile, bench, cycle = load_profile("30t"), load_bench("combined"), load_cycle("slopes")
+    a: list[np.ndarray] = []
+    b: list[np.ndarray] = []
+    c: list[np.ndarray] = []
+    simulate(profile, bench, cycle, sink=a.append)
+    simulate(profile, bench, cycle, sink=b.append, chunk_samples=777)
+    simulate(profile, bench, cycle, sink=c.append)
+    np.testing.assert_array_equal(np.vstack(a), np.vstack(b))
+    np.testing.assert_array_equal(np.vstack(a), np.vstack(c))
+    assert np.vstack(a).shape == (50_001, len(SIM_COLUMNS))
+    other = bench.model_copy(update={"seed": 1})
+    d: list[np.ndarray] = []
+    simulate(profile, other, cycle, sink=d.append)
+    assert not np.array_equal(np.vstack(a), np.vstack(d))
+
+
+def test_slopes_cycle_starts_in_steady_state(paper_bench: BenchConfig) -> None:
+    rows = rows_of(load_profile("30t"), paper_bench, "slopes")[:500]
+    omega = rows[:, COL["omega_act_l_rad_s"]]
+    np.testing.assert_allclose(omega, 12 / 3.6 / 0.286, rtol=1e-9)
+    np.testing.assert_allclose(rows[:, COL["mu_pct"]], 0.0, atol=1e-6)
+
+
+def test_paper_literal_eri_emulates_a_heavier_vehicle(paper_bench: BenchConfig) -> None:
+    profile = load_profile("30t")
+    normal = simulate(profile, paper_bench, load_cycle("straight"))
+    literal = simulate(profile, paper_bench, load_cycle("straight"), paper_literal_eri=True)
+    assert literal.load.j_total_kg_m2 > normal.load.j_total_kg_m2
+    # more inertia, same driver: the vehicle accelerates more slowly at first
+    k = 3000  # 6 s, accelerating
+    assert literal.omega_ref_rad_s[k] < normal.omega_ref_rad_s[k]
