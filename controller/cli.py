@@ -96,7 +96,7 @@ def cmd_eri(args: argparse.Namespace) -> int:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-    from controller.analysis.summary import summarise
+    from controller.analysis.summary import AnalysisSettings, summarise
     from controller.io.csv_out import CsvSink
     from controller.sim.run import simulate
 
@@ -106,6 +106,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     bench = load_bench(args.bench)
     cycle = load_cycle(args.cycle, bench.sample_rate_hz)
     windows = _parse_windows(args.windows) if args.windows else None
+    settings = AnalysisSettings(windows=windows) if windows else AnalysisSettings()
     sink = CsvSink(Path(args.out)) if args.out else None
     try:
         run = simulate(
@@ -116,11 +117,13 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             initial_speed_kmh=args.initial_speed_kmh,
             paper_literal_eri=args.paper_literal_eri,
             sink=sink.write if sink else None,
+            keep_rows=False,
+            settings=settings,
         )
     finally:
         if sink:
             sink.close()
-    summary = summarise(run, windows)
+    summary = summarise(run, settings.windows)
     if args.json:
         dump_json(summary, sys.stdout)
     else:

@@ -1,52 +1,126 @@
-"""The analysis summary of a run: everything ``ddtv simulate --json`` prints."""
+"""The analysis summary of a run: everything ``ddtv simulate --json`` prints.
+
+:class:`RunAnalyser` takes run-data rows (``controller.data.rundata``) chunk by chunk and
+keeps only accumulators, so the summary of a run of any length costs bounded memory and can
+be produced while the run goes.
+"""
 
 from __future__ import annotations
 
-from typing import Any
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import numpy.typing as npt
 
 from controller import __version__
+from controller.analysis.energy import EnergyAccumulator
 from controller.analysis.mu import (
     EXCLUSION_NM,
     FILTER_CUTOFF_HZ,
-    mu_filtered_pct,
+    MuAccumulator,
+    NoiseAccumulator,
+    ZeroPhaseLowpass,
     mu_pct,
-    mu_stats,
-    noise_share,
 )
-from controller.analysis.tracking import tracking
-from controller.analysis.windows import TABLE3_WINDOWS_S, window_table
+from controller.analysis.tracking import TrackingAccumulator
+from controller.analysis.windows import TABLE3_WINDOWS_S, WindowAccumulator, Windows
+from controller.data.bench import BenchConfig
+from controller.data.profile import VehicleProfile
+from controller.data.rundata import COL
 from controller.physics.eri import eri_breakdown
-from controller.sim.run import SimRun
+
+if TYPE_CHECKING:
+    from controller.sim.run import SimRun
+
+FloatArray = npt.NDArray[np.float64]
 
 
-def summarise(
-    run: SimRun,
-    windows: list[tuple[float, float]] | tuple[tuple[float, float], ...] | None = None,
-    exclusion_nm: float = EXCLUSION_NM,
-) -> dict[str, Any]:
-    """A JSON-ready summary. ``windows`` defaults to Table 3's when the run is long enough."""
-    fs = run.bench.sample_rate_hz
-    raw = mu_pct(run.torque_ref_total_nm, run.torque_act_total_nm, exclusion_nm)
-    filt = mu_filtered_pct(run.torque_ref_total_nm, run.torque_act_total_nm, fs, exclusion_nm)
-    R = run.profile.drive_wheel_radius_m
-    h = run.sample_time_s
-    sides = {
-        name: tracking(run.omega_ref_rad_s, run.omega_act_rad_s[:, i], R, h).as_dict()
-        for i, name in enumerate(("left", "right"))
-    }
-    if windows is None:
-        windows = TABLE3_WINDOWS_S
-    table = window_table(
-        run.t_s,
-        run.slope_rad,
-        run.torque_ref_total_nm,
-        run.torque_act_total_nm,
-        windows,
-        run.profile.mass_kg,
-        R,
-        run.profile.rolling_resistance,
-    )
-    sigma = run.bench.nonideal.torque_noise_nm
+@dataclass(frozen=True)
+class AnalysisSettings:
+    """What the analysis is asked for: Table 3 style windows and the mu exclusion."""
+
+    windows: Windows = TABLE3_WINDOWS_S
+    exclusion_nm: float = EXCLUSION_NM
+    cutoff_hz: float = FILTER_CUTOFF_HZ
+
+    def __post_init__(self) -> None:
+        # one spelling of the windows, so settings compare equal whatever the caller passed
+        object.__setattr__(self, "windows", tuple((float(a), float(b)) for a, b in self.windows))
+
+
+class RunAnalyser:
+    """Accumulates the summary statistics of a run from its rows, chunk by chunk."""
+
+    def __init__(
+        self, profile: VehicleProfile, bench: BenchConfig, settings: AnalysisSettings | None = None
+    ) -> None:
+        self.settings = settings or AnalysisSettings()
+        fs = bench.sample_rate_hz
+        R = profile.drive_wheel_radius_m
+        self._raw = MuAccumulator()
+        self._filtered = MuAccumulator()
+        self._noise = NoiseAccumulator(bench.nonideal.torque_noise_nm)
+        self._lp_ref = ZeroPhaseLowpass(fs, self.settings.cutoff_hz)
+        self._lp_act = ZeroPhaseLowpass(fs, self.settings.cutoff_hz)
+        self._pending_raw = np.zeros(0)  # raw mu waiting for its filtered value
+        self._pending_ref = np.zeros(0)
+        self._sides = [TrackingAccumulator(R, bench.sample_time_s) for _ in range(2)]
+        self._windows = WindowAccumulator(
+            self.settings.windows, profile.mass_kg, R, profile.rolling_resistance
+        )
+        self._energy = EnergyAccumulator(bench.sample_time_s)
+
+    def add(self, rows: FloatArray) -> None:
+        if rows.shape[0] == 0:
+            return
+        t_ref = rows[:, COL["T_ref_total_Nm"]]
+        t_act = rows[:, COL["T_act_total_Nm"]]
+        raw = mu_pct(t_ref, t_act, self.settings.exclusion_nm)
+        self._raw.add(raw)
+        self._pending_raw = np.concatenate([self._pending_raw, raw])
+        self._pending_ref = np.concatenate([self._pending_ref, t_ref])
+        self._filtered_part(self._lp_ref.push(t_ref), self._lp_act.push(t_act))
+        omega_ref = rows[:, COL["omega_ref_rad_s"]]
+        omega_act = rows[:, [COL["omega_act_l_rad_s"], COL["omega_act_r_rad_s"]]]
+        for side, acc in enumerate(self._sides):
+            acc.add(omega_ref, omega_act[:, side])
+        self._windows.add(rows[:, COL["t_s"]], np.radians(rows[:, COL["slope_deg"]]), t_ref, t_act)
+        self._energy.add(rows[:, [COL["T_d_l_Nm"], COL["T_d_r_Nm"]]], omega_act)
+
+    def _filtered_part(self, f_ref: FloatArray, f_act: FloatArray) -> None:
+        m = f_ref.shape[0]
+        if m == 0:
+            return
+        filt = mu_pct(f_ref, f_act, self.settings.exclusion_nm)
+        self._filtered.add(filt)
+        self._noise.add(self._pending_raw[:m], filt, self._pending_ref[:m])
+        self._pending_raw = self._pending_raw[m:]
+        self._pending_ref = self._pending_ref[m:]
+
+    def result(self) -> dict[str, Any]:
+        """The analysis part of the summary (call once, after the last chunk)."""
+        self._filtered_part(self._lp_ref.finish(), self._lp_act.finish())
+        s = self.settings
+        return {
+            "mu": {
+                "exclusion_nm": s.exclusion_nm,
+                "filter": f"{s.cutoff_hz:g} Hz Butterworth low-pass, zero phase",
+                "raw": self._raw.result().as_dict(),
+                "filtered": self._filtered.result().as_dict(),
+                "noise": {"torque_noise_nm": self._noise.sigma, **self._noise.result().as_dict()},
+            },
+            "tracking": {
+                name: acc.result().as_dict()
+                for name, acc in zip(("left", "right"), self._sides, strict=True)
+            },
+            "windows": [row.as_dict() for row in self._windows.result()],
+            "energy_kwh": self._energy.result(),
+        }
+
+
+def run_header(run: SimRun) -> dict[str, Any]:
+    """What was run, how it ended, and what reproduces it."""
     return {
         "software_version": __version__,
         "status": run.status,
@@ -57,21 +131,29 @@ def summarise(
         "cycle_sha256": run.cycle.sha256,
         "controller": run.law,
         "seed": run.bench.seed,
-        "sample_rate_hz": fs,
+        "sample_rate_hz": run.bench.sample_rate_hz,
         "n_samples": run.n_samples,
-        "duration_s": float(run.t_s[-1] - run.t_s[0]) if run.n_samples > 1 else 0.0,
+        "duration_s": run.duration_s,
         "eri_kg_m2": eri_breakdown(run.profile).as_dict(),
-        "mu": {
-            "exclusion_nm": exclusion_nm,
-            "filter": f"{FILTER_CUTOFF_HZ:g} Hz Butterworth low-pass, zero phase",
-            "raw": mu_stats(raw).as_dict(),
-            "filtered": mu_stats(filt).as_dict(),
-            "noise": {
-                "torque_noise_nm": sigma,
-                **noise_share(raw, filt, run.torque_ref_total_nm, sigma).as_dict(),
-            },
-        },
-        "tracking": sides,
-        "windows": [row.as_dict() for row in table],
-        "energy_kwh": dict(run.energy_kwh),
     }
+
+
+def summarise(
+    run: SimRun,
+    windows: Windows | None = None,
+    exclusion_nm: float = EXCLUSION_NM,
+) -> dict[str, Any]:
+    """A JSON-ready summary. ``windows`` defaults to Table 3's (those outside the run are
+    left out). Other settings than the run's own need the run's rows (``keep_rows``)."""
+    settings = AnalysisSettings(
+        windows=TABLE3_WINDOWS_S if windows is None else windows, exclusion_nm=exclusion_nm
+    )
+    if settings == run.settings and run.analysis is not None:
+        analysis = run.analysis
+    elif run.rows is not None:
+        analyser = RunAnalyser(run.profile, run.bench, settings)
+        analyser.add(run.rows)
+        analysis = analyser.result()
+    else:
+        raise ValueError("this run kept no rows: analyse it with its own settings only")
+    return {**run_header(run), **analysis}

@@ -16,7 +16,8 @@ import numpy.typing as npt
 from controller.data.bench import BenchConfig
 from controller.data.cycle import validate_cycle
 from controller.data.profile import VehicleProfile
-from controller.sim.run import COL, simulate
+from controller.data.rundata import COL
+from controller.sim.run import simulate
 
 FloatArray = npt.NDArray[np.float64]
 

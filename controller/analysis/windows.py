@@ -10,6 +10,7 @@ import numpy.typing as npt
 from controller.physics.constants import GRAVITY_M_S2
 
 FloatArray = npt.NDArray[np.float64]
+Windows = list[tuple[float, float]] | tuple[tuple[float, float], ...]
 
 TABLE3_WINDOWS_S: tuple[tuple[float, float], ...] = (
     (3.0, 4.0),
@@ -49,37 +50,68 @@ class WindowRow:
         return asdict(self)
 
 
+class WindowAccumulator:
+    """Sums per window (start_s <= t < end_s) of T_ref, T_act and the slope, chunk by chunk."""
+
+    def __init__(
+        self, windows: Windows, mass_kg: float, radius_m: float, rolling_resistance: float
+    ) -> None:
+        self.windows = [(float(a), float(b)) for a, b in windows]
+        self.sums = np.zeros((len(self.windows), 4))  # n, T_ref, T_act, slope
+        self.mass_kg, self.radius_m, self.f = mass_kg, radius_m, rolling_resistance
+
+    def add(
+        self, t_s: FloatArray, slope_rad: FloatArray, t_ref_nm: FloatArray, t_act_nm: FloatArray
+    ) -> None:
+        if t_s.size == 0:
+            return
+        first, last = float(t_s[0]), float(t_s[-1])
+        for i, (start, end) in enumerate(self.windows):
+            if end <= first or start > last:
+                continue
+            sel = (t_s >= start) & (t_s < end)
+            n = int(np.count_nonzero(sel))
+            if n:
+                self.sums[i] += (n, t_ref_nm[sel].sum(), t_act_nm[sel].sum(), slope_rad[sel].sum())
+
+    def result(self) -> list[WindowRow]:
+        """Rows for every window that holds samples (windows outside the run are skipped)."""
+        rows = []
+        for (start, end), (n, s_ref, s_act, s_slope) in zip(self.windows, self.sums, strict=True):
+            if n == 0:
+                continue
+            ref, act, theta = s_ref / n, s_act / n, s_slope / n
+            road = (
+                self.mass_kg
+                * GRAVITY_M_S2
+                * self.radius_m
+                * (self.f * np.cos(theta) + np.sin(theta))
+            )
+            rows.append(
+                WindowRow(
+                    start_s=start,
+                    end_s=end,
+                    slope_deg=float(np.degrees(theta)),
+                    reference_load_nm=float(ref),
+                    actual_load_nm=float(act),
+                    error_pct=float((ref - act) / ref * 100.0) if ref != 0 else float("nan"),
+                    road_load_only_nm=float(road),
+                )
+            )
+        return rows
+
+
 def window_table(
     t_s: FloatArray,
     slope_rad: FloatArray,
     t_ref_nm: FloatArray,
     t_act_nm: FloatArray,
-    windows: tuple[tuple[float, float], ...] | list[tuple[float, float]],
+    windows: Windows,
     mass_kg: float,
     radius_m: float,
     rolling_resistance: float,
 ) -> list[WindowRow]:
     """Rows for every window that holds samples (windows outside the run are skipped)."""
-    rows = []
-    for start, end in windows:
-        sel = (t_s >= start) & (t_s < end)
-        if not sel.any():
-            continue
-        ref = float(np.mean(t_ref_nm[sel]))
-        act = float(np.mean(t_act_nm[sel]))
-        theta = float(np.mean(slope_rad[sel]))
-        road = (
-            mass_kg * GRAVITY_M_S2 * radius_m * (rolling_resistance * np.cos(theta) + np.sin(theta))
-        )
-        rows.append(
-            WindowRow(
-                start_s=start,
-                end_s=end,
-                slope_deg=float(np.degrees(theta)),
-                reference_load_nm=ref,
-                actual_load_nm=act,
-                error_pct=(ref - act) / ref * 100.0 if ref != 0 else float("nan"),
-                road_load_only_nm=float(road),
-            )
-        )
-    return rows
+    acc = WindowAccumulator(windows, mass_kg, radius_m, rolling_resistance)
+    acc.add(t_s, slope_rad, t_ref_nm, t_act_nm)
+    return acc.result()

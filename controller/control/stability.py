@@ -60,7 +60,9 @@ def imd_spectral_radius(
 
 
 def imd_stability_limit(
-    time_constant_s: float = 0.001, sample_time_s: float = 0.002, delay_samples: int = 0,
+    time_constant_s: float = 0.001,
+    sample_time_s: float = 0.002,
+    delay_samples: int = 0,
     upper: float = 50.0,
 ) -> float:
     """Largest stable J_e,side / J_t for IMD (bisection to 1e-9 on the first crossing)."""

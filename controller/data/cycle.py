@@ -16,8 +16,11 @@ from __future__ import annotations
 
 import hashlib
 import io
+import itertools
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 import numpy.typing as npt
@@ -36,7 +39,11 @@ MAX_TORQUE_NM = 1e6
 
 @dataclass(frozen=True)
 class Cycle:
-    """A validated cycle. Exactly one of ``v_target_kmh`` and ``drive_torque_nm`` is set."""
+    """A validated cycle. Exactly one of ``v_target_kmh`` and ``drive_torque_nm`` is set.
+
+    Immutable: its arrays are read-only, so a cycle can be shared (built-in cycles are
+    parsed once per process) without one user changing it for the next.
+    """
 
     name: str
     t_s: FloatArray
@@ -44,6 +51,11 @@ class Cycle:
     v_target_kmh: FloatArray | None = None
     drive_torque_nm: FloatArray | None = None  # (n, 2): left, right
     sha256: str = ""
+
+    def __post_init__(self) -> None:
+        for value in (self.t_s, self.slope_deg, self.v_target_kmh, self.drive_torque_nm):
+            if value is not None:
+                value.setflags(write=False)
 
     @property
     def kind(self) -> str:
@@ -67,8 +79,21 @@ def validate_cycle(
     columns: dict[str, FloatArray],
     sample_rate_hz: float = 500.0,
     sha256: str = "",
+    skipped_lines: list[int] | None = None,
 ) -> Cycle:
-    """Check ``columns`` against the rules above and build a :class:`Cycle`."""
+    """Check ``columns`` against the rules above and build a :class:`Cycle`.
+
+    Errors name the file line of a bad sample: sample i is line i + 2 (after the header),
+    plus any blank or comment lines before it (``skipped_lines``)."""
+    skipped = sorted(skipped_lines or [])
+
+    def line(index: int) -> int:
+        row = index + 2
+        for s in skipped:
+            if s <= row:
+                row += 1
+        return row
+
     names = tuple(columns)
     if names not in (TARGET_COLUMNS, REPLAY_COLUMNS):
         _raise_for_header(source, names)
@@ -78,12 +103,12 @@ def validate_cycle(
     for name, values in columns.items():
         bad = ~np.isfinite(values)
         if bad.any():
-            row = int(np.argmax(bad)) + 2
+            row = line(int(np.argmax(bad)))
             raise InputError(source, name, f"row {row}: value is not a finite number")
     t = columns["t_s"]
     dt = np.diff(t)
     if (dt <= 0).any():
-        row = int(np.argmax(dt <= 0)) + 3
+        row = line(int(np.argmax(dt <= 0)) + 1)
         raise InputError(source, "t_s", f"row {row}: time must increase strictly")
     expected = 1.0 / sample_rate_hz
     off = np.abs(dt - expected) > TIME_TOLERANCE_S
@@ -101,14 +126,14 @@ def validate_cycle(
             "t_s",
             f"row {row}: irregular time step {dt[row - 3]:.6g} s, must be {expected:g} s",
         )
-    _check_range(source, "slope_deg", columns["slope_deg"], MAX_SLOPE_DEG)
+    _check_range(source, "slope_deg", columns["slope_deg"], MAX_SLOPE_DEG, line)
     if names == TARGET_COLUMNS:
-        _check_range(source, "v_target_kmh", columns["v_target_kmh"], MAX_SPEED_KMH)
+        _check_range(source, "v_target_kmh", columns["v_target_kmh"], MAX_SPEED_KMH, line)
         return Cycle(
             source, t, columns["slope_deg"], v_target_kmh=columns["v_target_kmh"], sha256=sha256
         )
     for name in ("T_d_l_Nm", "T_d_r_Nm"):
-        _check_range(source, name, columns[name], MAX_TORQUE_NM)
+        _check_range(source, name, columns[name], MAX_TORQUE_NM, line)
     torque = np.column_stack([columns["T_d_l_Nm"], columns["T_d_r_Nm"]])
     return Cycle(source, t, columns["slope_deg"], drive_torque_nm=torque, sha256=sha256)
 
@@ -128,37 +153,108 @@ def _raise_for_header(source: str, names: tuple[str, ...]) -> None:
     )
 
 
-def _check_range(source: str, name: str, values: FloatArray, limit: float) -> None:
+def _check_range(
+    source: str, name: str, values: FloatArray, limit: float, line: Callable[[int], int]
+) -> None:
     bad = np.abs(values) > limit
     if bad.any():
-        row = int(np.argmax(bad)) + 2
+        row = line(int(np.argmax(bad)))
         raise InputError(source, name, f"row {row}: |value| must be <= {limit:g}")
+
+
+BLOCK_ROWS = 100_000
+
+
+def read_csv_columns(source: str, stream: BinaryIO) -> tuple[dict[str, FloatArray], str, list[int]]:
+    """Columns by header name, the SHA-256 and the file lines that held no sample (blank or
+    ``#`` comment) of a numeric CSV, read block by block.
+
+    Memory stays near the size of the result however long the file is. A row that does not
+    hold one number per column is an :class:`InputError` naming its row (1 = header).
+    """
+    digest = hashlib.sha256()
+    first = stream.readline()
+    digest.update(first)
+    header = first.decode("utf-8-sig", errors="replace").strip()
+    names = [h.strip() for h in header.split(",")]
+    if not header or any(not n for n in names):
+        raise InputError(source, "(header)", "first line must name the columns")
+    if len(set(names)) != len(names):
+        raise InputError(source, "(header)", "duplicate column name")
+    pieces: list[list[FloatArray]] = [[] for _ in names]
+    skipped: list[int] = []
+    row = 1
+    while True:
+        lines = list(itertools.islice(stream, BLOCK_ROWS))
+        if not lines:
+            break
+        for line in lines:
+            digest.update(line)
+        text = [ln.decode("utf-8", errors="replace") for ln in lines]
+        skipped.extend(row + 1 + i for i, ln in enumerate(text) if not _is_data(ln))
+        if any(_is_data(ln) for ln in text):
+            block = _parse_block(source, text, len(names), row)
+            for i, column in enumerate(pieces):
+                column.append(block[:, i].copy())
+        row += len(lines)
+    columns = {}
+    for name, column in zip(names, pieces, strict=True):
+        columns[name] = np.concatenate(column) if column else np.zeros(0)
+        column.clear()
+    return columns, digest.hexdigest(), skipped
+
+
+def _is_data(line: str) -> bool:
+    """Blank lines and ``#`` comment lines carry no sample."""
+    stripped = line.strip()
+    return bool(stripped) and not stripped.startswith("#")
+
+
+def _parse_block(source: str, lines: list[str], n_cols: int, first_row: int) -> FloatArray:
+    """Numbers of ``lines``; rows are counted as file lines (``first_row`` = line before)."""
+    try:
+        block = np.loadtxt(
+            [ln for ln in lines if _is_data(ln)],
+            delimiter=",",
+            ndmin=2,
+            dtype=np.float64,
+            comments=None,
+        )
+    except ValueError:
+        block = None
+    if block is None or block.shape[1] != n_cols:
+        for i, line in enumerate(lines):
+            if not _is_data(line):
+                continue
+            fields = line.strip().split(",")
+            try:
+                [float(f) for f in fields]
+            except ValueError:
+                raise InputError(
+                    source, "(rows)", f"row {first_row + 1 + i}: not a number"
+                ) from None
+            if len(fields) != n_cols:
+                raise InputError(
+                    source,
+                    "(rows)",
+                    f"row {first_row + 1 + i}: {len(fields)} values, the header names {n_cols}",
+                )
+        raise InputError(source, "(rows)", f"every row must hold {n_cols} numbers")
+    return block
+
+
+def parse_cycle_stream(source: str, stream: BinaryIO, sample_rate_hz: float = 500.0) -> Cycle:
+    """Parse and validate cycle CSV from a binary ``stream``; ``source`` names it."""
+    columns, digest, skipped = read_csv_columns(source, stream)
+    return validate_cycle(source, columns, sample_rate_hz, digest, skipped)
 
 
 def parse_cycle_csv(source: str, data: bytes, sample_rate_hz: float = 500.0) -> Cycle:
     """Parse and validate cycle CSV ``data`` (bytes of the file); ``source`` names it."""
-    digest = hashlib.sha256(data).hexdigest()
-    text = data.decode("utf-8-sig", errors="replace")
-    header, _, body = text.partition("\n")
-    names = [h.strip() for h in header.strip().split(",")]
-    if not header.strip() or any(not n for n in names):
-        raise InputError(source, "(header)", "first line must name the columns")
-    if len(set(names)) != len(names):
-        raise InputError(source, "(header)", "duplicate column name")
-    try:
-        table = np.loadtxt(io.StringIO(body), delimiter=",", ndmin=2, dtype=np.float64)
-    except ValueError as exc:
-        raise InputError(
-            source, "(rows)", f"every row must hold {len(names)} numbers: {exc}"
-        ) from None
-    if table.shape[0] > 0 and table.shape[1] != len(names):
-        raise InputError(source, "(rows)", f"every row must hold {len(names)} numbers")
-    columns = {name: np.ascontiguousarray(table[:, i]) for i, name in enumerate(names)}
-    if table.shape[0] == 0:
-        columns = {name: np.zeros(0) for name in names}
-    return validate_cycle(source, columns, sample_rate_hz, digest)
+    return parse_cycle_stream(source, io.BytesIO(data), sample_rate_hz)
 
 
 def load_cycle(path: Path, sample_rate_hz: float = 500.0) -> Cycle:
-    """Read and validate the cycle CSV at ``path``."""
-    return parse_cycle_csv(str(path), path.read_bytes(), sample_rate_hz)
+    """Read and validate the cycle CSV at ``path`` (streamed: a 1 h file is fine)."""
+    with path.open("rb") as stream:
+        return parse_cycle_stream(str(path), stream, sample_rate_hz)

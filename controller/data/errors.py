@@ -29,4 +29,9 @@ def from_validation_error(source: str, err: ValidationError) -> InputError:
         ctx = first.get("ctx")
         if ctx and "error" in ctx:
             rule = str(ctx["error"])
+            # a rule on several fields names the one it is about: "field: rule"
+            name, sep, rest = rule.partition(": ")
+            if sep and name.isidentifier():
+                field = name if field == "(document)" else f"{field}.{name}"
+                rule = rest
     return InputError(source, field, rule)

@@ -52,7 +52,7 @@ class RoadWheels(_Strict):
     @model_validator(mode="after")
     def _inner_below_outer(self) -> RoadWheels:
         if self.inner_radius_m >= self.outer_radius_m:
-            raise ValueError("inner_radius_m must be smaller than outer_radius_m (r2 < r1)")
+            raise ValueError("inner_radius_m: must be smaller than outer_radius_m (r2 < r1)")
         return self
 
 
@@ -82,7 +82,7 @@ class VehicleProfile(_Strict):
     @model_validator(mode="after")
     def _body_mass_positive(self) -> VehicleProfile:
         if self.mass_kg <= 2.0 * self.track.total_kg:
-            raise ValueError("mass_kg must exceed the mass of both tracks (2 x track total)")
+            raise ValueError("mass_kg: must exceed the mass of both tracks (2 x track total)")
         return self
 
     @property

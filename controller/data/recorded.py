@@ -8,6 +8,7 @@ per side and bench speed per side. Column names accepted (first match wins):
   ``omega_act_l_rad_s``/``omega_act_r_rad_s``.
 
 So a ``ddtv simulate --out`` file is itself a valid recording. Other columns are ignored.
+The cycle rules apply (time, sample rate, finite values); errors name the file's columns.
 """
 
 from __future__ import annotations
@@ -15,11 +16,12 @@ from __future__ import annotations
 import io
 from dataclasses import dataclass
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 import numpy.typing as npt
 
-from controller.data.cycle import validate_cycle
+from controller.data.cycle import read_csv_columns, validate_cycle
 from controller.data.errors import InputError
 
 FloatArray = npt.NDArray[np.float64]
@@ -42,47 +44,53 @@ class Recording:
 
 def _pick(
     source: str, names: list[str], options: tuple[tuple[str, str], ...], what: str
-) -> tuple[int, int]:
+) -> tuple[str, str]:
     for left, right in options:
         if left in names and right in names:
-            return names.index(left), names.index(right)
+            return left, right
     wanted = " or ".join("/".join(pair) for pair in options)
     raise InputError(source, what, f"required columns are missing: {wanted}")
 
 
-def parse_recorded(source: str, data: bytes, sample_rate_hz: float = 500.0) -> Recording:
-    text = data.decode("utf-8-sig", errors="replace")
-    header, _, body = text.partition("\n")
-    names = [h.strip() for h in header.strip().split(",")]
+def parse_recorded_stream(
+    source: str, stream: BinaryIO, sample_rate_hz: float = 500.0
+) -> Recording:
+    columns, _, skipped = read_csv_columns(source, stream)
+    names = list(columns)
     for required in ("t_s", "slope_deg"):
         if required not in names:
             raise InputError(source, required, "required column is missing")
-    tq = _pick(source, names, TORQUE_NAMES, "drive torque")
-    sp = _pick(source, names, SPEED_NAMES, "bench speed")
-    try:
-        table = np.loadtxt(io.StringIO(body), delimiter=",", ndmin=2, dtype=np.float64)
-    except ValueError as exc:
-        raise InputError(
-            source, "(rows)", f"every row must hold {len(names)} numbers: {exc}"
-        ) from None
-    if table.shape[0] < 2:
+    torque = _pick(source, names, TORQUE_NAMES, "drive torque")
+    speed = _pick(source, names, SPEED_NAMES, "bench speed")
+    if columns["t_s"].shape[0] < 2:
         raise InputError(source, "t_s", "a recording needs at least 2 samples")
-    cols = {
-        "t_s": table[:, names.index("t_s")],
-        "slope_deg": table[:, names.index("slope_deg")],
-        "T_d_l_Nm": table[:, tq[0]],
-        "T_d_r_Nm": table[:, tq[1]],
+    as_cycle = {
+        "t_s": columns["t_s"],
+        "slope_deg": columns["slope_deg"],
+        "T_d_l_Nm": columns[torque[0]],
+        "T_d_r_Nm": columns[torque[1]],
     }
-    cols = {k: np.ascontiguousarray(v) for k, v in cols.items()}
-    cycle = validate_cycle(source, cols, sample_rate_hz)
-    omega = np.ascontiguousarray(table[:, list(sp)])
-    if not np.isfinite(omega).all():
-        raise InputError(source, names[sp[0]], "speed values must be finite numbers")
+    try:
+        cycle = validate_cycle(source, as_cycle, sample_rate_hz, skipped_lines=skipped)
+    except InputError as err:
+        renamed = {"T_d_l_Nm": torque[0], "T_d_r_Nm": torque[1]}
+        raise InputError(source, renamed.get(err.field, err.field), err.rule) from None
+    for name in speed:
+        bad = ~np.isfinite(columns[name])
+        if bad.any():
+            row = int(np.argmax(bad)) + 2
+            raise InputError(source, name, f"row {row}: value is not a finite number")
     assert cycle.drive_torque_nm is not None
+    omega = np.column_stack([columns[speed[0]], columns[speed[1]]])
     return Recording(cycle.t_s, cycle.slope_deg, cycle.drive_torque_nm, omega)
+
+
+def parse_recorded(source: str, data: bytes, sample_rate_hz: float = 500.0) -> Recording:
+    return parse_recorded_stream(source, io.BytesIO(data), sample_rate_hz)
 
 
 def load_recorded(path: Path, sample_rate_hz: float = 500.0) -> Recording:
     if not path.is_file():
         raise InputError(str(path), "(file)", "no such file")
-    return parse_recorded(str(path), path.read_bytes(), sample_rate_hz)
+    with path.open("rb") as stream:
+        return parse_recorded_stream(str(path), stream, sample_rate_hz)

@@ -1,7 +1,8 @@
 """Build target-speed cycles from segments (for tests, benchmarks and quick experiments).
 
-A segment holds for ``duration_s`` and moves the target speed linearly from the previous
-segment's end value to ``v_kmh`` over ``ramp_s`` (0 = a step); the slope steps to
+A segment holds for ``duration_s`` and moves the target speed linearly from the value the
+previous segment ended at to ``v_kmh`` over ``ramp_s`` (0 = a step; a ramp longer than its
+segment stops part way and the next segment continues from there); the slope steps to
 ``slope_deg`` at the segment's start.
 """
 
@@ -38,7 +39,8 @@ def build_cycle(
             v = np.full(n, seg.v_kmh)
         speeds.append(v)
         slopes.append(np.full(n, seg.slope_deg))
-        v_prev = seg.v_kmh
+        if n:
+            v_prev = float(v[-1])
     v_all = np.concatenate(speeds).astype(np.float64)
     t = np.arange(v_all.shape[0], dtype=np.float64) * h
     return validate_cycle(

@@ -2,11 +2,12 @@
 
 Per sample k (time t_k), in the order a real bench sees it:
 
-1. sensors read the plant at t_k: torque sensor = T_d + noise, speed = encoder or ideal;
-2. the readings pass the measurement delay (whole samples);
-3. ``controller_step`` turns them into dynamometer commands T_D*;
-4. the commands pass the command delay (whole samples, CAN and computation);
-5. the test object sets its drive-torque demand: PI driver on the target speed, or replay;
+1. the test object sets its drive-torque demand: PI driver on the target speed, or replay
+   (a replayed torque, or a motor without lag, is the shaft torque from t_k on);
+2. sensors read the plant at t_k: torque sensor = T_d + noise, speed = encoder or ideal;
+3. the readings pass the measurement delay (whole samples);
+4. ``controller_step`` turns them into dynamometer commands T_D*;
+5. the commands pass the command delay (whole samples, CAN and computation);
 6. the row is recorded; the divergence monitor looks at it;
 7. both plant sides advance to t_{k+1} with the inputs held (zero-order hold).
 """
@@ -75,6 +76,9 @@ def run_samples(
 ) -> tuple[int, int]:
     """Simulate samples ``k0 <= k < k1``; rows go to ``out[k - k0]``.
 
+    ``t_s`` is the whole cycle's time; ``slope_rad``, ``target_rad_s`` and ``replay_nm``
+    (n, 2) hold this chunk only (index ``k - k0``), so a long run needs no full-length copy.
+
     ``x`` (2, 4) is the plant state per side; ``phi``/``gamma`` (2, 4, 4)/(2, 4, 3) its
     discretisation; ``plant_scalars`` (2, 2) Coulomb friction and dynamometer torque limit;
     ``plant_flags`` (2, 2) instant dynamometer / instant motor; ``meas_ring`` (M+1, 4) and
@@ -85,10 +89,28 @@ def run_samples(
     n_meas = meas_ring.shape[0]
     n_cmd = cmd_ring.shape[0]
     meas = np.empty(4)
+    demand = np.empty(2)
     for k in range(k0, k1):
         h = t_s[k + 1] - t_s[k] if k + 1 < t_s.shape[0] else t_s[k] - t_s[k - 1]
         row = out[k - k0]
-        # 1. sensors
+        # 1. test object
+        for side in range(2):
+            if replay:
+                demand[side] = replay_nm[k - k0, side]
+            else:
+                limit = drive_torque_limit_nm(x[side, OMEGA], driver[2], driver[3], driver[4])
+                demand[side], loop[L_DRIVER_INT + side] = driver_step(
+                    loop[L_DRIVER_INT + side],
+                    target_rad_s[k - k0],
+                    x[side, OMEGA],
+                    driver[0],
+                    driver[1],
+                    limit,
+                    h,
+                )
+            if plant_flags[side, 1]:
+                x[side, DRIVE_TORQUE] = demand[side]
+        # 2. sensors
         for side in range(2):
             meas[side] = x[side, DRIVE_TORQUE] + noise_nm[k - k0, side]
             if encoder_ppr > 0:
@@ -99,15 +121,15 @@ def run_samples(
                 loop[L_PREV_COUNT + side] = count
             else:
                 meas[2 + side] = x[side, OMEGA]
-        # 2. measurement delay
+        # 3. measurement delay
         w = k % n_meas
         for i in range(4):
             meas_ring[w, i] = meas[i]
         r = (k + 1) % n_meas
         row[C_T] = t_s[k]
-        row[C_SLOPE] = slope_rad[k] * 180.0 / math.pi
+        row[C_SLOPE] = slope_rad[k - k0] * 180.0 / math.pi
         row[C_OMEGA_REF] = cs.omega_ref_rad_s
-        # 3. controller
+        # 4. controller
         cmd_l, cmd_r = controller_step(
             cs,
             cp,
@@ -115,29 +137,15 @@ def run_samples(
             meas_ring[r, 1],
             meas_ring[r, 2],
             meas_ring[r, 3],
-            slope_rad[k],
+            slope_rad[k - k0],
             h,
         )
-        # 4. command delay
+        # 5. command delay
         wc = k % n_cmd
         cmd_ring[wc, 0] = cmd_l
         cmd_ring[wc, 1] = cmd_r
         rc = (k + 1) % n_cmd
-        # 5. test object
         for side in range(2):
-            if replay:
-                demand = replay_nm[k, side]
-            else:
-                limit = drive_torque_limit_nm(x[side, OMEGA], driver[2], driver[3], driver[4])
-                demand, loop[L_DRIVER_INT + side] = driver_step(
-                    loop[L_DRIVER_INT + side],
-                    target_rad_s[k],
-                    x[side, OMEGA],
-                    driver[0],
-                    driver[1],
-                    limit,
-                    h,
-                )
             # 6. record
             row[C_OMEGA_ACT + side] = x[side, OMEGA]
             row[C_OMEGA_MEAS + side] = meas[2 + side]
@@ -151,14 +159,13 @@ def run_samples(
                 phi[side],
                 gamma[side],
                 cmd_ring[rc, side],
-                demand,
+                demand[side],
                 plant_scalars[side, 0],
                 plant_scalars[side, 1],
                 substeps,
                 plant_flags[side, 0],
                 plant_flags[side, 1],
             )
-        row[C_VTARGET] = target_rad_s[k]
         # divergence monitor: runaway speed error, or a torque command that chatters
         for side in range(2):
             cmd = cmd_l if side == 0 else cmd_r

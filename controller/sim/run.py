@@ -1,68 +1,46 @@
 """Run the bench over a cycle in batch, in chunks, streaming rows to an optional sink.
 
-Memory stays bounded for any run length: the loop works on chunks of ``chunk_samples`` rows;
-only the few signals the analysis needs are kept for the whole run (:class:`SimRun`), and the
-energy per side is accumulated as the chunks go by.
+Memory stays bounded for any run length: the loop works on chunks of ``chunk_samples`` rows,
+each chunk goes to the sink (a CSV writer, say) and to the streaming analyser, and the rows
+are kept for the whole run only when asked (``keep_rows``, the default, 152 bytes a sample).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
 from controller.analysis.load import LoadModel
+from controller.analysis.summary import AnalysisSettings, RunAnalyser
 from controller.control.records import Record
 from controller.control.setup import controller_params, initial_controller_state
 from controller.data.bench import BenchConfig
 from controller.data.cycle import Cycle
 from controller.data.errors import InputError
 from controller.data.profile import VehicleProfile
+from controller.data.rundata import COL as COL
+from controller.data.rundata import RUN_COLUMNS
 from controller.physics.plant import COULOMB_SPEED_RAD_S, PlantSide, discretise
 from controller.physics.sensors import torque_noise_nm
 from controller.sim import loop as L  # noqa: N812 (short prefix for the loop constants)
 
 FloatArray = npt.NDArray[np.float64]
 
-SIM_COLUMNS = (
-    "t_s",
-    "slope_deg",
-    "v_target_kmh",
-    "omega_ref_rad_s",
-    "omega_act_l_rad_s",
-    "omega_act_r_rad_s",
-    "omega_meas_l_rad_s",
-    "omega_meas_r_rad_s",
-    "T_d_l_Nm",
-    "T_d_r_Nm",
-    "T_d_meas_l_Nm",
-    "T_d_meas_r_Nm",
-    "T_D_cmd_l_Nm",
-    "T_D_cmd_r_Nm",
-    "T_D_l_Nm",
-    "T_D_r_Nm",
-    "T_ref_total_Nm",
-    "T_act_total_Nm",
-    "mu_pct",
-)
-"""Columns of a simulation row (``ddtv simulate --out``): 500 Hz, SI units in the names.
+SIM_COLUMNS = RUN_COLUMNS
+"""Columns of a simulation row (``ddtv simulate --out``); see ``controller.data.rundata``."""
 
-``T_d``: drive torque per side (true), ``T_d_meas``: torque-sensor reading, ``T_D_cmd``:
-dynamometer command, ``T_D``: dynamometer torque (positive braking). ``T_ref_total``
-and ``T_act_total``: eqs. (24)-(25) from the sensor readings; ``mu_pct``: eq. (26), empty
-(NaN) where |T_ref| is below the exclusion threshold."""
-
-COL = {name: i for i, name in enumerate(SIM_COLUMNS)}
 DEFAULT_CHUNK = 10_000
 MU_EXCLUSION_NM = 1000.0
 
 
 @dataclass
 class SimRun:
-    """What a batch run keeps for its analysis (whole run, 500 Hz) and how it ended."""
+    """A finished batch run: how it ended, its analysis, and (if kept) its rows."""
 
     profile: VehicleProfile
     bench: BenchConfig
@@ -71,19 +49,55 @@ class SimRun:
     load: LoadModel
     status: str  # "completed" or "unstable"
     n_samples: int
-    t_s: FloatArray
-    slope_rad: FloatArray
-    omega_ref_rad_s: FloatArray
-    omega_act_rad_s: FloatArray  # (n, 2)
-    omega_meas_mean_rad_s: FloatArray
-    torque_act_total_nm: FloatArray
-    torque_ref_total_nm: FloatArray
-    energy_kwh: dict[str, float] = field(default_factory=dict)
+    settings: AnalysisSettings
+    analysis: dict[str, Any] | None
+    rows: FloatArray | None = None
     unstable_at_s: float | None = None
 
     @property
     def sample_time_s(self) -> float:
         return 1.0 / self.bench.sample_rate_hz
+
+    @property
+    def duration_s(self) -> float:
+        return (self.n_samples - 1) * self.sample_time_s if self.n_samples > 1 else 0.0
+
+    def column(self, name: str) -> FloatArray:
+        """One column of the kept rows (see ``controller.data.rundata``)."""
+        if self.rows is None:
+            raise ValueError("this run kept no rows (keep_rows=False)")
+        return self.rows[:, COL[name]]
+
+    @property
+    def t_s(self) -> FloatArray:
+        return self.column("t_s")
+
+    @property
+    def slope_rad(self) -> FloatArray:
+        return np.radians(self.column("slope_deg"))
+
+    @property
+    def omega_ref_rad_s(self) -> FloatArray:
+        return self.column("omega_ref_rad_s")
+
+    @property
+    def omega_act_rad_s(self) -> FloatArray:
+        """(n, 2): left, right."""
+        assert self.rows is not None or self.column("t_s") is None
+        return self.rows[:, [COL["omega_act_l_rad_s"], COL["omega_act_r_rad_s"]]]  # type: ignore[index]
+
+    @property
+    def torque_ref_total_nm(self) -> FloatArray:
+        return self.column("T_ref_total_Nm")
+
+    @property
+    def torque_act_total_nm(self) -> FloatArray:
+        return self.column("T_act_total_Nm")
+
+    @property
+    def energy_kwh(self) -> dict[str, float]:
+        assert self.analysis is not None
+        return dict(self.analysis["energy_kwh"])
 
 
 def initial_speed_rad_s(profile: VehicleProfile, cycle: Cycle, override_kmh: float | None) -> float:
@@ -123,19 +137,11 @@ class BatchSimulator:
         self.load = LoadModel.from_profile(profile, paper_literal=paper_literal_eri)
         self.h = bench.sample_time_s
         self.n = cycle.n_samples
-        self.slope_rad = np.radians(cycle.slope_deg)
         self.replay = cycle.drive_torque_nm is not None
-        R = profile.drive_wheel_radius_m
-        if cycle.v_target_kmh is not None:
-            self.target_rad_s = np.ascontiguousarray(cycle.v_target_kmh / 3.6 / R)
-            self.replay_nm = np.zeros((1, 2))
-        else:
-            self.target_rad_s = np.full(self.n, np.nan)
-            assert cycle.drive_torque_nm is not None
-            self.replay_nm = np.ascontiguousarray(cycle.drive_torque_nm)
         self._setup_plant(initial_speed_rad_s(profile, cycle, initial_speed_kmh))
         self.k = 0
         self.status = L.STATUS_RUNNING
+        self._last_omega: float | None = None
 
     def _setup_plant(self, omega0: float) -> None:
         b, ni, to = self.bench, self.bench.nonideal, self.bench.test_object
@@ -154,17 +160,17 @@ class BatchSimulator:
         self.plant_scalars = np.array([[dp.coulomb_friction_nm, dp.dyno_torque_limit_nm]] * 2)
         self.plant_flags = np.array([[dp.instant_dyno, dp.instant_motor]] * 2)
         self.substeps = dp.substeps
+        slope0 = np.radians(self.cycle.slope_deg[:1])
+        road0 = float(self.load.road_load_nm(np.array([omega0]), slope0)[0])
         # steady start: drive torque balances the road load (target) or is the replayed one
-        if self.replay:
-            td0 = (float(self.replay_nm[0, 0]), float(self.replay_nm[0, 1]))
+        if self.cycle.drive_torque_nm is not None:
+            td0 = (float(self.cycle.drive_torque_nm[0, 0]), float(self.cycle.drive_torque_nm[0, 1]))
         else:
-            road = float(self.load.road_load_nm(np.array([omega0]), self.slope_rad[:1])[0])
-            td0 = (0.5 * road, 0.5 * road)
+            td0 = (0.5 * road0, 0.5 * road0)
         friction0 = (b.damping_nm_s_rad + ni.viscous_friction_nm_s_rad) * omega0 + (
             ni.coulomb_friction_nm * math.tanh(omega0 / COULOMB_SPEED_RAD_S)
         )
         tD0 = (td0[0] - friction0, td0[1] - friction0)
-        road0 = float(self.load.road_load_nm(np.array([omega0]), self.slope_rad[:1])[0])
         alpha0 = (td0[0] + td0[1] - road0) / self.load.j_total_kg_m2
         self.x = np.array([[0.0, omega0, tD0[s], td0[s]] for s in (0, 1)])
         self.cs: Record = initial_controller_state(self.cp, omega0, td0, tD0, alpha0)
@@ -192,15 +198,24 @@ class BatchSimulator:
         """Simulate the next chunk; raw loop columns (see ``loop``)."""
         k0 = self.k
         k1 = min(self.n, k0 + self.chunk_samples)
+        c = self.cycle
+        slope_rad = np.radians(c.slope_deg[k0:k1])
+        if c.v_target_kmh is not None:
+            target = c.v_target_kmh[k0:k1] / 3.6 / self.profile.drive_wheel_radius_m
+            replay = np.zeros((1, 2))
+        else:
+            assert c.drive_torque_nm is not None
+            target = np.full(k1 - k0, np.nan)
+            replay = np.ascontiguousarray(c.drive_torque_nm[k0:k1])
         out = np.empty((k1 - k0, L.N_RAW))
         noise = torque_noise_nm(self.bench.seed, k1 - k0, self.bench.nonideal.torque_noise_nm, k0)
         done, status = L.run_samples(
             k0,
             k1,
-            self.cycle.t_s,
-            self.slope_rad,
-            self.target_rad_s,
-            self.replay_nm,
+            c.t_s,
+            slope_rad,
+            target,
+            replay,
             self.replay,
             noise,
             self.cs,
@@ -227,7 +242,7 @@ class BatchSimulator:
         return out[:done]
 
     def chunks(self) -> Iterator[FloatArray]:
-        """Rows of ``SIM_COLUMNS`` until the cycle ends or the run goes unstable.
+        """Rows of ``RUN_COLUMNS`` until the cycle ends or the run goes unstable.
 
         Each row's T_ref needs the next sample's speed, so a chunk's last row is held back
         and emitted with the next chunk."""
@@ -248,10 +263,8 @@ class BatchSimulator:
             self._fill_load(pending, next_omega=None, prev=self._last_omega)
             yield pending
 
-    _last_omega: float | None = None
-
     def _full_rows(self, raw: FloatArray) -> FloatArray:
-        rows = np.full((raw.shape[0], len(SIM_COLUMNS)), np.nan)
+        rows = np.empty((raw.shape[0], len(RUN_COLUMNS)))
         rows[:, : L.N_RAW] = raw
         k0 = self.k - raw.shape[0]
         if self.cycle.v_target_kmh is not None:
@@ -266,6 +279,7 @@ class BatchSimulator:
     def _fill_load(
         self, rows: FloatArray, next_omega: float | None, prev: float | None = None
     ) -> None:
+        """T_ref (eq. 24) and mu (eq. 26) of ``rows`` from the sensor readings."""
         if rows.shape[0] == 0:
             return
         omega = 0.5 * (rows[:, COL["omega_meas_l_rad_s"]] + rows[:, COL["omega_meas_r_rad_s"]])
@@ -295,8 +309,15 @@ def simulate(
     paper_literal_eri: bool = False,
     sink: Callable[[FloatArray], None] | None = None,
     chunk_samples: int = DEFAULT_CHUNK,
+    keep_rows: bool = True,
+    settings: AnalysisSettings | None = None,
 ) -> SimRun:
-    """Run ``cycle`` on the bench; every chunk of ``SIM_COLUMNS`` rows goes to ``sink``."""
+    """Run ``cycle`` on the bench and analyse it as it goes.
+
+    Every chunk of ``RUN_COLUMNS`` rows goes to ``sink``; with ``keep_rows=False`` nothing
+    grows with the run's length (a 1 h run costs the same memory as a 1 min run).
+    """
+    settings = settings or AnalysisSettings(exclusion_nm=MU_EXCLUSION_NM)
     sim = BatchSimulator(
         profile,
         bench,
@@ -305,32 +326,21 @@ def simulate(
         initial_speed_kmh=initial_speed_kmh,
         paper_literal_eri=paper_literal_eri,
         chunk_samples=chunk_samples,
+        mu_exclusion_nm=settings.exclusion_nm,
     )
-    n = cycle.n_samples
-    keep = {
-        name: np.empty(n)
-        for name in ("omega_ref", "omega_l", "omega_r", "omega_meas", "t_act", "t_ref")
-    }
-    energy = {"drive_l_kwh": 0.0, "drive_r_kwh": 0.0, "regen_l_kwh": 0.0, "regen_r_kwh": 0.0}
+    analyser = RunAnalyser(profile, bench, settings)
+    kept: FloatArray | None = np.empty((cycle.n_samples, len(RUN_COLUMNS))) if keep_rows else None
     k = 0
-    h = sim.h
+    last_t = math.nan
     for rows in sim.chunks():
         m = rows.shape[0]
-        keep["omega_ref"][k : k + m] = rows[:, COL["omega_ref_rad_s"]]
-        keep["omega_l"][k : k + m] = rows[:, COL["omega_act_l_rad_s"]]
-        keep["omega_r"][k : k + m] = rows[:, COL["omega_act_r_rad_s"]]
-        keep["omega_meas"][k : k + m] = 0.5 * (
-            rows[:, COL["omega_meas_l_rad_s"]] + rows[:, COL["omega_meas_r_rad_s"]]
-        )
-        keep["t_act"][k : k + m] = rows[:, COL["T_act_total_Nm"]]
-        keep["t_ref"][k : k + m] = rows[:, COL["T_ref_total_Nm"]]
-        for side in ("l", "r"):
-            power_w = rows[:, COL[f"T_d_{side}_Nm"]] * rows[:, COL[f"omega_act_{side}_rad_s"]]
-            energy[f"drive_{side}_kwh"] += float(np.clip(power_w, 0, None).sum()) * h / 3.6e6
-            energy[f"regen_{side}_kwh"] += float(np.clip(-power_w, 0, None).sum()) * h / 3.6e6
+        analyser.add(rows)
+        if kept is not None:
+            kept[k : k + m] = rows
         if sink is not None:
             sink(rows)
         k += m
+        last_t = float(rows[-1, COL["t_s"]])
     unstable = sim.status == L.STATUS_UNSTABLE
     return SimRun(
         profile=profile,
@@ -340,13 +350,8 @@ def simulate(
         load=sim.load,
         status="unstable" if unstable else "completed",
         n_samples=k,
-        t_s=cycle.t_s[:k],
-        slope_rad=sim.slope_rad[:k],
-        omega_ref_rad_s=keep["omega_ref"][:k],
-        omega_act_rad_s=np.column_stack([keep["omega_l"][:k], keep["omega_r"][:k]]),
-        omega_meas_mean_rad_s=keep["omega_meas"][:k],
-        torque_act_total_nm=keep["t_act"][:k],
-        torque_ref_total_nm=keep["t_ref"][:k],
-        energy_kwh=energy,
-        unstable_at_s=float(cycle.t_s[k - 1]) if unstable and k > 0 else None,
+        settings=settings,
+        analysis=analyser.result(),
+        rows=kept[:k] if kept is not None else None,
+        unstable_at_s=last_t if unstable else None,
     )

@@ -16,6 +16,7 @@ from pydantic import BaseModel, ValidationError
 
 from controller.data.bench import BenchConfig
 from controller.data.cycle import Cycle, parse_cycle_csv
+from controller.data.cycle import load_cycle as load_cycle_file
 from controller.data.errors import InputError, from_validation_error
 from controller.data.profile import VehicleProfile
 
@@ -46,7 +47,7 @@ def _read(kind: str, suffix: str, ref: str) -> tuple[str, bytes]:
         return ref, (_ROOT / kind / f"{ref}{suffix}").read_bytes()
     path = Path(ref)
     if not path.is_file():
-        what = kind[:-1]
+        what = {"profiles": "profile", "benches": "bench", "cycles": "cycle"}[kind]
         known = ", ".join(_names(kind, suffix))
         raise InputError(ref, "(file)", f"no such file and no built-in {what} (built-in: {known})")
     return str(path), path.read_bytes()
@@ -86,4 +87,7 @@ def load_cycle(ref: str, sample_rate_hz: float = 500.0) -> Cycle:
     """A built-in cycle name (``straight``, ``slopes``) or a cycle CSV file."""
     if ref in cycle_names():
         return _builtin_cycle(ref, sample_rate_hz)
-    return parse_cycle_csv(*_read("cycles", ".csv", ref), sample_rate_hz)
+    path = Path(ref)
+    if not path.is_file():
+        _read("cycles", ".csv", ref)  # raises the "no such file" error
+    return load_cycle_file(path, sample_rate_hz)

@@ -25,11 +25,6 @@ def test_lag_recovers_known_delay(delay_ms: float) -> None:
     assert lag_s(ref, act, DT) == pytest.approx(delay_ms / 1000.0, abs=0.2e-3)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: a delay below half a sample is reported as 0: the parabolic refinement is "
-    "skipped when the best integer shift is 0 (only shifts 0..max are costed)",
-)
 def test_lag_recovers_sub_half_sample_delay() -> None:
     t = np.arange(5000, dtype=np.float64) * DT
     ref = smooth(t)
@@ -40,7 +35,7 @@ def test_lag_recovers_sub_half_sample_delay() -> None:
 def test_lag_of_identical_signals_is_zero() -> None:
     t = np.arange(5000, dtype=np.float64) * DT
     ref = smooth(t)
-    assert lag_s(ref, ref.copy(), DT) == 0.0
+    assert lag_s(ref, ref.copy(), DT) == pytest.approx(0.0, abs=1e-6)
 
 
 def test_lag_of_constant_reference_is_zero() -> None:

@@ -125,12 +125,6 @@ def test_replay_follows_hand_reference_model_on_a_slope_change(
         assert fit.nrmse == pytest.approx(fit.rmse_rad_s / (w[0] - w[-1]), rel=1e-9)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: a replayed drive torque reaches the torque sensor (and the reference model) "
-    "one sample late: row k reads T_d[k-1] (sensor read before the instant-motor replay "
-    "sets the torque in sim/loop.py)",
-)
 def test_replayed_torque_is_measured_at_its_own_sample(
     profile_30t: VehicleProfile, paper_bench: BenchConfig
 ) -> None:
@@ -149,11 +143,6 @@ def test_replayed_torque_is_measured_at_its_own_sample(
     np.testing.assert_allclose(rows[:, COL["T_d_meas_l_Nm"]], side, atol=1e-9)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: torque step replayed one sample late: the bench speed drifts by "
-    "h * dT / J_total (7.2e-3 rad/s for a 10 kN m step)",
-)
 def test_replay_of_torque_step_follows_hand_reference_model(
     profile_30t: VehicleProfile, paper_bench: BenchConfig
 ) -> None:
@@ -173,12 +162,6 @@ def test_replay_of_torque_step_follows_hand_reference_model(
     assert abs(v.simulated_rad_s[-1, 0] - w[-1]) < 1e-3
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: replaying a run's own drive torques does not reproduce its speeds: the "
-    "replayed torque is measured one sample late, so the reference model (and the bench) "
-    "drift by h * (T_total[k] - T_total[0]) / J_total, up to 0.016 rad/s on the slopes cycle",
-)
 def test_replay_of_simulated_run_reproduces_its_speeds(baseline: ModelValidation) -> None:
     # A ZOH replay of a drive torque that moved within each sample (10 ms motor lag) cannot
     # be exact to 1e-6 rad/s; with the torque on time the residual is ~1e-5 rad/s.

@@ -31,8 +31,9 @@ def test_notes7_limits_with_1ms_lag(delay: int, limit: float) -> None:
 
 @pytest.mark.parametrize("delay", [1, 2])
 @pytest.mark.parametrize("factor", [0.97, 1.03])
-def test_imd_in_the_full_simulation(profile_30t: VehicleProfile, paper_bench: BenchConfig,
-                                    delay: int, factor: float) -> None:
+def test_imd_in_the_full_simulation(
+    profile_30t: VehicleProfile, paper_bench: BenchConfig, delay: int, factor: float
+) -> None:
     """The batch model (driver, motor lag, road load, damping) agrees with the analysis:
     stable at 0.97x the NOTES 7 limit, diverging at 1.03x, reported as unstable."""
     limit = imd_stability_limit(0.001, 0.002, delay)

@@ -17,16 +17,18 @@ from controller.physics.plant import PlantSide, discretise, plant_advance
 H = 0.002
 
 
-def make(profile: VehicleProfile, bench: BenchConfig, law: str, omega0: float = 10.0
-         ) -> tuple[Record, Record]:
+def make(
+    profile: VehicleProfile, bench: BenchConfig, law: str, omega0: float = 10.0
+) -> tuple[Record, Record]:
     p = controller_params(profile, bench, law)
     s = initial_controller_state(p, omega0, (0.0, 0.0), (0.0, 0.0), 0.0)
     s["integral_nm"] = (0.0, 0.0)
     return p, s
 
 
-def test_speed_tracking_command_by_hand(profile_30t: VehicleProfile, paper_bench: BenchConfig
-                                        ) -> None:
+def test_speed_tracking_command_by_hand(
+    profile_30t: VehicleProfile, paper_bench: BenchConfig
+) -> None:
     p, s = make(profile_30t, paper_bench, "speed-tracking")
     td_l, td_r, w_l, w_r, slope = 6000.0, 5000.0, 10.02, 9.99, math.radians(3)
     road = vehicle_road_load_nm(p, 10.0, slope)
@@ -57,13 +59,17 @@ def test_imd_command_eq16_by_hand(profile_30t: VehicleProfile, paper_bench: Benc
     slope = math.radians(5)
     cmd_l, _ = controller_step(s, p, 6000.0, 6000.0, 10.01, 10.0, slope, H)
     j_side = 0.5 * p["j_total_kg_m2"]
-    expected = ((j_side - 541.65) * (10.01 - 10.0) / H - 27.0 * 10.01
-                + 0.5 * vehicle_road_load_nm(p, 10.01, slope))
+    expected = (
+        (j_side - 541.65) * (10.01 - 10.0) / H
+        - 27.0 * 10.01
+        + 0.5 * vehicle_road_load_nm(p, 10.01, slope)
+    )
     assert cmd_l == pytest.approx(expected, rel=1e-12)
 
 
-def test_command_limit_torque_and_power(profile_30t: VehicleProfile, paper_bench: BenchConfig
-                                        ) -> None:
+def test_command_limit_torque_and_power(
+    profile_30t: VehicleProfile, paper_bench: BenchConfig
+) -> None:
     p, s = make(profile_30t, paper_bench, "speed-tracking", omega0=10.0)
     cmd, _ = controller_step(s, p, 0.0, 0.0, 15.0, 10.0, 0.0, H)  # 5 rad/s too fast
     assert cmd == pytest.approx(40_000.0)
@@ -84,8 +90,9 @@ def test_uses_the_true_elapsed_time(profile_30t: VehicleProfile, paper_bench: Be
     assert s["omega_ref_rad_s"] == pytest.approx(10.0 + alpha * 0.003)
 
 
-def closed_loop_error(profile: VehicleProfile, bench: BenchConfig, kp_sign: float
-                      ) -> tuple[np.ndarray, np.ndarray]:
+def closed_loop_error(
+    profile: VehicleProfile, bench: BenchConfig, kp_sign: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Ideal bench (no lag, no delay), initial speed error 0.5 rad/s, constant drive torque.
     Returns the error omega_t - omega_r and the reference acceleration per sample."""
     p, s = make(profile, bench, "speed-tracking", omega0=10.0)

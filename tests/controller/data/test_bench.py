@@ -36,7 +36,7 @@ def reject(path: Path) -> InputError:
 
 
 def test_bench_inertia_total_is_541_65() -> None:
-    assert J_T == pytest.approx(541.65)
+    assert pytest.approx(541.65) == J_T
     assert Inertia().total_kg_m2 == pytest.approx(541.65, abs=1e-9)
     inertia = Inertia(gearbox_kg_m2=100.0, dynamometer_kg_m2=20.0, shaft_kg_m2=0.0)
     assert inertia.total_kg_m2 == 120.0
@@ -62,9 +62,7 @@ def test_default_timing() -> None:
 def test_builtin_paper_bench_is_the_default_bench() -> None:
     paper = load_bench("paper")
     assert paper.name == "paper"
-    assert paper.model_dump(exclude={"name"}) == BenchConfig(name="x").model_dump(
-        exclude={"name"}
-    )
+    assert paper.model_dump(exclude={"name"}) == BenchConfig(name="x").model_dump(exclude={"name"})
     assert paper.kp_nm_s_rad == pytest.approx(27082.5)
     assert paper.ki_nm_rad == pytest.approx(270825.0)
 

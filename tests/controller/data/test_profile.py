@@ -107,7 +107,7 @@ def test_body_mass_just_above_both_tracks_is_accepted(tmp_path: Path) -> None:
 def test_profile_is_frozen() -> None:
     p = load_profile("30t")
     with pytest.raises(ValidationError):
-        p.mass_kg = 1.0  # type: ignore[misc]
+        p.mass_kg = 1.0
 
 
 # --- missing and unknown fields -------------------------------------------------------------
@@ -203,9 +203,8 @@ def test_non_finite_numbers_are_rejected(tmp_path: Path, field: str, literal: st
 @pytest.mark.parametrize("inner", [0.33, 0.4])
 def test_inner_radius_not_below_outer_is_rejected(tmp_path: Path, inner: float) -> None:
     err = reject(write(tmp_path, edited({"roadwheels.inner_radius_m": inner})))
-    assert err.field == "roadwheels"
-    assert "inner_radius_m" in err.rule and "outer_radius_m" in err.rule
-    assert "r2 < r1" in err.rule
+    assert err.field == "roadwheels.inner_radius_m"
+    assert err.rule == "must be smaller than outer_radius_m (r2 < r1)"
 
 
 @pytest.mark.parametrize("field", ["approach_angle_deg", "departure_angle_deg"])
@@ -227,17 +226,16 @@ def test_nan_angle_is_rejected(tmp_path: Path) -> None:
 @pytest.mark.parametrize("mass", [3000.0, 2999.0, 1500.0])
 def test_body_mass_must_exceed_both_tracks(tmp_path: Path, mass: float) -> None:
     err = reject(write(tmp_path, edited({"mass_kg": mass})))
-    assert "mass_kg" in err.field or "mass_kg" in err.rule
-    assert "2 x track total" in err.rule
+    # a rule across fields still names the field it is about
+    assert err.field == "mass_kg"
+    assert err.rule == "must exceed the mass of both tracks (2 x track total)"
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: the body-mass rule is a model-level validator, so the error's field is "
-    "'(document)' instead of the field it concerns ('mass_kg')",
-)
-def test_body_mass_error_names_the_mass_field(tmp_path: Path) -> None:
-    err = reject(write(tmp_path, edited({"mass_kg": 2000.0})))
+def test_body_mass_rule_uses_the_track_masses_of_the_file(tmp_path: Path) -> None:
+    light_tracks = {f"track.{run}_kg": 100.0 for run in ("front", "upper", "rear", "lower")}
+    ok = load_profile(str(write(tmp_path, edited({**light_tracks, "mass_kg": 801.0}))))
+    assert ok.track.total_kg == 400.0
+    err = reject(write(tmp_path, edited({**light_tracks, "mass_kg": 800.0})))
     assert err.field == "mass_kg"
 
 
@@ -303,9 +301,12 @@ def test_from_validation_error_maps_missing_extra_and_custom_rules() -> None:
             {"count_per_side": 1, "mass_kg": 1, "outer_radius_m": 0.2, "inner_radius_m": 0.3}
         )
     err = from_validation_error("s", custom.value)
-    # the custom message comes through without pydantic's "Value error, " prefix
-    assert err.field == "(document)"
-    assert err.rule == "inner_radius_m must be smaller than outer_radius_m (r2 < r1)"
+    # the custom message comes through without pydantic's "Value error, " prefix, and a
+    # model-level rule written "field: rule" names that field
+    assert (err.field, err.rule) == (
+        "inner_radius_m",
+        "must be smaller than outer_radius_m (r2 < r1)",
+    )
 
 
 def test_every_builtin_profile_round_trips_through_json(tmp_path: Path) -> None:
@@ -315,4 +316,3 @@ def test_every_builtin_profile_round_trips_through_json(tmp_path: Path) -> None:
         again = load_profile(str(path))
         assert again == p
         assert math.isclose(again.track.total_kg, 1500.0)
-

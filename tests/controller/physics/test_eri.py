@@ -42,7 +42,8 @@ def test_paper_literal_reproduces_printed_equations(profile_30t: VehicleProfile)
     phys = eri_breakdown(profile_30t)
     assert lit.body == pytest.approx(30_000 * R**2)  # eq. (5) as printed: m R^2
     assert lit.roadwheels_side == pytest.approx(
-        6 * 0.5 * 110 * (0.33**2 + 0.22**2) * (0.22**2 / 0.33**2))  # eq. (12) as printed
+        6 * 0.5 * 110 * (0.33**2 + 0.22**2) * (0.22**2 / 0.33**2)
+    )  # eq. (12) as printed
     assert lit.track_side == pytest.approx(phys.track_side)  # eqs. (7)-(10) are right
     # printed eq. (5) double-counts both tracks: +2 m_track R^2 on the body
     assert lit.body - phys.body == pytest.approx(2 * 1500 * R**2)
@@ -58,8 +59,12 @@ def test_paper_literal_reproduces_printed_equations(profile_30t: VehicleProfile)
     radius_m=st.floats(0.2, 0.5),
 )
 def test_eq10_is_2_m_track_R2_for_any_closed_track(
-    lower_m: float, height_m: float, approach_deg: float, departure_deg: float,
-    density_kg_m: float, radius_m: float,
+    lower_m: float,
+    height_m: float,
+    approach_deg: float,
+    departure_deg: float,
+    density_kg_m: float,
+    radius_m: float,
 ) -> None:
     """NOTES 3: for a closed track whose run masses follow its geometry, eq. (10) sums to
     exactly 2 m_track R^2. Front and rear runs rise to the same height H at phi_A, phi_D;
@@ -68,16 +73,35 @@ def test_eq10_is_2_m_track_R2_for_any_closed_track(
     front = height_m / math.sin(phi_a)
     rear = height_m / math.sin(phi_d)
     upper = lower_m + front * math.cos(phi_a) + rear * math.cos(phi_d)
-    masses = {k: density_kg_m * length for k, length in
-              (("front_kg", front), ("upper_kg", upper), ("rear_kg", rear), ("lower_kg", lower_m))}
+    masses = {
+        k: density_kg_m * length
+        for k, length in (
+            ("front_kg", front),
+            ("upper_kg", upper),
+            ("rear_kg", rear),
+            ("lower_kg", lower_m),
+        )
+    }
     m_track = sum(masses.values())
-    profile = VehicleProfile.model_validate({
-        "name": "geom", "mass_kg": 2 * m_track + 10_000, "drive_wheel_radius_m": radius_m,
-        "frontal_area_m2": 4.0, "drag_coefficient": 1.0, "air_density_kg_m3": 1.2,
-        "rolling_resistance": 0.05, "approach_angle_deg": approach_deg,
-        "departure_angle_deg": departure_deg, "wheel_reducer_ratio": 30, "track": masses,
-        "roadwheels": {"count_per_side": 0, "mass_kg": 0, "outer_radius_m": 0.3,
-                       "inner_radius_m": 0.2},
-    })
-    assert eri_breakdown(profile).track_side == pytest.approx(2 * m_track * radius_m**2,
-                                                              rel=1e-9)
+    profile = VehicleProfile.model_validate(
+        {
+            "name": "geom",
+            "mass_kg": 2 * m_track + 10_000,
+            "drive_wheel_radius_m": radius_m,
+            "frontal_area_m2": 4.0,
+            "drag_coefficient": 1.0,
+            "air_density_kg_m3": 1.2,
+            "rolling_resistance": 0.05,
+            "approach_angle_deg": approach_deg,
+            "departure_angle_deg": departure_deg,
+            "wheel_reducer_ratio": 30,
+            "track": masses,
+            "roadwheels": {
+                "count_per_side": 0,
+                "mass_kg": 0,
+                "outer_radius_m": 0.3,
+                "inner_radius_m": 0.2,
+            },
+        }
+    )
+    assert eri_breakdown(profile).track_side == pytest.approx(2 * m_track * radius_m**2, rel=1e-9)

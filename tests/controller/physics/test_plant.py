@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -19,9 +20,15 @@ from controller.physics.plant import (
 )
 
 H = 0.002
-SIDE = PlantSide(inertia_kg_m2=541.65, damping_nm_s_rad=27.0, dyno_time_constant_s=0.001,
-                 motor_time_constant_s=0.01, dyno_torque_limit_nm=40_000.0,
-                 coulomb_friction_nm=400.0, viscous_friction_nm_s_rad=10.0)
+SIDE = PlantSide(
+    inertia_kg_m2=541.65,
+    damping_nm_s_rad=27.0,
+    dyno_time_constant_s=0.001,
+    motor_time_constant_s=0.01,
+    dyno_torque_limit_nm=40_000.0,
+    coulomb_friction_nm=400.0,
+    viscous_friction_nm_s_rad=10.0,
+)
 
 
 def inputs(k: int) -> tuple[float, float]:
@@ -35,8 +42,18 @@ def simulate_discrete(side: PlantSide, substeps: int, n: int, x0: np.ndarray) ->
     x = x0.copy()
     for k in range(n):
         u_dyn, u_drv = inputs(k)
-        plant_advance(x, d.phi, d.gamma, u_dyn, u_drv, d.coulomb_friction_nm,
-                      d.dyno_torque_limit_nm, d.substeps, d.instant_dyno, d.instant_motor)
+        plant_advance(
+            x,
+            d.phi,
+            d.gamma,
+            u_dyn,
+            u_drv,
+            d.coulomb_friction_nm,
+            d.dyno_torque_limit_nm,
+            d.substeps,
+            d.instant_dyno,
+            d.instant_motor,
+        )
     return x
 
 
@@ -45,9 +62,12 @@ def simulate_continuous(side: PlantSide, n: int, x0: np.ndarray) -> np.ndarray:
 
     def f(_t: float, x: np.ndarray, u_dyn: float, u_drv: float) -> list[float]:
         friction = side.coulomb_friction_nm * math.tanh(x[1] / COULOMB_SPEED_RAD_S)
-        return [x[1], (x[3] - x[2] - friction - b * x[1]) / side.inertia_kg_m2,
-                (u_dyn - x[2]) / side.dyno_time_constant_s,
-                (u_drv - x[3]) / side.motor_time_constant_s]
+        return [
+            x[1],
+            (x[3] - x[2] - friction - b * x[1]) / side.inertia_kg_m2,
+            (u_dyn - x[2]) / side.dyno_time_constant_s,
+            (u_drv - x[3]) / side.motor_time_constant_s,
+        ]
 
     x = x0.copy()
     for k in range(n):
@@ -61,8 +81,9 @@ def test_linear_plant_is_exact_for_one_substep() -> None:
     x0 = np.array([0.0, 5.0, 100.0, 200.0])
     exact = simulate_continuous(linear, 100, x0)
     for substeps in (1, 4):
-        np.testing.assert_allclose(simulate_discrete(linear, substeps, 100, x0), exact,
-                                   rtol=1e-8, atol=1e-8)
+        np.testing.assert_allclose(
+            simulate_discrete(linear, substeps, 100, x0), exact, rtol=1e-8, atol=1e-8
+        )
 
 
 def test_coulomb_friction_converges_with_substeps() -> None:
@@ -70,10 +91,12 @@ def test_coulomb_friction_converges_with_substeps() -> None:
     x0 = np.array([0.0, 0.02, 0.0, 0.0])
     n = 150
     exact = simulate_continuous(SIDE, n, x0)
-    errors = [float(np.abs(simulate_discrete(SIDE, s, n, x0)[OMEGA] - exact[OMEGA]))
-              for s in (1, 2, 4, 8, 16, 32)]
+    errors = [
+        float(np.abs(simulate_discrete(SIDE, s, n, x0)[OMEGA] - exact[OMEGA]))
+        for s in (1, 2, 4, 8, 16, 32)
+    ]
     # errors shrink steadily with the sub-step count and the default (4) is accurate
-    assert all(b < a for a, b in zip(errors, errors[1:], strict=False))
+    assert all(b < a for a, b in itertools.pairwise(errors))
     assert errors[-1] < errors[0] / 10
     assert errors[2] < 1e-3
 
@@ -87,8 +110,18 @@ def test_steady_state_balances_eq21() -> None:
     d = discretise(SIDE, H, 4)
     x = np.array([0.0, omega0, t_dyno, t_drive])
     for _ in range(500):
-        plant_advance(x, d.phi, d.gamma, t_dyno, t_drive, d.coulomb_friction_nm,
-                      d.dyno_torque_limit_nm, 4, False, False)
+        plant_advance(
+            x,
+            d.phi,
+            d.gamma,
+            t_dyno,
+            t_drive,
+            d.coulomb_friction_nm,
+            d.dyno_torque_limit_nm,
+            4,
+            False,
+            False,
+        )
     assert x[OMEGA] == pytest.approx(omega0, abs=1e-9)
     assert x[1 - 1] == pytest.approx(omega0 * 500 * H, rel=1e-9)  # theta integrates omega
 

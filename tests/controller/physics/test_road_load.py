@@ -13,11 +13,19 @@ from controller.physics.road_load import road_load_force_n, road_load_torque_nm
 
 
 def torque(p: VehicleProfile, omega: float, slope_deg: float) -> float:
-    return float(road_load_torque_nm(
-        omega, math.radians(slope_deg), p.mass_kg, p.drive_wheel_radius_m,
-        p.rolling_resistance, p.drag_area_m2, p.air_density_kg_m3, GRAVITY_M_S2,
-        SIGN_SPEED_M_S,
-    ))
+    return float(
+        road_load_torque_nm(
+            omega,
+            math.radians(slope_deg),
+            p.mass_kg,
+            p.drive_wheel_radius_m,
+            p.rolling_resistance,
+            p.drag_area_m2,
+            p.air_density_kg_m3,
+            GRAVITY_M_S2,
+            SIGN_SPEED_M_S,
+        )
+    )
 
 
 def test_hand_calculation_30t_12kmh_4deg(profile_30t: VehicleProfile) -> None:
@@ -27,8 +35,9 @@ def test_hand_calculation_30t_12kmh_4deg(profile_30t: VehicleProfile) -> None:
     rolling = 30_000 * 9.81 * 0.05 * math.cos(theta) * math.tanh(v / 0.1)
     grade = 30_000 * 9.81 * math.sin(theta)
     aero = 0.5 * 1.22 * 1.0 * 4.84 * v * v  # v in m/s (NOTES 1), not km/h
-    assert torque(profile_30t, omega, 4.0) == pytest.approx((rolling + grade + aero) * 0.286,
-                                                            rel=1e-12)
+    assert torque(profile_30t, omega, 4.0) == pytest.approx(
+        (rolling + grade + aero) * 0.286, rel=1e-12
+    )
 
 
 def test_aero_drag_uses_metres_per_second(profile_30t: VehicleProfile) -> None:
@@ -60,20 +69,35 @@ def test_arrays_and_scalars_agree(profile_30t: VehicleProfile) -> None:
     omega = np.linspace(-5, 40, 11)
     slope = np.radians(np.linspace(-20, 20, 11))
     p = profile_30t
-    vec = road_load_torque_nm(omega, slope, p.mass_kg, p.drive_wheel_radius_m,
-                              p.rolling_resistance, p.drag_area_m2, p.air_density_kg_m3,
-                              GRAVITY_M_S2, SIGN_SPEED_M_S)
+    vec = road_load_torque_nm(
+        omega,
+        slope,
+        p.mass_kg,
+        p.drive_wheel_radius_m,
+        p.rolling_resistance,
+        p.drag_area_m2,
+        p.air_density_kg_m3,
+        GRAVITY_M_S2,
+        SIGN_SPEED_M_S,
+    )
     scal = [torque(p, float(w), math.degrees(float(s))) for w, s in zip(omega, slope, strict=True)]
     np.testing.assert_allclose(vec, scal, rtol=1e-12)
 
 
 @pytest.mark.parametrize(
     ("slope_deg", "paper_reference_nm"),
-    [(4, 10_173.59), (8, 16_163.96), (12, 21_587.55), (15, 25_693.44), (18, 30_045.67),
-     (20, 33_130.49)],
+    [
+        (4, 10_173.59),
+        (8, 16_163.96),
+        (12, 21_587.55),
+        (15, 25_693.44),
+        (18, 30_045.67),
+        (20, 33_130.49),
+    ],
 )
-def test_table3_slopes_within_2pct(profile_30t: VehicleProfile, slope_deg: float,
-                                   paper_reference_nm: float) -> None:
+def test_table3_slopes_within_2pct(
+    profile_30t: VehicleProfile, slope_deg: float, paper_reference_nm: float
+) -> None:
     # NOTES 9: Table 3's reference load is the total at both drive wheels, road load only,
     # here at the cycle's 12 km/h.
     t = torque(profile_30t, 12 / 3.6 / 0.286, slope_deg)

@@ -12,8 +12,9 @@ from controller.physics.sensors import encoder_count, encoder_speed_rad_s, torqu
 
 def test_noise_is_seeded_and_chunk_independent() -> None:
     whole = torque_noise_nm(7, 200_000, 50.0)
-    pieces = np.vstack([torque_noise_nm(7, 70_001, 50.0, 0), torque_noise_nm(7, 129_999, 50.0,
-                                                                            70_001)])
+    pieces = np.vstack(
+        [torque_noise_nm(7, 70_001, 50.0, 0), torque_noise_nm(7, 129_999, 50.0, 70_001)]
+    )
     np.testing.assert_array_equal(whole, pieces)
     assert not np.array_equal(whole, torque_noise_nm(8, 200_000, 50.0))
     assert whole.std() == pytest.approx(50.0, rel=0.01)
@@ -28,7 +29,11 @@ def test_encoder_speed_resolution() -> None:
     # a true 10 rad/s shaft: counts per sample alternate so the mean speed is right
     theta = 10.0 * h * np.arange(5001)
     counts = np.array([encoder_count(float(a), ppr) for a in theta])
-    speeds = np.array([encoder_speed_rad_s(float(c), float(p), ppr, h)
-                       for c, p in zip(counts[1:], counts[:-1], strict=True)])
+    speeds = np.array(
+        [
+            encoder_speed_rad_s(float(c), float(p), ppr, h)
+            for c, p in zip(counts[1:], counts[:-1], strict=True)
+        ]
+    )
     assert set(np.round(speeds / quantum).astype(int)) <= {3, 4}
     assert speeds.mean() == pytest.approx(10.0, abs=quantum / 5000 * 2)

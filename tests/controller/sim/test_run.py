@@ -16,61 +16,76 @@ from controller.data.synthetic import demanding_cycle
 from controller.sim import simulate
 from controller.sim.run import COL, SIM_COLUMNS
 
-REPLAY_MAX_RAD_S = 0.02
-REPLAY_RMS_RAD_S = 0.01
+REPLAY_MAX_RAD_S = 5e-4
+REPLAY_RMS_RAD_S = 2.5e-4
 
 
-def rows_of(profile: VehicleProfile, bench: BenchConfig, cycle_name: str, **kw: object
-            ) -> np.ndarray:
+def rows_of(
+    profile: VehicleProfile, bench: BenchConfig, cycle_name: str, **kw: object
+) -> np.ndarray:
     chunks: list[np.ndarray] = []
     simulate(profile, bench, load_cycle(cycle_name), sink=chunks.append, **kw)  # type: ignore[arg-type]
     return np.vstack(chunks)
 
 
-@pytest.mark.parametrize("name", ["a_20t_nominal", "a_30t_nominal", "b_20t_nominal",
-                                  "b_30t_nominal"])
+@pytest.mark.parametrize(
+    "name", ["a_20t_nominal", "a_30t_nominal", "b_20t_nominal", "b_30t_nominal"]
+)
 def test_replaying_reference_drive_torques_reproduces_its_speeds(
     reference_dir: Path, name: str
 ) -> None:
     """Section 6.2 style check against the independent reference simulation: its recorded
     T_d_side_Nm (50 Hz, linearly interpolated to 500 Hz) on both sides gives its reference
-    and bench speeds within 0.02 rad/s max (0.02 km/h) and 0.01 rad/s RMS over 100 s. The
-    residual is the 50 Hz, 6-digit recording integrated over 100 s, not the model."""
+    and bench speeds within 5e-4 rad/s max (0.0005 km/h) and 2.5e-4 rad/s RMS over 100 s.
+    The residual is the 50 Hz, 6-digit recording integrated over 100 s, not the model."""
     ref = np.genfromtxt(reference_dir / f"ref_out_{name}.csv", delimiter=",", names=True)
-    t = np.round(np.arange(0.0, ref["t_s"][-1] + 1e-9, 0.002), 6)
-    torque = np.interp(t, ref["t_s"], ref["T_d_side_Nm"])
-    slope = ref["slope_deg"][np.searchsorted(ref["t_s"], t, side="right") - 1]
-    cycle = validate_cycle(name, {"t_s": t, "slope_deg": slope, "T_d_l_Nm": torque,
-                                  "T_d_r_Nm": torque.copy()})
+    t = np.round(np.arange(0.0, ref["t_s"][-1] + 1e-9, 0.002), 6).astype(np.float64)
+    torque = np.interp(t, ref["t_s"], ref["T_d_side_Nm"]).astype(np.float64)
+    slope = ref["slope_deg"][np.searchsorted(ref["t_s"], t, side="right") - 1].astype(np.float64)
+    cycle = validate_cycle(
+        name, {"t_s": t, "slope_deg": slope, "T_d_l_Nm": torque, "T_d_r_Nm": torque.copy()}
+    )
     chunks: list[np.ndarray] = []
-    run = simulate(load_profile(name.split("_")[1]), load_bench("paper"), cycle,
-                   initial_speed_kmh=float(ref["v_act_kmh"][0]), sink=chunks.append)
+    run = simulate(
+        load_profile(name.split("_")[1]),
+        load_bench("paper"),
+        cycle,
+        initial_speed_kmh=float(ref["v_act_kmh"][0]),
+        sink=chunks.append,
+    )
     rows = np.vstack(chunks)[::10]
     assert run.status == "completed"
-    for ours, theirs in (("omega_ref_rad_s", "omega_r_rad_s"),
-                         ("omega_act_l_rad_s", "omega_t_rad_s"),
-                         ("omega_act_r_rad_s", "omega_t_rad_s")):
+    for ours, theirs in (
+        ("omega_ref_rad_s", "omega_r_rad_s"),
+        ("omega_act_l_rad_s", "omega_t_rad_s"),
+        ("omega_act_r_rad_s", "omega_t_rad_s"),
+    ):
         err = rows[:, COL[ours]] - ref[theirs]
         assert np.max(np.abs(err)) < REPLAY_MAX_RAD_S
         assert np.sqrt(np.mean(err**2)) < REPLAY_RMS_RAD_S
 
 
-@pytest.mark.parametrize(("cycle", "mass"), [("straight", "20t"), ("straight", "30t"),
-                                             ("slopes", "30t")])
-def test_target_speed_runs_match_the_reference_closely(reference_dir: Path, cycle: str,
-                                                        mass: str) -> None:
+@pytest.mark.parametrize(
+    ("cycle", "mass"), [("straight", "20t"), ("straight", "30t"), ("slopes", "30t")]
+)
+def test_target_speed_runs_match_the_reference_closely(
+    reference_dir: Path, cycle: str, mass: str
+) -> None:
     """Same driver model as the reference (README of shared/reference): speeds agree to the
     recording's precision and drive torques to 0.5 N m."""
     letter = "a" if cycle == "straight" else "b"
-    ref = np.genfromtxt(reference_dir / f"ref_out_{letter}_{mass}_nominal.csv", delimiter=",",
-                        names=True)
+    ref = np.genfromtxt(
+        reference_dir / f"ref_out_{letter}_{mass}_nominal.csv", delimiter=",", names=True
+    )
     rows = rows_of(load_profile(mass), load_bench("paper"), cycle)[::10]
     assert np.max(np.abs(rows[:, COL["omega_act_l_rad_s"]] - ref["omega_t_rad_s"])) < 2e-4
     assert np.max(np.abs(rows[:, COL["T_d_l_Nm"]] - ref["T_d_side_Nm"])) < 0.5
 
 
-@pytest.mark.parametrize(("cycle", "mass"), [("straight", "20t"), ("straight", "30t"),
-                                             ("slopes", "30t"), ("slopes", "20t")])
+@pytest.mark.parametrize(
+    ("cycle", "mass"),
+    [("straight", "20t"), ("straight", "30t"), ("slopes", "30t"), ("slopes", "20t")],
+)
 def test_fidelity_nominal_shared_cycles(cycle: str, mass: str, paper_bench: BenchConfig) -> None:
     s = summarise(simulate(load_profile(mass), paper_bench, load_cycle(cycle)))
     assert s["mu"]["filtered"]["within_2pct"] >= 0.995
@@ -110,8 +125,9 @@ def test_mu_with_the_reference_model_speed_is_zero(paper_bench: BenchConfig) -> 
     for cycle in ("straight", "slopes"):
         rows = rows_of(profile, paper_bench, cycle)
         run_load = simulate(profile, paper_bench, load_cycle(cycle)).load
-        t_ref = run_load.reference_load_nm(rows[:, COL["omega_ref_rad_s"]],
-                                           np.radians(rows[:, COL["slope_deg"]]), 0.002)
+        t_ref = run_load.reference_load_nm(
+            rows[:, COL["omega_ref_rad_s"]], np.radians(rows[:, COL["slope_deg"]]), 0.002
+        )
         t_act = rows[:, COL["T_act_total_Nm"]]
         np.testing.assert_allclose(t_ref[:-1], t_act[:-1], rtol=0, atol=1e-8 * 40_000)
 

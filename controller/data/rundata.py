@@ -1,0 +1,42 @@
+"""Run data: the per-sample record of a run (batch simulation, and later the bench).
+
+One row per sample at the bench rate; SI units in the column names. This is the layout of
+``ddtv simulate --out`` CSV files (a public format, documented in the README):
+
+``t_s, slope_deg, v_target_kmh, omega_ref_rad_s, omega_act_l_rad_s, omega_act_r_rad_s,
+omega_meas_l_rad_s, omega_meas_r_rad_s, T_d_l_Nm, T_d_r_Nm, T_d_meas_l_Nm, T_d_meas_r_Nm,
+T_D_cmd_l_Nm, T_D_cmd_r_Nm, T_D_l_Nm, T_D_r_Nm, T_ref_total_Nm, T_act_total_Nm, mu_pct``
+
+``omega_ref``: reference-model speed (eq. 19); ``omega_act``: bench speed (true);
+``omega_meas``: speed-sensor reading; ``T_d``: drive torque per side (true); ``T_d_meas``:
+torque-sensor reading; ``T_D_cmd``: dynamometer command; ``T_D``: dynamometer torque
+(positive braking); ``T_ref_total`` and ``T_act_total``: eqs. (24)-(25) from the sensor
+readings; ``mu_pct``: eq. (26), NaN where |T_ref| is below the exclusion threshold;
+``v_target_kmh``: NaN for a drive-torque replay.
+"""
+
+from __future__ import annotations
+
+RUN_COLUMNS = (
+    "t_s",
+    "slope_deg",
+    "v_target_kmh",
+    "omega_ref_rad_s",
+    "omega_act_l_rad_s",
+    "omega_act_r_rad_s",
+    "omega_meas_l_rad_s",
+    "omega_meas_r_rad_s",
+    "T_d_l_Nm",
+    "T_d_r_Nm",
+    "T_d_meas_l_Nm",
+    "T_d_meas_r_Nm",
+    "T_D_cmd_l_Nm",
+    "T_D_cmd_r_Nm",
+    "T_D_l_Nm",
+    "T_D_r_Nm",
+    "T_ref_total_Nm",
+    "T_act_total_Nm",
+    "mu_pct",
+)
+COL = {name: i for i, name in enumerate(RUN_COLUMNS)}
+"""Column index by name."""
