@@ -5,13 +5,15 @@
    (median of 7, after one warm-up that loads numba's cache), and the same work with numba
    switched off (``NUMBA_DISABLE_JIT=1``: the identical code as a plain per-sample Python
    loop) as the baseline in the same run; plus the whole ``ddtv simulate --json`` process.
-2. A 1 h run streaming its 500 Hz output to CSV: wall time and peak memory (max RSS).
+2. A 1 h run through the command line, from a 1 h cycle CSV to a 1 h output CSV with the
+   JSON summary: wall time and the process's peak memory (max RSS, imports included).
 """
 
 from __future__ import annotations
 
 import json
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -37,25 +39,15 @@ print(json.dumps({"median_s": statistics.median(times[1:] if repeats > 1 else ti
                   "first_s": times[0], "simulated_s": cycle.duration_s}))
 """
 
-LONG_RUN = """
-import json, resource, sys, time
-from pathlib import Path
-from controller.analysis.summary import summarise
-from controller.data.builtin import load_bench, load_profile
+WRITE_LONG_CYCLE = """
+import sys
+import numpy as np
 from controller.data.synthetic import demanding_cycle
-from controller.io.csv_out import CsvSink
-from controller.sim import simulate
-cycle = demanding_cycle(repeat=24)
-sink = CsvSink(Path(sys.argv[1]))
-t0 = time.perf_counter()
-run = simulate(load_profile("30t"), load_bench("combined"), cycle, sink=sink.write,
-               keep_rows=False)
-s = summarise(run)
-sink.close()
-print(json.dumps({"wall_s": time.perf_counter() - t0, "simulated_s": cycle.duration_s,
-                  "rows": sink.rows, "status": s["status"],
-                  "mu_filtered_within_2pct": s["mu"]["filtered"]["within_2pct"],
-                  "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
+c = demanding_cycle(repeat=24)
+np.savetxt(sys.argv[1], np.column_stack([c.t_s, c.slope_deg, c.v_target_kmh]),
+           fmt=["%.3f", "%.4f", "%.4f"], delimiter=",", header="t_s,slope_deg,v_target_kmh",
+           comments="")
+print("{}")
 """
 
 
@@ -102,14 +94,41 @@ def main() -> None:
     )
 
     with tempfile.TemporaryDirectory() as tmp:
-        long = run_python(LONG_RUN, str(Path(tmp) / "long.csv"))
-        size_mb = (Path(tmp) / "long.csv").stat().st_size / 1e6
-    print(
-        f"1 h run ({long['simulated_s']:.0f} s simulated, combined non-idealities), "
-        f"streamed to CSV ({long['rows']:,} rows, {size_mb:,.0f} MB): {long['wall_s']:.1f} s, "
-        f"peak memory {long['peak_rss_mb']:.0f} MB (target < 300 MB), status {long['status']}, "
-        f"filtered mu within +-2 %: {100 * long['mu_filtered_within_2pct']:.2f} %"
-    )
+        cycle, out = Path(tmp) / "one_hour.csv", Path(tmp) / "run.csv"
+        run_python(WRITE_LONG_CYCLE, str(cycle))
+        before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+        t0 = time.perf_counter()
+        proc = subprocess.run(
+            [
+                str(DDTV),
+                "simulate",
+                "--profile",
+                "30t",
+                "--bench",
+                "combined",
+                "--cycle",
+                str(cycle),
+                "--out",
+                str(out),
+                "--json",
+            ],
+            check=True,
+            capture_output=True,
+            text=True,
+            cwd=ROOT,
+        )
+        wall = time.perf_counter() - t0
+        peak_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+        s = json.loads(proc.stdout)
+        rows = sum(1 for _ in out.open()) - 1
+        print(
+            f"1 h run: `ddtv simulate --cycle <1 h CSV, {cycle.stat().st_size / 1e6:.0f} MB>"
+            f" --bench combined --out <CSV> --json`: {s['duration_s']:.0f} s simulated in"
+            f" {wall:.1f} s, {rows:,} rows ({out.stat().st_size / 1e6:.0f} MB) streamed;"
+            f" peak memory {peak_mb:.0f} MB (target < 300 MB; largest child so far"
+            f" {before / 1024:.0f} MB); status {s['status']}, filtered mu within +-2 %:"
+            f" {100 * s['mu']['filtered']['within_2pct']:.2f} %"
+        )
 
 
 if __name__ == "__main__":
