@@ -25,9 +25,9 @@ from controller.data.errors import InputError
 from controller.data.profile import VehicleProfile
 from controller.data.rundata import COL as COL
 from controller.data.rundata import RUN_COLUMNS
-from controller.physics.plant import COULOMB_SPEED_RAD_S, PlantSide, discretise
 from controller.physics.sensors import torque_noise_nm
 from controller.sim import loop as L  # noqa: N812 (short prefix for the loop constants)
+from controller.sim.hardware import build_hardware
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -125,6 +125,7 @@ class BatchSimulator:
         paper_literal_eri: bool = False,
         chunk_samples: int = DEFAULT_CHUNK,
         mu_exclusion_nm: float = MU_EXCLUSION_NM,
+        resolution: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0),
     ) -> None:
         if abs(cycle.sample_time_s - bench.sample_time_s) > 1e-6:
             raise InputError(cycle.name, "t_s", f"sample rate must be {bench.sample_rate_hz:g} Hz")
@@ -138,28 +139,14 @@ class BatchSimulator:
         self.h = bench.sample_time_s
         self.n = cycle.n_samples
         self.replay = cycle.drive_torque_nm is not None
+        self.resolution = resolution
         self._setup_plant(initial_speed_rad_s(profile, cycle, initial_speed_kmh))
         self.k = 0
         self.status = L.STATUS_RUNNING
         self._last_omega: float | None = None
 
     def _setup_plant(self, omega0: float) -> None:
-        b, ni, to = self.bench, self.bench.nonideal, self.bench.test_object
-        side = PlantSide(
-            inertia_kg_m2=b.inertia.total_kg_m2 * ni.true_inertia_factor,
-            damping_nm_s_rad=b.damping_nm_s_rad,
-            dyno_time_constant_s=b.dynamometer.time_constant_s,
-            motor_time_constant_s=0.0 if self.replay else to.motor_time_constant_s,
-            dyno_torque_limit_nm=b.dynamometer.torque_limit_nm,
-            coulomb_friction_nm=ni.coulomb_friction_nm,
-            viscous_friction_nm_s_rad=ni.viscous_friction_nm_s_rad,
-        )
-        dp = discretise(side, self.h, b.substeps)
-        self.phi = np.ascontiguousarray(np.stack([dp.phi, dp.phi]))
-        self.gamma = np.ascontiguousarray(np.stack([dp.gamma, dp.gamma]))
-        self.plant_scalars = np.array([[dp.coulomb_friction_nm, dp.dyno_torque_limit_nm]] * 2)
-        self.plant_flags = np.array([[dp.instant_dyno, dp.instant_motor]] * 2)
-        self.substeps = dp.substeps
+        b = self.bench
         slope0 = np.radians(self.cycle.slope_deg[:1])
         road0 = float(self.load.road_load_nm(np.array([omega0]), slope0)[0])
         # steady start: drive torque balances the road load (target) or is the replayed one
@@ -167,28 +154,14 @@ class BatchSimulator:
             td0 = (float(self.cycle.drive_torque_nm[0, 0]), float(self.cycle.drive_torque_nm[0, 1]))
         else:
             td0 = (0.5 * road0, 0.5 * road0)
-        friction0 = (b.damping_nm_s_rad + ni.viscous_friction_nm_s_rad) * omega0 + (
-            ni.coulomb_friction_nm * math.tanh(omega0 / COULOMB_SPEED_RAD_S)
+        self.hardware = build_hardware(
+            self.profile, b, omega0, td0, motor_lag=not self.replay, resolution=self.resolution
         )
-        tD0 = (td0[0] - friction0, td0[1] - friction0)
+        tD0 = (float(self.hardware.x[0, 2]), float(self.hardware.x[1, 2]))
         alpha0 = (td0[0] + td0[1] - road0) / self.load.j_total_kg_m2
-        self.x = np.array([[0.0, omega0, tD0[s], td0[s]] for s in (0, 1)])
         self.cs: Record = initial_controller_state(self.cp, omega0, td0, tD0, alpha0)
-        d = b.delays
-        self.meas_ring = np.array([[td0[0], td0[1], omega0, omega0]] * (d.measurement_samples + 1))
-        self.cmd_ring = np.array([list(tD0)] * (d.command_samples + 1))
         self.loop = np.zeros(L.N_LOOP)
         self.loop[L.L_PREV_CMD : L.L_PREV_CMD + 2] = tD0
-        self.loop[L.L_DRIVER_INT : L.L_DRIVER_INT + 2] = td0
-        self.driver = np.array(
-            [
-                to.driver_kp_nm_s_rad,
-                to.driver_ki_nm_rad,
-                to.motor_torque_limit_nm,
-                to.motor_power_limit_w,
-                self.profile.wheel_reducer_ratio,
-            ]
-        )
         dv = b.divergence
         self.divergence = np.array(
             [dv.speed_error_rad_s, dv.command_activity_ratio * b.dynamometer.torque_limit_nm, 0.2]
@@ -209,9 +182,11 @@ class BatchSimulator:
             replay = np.ascontiguousarray(c.drive_torque_nm[k0:k1])
         out = np.empty((k1 - k0, L.N_RAW))
         noise = torque_noise_nm(self.bench.seed, k1 - k0, self.bench.nonideal.torque_noise_nm, k0)
+        hwd = self.hardware
         done, status = L.run_samples(
             k0,
             k1,
+            self.h,
             c.t_s,
             slope_rad,
             target,
@@ -220,17 +195,19 @@ class BatchSimulator:
             noise,
             self.cs,
             self.cp,
-            self.x,
-            self.phi,
-            self.gamma,
-            self.plant_scalars,
-            self.plant_flags,
-            self.substeps,
-            self.meas_ring,
-            self.cmd_ring,
+            hwd.x,
+            hwd.hw,
+            hwd.driver,
+            hwd.meas_ring,
+            hwd.cmd_ring,
+            hwd.phi,
+            hwd.gamma,
+            hwd.plant_scalars,
+            hwd.plant_flags,
+            hwd.substeps,
+            hwd.resolution,
+            hwd.encoder_ppr,
             self.loop,
-            self.driver,
-            self.bench.nonideal.encoder_pulses_per_rev,
             self.divergence,
             out,
         )
@@ -311,11 +288,14 @@ def simulate(
     chunk_samples: int = DEFAULT_CHUNK,
     keep_rows: bool = True,
     settings: AnalysisSettings | None = None,
+    resolution: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0),
 ) -> SimRun:
     """Run ``cycle`` on the bench and analyse it as it goes.
 
     Every chunk of ``RUN_COLUMNS`` rows goes to ``sink``; with ``keep_rows=False`` nothing
     grows with the run's length (a 1 h run costs the same memory as a 1 min run).
+    ``resolution`` models the CAN signals' steps (torque sensor, speed sensor, command,
+    demand); zeros (the default) leave the values exact.
     """
     settings = settings or AnalysisSettings(exclusion_nm=MU_EXCLUSION_NM)
     sim = BatchSimulator(

@@ -1,0 +1,1 @@
+"""Bench hardware behind one interface: the DBC, its codec, and the backends."""

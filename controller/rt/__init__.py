@@ -1,0 +1,1 @@
+"""The 500 Hz real-time loop: pacing, scheduling, loop statistics."""
