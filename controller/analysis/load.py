@@ -84,3 +84,72 @@ class LoadModel:
         else:
             accel[-1] = 0.0
         return self.road_load_nm(omega, slope_rad) + self.j_total_kg_m2 * accel
+
+
+class LoadColumns:
+    """Fills T_ref_total_Nm (eq. 24) and mu_pct (eq. 26) of run-data rows as they stream in.
+
+    T_ref at sample k needs the speed at k + 1, so each pushed block's last row is held back
+    and completed by the next block; :meth:`finish` completes the last row with the backward
+    difference. Speeds are the mean of the two speed-sensor columns, T_act the sum of the two
+    torque-sensor columns (``controller.data.rundata``).
+    """
+
+    def __init__(self, load: LoadModel, dt_s: float, exclusion_nm: float) -> None:
+        from controller.data.rundata import COL
+
+        self._col = COL
+        self.load, self.dt_s, self.exclusion_nm = load, dt_s, exclusion_nm
+        self._pending: FloatArray | None = None
+        self._last_omega: float | None = None
+
+    def _omega(self, rows: FloatArray) -> FloatArray:
+        c = self._col
+        return 0.5 * (rows[:, c["omega_meas_l_rad_s"]] + rows[:, c["omega_meas_r_rad_s"]])
+
+    def push(self, rows: FloatArray) -> FloatArray:
+        """Complete rows (all but the newest one), in order."""
+        if rows.shape[0] == 0:
+            return rows
+        if self._pending is not None:
+            rows = np.vstack([self._pending, rows])
+        next_omega = float(self._omega(rows[-1:])[0])
+        done = rows[:-1]
+        self._fill(done, next_omega)
+        self._pending = rows[-1:].copy()
+        return done
+
+    def finish(self) -> FloatArray:
+        """The held-back last row, completed with the backward difference."""
+        if self._pending is None:
+            return np.zeros((0, len(self._col)))
+        row, self._pending = self._pending, None
+        self._fill(row, None)
+        return row
+
+    def _fill(self, rows: FloatArray, next_omega: float | None) -> None:
+        if rows.shape[0] == 0:
+            return
+        c = self._col
+        omega = self._omega(rows)
+        slope = np.radians(rows[:, c["slope_deg"]])
+        if next_omega is None and self._last_omega is not None and rows.shape[0] == 1:
+            tref = (
+                self.load.road_load_nm(omega, slope)
+                + self.load.j_total_kg_m2 * (omega - self._last_omega) / self.dt_s
+            )
+        else:
+            tref = self.reference(omega, slope, next_omega)
+        rows[:, c["T_ref_total_Nm"]] = tref
+        tact = rows[:, c["T_d_meas_l_Nm"]] + rows[:, c["T_d_meas_r_Nm"]]
+        rows[:, c["T_act_total_Nm"]] = tact
+        keep = np.abs(tref) >= self.exclusion_nm
+        mu = np.full(tref.shape, np.nan)
+        mu[keep] = (tref[keep] - tact[keep]) / tref[keep] * 100.0
+        rows[:, c["mu_pct"]] = mu
+        self._last_omega = float(omega[-1])
+
+    def reference(
+        self, omega: FloatArray, slope: FloatArray, next_omega: float | None
+    ) -> FloatArray:
+        return self.load.reference_load_nm(omega, slope, self.dt_s, next_omega)

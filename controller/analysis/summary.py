@@ -26,6 +26,7 @@ from controller.analysis.mu import (
 from controller.analysis.tracking import TrackingAccumulator
 from controller.analysis.windows import TABLE3_WINDOWS_S, WindowAccumulator, Windows
 from controller.data.bench import BenchConfig
+from controller.data.cycle import Cycle
 from controller.data.profile import VehicleProfile
 from controller.data.rundata import COL
 from controller.physics.eri import eri_breakdown
@@ -119,22 +120,31 @@ class RunAnalyser:
         }
 
 
-def run_header(run: SimRun) -> dict[str, Any]:
+def run_header_fields(
+    profile: VehicleProfile, bench: BenchConfig, cycle: Cycle, law: str, n_samples: int, status: str
+) -> dict[str, Any]:
     """What was run, how it ended, and what reproduces it."""
     return {
         "software_version": __version__,
-        "status": run.status,
+        "status": status,
+        "profile": profile.name,
+        "bench": bench.name,
+        "cycle": cycle.name,
+        "cycle_sha256": cycle.sha256,
+        "controller": law,
+        "seed": bench.seed,
+        "sample_rate_hz": bench.sample_rate_hz,
+        "n_samples": n_samples,
+        "duration_s": (n_samples - 1) * bench.sample_time_s if n_samples > 1 else 0.0,
+        "eri_kg_m2": eri_breakdown(profile).as_dict(),
+    }
+
+
+def run_header(run: SimRun) -> dict[str, Any]:
+    """What was run, how it ended, and what reproduces it."""
+    return {
+        **run_header_fields(run.profile, run.bench, run.cycle, run.law, run.n_samples, run.status),
         "unstable_at_s": run.unstable_at_s,
-        "profile": run.profile.name,
-        "bench": run.bench.name,
-        "cycle": run.cycle.name,
-        "cycle_sha256": run.cycle.sha256,
-        "controller": run.law,
-        "seed": run.bench.seed,
-        "sample_rate_hz": run.bench.sample_rate_hz,
-        "n_samples": run.n_samples,
-        "duration_s": run.duration_s,
-        "eri_kg_m2": eri_breakdown(run.profile).as_dict(),
     }
 
 

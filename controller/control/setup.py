@@ -86,3 +86,24 @@ def initial_controller_state(
             s["integral_nm"][side] = dyno_torque0_nm[side] - feedforward
     s["command_nm"] = dyno_torque0_nm
     return s
+
+
+def controller_start(
+    p: Record,
+    readings: tuple[float, float, float, float],
+    dyno_torque_nm: tuple[float, float],
+    slope_rad: float,
+) -> Record:
+    """The controller's state at the start of a run, from what it can read on the bench.
+
+    ``readings`` = (T_l, T_r, omega_l, omega_r) from the torque and speed sensors,
+    ``dyno_torque_nm`` the drives' reported torques. The reference model starts at the mean
+    bench speed; the PID integrals make the first command equal the present dynamometer
+    torque (bumpless). The batch simulator and the real-time worker both start this way.
+    """
+    from controller.control.step import vehicle_road_load_nm
+
+    t_l, t_r, w_l, w_r = readings
+    omega0 = 0.5 * (w_l + w_r)
+    alpha0 = (t_l + t_r - vehicle_road_load_nm(p, omega0, slope_rad)) / p["j_total_kg_m2"]
+    return initial_controller_state(p, omega0, (t_l, t_r), dyno_torque_nm, alpha0)

@@ -18,7 +18,9 @@ the paper's Table 1 bench)::
      "test_object": {"motor_torque_limit_nm": 666.667, "motor_power_limit_w": 400000,
                      "motor_time_constant_s": 0.01, "driver_kp_nm_s_rad": 4000,
                      "driver_ki_nm_rad": 3000},
-     "divergence": {"speed_error_rad_s": 5.0, "command_activity_ratio": 0.1}}
+     "divergence": {"speed_error_rad_s": 5.0, "command_activity_ratio": 0.1},
+     "limits": {"shaft_speed_rad_s": {"warn": 60, "stop": 70, "estop": 80}, ...},
+     "safety": {"stop_deceleration_rad_s2": 10, "feedback_timeout_s": 0.02, ...}}
 
 All inertias, torques and damping are referred to the drive-wheel shaft (NOTES conventions),
 so J_t = J_gb + J_D + J_c = 541.65 kg m^2 for the paper's bench. Default PID gains follow
@@ -27,7 +29,7 @@ NOTES 5: Kp = J_t * bandwidth, Ki = integral_ratio * Kp * bandwidth.
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -111,6 +113,43 @@ class Divergence(_Strict):
     """Mean |T_D*[k] - T_D*[k-1]| over ~0.2 s above this fraction of the torque limit."""
 
 
+class Threshold(_Strict):
+    """Thresholds of one limited quantity: crossing ``warn`` raises a warning, ``stop`` a
+    controlled stop, ``estop`` an emergency stop. ``None`` disables that level."""
+
+    warn: NonNegative | None = None
+    stop: NonNegative | None = None
+    estop: NonNegative | None = None
+
+
+class Limits(_Strict):
+    """Safety limits of the bench, as data with units (absolute values, either side)."""
+
+    shaft_speed_rad_s: Threshold = Threshold(warn=60.0, stop=70.0, estop=80.0)
+    dyno_torque_nm: Threshold = Threshold(warn=38_000.0, stop=None, estop=45_000.0)
+    dyno_power_w: Threshold = Threshold(warn=1_100_000.0, stop=1_200_000.0, estop=1_300_000.0)
+    tracking_error_rad_s: Threshold = Threshold(warn=0.5, stop=2.0, estop=5.0)
+    command_slope_nm_s: Threshold = Threshold(warn=None, stop=None, estop=5_000_000.0)
+    """|dT_D*/dt| of the dynamometer command."""
+
+
+class Safety(_Strict):
+    """How the worker stops, and what it watches."""
+
+    stop_deceleration_rad_s2: Positive = 10.0
+    """Controlled stop: shaft deceleration (rad/s^2) within the dynamometer's limits."""
+    stop_timeout_s: Positive = 30.0
+    feedback_timeout_s: Positive = 0.02
+    """No sensor frame for this long: lost CAN feedback, emergency stop."""
+    drive_watchdog_s: Positive = 0.05
+    """The drives' own command timeout (simulated drives honour it; real ones are set so)."""
+    overrun_limit: Annotated[int, Field(ge=0)] = 50
+    overrun_window: Annotated[int, Field(ge=1)] = 500
+    """More than ``overrun_limit`` overruns within ``overrun_window`` ticks: controlled stop."""
+    on_server_link_lost: Literal["finish", "stop"] = "stop"
+    server_link_timeout_s: Positive = 2.0
+
+
 class BenchConfig(_Strict):
     """One bench: plant, controller settings, non-idealities and the simulated test object."""
 
@@ -126,6 +165,8 @@ class BenchConfig(_Strict):
     nonideal: NonIdeal = NonIdeal()
     test_object: TestObject = TestObject()
     divergence: Divergence = Divergence()
+    limits: Limits = Limits()
+    safety: Safety = Safety()
 
     @property
     def sample_time_s(self) -> float:

@@ -13,12 +13,13 @@ under load; with SCHED_FIFO, see :mod:`controller.rt.sched`, p99 about 260 us).
 
 Overruns. ``start()`` is the grid origin (tick 0); ``wait()`` returns ticks 1, 2, ... in
 order. When the previous cycle ended after the next deadline, the tick is an *overrun*: it
-is returned at once (no sleep) with ``overrun=True``. When the cycle ended more than a whole
-period late, so that several deadlines have already passed, the loop does not catch up with
-a burst of back-to-back ticks: it runs once, at once, on the latest deadline that has passed
-and skips the earlier ones (``Tick.skipped``, counted in :attr:`Pacer.skipped`), then carries
-on along the same grid. So ``tick.index == previous.index + 1 + tick.skipped`` always, and
-the period error of a late tick is less than one period.
+is returned at once (no sleep) with ``overrun=True``. When the loop is a whole period late
+or more, so that several deadlines have already passed (a cycle that took more than two
+periods, or a sleep that woke up more than a period late), it does not catch up with a burst
+of back-to-back ticks: it runs once, at once, on the latest deadline that has passed and
+skips the earlier ones (``Tick.skipped``, counted in :attr:`Pacer.skipped`; such a tick is
+an overrun too), then carries on along the same grid. So ``tick.index == previous.index + 1
++ tick.skipped`` always, and the period error is always less than one period.
 
 :class:`PacingFast` has the same interface but never waits (pace ``fast``: as fast as the
 machine goes), so the loop runs the identical code path in the simulator and on the bench.
@@ -47,10 +48,11 @@ class Tick:
 
     ``index`` is k (1 for the first tick after ``start()``); ``deadline_ns`` the grid point
     ``start_ns + k * period_ns``; ``woke_ns`` the clock when ``wait()`` returned;
-    ``period_error_ns = woke_ns - deadline_ns`` (>= 0: the pacer never releases early);
-    ``elapsed_s`` the true time since the previous tick's wake (since ``start()`` for the
-    first tick): the controller's dt; ``overrun`` whether the previous cycle ended after
-    this tick's deadline; ``skipped`` how many deadlines were skipped just before this one.
+    ``period_error_ns = woke_ns - deadline_ns`` (>= 0: the pacer never releases early, and
+    < one period: deadlines a period late are skipped); ``elapsed_s`` the true time since the
+    previous tick's wake (since ``start()`` for the first tick): the controller's dt;
+    ``overrun`` whether the previous cycle ended after this tick's deadline or deadlines
+    were skipped; ``skipped`` how many deadlines were skipped just before this one.
     """
 
     index: int
@@ -176,17 +178,17 @@ class Pacer:
         k = self._index + 1
         deadline = start_ns + k * period_ns
         now = self._clock()
-        overrun = now > deadline
+        overrun = now > deadline  # the previous cycle ended after this tick's deadline
+        woke = now if overrun else self._wait_until(deadline, now)
+        # Late by a period or more (a slow cycle or a late wake-up): release once, on the
+        # latest deadline that has passed, and skip the ones before it.
+        latest = (woke - start_ns) // period_ns
         skipped = 0
-        if overrun:
-            # Run at once on the latest deadline that has passed; skip the ones before it.
-            latest = (now - start_ns) // period_ns
+        if latest > k:
             skipped = latest - k
             k = latest
             deadline = start_ns + k * period_ns
-            woke = now
-        else:
-            woke = self._wait_until(deadline, now)
+            overrun = True
         self._index = k
         self._ticks += 1
         self._overruns += int(overrun)

@@ -15,10 +15,10 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from controller.analysis.load import LoadModel
+from controller.analysis.load import LoadColumns, LoadModel
 from controller.analysis.summary import AnalysisSettings, RunAnalyser
 from controller.control.records import Record
-from controller.control.setup import controller_params, initial_controller_state
+from controller.control.setup import controller_params, controller_start
 from controller.data.bench import BenchConfig
 from controller.data.cycle import Cycle
 from controller.data.errors import InputError
@@ -27,7 +27,7 @@ from controller.data.rundata import COL as COL
 from controller.data.rundata import RUN_COLUMNS
 from controller.physics.sensors import torque_noise_nm
 from controller.sim import loop as L  # noqa: N812 (short prefix for the loop constants)
-from controller.sim.hardware import build_hardware
+from controller.sim.hardware import R_COMMAND, build_hardware, quantise
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -143,7 +143,6 @@ class BatchSimulator:
         self._setup_plant(initial_speed_rad_s(profile, cycle, initial_speed_kmh))
         self.k = 0
         self.status = L.STATUS_RUNNING
-        self._last_omega: float | None = None
 
     def _setup_plant(self, omega0: float) -> None:
         b = self.bench
@@ -157,9 +156,18 @@ class BatchSimulator:
         self.hardware = build_hardware(
             self.profile, b, omega0, td0, motor_lag=not self.replay, resolution=self.resolution
         )
-        tD0 = (float(self.hardware.x[0, 2]), float(self.hardware.x[1, 2]))
-        alpha0 = (td0[0] + td0[1] - road0) / self.load.j_total_kg_m2
-        self.cs: Record = initial_controller_state(self.cp, omega0, td0, tD0, alpha0)
+        hwd = self.hardware
+        tD0 = (
+            quantise(float(hwd.x[0, 2]), hwd.resolution[R_COMMAND]),
+            quantise(float(hwd.x[1, 2]), hwd.resolution[R_COMMAND]),
+        )
+        first = hwd.meas_ring[0]
+        self.cs: Record = controller_start(
+            self.cp,
+            (float(first[0]), float(first[1]), float(first[2]), float(first[3])),
+            tD0,
+            float(slope0[0]),
+        )
         self.loop = np.zeros(L.N_LOOP)
         self.loop[L.L_PREV_CMD : L.L_PREV_CMD + 2] = tD0
         dv = b.divergence
@@ -219,26 +227,15 @@ class BatchSimulator:
         return out[:done]
 
     def chunks(self) -> Iterator[FloatArray]:
-        """Rows of ``RUN_COLUMNS`` until the cycle ends or the run goes unstable.
-
-        Each row's T_ref needs the next sample's speed, so a chunk's last row is held back
-        and emitted with the next chunk."""
-        pending: FloatArray | None = None
+        """Rows of ``RUN_COLUMNS`` until the cycle ends or the run goes unstable."""
+        loads = LoadColumns(self.load, self.h, self.mu_exclusion_nm)
         while self.status == L.STATUS_RUNNING:
-            rows = self._full_rows(self._raw_chunk())
-            if pending is not None:
-                rows = np.vstack([pending, rows])
-            last = rows[-1]
-            next_omega = 0.5 * float(
-                last[COL["omega_meas_l_rad_s"]] + last[COL["omega_meas_r_rad_s"]]
-            )
-            self._fill_load(rows[:-1], next_omega=next_omega)
-            if rows.shape[0] > 1:
-                yield rows[:-1]
-            pending = rows[-1:]
-        if pending is not None:
-            self._fill_load(pending, next_omega=None, prev=self._last_omega)
-            yield pending
+            done = loads.push(self._full_rows(self._raw_chunk()))
+            if done.shape[0]:
+                yield done
+        last = loads.finish()
+        if last.shape[0]:
+            yield last
 
     def _full_rows(self, raw: FloatArray) -> FloatArray:
         rows = np.empty((raw.shape[0], len(RUN_COLUMNS)))
@@ -248,32 +245,7 @@ class BatchSimulator:
             rows[:, COL["v_target_kmh"]] = self.cycle.v_target_kmh[k0 : self.k]
         else:
             rows[:, COL["v_target_kmh"]] = np.nan
-        rows[:, COL["T_act_total_Nm"]] = (
-            rows[:, COL["T_d_meas_l_Nm"]] + rows[:, COL["T_d_meas_r_Nm"]]
-        )
         return rows
-
-    def _fill_load(
-        self, rows: FloatArray, next_omega: float | None, prev: float | None = None
-    ) -> None:
-        """T_ref (eq. 24) and mu (eq. 26) of ``rows`` from the sensor readings."""
-        if rows.shape[0] == 0:
-            return
-        omega = 0.5 * (rows[:, COL["omega_meas_l_rad_s"]] + rows[:, COL["omega_meas_r_rad_s"]])
-        slope = np.radians(rows[:, COL["slope_deg"]])
-        if next_omega is None and prev is not None and rows.shape[0] == 1:
-            road = self.load.road_load_nm(omega, slope)
-            tref = road + self.load.j_total_kg_m2 * (omega - prev) / self.h
-        else:
-            tref = self.load.reference_load_nm(omega, slope, self.h, next_omega)
-        rows[:, COL["T_ref_total_Nm"]] = tref
-        tact = rows[:, COL["T_act_total_Nm"]]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            mu = np.where(
-                np.abs(tref) >= self.mu_exclusion_nm, (tref - tact) / tref * 100.0, np.nan
-            )
-        rows[:, COL["mu_pct"]] = mu
-        self._last_omega = float(omega[-1])
 
 
 def simulate(
@@ -307,6 +279,7 @@ def simulate(
         paper_literal_eri=paper_literal_eri,
         chunk_samples=chunk_samples,
         mu_exclusion_nm=settings.exclusion_nm,
+        resolution=resolution,
     )
     analyser = RunAnalyser(profile, bench, settings)
     kept: FloatArray | None = np.empty((cycle.n_samples, len(RUN_COLUMNS))) if keep_rows else None

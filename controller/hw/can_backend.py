@@ -1,0 +1,273 @@
+"""The ``can`` backend: the bench's CAN messages over any python-can interface.
+
+Options: ``interface`` and ``channel`` (socketcan, pcan, kvaser, vector, virtual, ...),
+``bitrate`` (default 1 Mbit/s), or ``config_file`` (a python-can configuration file), plus
+``pace`` and ``log_path`` (the run's CAN log: ``.blf`` or ``.asc``, every frame sent and
+received, written by a thread so the control loop never waits on the disk).
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import can
+
+from controller.hw import codec
+from controller.hw.interface import BenchBackend, Readings, RunSetup
+
+log = logging.getLogger("ddtv.hw")
+
+DEFAULT_BITRATE = 1_000_000
+COUNTER_MOD = 16
+SIDES = ("L", "R")
+LOG_QUEUE_FRAMES = 200_000
+
+
+class CanLog:
+    """Writes frames to a python-can log file from its own thread (bounded queue)."""
+
+    def __init__(self, path: Path) -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self.path = path
+        self._writer = can.Logger(str(path))
+        self._queue: queue.Queue[can.Message | None] = queue.Queue(LOG_QUEUE_FRAMES)
+        self.dropped = 0
+        self._thread = threading.Thread(target=self._run, name="can-log", daemon=True)
+        self._thread.start()
+
+    def put(self, msg: can.Message) -> None:
+        try:
+            self._queue.put_nowait(msg)
+        except queue.Full:
+            self.dropped += 1
+
+    def _run(self) -> None:
+        while (msg := self._queue.get()) is not None:
+            self._writer.on_message_received(msg)
+
+    def close(self) -> None:
+        self._queue.put(None)
+        self._thread.join(timeout=10)
+        self._writer.stop()
+
+
+class CanBackend(BenchBackend):
+    """Talks to the bench's drives, sensors and vehicle drive through the DBC's frames."""
+
+    name = "can"
+
+    def __init__(
+        self,
+        *,
+        interface: str | None = None,
+        channel: str | None = None,
+        bitrate: int = DEFAULT_BITRATE,
+        config_file: str | None = None,
+        pace: str = "realtime",
+        log_path: Path | None = None,
+    ) -> None:
+        self.config: dict[str, Any] = dict(
+            can.util.load_config(path=config_file) if config_file else {}
+        )
+        if interface:
+            self.config["interface"] = interface
+        if channel:
+            self.config["channel"] = channel
+        self.config.setdefault("bitrate", bitrate)
+        self.bitrate = int(self.config["bitrate"])
+        self.pace = pace
+        self.log_path = log_path
+        self.bus: can.BusABC | None = None
+        self.can_log: CanLog | None = None
+        self._torque = [0.0, 0.0]
+        self._speed = [0.0, 0.0]
+        self._sensor_counter = [[-1, -1], [-1, -1]]  # [torque L, R], [speed L, R]
+        self._drive_torque = [0.0, 0.0]
+        self._drive_speed = [0.0, 0.0]
+        self._drive_status = [0, 0]
+        self._received_ns = 0
+        self._last_returned_ns = 0
+        self._bench_heartbeat_ns = 0
+        self._sent_ns: dict[int, int] = {}
+        self._rtt_ns: int | None = None
+        self._alive = codec.AliveCounter.for_signal("Heartbeat_Ctrl", "AliveCounter")
+        self._estop_counter = codec.AliveCounter.for_signal("BenchEStop", "Counter")
+        self.rx_errors = 0
+
+    # --- BenchBackend ---------------------------------------------------------------------
+
+    @property
+    def resolution(self) -> tuple[float, float, float, float]:
+        return (
+            codec.signal_scale("TorqueSensor_L", "Torque"),
+            codec.signal_scale("SpeedSensor_L", "Speed"),
+            codec.signal_scale("DynoTorqueCmd_L", "TorqueCmd"),
+            codec.signal_scale("DriverDemand_L", "DemandValue"),
+        )
+
+    def capabilities(self) -> dict[str, Any]:
+        load = codec.bus_load(self.bitrate)
+        return {
+            "backend": self.name,
+            "interface": self.config.get("interface"),
+            "channel": self.config.get("channel"),
+            "bitrate_bps": self.bitrate,
+            "bus_load": load,
+            "bus_load_warning": load > codec.BUS_LOAD_WARNING,
+            "paces": ["realtime"] if self.name == "can" else ["realtime", "fast"],
+            "sides": 2,
+        }
+
+    def open(self, setup: RunSetup) -> Readings:
+        load = codec.bus_load(self.bitrate)
+        if load > codec.BUS_LOAD_WARNING:
+            log.warning(
+                "bus load %.0f %% at %d bit/s is above %.0f %%",
+                100 * load,
+                self.bitrate,
+                100 * codec.BUS_LOAD_WARNING,
+            )
+        self.bus = self._make_bus()
+        if self.log_path is not None:
+            self.can_log = CanLog(self.log_path)
+        first = self.read(-1, 0.5)
+        if first is None:
+            raise ConnectionError("no sensor frames from the bench within 0.5 s")
+        return first
+
+    def _make_bus(self) -> can.BusABC:
+        return can.Bus(**self.config)
+
+    def send_demand(self, k: int, mode: tuple[int, int], value: tuple[float, float]) -> None:
+        for i, side in enumerate(SIDES):
+            self._send(
+                f"DriverDemand_{side}",
+                {"DemandValue": value[i], "DemandMode": mode[i], "Counter": k % COUNTER_MOD},
+            )
+
+    def send_command(self, k: int, torque_nm: tuple[float, float], enable: bool) -> None:
+        counter = k % COUNTER_MOD
+        for i, side in enumerate(SIDES):
+            self._send(
+                f"DynoTorqueCmd_{side}",
+                {"TorqueCmd": torque_nm[i], "DriveEnable": int(enable), "Counter": counter},
+            )
+        self._sent_ns[counter] = time.perf_counter_ns()
+
+    def send_estop(self) -> None:
+        self._send("BenchEStop", {"EStopActive": 1, "Counter": self._estop_counter.next()})
+
+    def heartbeat(self, run_state: int) -> None:
+        self._send("Heartbeat_Ctrl", {"AliveCounter": self._alive.next(), "RunState": run_state})
+
+    def bench_alive(self, timeout_s: float = 0.1) -> bool:
+        return time.perf_counter_ns() - self._bench_heartbeat_ns < timeout_s * 1e9
+
+    def read(self, k: int, timeout_s: float) -> Readings | None:
+        deadline = time.perf_counter_ns() + int(timeout_s * 1e9)
+        want = None if (self.pace != "fast" or k < 0) else k % COUNTER_MOD
+        while True:
+            if want is not None and self._complete(want):
+                break
+            remaining = (deadline - time.perf_counter_ns()) / 1e9
+            block = want is not None or self._received_ns <= self._last_returned_ns
+            msg = self._recv(max(0.0, remaining) if block else 0.0)
+            if msg is not None:
+                self._handle(msg)
+                continue
+            if want is None and self._complete(None):
+                break
+            if remaining <= 0:
+                return None
+        self._last_returned_ns = self._received_ns
+        return self._readings()
+
+    def latest(self) -> Readings | None:
+        """The newest values received, fresh or not (None before any sensor frame)."""
+        if self.bus is not None:
+            while (msg := self._recv(0.0)) is not None:
+                self._handle(msg)
+        if min(self._sensor_counter[0] + self._sensor_counter[1]) < 0:
+            return None
+        return self._readings()
+
+    def close(self) -> None:
+        if self.bus is not None:
+            self.bus.shutdown()
+            self.bus = None
+        if self.can_log is not None:
+            self.can_log.close()
+            self.can_log = None
+
+    # --- frames ---------------------------------------------------------------------------
+
+    def _send(self, name: str, signals: dict[str, float | int]) -> None:
+        assert self.bus is not None, "backend not open"
+        msg = can.Message(
+            arbitration_id=codec.frame_id(name),
+            is_extended_id=False,
+            data=codec.encode(name, signals),
+            timestamp=time.time(),
+        )
+        self.bus.send(msg)
+        if self.can_log is not None:
+            self.can_log.put(msg)
+
+    def _recv(self, timeout_s: float) -> can.Message | None:
+        assert self.bus is not None, "backend not open"
+        msg: can.Message | None = self.bus.recv(timeout_s)
+        if msg is not None and self.can_log is not None:
+            self.can_log.put(msg)
+        return msg
+
+    def _complete(self, want: int | None) -> bool:
+        if want is None:
+            return (
+                self._received_ns > self._last_returned_ns
+                and min(self._sensor_counter[0] + self._sensor_counter[1]) >= 0
+            )
+        return all(c == want for pair in self._sensor_counter for c in pair)
+
+    def _handle(self, msg: can.Message) -> None:
+        try:
+            name, sig = codec.decode(msg.arbitration_id, bytes(msg.data))
+        except codec.FrameError:
+            self.rx_errors += 1
+            return
+        now = time.perf_counter_ns()
+        side = 0 if name.endswith("_L") else 1
+        if name.startswith("TorqueSensor_"):
+            self._torque[side] = float(sig["Torque"])
+            self._sensor_counter[0][side] = int(sig["Counter"])
+            self._received_ns = now
+        elif name.startswith("SpeedSensor_"):
+            self._speed[side] = float(sig["Speed"])
+            self._sensor_counter[1][side] = int(sig["Counter"])
+            self._received_ns = now
+        elif name.startswith("DriveFeedback_"):
+            self._drive_torque[side] = float(sig["ActualTorque"])
+            self._drive_speed[side] = float(sig["ActualSpeed"])
+            self._drive_status[side] = int(sig["DriveStatus"])
+            sent = self._sent_ns.get(int(sig["Counter"]))
+            if sent is not None and side == 1:
+                self._rtt_ns = now - sent
+        elif name == "Heartbeat_Bench":
+            self._bench_heartbeat_ns = now
+
+    def _readings(self) -> Readings:
+        c = self._sensor_counter[0][0]
+        return Readings(
+            counter=c,
+            torque_nm=(self._torque[0], self._torque[1]),
+            speed_rad_s=(self._speed[0], self._speed[1]),
+            drive_torque_nm=(self._drive_torque[0], self._drive_torque[1]),
+            drive_speed_rad_s=(self._drive_speed[0], self._drive_speed[1]),
+            drive_status=(self._drive_status[0], self._drive_status[1]),
+            received_ns=self._received_ns,
+            rtt_ns=self._rtt_ns,
+        )
