@@ -208,6 +208,20 @@ def build_parser() -> argparse.ArgumentParser:
     camp.add_argument("--json", action="store_true")
     camp.set_defaults(func=cmd_campaign)
 
+    ctl = sub.add_parser(
+        "controller",
+        help="the controller worker: serve a server, or run one test (ddtv controller run ...)",
+    )
+    from controller.rt.cli import add_backend_arguments, add_run_arguments
+
+    add_backend_arguments(ctl)
+    ctl.add_argument("--server", help="campaign server websocket URL")
+    ctl.add_argument("--token", help="the bench's access token")
+    ctl.add_argument("--runs-dir", default="runs", help="where run directories are written")
+    actions = ctl.add_subparsers(dest="action", parser_class=_Parser)
+    add_run_arguments(actions)
+    ctl.set_defaults(func=cmd_controller)
+
     val = sub.add_parser(
         "validate-model", help="Section 6.2: replay recorded drive torques and compare bench speeds"
     )
@@ -243,6 +257,24 @@ def cmd_campaign(args: argparse.Namespace) -> int:
             sys.stdout.write(f"\nGroup {s['group']}: ")
             print_summary(s, sys.stdout)
     return EXIT_UNSTABLE if any(s["status"] == "unstable" for s in results) else EXIT_OK
+
+
+def cmd_controller(args: argparse.Namespace) -> int:
+    from controller.rt import cli as rt_cli
+
+    if args.action == "run":
+        return rt_cli.cmd_run(args)
+    if args.action in ("stop", "estop"):
+        return rt_cli.cmd_stop_file(args)
+    if not args.server or not args.token:
+        raise InputError(
+            "command line",
+            "ddtv controller",
+            "--server and --token are required (or use: ddtv controller run ...)",
+        )
+    from controller import worker
+
+    return int(worker.run_controller(args))
 
 
 def cmd_validate_model(args: argparse.Namespace) -> int:

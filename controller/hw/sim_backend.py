@@ -176,10 +176,11 @@ class SimBenchThread(threading.Thread):
         hw = self.hardware
         omega = float(hw.x[side, OMEGA])
         limit = hw.bench.dynamometer.torque_limit_nm
-        if self.estop and self.status[side] != DRIVE_OFF:
+        if self.estop:  # stop category 1: brake to rest with the drive's own speed loop
             if abs(omega) < REST_RAD_S:
                 self.status[side] = DRIVE_OFF
                 return 0.0
+            self.status[side] = DRIVE_RUNNING
             return _clip(STOP_GAIN_NM_S_RAD * omega, limit)
         if (
             self.status[side] == DRIVE_RUNNING

@@ -49,6 +49,7 @@ from controller.hw.interface import DRIVE_OFF, RUN_STATE, BenchBackend, Readings
 from controller.rt.limits import Violation, check_limits, worst_level
 from controller.rt.pacer import make_pacer
 from controller.rt.recorder import RUN_FILE_COLUMNS, Recorder
+from controller.rt.sched import restore, try_realtime
 from controller.rt.stats import LoopStats, OverrunBurst
 from controller.sim.hardware import (
     DEMAND_SPEED,
@@ -68,15 +69,21 @@ REST_TORQUE_NM = 100.0
 HEARTBEAT_TICKS = 5
 ESTOP_TIMEOUT_S = 30.0
 
-RUNNING, STOPPING, ESTOP, SAFE = "running", "stopping", "estop", "safe"
+RUNNING, STOPPING, ESTOP, SETTLING, SAFE = "running", "stopping", "estop", "settling", "safe"
+SETTLE_TICKS = 25
+"""Torque off at rest for this long (50 ms), drives confirming off, before the run ends."""
 STATE_CODE = {
     RUNNING: RUN_STATE["running"],
     STOPPING: RUN_STATE["stopping"],
     ESTOP: RUN_STATE["estop"],
+    SETTLING: RUN_STATE["stopping"],
     SAFE: RUN_STATE["idle"],
 }
 
 ABORT_REASONS = ("operator", "e-stop", "limit", "fault", "lost link")
+STOP_FILE, ESTOP_FILE = "STOP", "ESTOP"
+FAST_FEEDBACK_TIMEOUT_S = 2.0
+FAST_ESTOP_WAIT_S = 0.005
 
 
 @dataclass
@@ -138,6 +145,7 @@ class RunEngine:
         self.alarms: list[dict[str, Any]] = []
         self.k = 0
         self._prev_cmd = (0.0, 0.0)
+        self._block: list[list[float]] = []  # rows not yet handed to the recorder
 
     # --- requests ---------------------------------------------------------------------
 
@@ -154,6 +162,8 @@ class RunEngine:
 
     def run(self) -> Outcome:
         self.out_dir.mkdir(parents=True, exist_ok=True)
+        for name in (STOP_FILE, ESTOP_FILE):
+            (self.out_dir / name).unlink(missing_ok=True)
         setup = self._setup()
         self._write_meta("running", None)
         first = self.backend.open(setup)
@@ -162,6 +172,7 @@ class RunEngine:
         )
         recorder.start()
         failed: BaseException | None = None
+        rt = try_realtime() if self.pace == "realtime" else None
         try:
             self._loop(first, recorder)
         except BaseException as err:  # exception in the loop: emergency stop, keep the data
@@ -170,8 +181,13 @@ class RunEngine:
             self._set(ESTOP, "fault", f"exception in the loop: {err!r}")
             self._emergency_shutdown(recorder)
         finally:
+            if rt is not None:
+                restore(rt)
             safe = self.phase == SAFE
             self.backend.close()
+            if self._block:  # every row measured, up to the fault
+                recorder.put(np.array(self._block))
+                self._block.clear()
             recorder.finish()
             self.stats.write_json(self.out_dir / "loop_stats.json")
         status = (
@@ -190,7 +206,7 @@ class RunEngine:
             status,
             self.reason,
             self.detail,
-            self.k,
+            recorder.rows_written,
             recorder.cycle_rows,
             safe,
             self.out_dir,
@@ -228,10 +244,14 @@ class RunEngine:
         )
         self._prev_cmd = first.drive_torque_nm
         pacer = make_pacer("fast" if self.pace == "fast" else "realtime", self.h)
-        block: list[list[float]] = []
+        block = self._block
         last_fresh = time.perf_counter_ns()
         feedback_timeout = self.bench.safety.feedback_timeout_s
+        if self.pace == "fast":
+            # lockstep with the simulator: waiting is another thread's speed, not the bus's
+            feedback_timeout = max(feedback_timeout, FAST_FEEDBACK_TIMEOUT_S)
         stop_started: float | None = None
+        settle = 0
         pacer.start()
         while self.phase != SAFE:
             tick = pacer.wait()
@@ -253,11 +273,15 @@ class RunEngine:
             else:
                 mode, value = (DEMAND_ZERO, DEMAND_ZERO), (0.0, 0.0)
             self.backend.send_demand(k, mode, value)
-            readings = self.backend.read(k, feedback_timeout if self.pace == "fast" else 0.0)
+            controlling = self.phase in (RUNNING, STOPPING)  # these need fresh readings
+            wait = 0.0
+            if self.pace == "fast":  # lockstep; in an e-stop the sensors may be silent
+                wait = feedback_timeout if controlling else FAST_ESTOP_WAIT_S
+            readings = self.backend.read(k, wait)
             now = time.perf_counter_ns()
             if readings is not None:
                 last_fresh = now
-            elif self.phase != ESTOP and (now - last_fresh) / 1e9 >= feedback_timeout:
+            elif controlling and (now - last_fresh) / 1e9 >= feedback_timeout:
                 self._set(
                     ESTOP,
                     "fault",
@@ -285,43 +309,58 @@ class RunEngine:
                 cmd, at_rest = self._stop_command(latest)
                 if at_rest:
                     cmd, enable = (0.0, 0.0), False
-                    self.phase = SAFE
+                    self.phase, settle = SETTLING, 0
                 elif time.monotonic() - stop_started > self.bench.safety.stop_timeout_s:
                     self._set(ESTOP, self.reason or "fault", "controlled stop timed out")
             else:
                 cmd, enable = (0.0, 0.0), False
             if self.phase == ESTOP:
                 cmd, enable = (0.0, 0.0), False
-                self.backend.send_estop()
                 if stop_started is None:
                     stop_started = time.monotonic()
                 if latest is not None and self._drives_at_rest(latest):
-                    self.phase = SAFE
+                    self.phase, settle = SETTLING, 0
                 elif time.monotonic() - stop_started > ESTOP_TIMEOUT_S:
                     self.detail += "; safe state not confirmed (no feedback)"
                     break
-            self._check_limits(latest, cmd, omega_ref, dt)
-            if self.phase == ESTOP:
+            if self.phase == SETTLING:
                 cmd, enable = (0.0, 0.0), False
+                settle += 1
+                if (
+                    settle >= SETTLE_TICKS
+                    and latest is not None
+                    and all(s == DRIVE_OFF for s in latest.drive_status)
+                ):
+                    self.phase = SAFE
+            self._check_limits(latest, cmd, omega_ref, dt)
+            if self.phase == ESTOP:  # the e-stop frame first: the drives brake, then torque off
+                cmd, enable = (0.0, 0.0), False
+                self.backend.send_estop()
             step = self.backend.resolution[R_COMMAND]  # record the command as it is sent
             cmd = (quantise(float(cmd[0]), step), quantise(float(cmd[1]), step))
             self.backend.send_command(k, cmd, enable)
             if k % HEARTBEAT_TICKS == 0:
                 self.backend.heartbeat(STATE_CODE[self.phase])
             self._prev_cmd = (float(cmd[0]), float(cmd[1]))
-            block.append(self._row(k, latest, omega_ref, cmd, running))
+            block.append(self._row(k, latest, omega_ref, cmd, running and self.phase == RUNNING))
             if len(block) >= BLOCK_TICKS:
                 recorder.put(np.array(block))
-                block = []
+                block.clear()
+                self._check_control_files()
             compute = time.perf_counter_ns() - t_work
             self.stats.record_tick(tick, compute, latest.rtt_ns if latest else None)
             if self.burst.update(tick.overrun) and self.phase == RUNNING:
                 self._set(STOPPING, "fault", "loop overrun burst")
             self.k += 1
-        if block:
-            recorder.put(np.array(block))
 
     # --- pieces -----------------------------------------------------------------------
+
+    def _check_control_files(self) -> None:
+        """``ddtv controller stop|estop DIR`` leaves a file in the run directory."""
+        if (self.out_dir / ESTOP_FILE).exists():
+            self.request_estop("e-stop", "e-stop from the command line")
+        elif (self.out_dir / STOP_FILE).exists():
+            self.request_stop("operator", "stop from the command line")
 
     def _latest(self) -> Readings | None:
         latest = getattr(self.backend, "latest", None)
@@ -339,7 +378,9 @@ class RunEngine:
             self._set(STOPPING, reason, detail)
 
     def _set(self, phase: str, reason: str | None, detail: str) -> None:
-        if self.phase == SAFE:
+        if self.phase in (SAFE, SETTLING) or (phase == ESTOP and self.phase == ESTOP):
+            if reason is not None and self.reason is None:
+                self.reason = reason  # at rest with torque off already: the safe state
             return
         if phase == ESTOP or self.phase == RUNNING:
             log.warning("%s at sample %d: %s", phase, self.k, detail)
@@ -451,6 +492,7 @@ class RunEngine:
         """After an exception: e-stop frames, zero demand, torque off, until the drives
         report rest (bounded in time); the lockstep simulator keeps stepping meanwhile."""
         deadline = time.monotonic() + ESTOP_TIMEOUT_S
+        settle = -1
         while time.monotonic() < deadline:
             try:
                 self.backend.send_estop()
@@ -458,9 +500,14 @@ class RunEngine:
                 r = self.backend.read(self.k, 0.02 if self.pace == "fast" else 0.002)
                 self.backend.send_command(self.k, (0.0, 0.0), False)
                 latest = r if r is not None else self._latest()
-                if latest is not None and self._drives_at_rest(latest):
-                    self.phase = SAFE
-                    return
+                self._block.append(self._row(self.k, latest, math.nan, (0.0, 0.0), False))
+                if settle < 0 and latest is not None and self._drives_at_rest(latest):
+                    settle = 0
+                if settle >= 0:
+                    settle += 1
+                    if settle >= SETTLE_TICKS:
+                        self.phase = SAFE
+                        return
                 self.k += 1
                 if self.pace != "fast":
                     time.sleep(self.h)

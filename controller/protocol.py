@@ -1,0 +1,373 @@
+"""The worker <-> server protocol: every message of the controller worker's websocket.
+
+One JSON object per websocket text message, told apart by its ``type`` field
+(a pydantic discriminated union). :func:`encode` turns a message into text, :func:`decode`
+(or :func:`decode_from_worker` / :func:`decode_from_server`, which accept one direction
+only) turns text into a message and raises :class:`ProtocolError` naming the field for
+anything else. Unknown fields are errors, so both ends notice a version skew.
+
+Connection and authentication
+    The worker connects to the server's websocket URL with the bench's token in the HTTP
+    upgrade request: ``Authorization: Bearer <token>`` (a header, never a message field, so
+    it is checked before any message is read and never lands in a message log). The server
+    rejects a bad token with HTTP 401/403 during the handshake; the worker retries with
+    backoff. Per-message compression is off (telemetry is numbers the server stores as
+    they come). The first message on every connection is the worker's ``hello``; a server
+    that cannot speak ``protocol_version`` closes the connection (code 1002 or 1008,
+    with the reason).
+
+Messages, worker -> server
+
+    ============  ==============================================================================
+    hello         protocol_version, bench (the worker's name), capabilities (the backend's
+                  ``BenchBackend.capabilities()``), software_version, active_run_id (the run
+                  going on, if any: after a reconnect the server learns it is still running)
+    run_state     run_id, state (queued, running, stopping, estop, completed, aborted,
+                  failed), reason (engine vocabulary, see :data:`REASONS`), detail, k (sample)
+    telemetry     run_id, seq (0, 1, 2, ... per run), first_k (index in ``run.csv`` of the
+                  batch's first row = its sample index k), columns (the run file's columns),
+                  rows (values, NaN as null)
+    alarm         run_id, k, t_s, quantity, level (warn, stop, estop), value, threshold
+    loop_stats    run_id, stats (``LoopStats.snapshot()``), about once a second while running
+    run_end       run_id, status (completed, aborted, failed), reason, detail, samples,
+                  safe_state, batches (telemetry batches of the run: seqs 0..batches-1),
+                  summary (the run's analysis, ``summary.json``)
+    heartbeat     time (worker's Unix time), active_run_id; about once a second and in answer
+                  to ``ping``
+    ============  ==============================================================================
+
+Messages, server -> worker
+
+    ============  ==============================================================================
+    start         run_id, profile (profile JSON), bench (bench JSON), cycle ({"builtin": name}
+                  or {"csv": text, "name": optional}), controller, pace (realtime, fast),
+                  initial_speed_kmh (null: the cycle's first target speed)
+    stop          run_id, reason (default operator), detail: controlled stop
+    estop         run_id (null: whatever runs), reason (default e-stop), detail
+    ack           run_id, seq: the highest seq such that the server has stored 0..seq (-1:
+                  none yet), ended: the server has stored the run's ``run_end``
+    ping          (nothing): the worker answers with ``heartbeat``
+    ============  ==============================================================================
+
+Delivery
+    Telemetry batches carry consecutive seqs per run. The worker keeps every batch until an
+    ``ack`` covers it and re-sends the unacknowledged ones after a reconnect, with the same
+    seq and the same values (rounded to the 9 significant digits of ``run.csv``, which is the
+    worker's authoritative record and where batches that no longer fit in memory are re-read
+    from). The server stores each seq once and ignores repeats. ``run_state``, ``alarm`` and
+    ``run_end`` that could not be sent wait for the next connection; ``run_end`` follows the
+    run's last batch and is re-sent on every new connection until an ``ack`` with
+    ``ended: true`` arrives, so the server answers each ``run_end`` with such an ``ack``;
+    a run whose batches and end are all acknowledged is forgotten by the worker (its files
+    stay).
+
+Runs
+    One at a time. A ``start`` is answered with ``run_state`` running once the run's engine
+    exists; if its profile, bench or cycle is bad, with ``run_state`` failed and ``run_end``
+    failed (detail: ``<where>: <field>: <rule>``). A ``start`` while another run is going
+    gets ``run_state`` failed with detail "bench busy" (and no ``run_end``: that run never
+    existed), as does one whose run directory already exists on the worker; a ``start`` for
+    a run the worker already has is ignored. ``stop``/``estop`` hand their reason and detail
+    to the engine (controlled stop / emergency stop). ``queued`` is the server's state; the
+    worker never sends it. The worker accepts messages up to 256 MiB (a 1 h cycle CSV).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Annotated, Any, Literal, TypeVar
+
+import numpy as np
+import numpy.typing as npt
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    TypeAdapter,
+    ValidationError,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
+
+from controller.control.records import LAWS
+
+PROTOCOL_VERSION = 1
+
+REASONS = ("operator", "e-stop", "limit", "fault", "lost link")
+"""Why a run stopped early (the engine's ``ABORT_REASONS``)."""
+
+Reason = Literal["operator", "e-stop", "limit", "fault", "lost link"]
+RunStateName = Literal["queued", "running", "stopping", "estop", "completed", "aborted", "failed"]
+EndStatus = Literal["completed", "aborted", "failed"]
+AlarmLevel = Literal["warn", "stop", "estop"]
+Pace = Literal["realtime", "fast"]
+
+RunId = Annotated[str, Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]{0,127}$")]
+"""A run's id, also its directory name on the worker: letters, digits, ``.``, ``_``, ``-``."""
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+Sample = Annotated[int, Field(ge=0)]
+Value = Finite | None
+M = TypeVar("M")
+
+
+class ProtocolError(ValueError):
+    """A message that is not one of the protocol's. ``field``: where (``telemetry.seq``,
+    ``type``, ``(document)``); ``rule``: what is wrong."""
+
+    def __init__(self, field: str, rule: str) -> None:
+        self.field = field
+        self.rule = rule
+        super().__init__(f"{field}: {rule}")
+
+
+class _Message(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
+
+
+# --- worker -> server ------------------------------------------------------------------
+
+
+class Hello(_Message):
+    type: Literal["hello"] = "hello"
+    protocol_version: int = PROTOCOL_VERSION
+    bench: Annotated[str, Field(min_length=1, max_length=128)]
+    capabilities: dict[str, Any] = Field(default_factory=dict)
+    software_version: str
+    active_run_id: RunId | None = None
+
+
+class RunState(_Message):
+    type: Literal["run_state"] = "run_state"
+    run_id: RunId
+    state: RunStateName
+    reason: Reason | None = None
+    detail: str = ""
+    k: Sample = 0
+
+
+class Telemetry(_Message):
+    type: Literal["telemetry"] = "telemetry"
+    run_id: RunId
+    seq: Annotated[int, Field(ge=0)]
+    first_k: Sample
+    columns: Annotated[list[str], Field(min_length=1)]
+    rows: Annotated[list[list[Value]], Field(min_length=1)]
+
+    @field_validator("rows")
+    @classmethod
+    def _rows_match_columns(cls, rows: list[list[Value]], info: ValidationInfo) -> Any:
+        columns = info.data.get("columns")
+        if columns is not None:
+            for i, row in enumerate(rows):
+                if len(row) != len(columns):
+                    raise ValueError(
+                        f"row {i} has {len(row)} values, the columns name {len(columns)}"
+                    )
+        return rows
+
+
+class Alarm(_Message):
+    type: Literal["alarm"] = "alarm"
+    run_id: RunId
+    k: Sample
+    t_s: Finite
+    quantity: Annotated[str, Field(min_length=1)]
+    level: AlarmLevel
+    value: Finite
+    threshold: Finite
+
+
+class LoopStatsMsg(_Message):
+    type: Literal["loop_stats"] = "loop_stats"
+    run_id: RunId
+    stats: dict[str, int | float | None]
+
+
+class RunEnd(_Message):
+    type: Literal["run_end"] = "run_end"
+    run_id: RunId
+    status: EndStatus
+    reason: Reason | None = None
+    detail: str = ""
+    samples: Sample = 0
+    safe_state: bool
+    batches: Annotated[int, Field(ge=0)] = 0
+    summary: dict[str, Any] = Field(default_factory=dict)
+
+
+class Heartbeat(_Message):
+    type: Literal["heartbeat"] = "heartbeat"
+    time: Finite
+    active_run_id: RunId | None = None
+
+
+# --- server -> worker ------------------------------------------------------------------
+
+
+class CycleSpec(_Message):
+    """Which cycle to run: a built-in one by name, or the text of a cycle CSV."""
+
+    builtin: Annotated[str, Field(min_length=1)] | None = None
+    csv: Annotated[str, Field(min_length=1)] | None = None
+    name: Annotated[str, Field(min_length=1, max_length=128)] | None = None
+    """For ``csv``: the cycle's name in the run's records (default ``run <run_id>``)."""
+
+    @model_validator(mode="after")
+    def _exactly_one(self) -> CycleSpec:
+        if (self.builtin is None) == (self.csv is None):
+            raise ValueError('exactly one of "builtin" and "csv" is required')
+        if self.builtin is not None and self.name is not None:
+            raise ValueError('"name" goes with "csv" only')
+        return self
+
+
+class Start(_Message):
+    type: Literal["start"] = "start"
+    run_id: RunId
+    profile: dict[str, Any]
+    bench: dict[str, Any]
+    cycle: CycleSpec
+    controller: str = "speed-tracking"
+    pace: Pace = "realtime"
+    initial_speed_kmh: Annotated[float, Field(ge=-150, le=150, allow_inf_nan=False)] | None = None
+
+    @field_validator("controller")
+    @classmethod
+    def _known_controller(cls, value: str) -> str:
+        if value not in LAWS:
+            raise ValueError(f"unknown controller (known: {', '.join(LAWS)})")
+        return value
+
+
+class Stop(_Message):
+    type: Literal["stop"] = "stop"
+    run_id: RunId
+    reason: Reason = "operator"
+    detail: str = "operator stop"
+
+
+class EStop(_Message):
+    type: Literal["estop"] = "estop"
+    run_id: RunId | None = None
+    reason: Reason = "e-stop"
+    detail: str = "emergency stop"
+
+
+class Ack(_Message):
+    type: Literal["ack"] = "ack"
+    run_id: RunId
+    seq: Annotated[int, Field(ge=-1)]
+    ended: bool = False
+    """The server has stored the run's ``run_end`` (the worker may forget the run)."""
+
+
+class Ping(_Message):
+    type: Literal["ping"] = "ping"
+
+
+WorkerMessage = Hello | RunState | Telemetry | Alarm | LoopStatsMsg | RunEnd | Heartbeat
+ServerMessage = Start | Stop | EStop | Ack | Ping
+Message = WorkerMessage | ServerMessage
+
+WORKER_MESSAGES: tuple[type[_Message], ...] = (
+    Hello,
+    RunState,
+    Telemetry,
+    Alarm,
+    LoopStatsMsg,
+    RunEnd,
+    Heartbeat,
+)
+SERVER_MESSAGES: tuple[type[_Message], ...] = (Start, Stop, EStop, Ack, Ping)
+
+_ANY: TypeAdapter[Message] = TypeAdapter(Annotated[Message, Field(discriminator="type")])
+_FROM_WORKER: TypeAdapter[WorkerMessage] = TypeAdapter(
+    Annotated[WorkerMessage, Field(discriminator="type")]
+)
+_FROM_SERVER: TypeAdapter[ServerMessage] = TypeAdapter(
+    Annotated[ServerMessage, Field(discriminator="type")]
+)
+
+
+def encode(msg: Message) -> str:
+    """The message as one line of JSON (NaN and infinity as null)."""
+    return msg.model_dump_json()
+
+
+def decode(text: str | bytes) -> Message:
+    """Any protocol message from its JSON text; :class:`ProtocolError` otherwise."""
+    return _validate(_ANY, text)
+
+
+def decode_from_worker(text: str | bytes) -> WorkerMessage:
+    """A worker -> server message (what the server reads)."""
+    return _validate(_FROM_WORKER, text)
+
+
+def decode_from_server(text: str | bytes) -> ServerMessage:
+    """A server -> worker message (what the worker reads)."""
+    return _validate(_FROM_SERVER, text)
+
+
+def _validate(adapter: TypeAdapter[M], text: str | bytes) -> M:
+    try:
+        return adapter.validate_json(text)
+    except ValidationError as err:
+        raise _protocol_error(err) from None
+
+
+def _protocol_error(err: ValidationError) -> ProtocolError:
+    first = err.errors(include_url=False)[0]
+    kind = first["type"]
+    loc = [str(p) for p in first["loc"]]
+    if kind == "json_invalid":
+        return ProtocolError("(document)", f"not valid JSON: {first['msg']}")
+    if kind in ("dict_type", "model_attributes_type") and not loc:
+        return ProtocolError("(document)", "must be a JSON object")
+    if kind == "union_tag_not_found":
+        return ProtocolError("type", "required field is missing")
+    if kind == "union_tag_invalid":
+        tag_ctx = first.get("ctx") or {}
+        return ProtocolError(
+            "type",
+            f"unknown message type {tag_ctx.get('tag', '')!r} here"
+            f" (expected one of {tag_ctx.get('expected_tags', '')})",
+        )
+    field = ".".join(loc) or "(message)"
+    if kind == "missing":
+        rule = "required field is missing"
+    elif kind == "extra_forbidden":
+        rule = "unknown field"
+    else:
+        rule = first["msg"]
+        ctx = first.get("ctx")
+        if ctx and "error" in ctx:
+            rule = str(ctx["error"])
+    return ProtocolError(field, rule)
+
+
+# --- rows ------------------------------------------------------------------------------
+
+
+def rows_to_json(block: npt.ArrayLike, digits: int = 9) -> list[list[float | None]]:
+    """Rows of numbers for a ``telemetry`` message: ``digits`` significant digits (those of
+    ``run.csv``, so a value reads the same from memory as re-read from the file), NaN and
+    infinity as None."""
+    array = np.asarray(block, dtype=np.float64)
+    if array.ndim != 2:
+        raise ValueError(f"rows must be a 2-D array, got {array.ndim}-D")
+    fmt = f".{digits}g"
+    return [
+        [float(format(v, fmt)) if math.isfinite(v) else None for v in row] for row in array.tolist()
+    ]
+
+
+def rows_to_array(rows: Sequence[Sequence[float | None]]) -> npt.NDArray[np.float64]:
+    """A ``telemetry`` message's rows as a float array, None as NaN."""
+    if not rows:
+        return np.empty((0, 0), dtype=np.float64)
+    return np.array(
+        [[math.nan if v is None else v for v in row] for row in rows], dtype=np.float64
+    ).reshape(len(rows), -1)

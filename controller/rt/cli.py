@@ -1,0 +1,146 @@
+"""``ddtv controller``: the worker process, a standalone run, and stop/e-stop of a run.
+
+    ddtv controller --server URL --token T [--bench NAME]     serve a campaign server
+    ddtv controller run --bench sim --profile 30t --cycle slopes --out DIR [--pace fast]
+    ddtv controller stop DIR | ddtv controller estop DIR      stop the run writing to DIR
+
+A standalone run e-stops on SIGINT (Ctrl-C) and SIGTERM; its directory then holds what was
+measured up to that point, marked with the reason.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+from controller.data.builtin import load_bench, load_cycle, load_profile
+from controller.data.errors import InputError
+from controller.hw.interface import BACKENDS, open_backend
+from controller.rt.engine import ESTOP_FILE, STOP_FILE, Outcome, RunEngine
+
+
+def add_backend_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--bench",
+        default="sim",
+        choices=list(BACKENDS),
+        help="bench backend: sim (simulated bench on a virtual CAN bus) or can",
+    )
+    p.add_argument("--can-interface", help="python-can interface (socketcan, pcan, ...)")
+    p.add_argument("--can-channel", help="python-can channel (can0, PCAN_USBBUS1, ...)")
+    p.add_argument("--can-bitrate", type=int, default=1_000_000)
+    p.add_argument("--can-config", help="python-can configuration file")
+
+
+def backend_options(args: argparse.Namespace, pace: str, log_path: Path) -> dict[str, Any]:
+    if args.bench == "sim":
+        return {"pace": pace, "log_path": log_path}
+    return {
+        "interface": args.can_interface,
+        "channel": args.can_channel,
+        "bitrate": args.can_bitrate,
+        "config_file": args.can_config,
+        "pace": pace,
+        "log_path": log_path,
+    }
+
+
+def add_run_arguments(sub: Any) -> None:
+    run = sub.add_parser("run", help="run one test standalone and write DIR")
+    add_backend_arguments(run)
+    run.add_argument("--profile", required=True, help="built-in name or profile JSON")
+    run.add_argument("--cycle", required=True, help="built-in name or cycle CSV")
+    run.add_argument(
+        "--bench-params",
+        default="paper",
+        help="bench parameters: built-in name or bench JSON (default paper)",
+    )
+    run.add_argument(
+        "--controller",
+        default="speed-tracking",
+        choices=["speed-tracking", "speed-tracking-paper", "imd"],
+    )
+    run.add_argument("--pace", default="realtime", choices=["realtime", "fast"])
+    run.add_argument("--initial-speed-kmh", type=float, default=None)
+    run.add_argument("--out", required=True, metavar="DIR")
+    run.add_argument("--json", action="store_true", help="print the summary as JSON")
+    for name, help_text in (
+        ("stop", "controlled stop of the run writing to DIR"),
+        ("estop", "emergency stop of the run writing to DIR"),
+    ):
+        p = sub.add_parser(name, help=help_text)
+        p.add_argument("dir", metavar="DIR")
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from controller.cli import dump_json, print_summary
+
+    if args.pace == "fast" and args.bench != "sim":
+        raise InputError("command line", "--pace", "fast pace is for the simulated bench only")
+    profile = load_profile(args.profile)
+    bench = load_bench(args.bench_params)
+    cycle = load_cycle(args.cycle, bench.sample_rate_hz)
+    out = Path(args.out)
+    backend = open_backend(args.bench, **backend_options(args, args.pace, out / "can.blf"))
+    engine = RunEngine(
+        backend,
+        profile,
+        bench,
+        cycle,
+        out,
+        law=args.controller,
+        pace=args.pace,
+        initial_speed_kmh=args.initial_speed_kmh,
+    )
+
+    def on_signal(signum: int, _frame: FrameType | None) -> None:
+        engine.request_estop("e-stop", f"signal {signal.Signals(signum).name}")
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        outcome = engine.run()
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+    summary = outcome.summary
+    if args.json:
+        dump_json(summary, sys.stdout)
+    else:
+        print(
+            f"run {outcome.label}: {outcome.detail}; {outcome.samples} samples "
+            f"({outcome.cycle_samples} of the cycle); safe state "
+            f"{'reached' if outcome.safe_state else 'NOT confirmed'}; files in {out}"
+        )
+        if outcome.cycle_samples > 1:
+            summary.setdefault("unstable_at_s", None)
+            print_summary(summary, sys.stdout)
+        ls = summary["loop_stats"]
+        print(
+            f"  loop     period error p99 {ls['period_error_p99_us']} us, p99.9 "
+            f"{ls['period_error_p999_us']} us, max {ls['period_error_max_us']} us, "
+            f"overruns {ls['overruns']}; compute p99 {ls['compute_p99_us']} us"
+        )
+    return exit_code(outcome)
+
+
+def exit_code(outcome: Outcome) -> int:
+    """0 completed, 4 aborted (stop paths), 5 failed or no safe state confirmed."""
+    if outcome.status == "completed" and outcome.safe_state:
+        return 0
+    if outcome.status == "aborted" and outcome.safe_state:
+        return 4
+    return 5
+
+
+def cmd_stop_file(args: argparse.Namespace) -> int:
+    directory = Path(args.dir)
+    if not (directory / "meta.json").is_file():
+        raise InputError(str(directory), "DIR", "not a run directory (no meta.json)")
+    name = ESTOP_FILE if args.action == "estop" else STOP_FILE
+    (directory / name).touch()
+    print(f"{args.action} requested for the run in {directory}")
+    return 0

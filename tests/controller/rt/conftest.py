@@ -1,0 +1,24 @@
+"""Fixtures for real-time runs on the simulated bench."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from controller.data.builtin import load_cycle
+from controller.data.cycle import Cycle, validate_cycle
+
+
+def part_of(name: str, seconds: float) -> Cycle:
+    """The first ``seconds`` of a built-in cycle (fast-pace runs cost ~1.3 ms a sample)."""
+    full = load_cycle(name)
+    n = round(seconds * 500) + 1
+    return validate_cycle(
+        f"{name}[:{seconds:g}s]",
+        {
+            "t_s": np.array(full.t_s[:n]),
+            "slope_deg": np.array(full.slope_deg[:n]),
+            "v_target_kmh": np.array(full.v_target_kmh[:n])
+            if full.v_target_kmh is not None
+            else np.zeros(n),
+        },
+    )

@@ -1,0 +1,85 @@
+"""A run over the virtual CAN bus: same numbers as the batch simulator, and its records."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import can
+import numpy as np
+import pytest
+
+from controller.analysis.summary import summarise
+from controller.data.bench import BenchConfig
+from controller.data.builtin import load_bench, load_profile
+from controller.data.profile import VehicleProfile
+from controller.hw import codec
+from controller.hw.sim_backend import SimBackend
+from controller.rt.engine import RunEngine
+from controller.rt.recorder import RUN_FILE_COLUMNS
+from controller.sim import simulate
+from tests.controller.rt.conftest import part_of
+
+
+@pytest.mark.parametrize("bench_name", ["paper", "combined"])
+def test_fast_run_over_the_bus_equals_the_batch_simulation(tmp_path: Path, bench_name: str) -> None:
+    """Same code, same numbers: the worker's run over python-can's virtual bus with the
+    simulated bench gives the batch run's mu summary (the batch run modelling the CAN
+    signals' resolution), sample for sample."""
+    profile, bench = load_profile("30t"), load_bench(bench_name)
+    cycle = part_of("slopes", 16.0)  # includes the 4 -> 8 deg step at 15 s
+    backend = SimBackend(pace="fast")
+    outcome = RunEngine(backend, profile, bench, cycle, tmp_path, pace="fast").run()
+    batch = summarise(simulate(profile, bench, cycle, resolution=backend.resolution))
+    assert outcome.status == "completed" and outcome.safe_state
+    assert outcome.cycle_samples == cycle.n_samples
+    for kind in ("raw", "filtered"):
+        ours, theirs = outcome.summary["mu"][kind], batch["mu"][kind]
+        assert ours["n_included"] == theirs["n_included"]
+        assert ours["within_2pct"] == theirs["within_2pct"]
+        for key in ("mean_pct", "rms_pct", "max_abs_pct"):
+            assert ours[key] == pytest.approx(theirs[key], rel=1e-9, abs=1e-12)
+
+
+def test_run_directory_holds_the_record(
+    tmp_path: Path, profile_30t: VehicleProfile, paper_bench: BenchConfig
+) -> None:
+    cycle = part_of("straight", 4.0)
+    outcome = RunEngine(
+        SimBackend(pace="fast", log_path=tmp_path / "can.blf"),
+        profile_30t,
+        paper_bench,
+        cycle,
+        tmp_path,
+        pace="fast",
+    ).run()
+    rows = np.genfromtxt(tmp_path / "run.csv", delimiter=",", names=True)
+    assert list(rows.dtype.names or ()) == list(RUN_FILE_COLUMNS)
+    assert rows.shape[0] == outcome.samples
+    assert (rows["run_state"][: cycle.n_samples] == 1).all()  # then stopping
+    assert (rows["run_state"][cycle.n_samples : -1] == 2).all()
+    assert rows["run_state"][-1] == 0  # the safe state: torque off, at rest
+    np.testing.assert_array_equal(rows["k"], np.arange(outcome.samples))
+    meta = json.loads((tmp_path / "meta.json").read_text())
+    assert meta["status"] == "completed" and meta["safe_state"] is True
+    assert meta["cycle"]["sha256"] == cycle.sha256
+    stats = json.loads((tmp_path / "loop_stats.json").read_text())
+    assert stats["ticks"] == outcome.samples and "period_error_p99_us" in stats
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["n_samples"] == cycle.n_samples
+    # the CAN log reads back with python-can and decodes with the repository's DBC
+    names: set[str] = set()
+    with can.LogReader(str(tmp_path / "can.blf")) as reader:
+        for i, msg in enumerate(reader):
+            names.add(codec.decode(msg.arbitration_id, bytes(msg.data))[0])
+            if i > 20_000:
+                break
+    assert {
+        "DynoTorqueCmd_L",
+        "DynoTorqueCmd_R",
+        "TorqueSensor_L",
+        "SpeedSensor_R",
+        "DriverDemand_L",
+        "DriveFeedback_R",
+        "Heartbeat_Ctrl",
+    } <= names
