@@ -34,7 +34,7 @@ check: lint test
 
 ## bench: performance figures (prints them; no pass/fail timing in unit tests).
 bench: install
-	$(BIN)/python bench/run.py
+	$(BIN)/python -m bench.run
 
 clean:
 	rm -rf $(VENV) .mypy_cache .ruff_cache .pytest_cache

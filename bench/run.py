@@ -133,3 +133,9 @@ def main() -> None:
 
 if __name__ == "__main__":
     main()
+    from bench import rt_loop, rt_pacer
+
+    print()
+    rt_pacer.main(10.0)
+    print()
+    rt_loop.main(60.0)

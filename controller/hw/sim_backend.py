@@ -109,6 +109,9 @@ class SimBenchThread(threading.Thread):
             self.bus.shutdown()
 
     def _run_clocked(self) -> None:
+        # its own clock, half a period out of phase with the controller's (which starts as
+        # this thread does): the two do not wake at the same instant and wait on each other
+        time.sleep(0.5 * self.hardware.h)
         pacer = Pacer(self.hardware.h)
         pacer.start()
         while not self.stop_event.is_set():

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from controller.control.step import controller_step as real_step
 from controller.data.bench import BenchConfig
 from controller.data.profile import VehicleProfile
 from controller.hw.interface import DRIVE_OFF, DRIVE_WATCHDOG
@@ -212,14 +213,13 @@ def test_exception_in_the_loop(
     paper_bench: BenchConfig,
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    real_step = engine_module.controller_step
     calls = {"n": 0}
 
     def failing_step(*args: Any) -> tuple[float, float]:
         calls["n"] += 1
         if calls["n"] == 1500:
             raise RuntimeError("injected fault")
-        return real_step(*args)  # type: ignore[no-any-return]
+        return real_step(*args)
 
     monkeypatch.setattr(engine_module, "controller_step", failing_step)
     backend, outcome, _ = run(tmp_path, profile_30t, paper_bench, seconds=6.0)
@@ -235,14 +235,13 @@ def test_loop_overrun_burst(
     paper_bench: BenchConfig,
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    real_step = engine_module.controller_step
     calls = {"n": 0}
 
     def slow_step(*args: Any) -> tuple[float, float]:
         calls["n"] += 1
         if calls["n"] > 300:
             time.sleep(0.003)  # longer than the 2 ms period
-        return real_step(*args)  # type: ignore[no-any-return]
+        return real_step(*args)
 
     monkeypatch.setattr(engine_module, "controller_step", slow_step)
     bench = bench_with(
