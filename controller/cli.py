@@ -218,6 +218,7 @@ def build_parser() -> argparse.ArgumentParser:
     ctl.add_argument("--server", help="campaign server websocket URL")
     ctl.add_argument("--token", help="the bench's access token")
     ctl.add_argument("--runs-dir", default="runs", help="where run directories are written")
+    ctl.add_argument("--name", default=None, help="this bench's name for the server")
     actions = ctl.add_subparsers(dest="action", parser_class=_Parser)
     add_run_arguments(actions)
     ctl.set_defaults(func=cmd_controller)
@@ -266,12 +267,6 @@ def cmd_controller(args: argparse.Namespace) -> int:
         return rt_cli.cmd_run(args)
     if args.action in ("stop", "estop"):
         return rt_cli.cmd_stop_file(args)
-    if not args.server or not args.token:
-        raise InputError(
-            "command line",
-            "ddtv controller",
-            "--server and --token are required (or use: ddtv controller run ...)",
-        )
     from controller import worker
 
     return int(worker.run_controller(args))
