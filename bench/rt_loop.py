@@ -16,6 +16,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -39,7 +40,7 @@ def write_cycle(path: Path, seconds: float) -> None:
     )
 
 
-def one_run(cycle: Path, out: Path, loaded: bool) -> dict[str, float]:
+def one_run(cycle: Path, out: Path, loaded: bool) -> dict[str, Any]:
     load = subprocess.Popen([sys.executable, "-c", "while True: pass"]) if loaded else None
     try:
         before = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -70,7 +71,7 @@ def one_run(cycle: Path, out: Path, loaded: bool) -> dict[str, float]:
         if load is not None:
             load.kill()
             load.wait()
-    stats = json.loads((out / "loop_stats.json").read_text())
+    stats: dict[str, Any] = json.loads((out / "loop_stats.json").read_text())
     meta = json.loads((out / "meta.json").read_text())
     cpu = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
     stats["cpu_pct_of_one_core"] = 100.0 * cpu / wall
