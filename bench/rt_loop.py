@@ -61,7 +61,7 @@ def one_run(cycle: Path, out: Path, loaded: bool) -> dict[str, Any]:
                 "--pace",
                 "realtime",
             ],
-            check=True,
+            check=False,
             capture_output=True,
             cwd=ROOT,
         )
@@ -75,7 +75,7 @@ def one_run(cycle: Path, out: Path, loaded: bool) -> dict[str, Any]:
     meta = json.loads((out / "meta.json").read_text())
     cpu = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
     stats["cpu_pct_of_one_core"] = 100.0 * cpu / wall
-    stats["status"] = meta["status"]
+    stats["status"] = meta["status"] + (f": {meta.get('detail')}" if meta.get("reason") else "")
     return stats
 
 

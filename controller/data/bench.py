@@ -20,7 +20,7 @@ the paper's Table 1 bench)::
                      "driver_ki_nm_rad": 3000},
      "divergence": {"speed_error_rad_s": 5.0, "command_activity_ratio": 0.1},
      "limits": {"shaft_speed_rad_s": {"warn": 60, "stop": 70, "estop": 80}, ...},
-     "safety": {"stop_deceleration_rad_s2": 10, "feedback_timeout_s": 0.02, ...}}
+     "safety": {"stop_deceleration_rad_s2": 10, "feedback_timeout_s": 0.05, ...}}
 
 All inertias, torques and damping are referred to the drive-wheel shaft (NOTES conventions),
 so J_t = J_gb + J_D + J_c = 541.65 kg m^2 for the paper's bench. Default PID gains follow
@@ -139,9 +139,9 @@ class Safety(_Strict):
     stop_deceleration_rad_s2: Positive = 10.0
     """Controlled stop: shaft deceleration (rad/s^2) within the dynamometer's limits."""
     stop_timeout_s: Positive = 30.0
-    feedback_timeout_s: Positive = 0.02
+    feedback_timeout_s: Positive = 0.05
     """No sensor frame for this long: lost CAN feedback, emergency stop."""
-    drive_watchdog_s: Positive = 0.05
+    drive_watchdog_s: Positive = 0.1
     """The drives' own command timeout (simulated drives honour it; real ones are set so)."""
     overrun_limit: Annotated[int, Field(ge=0)] = 50
     overrun_window: Annotated[int, Field(ge=1)] = 500

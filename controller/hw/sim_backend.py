@@ -274,7 +274,7 @@ class SimBackend(CanBackend):
     """``sim``: :class:`CanBackend` on a private virtual channel plus the simulated bench.
 
     Options: ``pace`` (``realtime`` or ``fast``), ``log_path``, ``watchdog_s`` (the drives'
-    command timeout, default 0.05 s), ``faults`` (:class:`Faults`).
+    command timeout; default: the bench's safety.drive_watchdog_s), ``faults`` (:class:`Faults`).
     """
 
     name = "sim"
@@ -284,7 +284,7 @@ class SimBackend(CanBackend):
         *,
         pace: str = "realtime",
         log_path: Path | None = None,
-        watchdog_s: float = 0.05,
+        watchdog_s: float | None = None,
         faults: Faults | None = None,
         **_: Any,
     ) -> None:
@@ -315,7 +315,11 @@ class SimBackend(CanBackend):
 
             self.can_log = CanLog(self.log_path)
         self.thread = SimBenchThread(
-            self.channel, hardware, self.pace, self.watchdog_s, self.faults
+            self.channel,
+            hardware,
+            self.pace,
+            self.watchdog_s if self.watchdog_s is not None else setup.bench.safety.drive_watchdog_s,
+            self.faults,
         )
         self.thread.start()
         first = self.read(-1, 1.0)
