@@ -288,7 +288,8 @@ class SimBackend(CanBackend):
         faults: Faults | None = None,
         **_: Any,
     ) -> None:
-        self.channel = f"ddtv-sim-{uuid.uuid4().hex[:8]}"
+        # no trailing digits: log writers read those as a channel number (BLF: 16 bits)
+        self.channel = f"ddtv-sim-{uuid.uuid4().hex[:8]}-bus"
         super().__init__(interface="virtual", channel=self.channel, pace=pace, log_path=log_path)
         self.config["receive_own_messages"] = False
         self.watchdog_s = watchdog_s
