@@ -31,7 +31,7 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
@@ -148,6 +148,12 @@ class Safety(_Strict):
     """More than ``overrun_limit`` overruns within ``overrun_window`` ticks: controlled stop."""
     on_server_link_lost: Literal["finish", "stop"] = "stop"
     server_link_timeout_s: Positive = 2.0
+
+    @model_validator(mode="after")
+    def _burst_fits_window(self) -> Safety:
+        if self.overrun_limit >= self.overrun_window:
+            raise ValueError("overrun_limit: must be smaller than overrun_window")
+        return self
 
 
 class BenchConfig(_Strict):
