@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -20,6 +19,7 @@ from controller import __version__
 from controller.control.records import LAWS
 from controller.data.builtin import load_bench, load_cycle, load_profile
 from controller.data.errors import InputError
+from controller.jsonsafe import json_safe
 from controller.physics.eri import eri_breakdown
 
 EXIT_OK, EXIT_INPUT, EXIT_UNSTABLE = 0, 2, 3
@@ -36,19 +36,8 @@ def _json_default(value: object) -> object:
     raise TypeError(f"not JSON serialisable: {type(value).__name__}")
 
 
-def _clean(value: Any) -> Any:
-    """NaN and infinity become null so the output is strict JSON."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _clean(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_clean(v) for v in value]
-    return value
-
-
 def dump_json(doc: Any, out: TextIO) -> None:
-    json.dump(_clean(doc), out, indent=2, default=_json_default, allow_nan=False)
+    json.dump(json_safe(doc), out, indent=2, default=_json_default, allow_nan=False)
     out.write("\n")
 
 

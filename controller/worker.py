@@ -33,7 +33,6 @@ import asyncio
 import contextlib
 import functools
 import logging
-import math
 import os
 import signal
 import socket
@@ -60,6 +59,7 @@ from controller.data.cycle import Cycle, parse_cycle_csv
 from controller.data.errors import InputError, from_validation_error
 from controller.data.profile import VehicleProfile
 from controller.hw.interface import BenchBackend, open_backend
+from controller.jsonsafe import json_safe
 from controller.protocol import (
     REASONS,
     Ack,
@@ -358,19 +358,6 @@ def _reason(value: object) -> Reason | None:
     return cast(Reason, value) if value in REASONS else "fault"
 
 
-def _clean(value: Any) -> Any:
-    """JSON-ready: NaN and infinity as None, numpy scalars as Python numbers."""
-    if isinstance(value, np.generic):
-        value = value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {str(k): _clean(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_clean(v) for v in value]
-    return value
-
-
 # --- the worker ------------------------------------------------------------------------
 
 
@@ -439,7 +426,7 @@ class Worker:
         self._send_lock = asyncio.Lock()
         self.bench_name = bench_name
         self._backend_factory = backend_factory
-        self.capabilities = _clean(self._probe_capabilities(backend_factory))
+        self.capabilities = json_safe(self._probe_capabilities(backend_factory))
         watch = asyncio.create_task(self._watch_link(), name="ddtv-link-watch")
         delay = self.backoff_initial_s
         try:
@@ -580,7 +567,7 @@ class Worker:
                 await self._send(ws, self._heartbeat())
                 run = self.active
                 if run is not None and run.engine is not None and not run.done:
-                    stats = _clean(run.engine.stats.snapshot())
+                    stats = json_safe(run.engine.stats.snapshot())
                     await self._send(ws, LoopStatsMsg(run_id=run.run_id, stats=stats))
                 next_tick = now + self.stats_interval_s
             timeout = max(0.0, next_tick - time.monotonic())
@@ -833,7 +820,7 @@ class Worker:
             samples=outcome.samples,
             safe_state=outcome.safe_state,
             batches=run.outbox.next_seq,
-            summary=_clean(outcome.summary),
+            summary=json_safe(outcome.summary),
         )
         log.info("run %s ended: %s, %s", run.run_id, outcome.label, outcome.detail)
         self._ended(run)
@@ -895,23 +882,9 @@ def add_controller_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def backend_options(args: argparse.Namespace, pace: str, log_path: Path | None) -> dict[str, Any]:
-    """Options of ``open_backend`` from the command line."""
-    options: dict[str, Any] = {"pace": pace, "log_path": log_path}
-    if args.bench != "sim":
-        for key, attr in (
-            ("interface", "can_interface"),
-            ("channel", "can_channel"),
-            ("bitrate", "can_bitrate"),
-            ("config_file", "can_config"),
-        ):
-            value = getattr(args, attr, None)
-            if value is not None:
-                options[key] = value
-    return options
-
-
 def _open_backend(args: argparse.Namespace, pace: str, log_path: Path | None) -> BenchBackend:
+    from controller.rt.cli import backend_options
+
     return open_backend(args.bench, **backend_options(args, pace, log_path))
 
 

@@ -36,17 +36,20 @@ def add_backend_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--can-config", help="python-can configuration file")
 
 
-def backend_options(args: argparse.Namespace, pace: str, log_path: Path) -> dict[str, Any]:
-    if args.bench == "sim":
-        return {"pace": pace, "log_path": log_path}
-    return {
-        "interface": args.can_interface,
-        "channel": args.can_channel,
-        "bitrate": args.can_bitrate,
-        "config_file": args.can_config,
-        "pace": pace,
-        "log_path": log_path,
-    }
+def backend_options(args: argparse.Namespace, pace: str, log_path: Path | None) -> dict[str, Any]:
+    """Options of ``open_backend`` from the command line (CAN options only for ``can``)."""
+    options: dict[str, Any] = {"pace": pace, "log_path": log_path}
+    if args.bench != "sim":
+        for key, attr in (
+            ("interface", "can_interface"),
+            ("channel", "can_channel"),
+            ("bitrate", "can_bitrate"),
+            ("config_file", "can_config"),
+        ):
+            value = getattr(args, attr, None)
+            if value is not None:
+                options[key] = value
+    return options
 
 
 def add_run_arguments(sub: Any) -> None:

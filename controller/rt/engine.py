@@ -46,6 +46,7 @@ from controller.data.cycle import Cycle
 from controller.data.profile import VehicleProfile
 from controller.data.rundata import COL, RUN_COLUMNS
 from controller.hw.interface import DRIVE_OFF, RUN_STATE, BenchBackend, Readings, RunSetup
+from controller.jsonsafe import json_safe
 from controller.rt.limits import Violation, check_limits, worst_level
 from controller.rt.pacer import make_pacer
 from controller.rt.recorder import RUN_FILE_COLUMNS, Recorder
@@ -213,7 +214,7 @@ class RunEngine:
             summary,
             self.alarms,
         )
-        (self.out_dir / "summary.json").write_text(json.dumps(_clean(summary), indent=2))
+        (self.out_dir / "summary.json").write_text(json.dumps(json_safe(summary), indent=2))
         self._write_meta(outcome.label, outcome)
         return outcome
 
@@ -544,14 +545,4 @@ class RunEngine:
                     "alarms": outcome.alarms,
                 }
             )
-        (self.out_dir / "meta.json").write_text(json.dumps(_clean(meta), indent=2))
-
-
-def _clean(value: Any) -> Any:
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _clean(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_clean(v) for v in value]
-    return value
+        (self.out_dir / "meta.json").write_text(json.dumps(json_safe(meta), indent=2))
