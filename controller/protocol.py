@@ -92,6 +92,7 @@ from pydantic import (
 )
 
 from controller.control.records import LAWS
+from controller.data.errors import first_problem
 
 PROTOCOL_VERSION = 1
 
@@ -335,17 +336,7 @@ def _protocol_error(err: ValidationError) -> ProtocolError:
             f"unknown message type {tag_ctx.get('tag', '')!r} here"
             f" (expected one of {tag_ctx.get('expected_tags', '')})",
         )
-    field = ".".join(loc) or "(message)"
-    if kind == "missing":
-        rule = "required field is missing"
-    elif kind == "extra_forbidden":
-        rule = "unknown field"
-    else:
-        rule = first["msg"]
-        ctx = first.get("ctx")
-        if ctx and "error" in ctx:
-            rule = str(ctx["error"])
-    return ProtocolError(field, rule)
+    return ProtocolError(*first_problem(err, "(message)"))
 
 
 # --- rows ------------------------------------------------------------------------------

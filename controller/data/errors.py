@@ -15,23 +15,30 @@ class InputError(ValueError):
         super().__init__(f"{source}: {field}: {rule}")
 
 
-def from_validation_error(source: str, err: ValidationError) -> InputError:
-    """Turn the first problem pydantic found into an :class:`InputError`."""
+def first_problem(err: ValidationError, default_field: str) -> tuple[str, str]:
+    """(field, rule) of the first problem pydantic found; ``default_field`` when the problem
+    is the whole document. Shared by the file formats and the worker protocol."""
     first = err.errors()[0]
-    field = ".".join(str(p) for p in first["loc"]) or "(document)"
+    field = ".".join(str(p) for p in first["loc"]) or default_field
     kind = first["type"]
     if kind == "missing":
-        rule = "required field is missing"
-    elif kind == "extra_forbidden":
-        rule = "unknown field"
-    else:
-        rule = first["msg"]
-        ctx = first.get("ctx")
-        if ctx and "error" in ctx:
-            rule = str(ctx["error"])
-            # a rule on several fields names the one it is about: "field: rule"
-            name, sep, rest = rule.partition(": ")
-            if sep and name.isidentifier():
-                field = name if field == "(document)" else f"{field}.{name}"
-                rule = rest
+        return field, "required field is missing"
+    if kind == "extra_forbidden":
+        return field, "unknown field"
+    ctx = first.get("ctx")
+    if ctx and "error" in ctx:
+        return field, str(ctx["error"])
+    return field, first["msg"]
+
+
+def from_validation_error(source: str, err: ValidationError) -> InputError:
+    """Turn the first problem pydantic found into an :class:`InputError`."""
+    field, rule = first_problem(err, "(document)")
+    ctx = err.errors()[0].get("ctx")
+    if ctx and "error" in ctx:
+        # a rule on several fields names the one it is about: "field: rule"
+        name, sep, rest = rule.partition(": ")
+        if sep and name.isidentifier():
+            field = name if field == "(document)" else f"{field}.{name}"
+            rule = rest
     return InputError(source, field, rule)
