@@ -221,6 +221,10 @@ def build_parser() -> argparse.ArgumentParser:
     val.add_argument("--controller", default="speed-tracking", choices=list(LAWS))
     val.add_argument("--json", action="store_true")
     val.set_defaults(func=cmd_validate_model)
+
+    from server.cli import add_server_commands
+
+    add_server_commands(sub)
     return parser
 
 

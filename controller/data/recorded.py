@@ -56,6 +56,17 @@ def parse_recorded_stream(
     source: str, stream: BinaryIO, sample_rate_hz: float = 500.0
 ) -> Recording:
     columns, _, skipped = read_csv_columns(source, stream)
+    return recording_from_columns(source, columns, sample_rate_hz, skipped)
+
+
+def recording_from_columns(
+    source: str,
+    columns: dict[str, FloatArray],
+    sample_rate_hz: float = 500.0,
+    skipped: list[int] | None = None,
+) -> Recording:
+    """A recording from named columns (a CSV's, or an MDF4 file's channels): the same
+    names and rules as the CSV."""
     names = list(columns)
     for required in ("t_s", "slope_deg"):
         if required not in names:

@@ -91,3 +91,12 @@ def load_cycle(ref: str, sample_rate_hz: float = 500.0) -> Cycle:
     if not path.is_file():
         _read("cycles", ".csv", ref)  # raises the "no such file" error
     return load_cycle_file(path, sample_rate_hz)
+
+
+def builtin_cycle_csv(name: str) -> bytes:
+    """The CSV text of a built-in cycle, as shipped."""
+    if name not in cycle_names():
+        raise InputError(
+            name, "(file)", f"no built-in cycle (built-in: {', '.join(cycle_names())})"
+        )
+    return _read("cycles", ".csv", name)[1]

@@ -1,0 +1,1 @@
+"""The REST API (``/api``) and the websockets (``/ws``): one router per resource."""

@@ -1,0 +1,93 @@
+"""Typed dependencies: the database session, who is asking, and role checks."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from typing import TYPE_CHECKING, Annotated
+
+from fastapi import Depends, HTTPException, Request, WebSocket
+from sqlalchemy.orm import Session
+
+from server.auth import SESSION_COOKIE, Principal, find_token, principal_for, touch
+
+if TYPE_CHECKING:
+    from server.context import AppContext
+
+
+def get_ctx(request: Request) -> AppContext:
+    ctx: AppContext = request.app.state.ctx
+    return ctx
+
+
+CtxDep = Annotated["AppContext", Depends(get_ctx)]
+
+
+def get_db(request: Request) -> Iterator[Session]:
+    """One session per request, committed when the endpoint returns without an error and
+    before the response is sent (``scope="function"``), so the next request sees it. An
+    endpoint may commit earlier itself (before it tells the hub, say)."""
+    ctx = get_ctx(request)
+    with ctx.sessions() as session:
+        try:
+            yield session
+            session.commit()
+        except BaseException:
+            session.rollback()
+            raise
+
+
+DbDep = Annotated[Session, Depends(get_db, scope="function")]
+
+
+def bearer(header: str | None) -> str | None:
+    if not header:
+        return None
+    scheme, _, value = header.partition(" ")
+    return value.strip() if scheme.lower() == "bearer" and value.strip() else None
+
+
+def principal_from(db: Session, authorization: str | None, cookie: str | None) -> Principal | None:
+    """The user or token behind an ``Authorization: Bearer`` header or a session cookie."""
+    secret = bearer(authorization)
+    if secret is not None:
+        row = find_token(db, secret, ("api", "session"))
+    elif cookie:
+        row = find_token(db, cookie, ("session",))
+    else:
+        return None
+    if row is None:
+        return None
+    touch(db, row)
+    return principal_for(row)
+
+
+def get_principal(request: Request, db: DbDep) -> Principal:
+    found = principal_from(
+        db, request.headers.get("authorization"), request.cookies.get(SESSION_COOKIE)
+    )
+    if found is None:
+        raise HTTPException(
+            401,
+            detail="sign in, or send Authorization: Bearer TOKEN",
+            headers={"WWW-Authenticate": "Bearer"},
+        )
+    return found
+
+
+def require(role: str) -> object:
+    def check(principal: Annotated[Principal, Depends(get_principal)]) -> Principal:
+        if not principal.allows(role):
+            raise HTTPException(403, detail=f"needs the {role} role (you are {principal.role})")
+        return principal
+
+    return Depends(check)
+
+
+SignedIn = Annotated[Principal, Depends(get_principal)]
+Viewer = Annotated[Principal, require("viewer")]
+Operator = Annotated[Principal, require("operator")]
+Admin = Annotated[Principal, require("admin")]
+
+
+def websocket_principal(ws: WebSocket, db: Session) -> Principal | None:
+    return principal_from(db, ws.headers.get("authorization"), ws.cookies.get(SESSION_COOKIE))

@@ -1,0 +1,202 @@
+"""Sign-in, sessions, users and API tokens."""
+
+from __future__ import annotations
+
+from datetime import timedelta
+from typing import Annotated, Any
+
+from fastapi import APIRouter, HTTPException, Query, Response
+from fastapi.responses import RedirectResponse
+from pydantic import BaseModel, ConfigDict, Field
+from sqlalchemy import select
+
+from server.api.deps import Admin, CtxDep, DbDep, SignedIn
+from server.auth import SESSION_COOKIE, find_token, hash_password, new_token, verify_password
+from server.db.models import ROLES, Token, User
+from server.db.runstore import iso
+from server.errors import conflict, not_found
+
+router = APIRouter(tags=["auth"])
+
+Role = Annotated[str, Field(pattern="^(viewer|operator|admin)$")]
+Username = Annotated[str, Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9._@-]+$")]
+Password = Annotated[str, Field(min_length=8, max_length=200)]
+
+
+class Login(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    username: Annotated[str, Field(min_length=1, max_length=64)]
+    password: Annotated[str, Field(min_length=1, max_length=200)]
+
+
+class UserCreate(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    username: Username
+    password: Password
+    role: Role = "viewer"
+
+
+class UserUpdate(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    password: Password | None = None
+    role: Role | None = None
+    disabled: bool | None = None
+
+
+class PasswordChange(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    password: Password
+
+
+class TokenCreate(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    role: Role = "viewer"
+    name: Annotated[str, Field(max_length=128)] = ""
+
+
+def user_public(user: User) -> dict[str, Any]:
+    return {
+        "id": user.id,
+        "username": user.username,
+        "role": user.role,
+        "disabled": user.disabled,
+        "has_password": user.password_hash is not None,
+        "created_at": iso(user.created_at),
+    }
+
+
+def _set_session(ctx: CtxDep, db: DbDep, response: Response, user: User) -> None:
+    hours = ctx.settings.session_hours
+    secret, _ = new_token(
+        db, "session", user.role, user_id=user.id, lifetime=timedelta(hours=hours)
+    )
+    response.set_cookie(
+        SESSION_COOKIE,
+        secret,
+        max_age=int(hours * 3600),
+        httponly=True,
+        samesite="strict",
+        secure=ctx.settings.secure_cookies,
+        path="/",
+    )
+
+
+@router.get("/api/health")
+def health() -> dict[str, str]:
+    """Always ``{"status": "ok"}`` while the server runs; no sign-in needed."""
+    return {"status": "ok"}
+
+
+@router.post("/api/auth/login")
+def login(body: Login, ctx: CtxDep, db: DbDep, response: Response) -> dict[str, Any]:
+    """Check the password and set the session cookie (HttpOnly, SameSite=Strict)."""
+    user = db.scalars(select(User).where(User.username == body.username)).first()
+    if user is None or user.disabled or not verify_password(user.password_hash, body.password):
+        raise HTTPException(401, detail="wrong username or password")
+    _set_session(ctx, db, response, user)
+    return user_public(user)
+
+
+@router.get("/signin", include_in_schema=False)
+def signin_link(
+    ctx: CtxDep, db: DbDep, token: Annotated[str, Query(max_length=200)] = ""
+) -> Response:
+    """The one-time sign-in link printed at first start: becomes a session, then it is spent."""
+    row = find_token(db, token, ("signin",))
+    if row is None or row.user is None:
+        raise HTTPException(401, detail="this sign-in link is not valid (used or expired)")
+    row.revoked = True
+    response = RedirectResponse("/", status_code=303)
+    _set_session(ctx, db, response, row.user)
+    return response
+
+
+@router.post("/api/auth/logout", status_code=204)
+def logout(who: SignedIn, db: DbDep, response: Response) -> None:
+    if who.kind == "session" and who.token_id is not None:
+        row = db.get(Token, who.token_id)
+        if row is not None:
+            row.revoked = True
+    response.delete_cookie(SESSION_COOKIE, path="/")
+
+
+@router.get("/api/auth/me")
+def me(who: SignedIn) -> dict[str, Any]:
+    return {"name": who.name, "role": who.role, "kind": who.kind, "user_id": who.user_id}
+
+
+@router.post("/api/auth/password", status_code=204)
+def change_password(body: PasswordChange, who: SignedIn, db: DbDep) -> None:
+    if who.user_id is None:
+        raise HTTPException(403, detail="only a user has a password")
+    user = db.get(User, who.user_id)
+    assert user is not None
+    user.password_hash = hash_password(body.password)
+
+
+@router.get("/api/users")
+def list_users(_: Admin, db: DbDep) -> list[dict[str, Any]]:
+    return [user_public(u) for u in db.scalars(select(User).order_by(User.id))]
+
+
+@router.post("/api/users", status_code=201)
+def create_user(body: UserCreate, _: Admin, db: DbDep) -> dict[str, Any]:
+    if db.scalars(select(User).where(User.username == body.username)).first() is not None:
+        raise conflict(f"user {body.username!r} exists")
+    user = User(username=body.username, role=body.role, password_hash=hash_password(body.password))
+    db.add(user)
+    db.flush()
+    return user_public(user)
+
+
+@router.patch("/api/users/{user_id}")
+def update_user(user_id: int, body: UserUpdate, who: Admin, db: DbDep) -> dict[str, Any]:
+    user = db.get(User, user_id)
+    if user is None:
+        raise not_found("user", user_id)
+    if user.id == who.user_id and (body.role not in (None, "admin") or body.disabled):
+        raise conflict("you cannot demote or disable yourself")
+    if body.password is not None:
+        user.password_hash = hash_password(body.password)
+    if body.role is not None:
+        user.role = body.role
+    if body.disabled is not None:
+        user.disabled = body.disabled
+    return user_public(user)
+
+
+@router.get("/api/tokens")
+def list_tokens(_: Admin, db: DbDep) -> list[dict[str, Any]]:
+    rows = db.scalars(
+        select(Token).where(Token.kind.in_(("api", "bench")), Token.revoked.is_(False))
+    )
+    return [
+        {
+            "id": t.id,
+            "kind": t.kind,
+            "role": t.role,
+            "name": t.name,
+            "bench_id": t.bench_id,
+            "created_at": iso(t.created_at),
+            "last_used_at": iso(t.last_used_at),
+        }
+        for t in rows
+    ]
+
+
+@router.post("/api/tokens", status_code=201)
+def create_token(body: TokenCreate, who: Admin, db: DbDep) -> dict[str, Any]:
+    """A new API token (shown once) with its own role."""
+    secret, row = new_token(db, "api", body.role, name=body.name or f"created by {who.name}")
+    return {"id": row.id, "token": secret, "role": row.role, "name": row.name}
+
+
+@router.delete("/api/tokens/{token_id}", status_code=204)
+def revoke_token(token_id: int, _: Admin, db: DbDep) -> None:
+    row = db.get(Token, token_id)
+    if row is None or row.kind not in ("api", "bench"):
+        raise not_found("token", token_id)
+    row.revoked = True
+
+
+assert ROLES == ("viewer", "operator", "admin")

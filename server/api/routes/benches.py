@@ -1,0 +1,104 @@
+"""Benches: the controller workers, their state, capabilities, heartbeat and loop statistics."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from fastapi import APIRouter
+from pydantic import BaseModel, ConfigDict, Field
+from sqlalchemy import select, update
+
+from server.api.deps import Admin, CtxDep, DbDep, Viewer
+from server.auth import new_token
+from server.context import AppContext
+from server.db.models import Bench, Run, Token
+from server.db.runstore import iso
+from server.errors import conflict, unprocessable
+from server.resolve import by_ref
+
+router = APIRouter(prefix="/api", tags=["benches"])
+
+
+class BenchCreate(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    name: Annotated[
+        str, Field(min_length=1, max_length=128, pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
+    ]
+    description: Annotated[str, Field(max_length=2000)] = ""
+
+
+def bench_public(ctx: AppContext, db: DbDep, bench: Bench) -> dict[str, Any]:
+    hub = ctx.hub
+    active = hub.active_run(bench.id)
+    state = hub.bench_state(bench.id)
+    if state == "idle":
+        last = db.scalars(
+            select(Run)
+            .where(Run.bench_id == bench.id, Run.state.in_(("completed", "aborted", "failed")))
+            .order_by(Run.ended_at.desc())
+            .limit(1)
+        ).first()
+        if last is not None and last.reason == "fault":
+            state = "fault"
+    queued = db.scalars(
+        select(Run.id).where(Run.bench_id == bench.id, Run.state == "queued").order_by(Run.id)
+    ).all()
+    return {
+        "id": bench.id,
+        "name": bench.name,
+        "description": bench.description,
+        "local": bench.local,
+        "state": state,
+        "connected": hub.connected(bench.id),
+        "current_run": active.run_id if active is not None else None,
+        "queued_runs": list(queued),
+        "capabilities": bench.capabilities,
+        "software_version": bench.software_version,
+        "last_heartbeat_at": iso(bench.last_heartbeat_at),
+        "loop_stats": bench.loop_stats,
+    }
+
+
+@router.get("/benches")
+def list_benches(_: Viewer, ctx: CtxDep, db: DbDep) -> list[dict[str, Any]]:
+    return [bench_public(ctx, db, b) for b in db.scalars(select(Bench).order_by(Bench.id))]
+
+
+@router.get("/benches/{ref}")
+def read_bench(ref: str, _: Viewer, ctx: CtxDep, db: DbDep) -> dict[str, Any]:
+    return bench_public(ctx, db, by_ref(db, Bench, ref, "bench"))
+
+
+@router.post("/benches", status_code=201)
+def create_bench(body: BenchCreate, _: Admin, ctx: CtxDep, db: DbDep) -> dict[str, Any]:
+    """Register a bench; the answer carries its token (shown once) for ``ddtv controller``."""
+    if db.scalars(select(Bench).where(Bench.name == body.name)).first() is not None:
+        raise unprocessable("name", f"a bench named {body.name!r} exists")
+    bench = Bench(name=body.name, description=body.description)
+    db.add(bench)
+    db.flush()
+    secret, _ = new_token(db, "bench", "bench", name=f"bench {bench.name}", bench_id=bench.id)
+    return {**bench_public(ctx, db, bench), "token": secret}
+
+
+@router.post("/benches/{ref}/token", status_code=201)
+def renew_bench_token(ref: str, _: Admin, db: DbDep) -> dict[str, Any]:
+    """A new token for the bench; its older tokens stop working."""
+    bench = by_ref(db, Bench, ref, "bench")
+    db.execute(
+        update(Token).where(Token.bench_id == bench.id, Token.kind == "bench").values(revoked=True)
+    )
+    secret, _ = new_token(db, "bench", "bench", name=f"bench {bench.name}", bench_id=bench.id)
+    return {"id": bench.id, "name": bench.name, "token": secret}
+
+
+@router.delete("/benches/{ref}", status_code=204)
+def delete_bench(ref: str, _: Admin, ctx: CtxDep, db: DbDep) -> None:
+    bench = by_ref(db, Bench, ref, "bench")
+    if ctx.hub.connected(bench.id):
+        raise conflict("the bench is connected: stop its worker first")
+    if db.scalars(
+        select(Run.id).where(Run.bench_id == bench.id, Run.state.in_(("queued", "running")))
+    ).first():
+        raise conflict("the bench has queued or running runs")
+    db.delete(bench)

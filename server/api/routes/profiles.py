@@ -1,0 +1,105 @@
+"""Vehicle profiles with their ERI breakdown; editing makes a new version, runs keep theirs."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import APIRouter
+from sqlalchemy import select
+
+from controller.data.profile import VehicleProfile
+from controller.physics.eri import eri_breakdown
+from server.api.deps import DbDep, Operator, Viewer
+from server.db.models import Profile, ProfileVersion, ScheduleGroup, utcnow
+from server.db.runstore import iso
+from server.errors import conflict, unprocessable
+from server.resolve import by_ref
+from server.seed import profile_version
+
+router = APIRouter(prefix="/api", tags=["profiles"])
+
+
+def current(profile: Profile) -> ProfileVersion:
+    return next(v for v in profile.versions if v.version == profile.current_version)
+
+
+def profile_public(profile: Profile, version: ProfileVersion | None = None) -> dict[str, Any]:
+    v = version or current(profile)
+    return {
+        "id": profile.id,
+        "name": profile.name,
+        "version": v.version,
+        "current_version": profile.current_version,
+        "builtin": profile.builtin,
+        "eri": v.eri,
+        "data": v.data,
+        "created_at": iso(profile.created_at),
+        "updated_at": iso(v.created_at),
+    }
+
+
+def _name_free(db: DbDep, name: str, except_id: int | None = None) -> None:
+    other = db.scalars(select(Profile).where(Profile.name == name)).first()
+    if other is not None and other.id != except_id:
+        raise unprocessable("name", f"a profile named {name!r} exists")
+
+
+@router.get("/profiles")
+def list_profiles(_: Viewer, db: DbDep) -> list[dict[str, Any]]:
+    rows = db.scalars(select(Profile).where(Profile.deleted_at.is_(None)).order_by(Profile.id))
+    return [profile_public(p) for p in rows]
+
+
+@router.post("/profiles", status_code=201)
+def create_profile(body: VehicleProfile, _: Operator, db: DbDep) -> dict[str, Any]:
+    """A new profile from the profile JSON (the core's format, ``name`` included)."""
+    _name_free(db, body.name)
+    row = Profile(name=body.name, current_version=1)
+    row.versions.append(profile_version(body, 1))
+    db.add(row)
+    db.flush()
+    return profile_public(row)
+
+
+@router.post("/eri")
+def eri(body: VehicleProfile, _: Viewer) -> dict[str, float]:
+    """The ERI breakdown of a profile without saving it (kg m^2, eqs. 4-13)."""
+    return eri_breakdown(body).as_dict()
+
+
+@router.get("/profiles/{ref}")
+def read_profile(ref: str, _: Viewer, db: DbDep) -> dict[str, Any]:
+    return profile_public(by_ref(db, Profile, ref, "profile"))
+
+
+@router.get("/profiles/{ref}/versions")
+def profile_versions(ref: str, _: Viewer, db: DbDep) -> list[dict[str, Any]]:
+    profile = by_ref(db, Profile, ref, "profile")
+    return [profile_public(profile, v) for v in profile.versions]
+
+
+@router.put("/profiles/{ref}")
+def update_profile(ref: str, body: VehicleProfile, _: Operator, db: DbDep) -> dict[str, Any]:
+    """A new version of the profile (runs that used an older one keep it)."""
+    profile = by_ref(db, Profile, ref, "profile")
+    if body.name != profile.name:
+        _name_free(db, body.name, profile.id)
+        profile.name = body.name
+    latest = max(v.version for v in profile.versions)
+    profile.versions.append(profile_version(body, latest + 1))
+    profile.current_version = latest + 1
+    profile.updated_at = utcnow()
+    db.flush()
+    return profile_public(profile)
+
+
+@router.delete("/profiles/{ref}", status_code=204)
+def delete_profile(ref: str, _: Operator, db: DbDep) -> None:
+    """Hide the profile; runs that used it keep their version. Refused while a schedule
+    group uses it."""
+    profile = by_ref(db, Profile, ref, "profile")
+    used = db.scalars(select(ScheduleGroup).where(ScheduleGroup.profile_id == profile.id)).first()
+    if used is not None:
+        raise conflict(f"schedule {used.schedule.name!r} uses profile {profile.name!r}")
+    profile.deleted_at = utcnow()
+    profile.name = f"{profile.name}~deleted-{profile.id}"

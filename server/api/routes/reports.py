@@ -1,0 +1,140 @@
+"""Run reports: full-rate CSV (streamed), PDF, ASAM MDF4, and the model validation."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from pathlib import Path
+from typing import Annotated, Any
+
+from fastapi import APIRouter, HTTPException, Query
+from fastapi.responses import FileResponse, StreamingResponse
+from starlette.background import BackgroundTask
+
+from controller.data.bench import BenchConfig
+from controller.data.profile import VehicleProfile
+from server.api.deps import CtxDep, DbDep, Viewer
+from server.api.routes.runs import get_run
+from server.context import AppContext
+from server.runs import run_record
+
+router = APIRouter(prefix="/api", tags=["reports"])
+
+
+def temp_path(ctx: AppContext, suffix: str) -> Path:
+    folder = ctx.settings.data_dir / "tmp"
+    folder.mkdir(parents=True, exist_ok=True)
+    fd, name = tempfile.mkstemp(suffix=suffix, dir=folder)
+    os.close(fd)
+    return Path(name)
+
+
+def unlink(path: Path) -> None:
+    with contextlib.suppress(FileNotFoundError):
+        path.unlink()
+
+
+def _with_data(run_id: int, stored_rows: int) -> None:
+    if stored_rows == 0:
+        raise HTTPException(409, detail=f"run {run_id} has no stored data")
+
+
+@router.get("/runs/{run_id}/report.csv")
+def report_csv(run_id: int, _: Viewer, ctx: CtxDep, db: DbDep) -> StreamingResponse:
+    """Every stored sample, in the ``ddtv simulate --out`` columns, streamed."""
+    from server.reports.csv import run_csv
+
+    run = get_run(db, run_id)
+    record = run_record(ctx.sessions, db, run)
+    return StreamingResponse(
+        run_csv(record),
+        media_type="text/csv",
+        headers={"Content-Disposition": f'attachment; filename="run-{run_id}.csv"'},
+    )
+
+
+@router.get("/runs/{run_id}/data.mf4")
+def report_mf4(run_id: int, _: Viewer, ctx: CtxDep, db: DbDep) -> FileResponse:
+    """ASAM MDF 4: every column as a channel with its unit, time master ``t_s``."""
+    from server.reports.mf4 import write_run_mf4
+
+    run = get_run(db, run_id)
+    _with_data(run_id, run.stored_rows)
+    record = run_record(ctx.sessions, db, run)
+    path = temp_path(ctx, ".mf4")
+    write_run_mf4(record, path)
+    return FileResponse(
+        path,
+        media_type="application/octet-stream",
+        filename=f"run-{run_id}.mf4",
+        background=BackgroundTask(unlink, path),
+    )
+
+
+@router.get("/runs/{run_id}/report.pdf")
+def report_pdf(run_id: int, _: Viewer, ctx: CtxDep, db: DbDep) -> FileResponse:
+    """The run report: summary, ERI, bench, Fig. 11-13 figures, windows, criteria, model
+    validation (Figs. 14-15) and the reproduction record."""
+    from server.reports.pdf import write_run_pdf
+    from server.reports.validation import validate_run
+
+    run = get_run(db, run_id)
+    record = run_record(ctx.sessions, db, run)
+    validation = None
+    if run.stored_rows >= 2:
+        try:
+            validation = validate_run(
+                VehicleProfile.model_validate(record.profile),
+                BenchConfig.model_validate(record.bench),
+                record.chunks,
+                record.columns,
+                run.controller,
+            )
+        except ValueError:
+            validation = None
+    path = temp_path(ctx, ".pdf")
+    write_run_pdf(record, path, validation)
+    return FileResponse(
+        path,
+        media_type="application/pdf",
+        filename=f"run-{run_id}.pdf",
+        background=BackgroundTask(unlink, path),
+    )
+
+
+@router.get("/runs/{run_id}/validation")
+def run_validation(
+    run_id: int,
+    _: Viewer,
+    ctx: CtxDep,
+    db: DbDep,
+    points: Annotated[int, Query(ge=10, le=100_000)] = 2000,
+) -> dict[str, Any]:
+    """Section 6.2 for this run: its measured drive torques replayed through the bench
+    model; simulated vs measured speed per side (RMSE, max, NRMSE) and the curves."""
+    from server.reports.validation import validate_run
+
+    run = get_run(db, run_id)
+    _with_data(run_id, run.stored_rows)
+    record = run_record(ctx.sessions, db, run)
+    result = validate_run(
+        VehicleProfile.model_validate(record.profile),
+        BenchConfig.model_validate(record.bench),
+        record.chunks,
+        record.columns,
+        run.controller,
+    )
+    return {"run_id": run_id, **result.as_dict(), **validation_curves(result, points)}
+
+
+def validation_curves(result: Any, points: int) -> dict[str, Any]:
+    n = result.t_s.shape[0]
+    step = max(1, n // points)
+    return {
+        "t_s": result.t_s[::step].tolist(),
+        "simulated_l_rad_s": result.simulated_rad_s[::step, 0].tolist(),
+        "simulated_r_rad_s": result.simulated_rad_s[::step, 1].tolist(),
+        "measured_l_rad_s": result.recorded_rad_s[::step, 0].tolist(),
+        "measured_r_rad_s": result.recorded_rad_s[::step, 1].tolist(),
+    }

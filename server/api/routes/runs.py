@@ -1,0 +1,206 @@
+"""Runs: start, list, read, stop, e-stop, events and stored series."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Annotated, Any
+
+import numpy as np
+from fastapi import APIRouter, HTTPException, Query
+from sqlalchemy import select
+
+from server.api.deps import CtxDep, DbDep, Operator, SignedIn, Viewer
+from server.db.models import ACTIVE_STATES, Campaign, Profile, ProfileVersion, Run, RunEvent, utcnow
+from server.db.runstore import iso, iter_rows
+from server.errors import not_found, unprocessable
+from server.resolve import by_ref
+from server.runs import RunCreate, create_run, run_public
+
+router = APIRouter(prefix="/api", tags=["runs"])
+
+
+def get_run(db: DbDep, run_id: int) -> Run:
+    run = db.get(Run, run_id)
+    if run is None:
+        raise not_found("run", run_id)
+    return run
+
+
+@router.post("/runs", status_code=201)
+async def start_run(body: RunCreate, who: Operator, ctx: CtxDep, db: DbDep) -> dict[str, Any]:
+    """Queue a single test on a bench; it starts when the bench is free."""
+    run = create_run(db, body, who.name, set(ctx.hub.links))
+    db.commit()
+    await ctx.hub.dispatch()
+    db.refresh(run)
+    return run_public(run, ctx.hub.phase(run.wire_id))
+
+
+@router.get("/runs")
+def list_runs(
+    _: Viewer,
+    ctx: CtxDep,
+    db: DbDep,
+    state: Annotated[
+        str | None, Query(pattern="^(queued|running|completed|aborted|failed)$")
+    ] = None,
+    profile: str | None = None,
+    schedule: str | None = None,
+    bench: int | None = None,
+    campaign: int | None = None,
+    since: datetime | None = None,
+    until: datetime | None = None,
+    limit: Annotated[int, Query(ge=1, le=1000)] = 100,
+    offset: Annotated[int, Query(ge=0)] = 0,
+) -> list[dict[str, Any]]:
+    """Newest first, with filters (profile and schedule by name or id; dates ISO 8601)."""
+    q = select(Run)
+    if state:
+        q = q.where(Run.state == state)
+    if profile:
+        p = (
+            by_ref(db, Profile, profile, "profile", field="profile")
+            if not profile.isdigit()
+            else None
+        )
+        pid = p.id if p is not None else int(profile)
+        q = q.join(ProfileVersion, Run.profile_version_id == ProfileVersion.id).where(
+            ProfileVersion.profile_id == pid
+        )
+    if schedule:
+        q = q.join(Campaign, Run.campaign_id == Campaign.id)
+        q = (
+            q.where(Campaign.schedule_id == int(schedule))
+            if schedule.isdigit()
+            else q.where(Campaign.schedule_name == schedule)
+        )
+    if bench is not None:
+        q = q.where(Run.bench_id == bench)
+    if campaign is not None:
+        q = q.where(Run.campaign_id == campaign)
+    for value, name in ((since, "since"), (until, "until")):
+        if value is not None and value.tzinfo is None:
+            raise unprocessable(name, "give a time zone (e.g. 2026-12-15T10:00:00Z)", "query")
+    if since is not None:
+        q = q.where(Run.created_at >= since)
+    if until is not None:
+        q = q.where(Run.created_at <= until)
+    rows = db.scalars(q.order_by(Run.id.desc()).limit(limit).offset(offset))
+    return [run_public(r, ctx.hub.phase(r.wire_id), full=False) for r in rows]
+
+
+@router.get("/runs/{run_id}")
+def read_run(run_id: int, _: Viewer, ctx: CtxDep, db: DbDep) -> dict[str, Any]:
+    run = get_run(db, run_id)
+    return run_public(run, ctx.hub.phase(run.wire_id))
+
+
+@router.post("/runs/{run_id}/stop", status_code=202)
+async def stop_run(run_id: int, who: Operator, ctx: CtxDep, db: DbDep) -> dict[str, Any]:
+    """A controlled stop (reason operator). A queued run is taken off the queue."""
+    run = get_run(db, run_id)
+    if run.state not in ACTIVE_STATES:
+        raise HTTPException(409, detail=f"run {run_id} is {run.state}")
+    detail = f"operator stop by {who.name}"
+    sent = await ctx.hub.stop_run(run.id, run.wire_id, run.bench_id, detail)
+    if run.state == "queued" and ctx.hub.starting.get(run.bench_id or -1) != run.wire_id:
+        run.state, run.reason, run.detail, run.ended_at = (
+            "aborted",
+            "operator",
+            f"{detail} before it started",
+            utcnow(),
+        )
+    elif not sent:
+        raise HTTPException(
+            409, detail="the bench is offline; its worker stops the run by its lost-link policy"
+        )
+    db.commit()
+    return run_public(run, ctx.hub.phase(run.wire_id))
+
+
+@router.post("/estop")
+async def estop(who: SignedIn, ctx: CtxDep, db: DbDep) -> dict[str, Any]:
+    """Emergency stop of every active run, allowed to every signed-in user: each connected
+    bench is e-stopped and every queued run is cancelled (reason e-stop)."""
+    detail = f"e-stop by {who.name}"
+    told = await ctx.hub.estop_all(detail)
+    running = db.scalars(select(Run).where(Run.state == "running")).all()
+    cancelled = []
+    for run in db.scalars(select(Run).where(Run.state == "queued")):
+        if ctx.hub.starting.get(run.bench_id or -1) == run.wire_id:
+            continue  # its start is on the way: the bench's e-stop ends it
+        run.state, run.reason, run.detail, run.ended_at = (
+            "aborted",
+            "e-stop",
+            f"{detail} before it started",
+            utcnow(),
+        )
+        cancelled.append(run.id)
+    db.commit()
+    offline = sorted(
+        {r.bench.name for r in running if r.bench is not None and r.bench.name not in told}
+    )
+    return {
+        "estopped_benches": told,
+        "running_runs": [r.id for r in running],
+        "cancelled_runs": cancelled,
+        "unreachable_benches": offline,
+    }
+
+
+@router.get("/runs/{run_id}/events")
+def run_events(run_id: int, _: Viewer, db: DbDep) -> list[dict[str, Any]]:
+    get_run(db, run_id)
+    rows = db.scalars(select(RunEvent).where(RunEvent.run_id == run_id).order_by(RunEvent.id))
+    return [{"id": e.id, "kind": e.kind, "at": iso(e.at), "k": e.k, "data": e.data} for e in rows]
+
+
+@router.get("/runs/{run_id}/series")
+def run_series(
+    run_id: int,
+    _: Viewer,
+    ctx: CtxDep,
+    db: DbDep,
+    columns: Annotated[
+        str, Query(max_length=2000)
+    ] = "t_s,omega_ref_rad_s,omega_act_l_rad_s,omega_act_r_rad_s,T_ref_total_Nm,T_act_total_Nm,mu_pct,slope_deg",
+    points: Annotated[int, Query(ge=10, le=200_000)] = 4000,
+    t_from: float | None = None,
+    t_to: float | None = None,
+) -> dict[str, Any]:
+    """Stored rows for plots: every ``step``-th row (the min and max of each bucket of
+    ``mu_pct`` are not kept: ask for more points to see more), ``t_s`` within
+    ``[t_from, t_to]``."""
+    run = get_run(db, run_id)
+    have = list(run.columns or [])
+    wanted = [c for c in columns.split(",") if c]
+    unknown = [c for c in wanted if c not in have]
+    if have and unknown:
+        raise unprocessable(
+            "columns", f"unknown column {unknown[0]!r} (known: {', '.join(have)})", "query"
+        )
+    if not have:
+        return {"run_id": run_id, "columns": wanted, "rows": [], "step": 1, "total_rows": 0}
+    idx = [have.index(c) for c in wanted]
+    t_col = have.index("t_s")
+    total = run.stored_rows
+    step = max(1, total // points)
+    out: list[np.ndarray] = []
+    offset = 0
+    for block in iter_rows(ctx.sessions, run_id):
+        first = (-offset) % step
+        picked = block[first::step]
+        offset += block.shape[0]
+        if t_from is not None:
+            picked = picked[picked[:, t_col] >= t_from]
+        if t_to is not None:
+            picked = picked[picked[:, t_col] <= t_to]
+        out.append(picked[:, idx])
+    rows = np.vstack(out) if out else np.empty((0, len(idx)))
+    return {
+        "run_id": run_id,
+        "columns": wanted,
+        "step": step,
+        "total_rows": total,
+        "rows": [[v if np.isfinite(v) else None for v in r] for r in rows.tolist()],
+    }

@@ -1,0 +1,250 @@
+"""Schedules (ordered test groups with acceptance criteria) and their campaigns."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Query
+from fastapi.responses import FileResponse, StreamingResponse
+from pydantic import BaseModel, ConfigDict, Field
+from sqlalchemy import select
+from starlette.background import BackgroundTask
+
+from server.api.deps import CtxDep, DbDep, Operator, Viewer
+from server.criteria import Criterion
+from server.db.models import Campaign, Cycle, Profile, Run, Schedule, ScheduleGroup, utcnow
+from server.db.runstore import iso
+from server.errors import conflict, not_found, unprocessable
+from server.resolve import bench_config, by_ref
+from server.runs import campaign_record, check_controller, run_public, start_schedule
+
+router = APIRouter(prefix="/api", tags=["schedules"])
+
+
+class GroupIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    name: Annotated[str, Field(min_length=1, max_length=128)]
+    profile: str | int
+    cycle: str | int
+    bench_parameters: str | dict[str, Any] = "combined"
+    controller: str = "speed-tracking"
+    repetitions: Annotated[int, Field(ge=1, le=100)] = 1
+    criteria: list[Criterion] = Field(default_factory=list)
+
+
+class ScheduleIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    name: Annotated[str, Field(min_length=1, max_length=128)]
+    description: Annotated[str, Field(max_length=5000)] = ""
+    groups: Annotated[list[GroupIn], Field(min_length=1, max_length=200)]
+
+
+class StartIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    pace: Annotated[str, Field(pattern="^(realtime|fast)$")] = "realtime"
+    bench: str | int | None = None
+
+
+def group_public(g: ScheduleGroup) -> dict[str, Any]:
+    return {
+        "id": g.id,
+        "position": g.position,
+        "name": g.name,
+        "profile": g.profile.name,
+        "profile_id": g.profile_id,
+        "cycle": g.cycle.name,
+        "cycle_id": g.cycle_id,
+        "duration_s": g.cycle.duration_s,
+        "bench_parameters": g.bench_parameters,
+        "controller": g.controller,
+        "repetitions": g.repetitions,
+        "criteria": g.criteria,
+    }
+
+
+def schedule_public(s: Schedule) -> dict[str, Any]:
+    return {
+        "id": s.id,
+        "name": s.name,
+        "description": s.description,
+        "groups": [group_public(g) for g in s.groups],
+        "created_at": iso(s.created_at),
+        "updated_at": iso(s.updated_at),
+    }
+
+
+def _groups(db: DbDep, body: ScheduleIn) -> list[ScheduleGroup]:
+    out = []
+    for i, g in enumerate(body.groups):
+        profile = by_ref(db, Profile, g.profile, "profile", field=f"groups.{i}.profile")
+        cycle = by_ref(db, Cycle, g.cycle, "cycle", field=f"groups.{i}.cycle")
+        bench_config(g.bench_parameters, f"groups.{i}.bench_parameters")
+        check_controller(g.controller, f"groups.{i}.controller")
+        out.append(
+            ScheduleGroup(
+                position=i,
+                name=g.name,
+                profile_id=profile.id,
+                cycle_id=cycle.id,
+                bench_parameters=g.bench_parameters,
+                controller=g.controller,
+                repetitions=g.repetitions,
+                criteria=[c.model_dump() for c in g.criteria],
+            )
+        )
+    return out
+
+
+def _name_free(db: DbDep, name: str, except_id: int | None = None) -> None:
+    other = db.scalars(select(Schedule).where(Schedule.name == name)).first()
+    if other is not None and other.id != except_id:
+        raise unprocessable("name", f"a schedule named {name!r} exists")
+
+
+@router.get("/schedules")
+def list_schedules(_: Viewer, db: DbDep) -> list[dict[str, Any]]:
+    rows = db.scalars(select(Schedule).where(Schedule.deleted_at.is_(None)).order_by(Schedule.id))
+    return [schedule_public(s) for s in rows]
+
+
+@router.post("/schedules", status_code=201)
+def create_schedule(body: ScheduleIn, _: Operator, db: DbDep) -> dict[str, Any]:
+    _name_free(db, body.name)
+    schedule = Schedule(name=body.name, description=body.description)
+    schedule.groups = _groups(db, body)
+    db.add(schedule)
+    db.flush()
+    return schedule_public(schedule)
+
+
+@router.get("/schedules/{ref}")
+def read_schedule(ref: str, _: Viewer, db: DbDep) -> dict[str, Any]:
+    return schedule_public(by_ref(db, Schedule, ref, "schedule"))
+
+
+@router.put("/schedules/{ref}")
+def update_schedule(ref: str, body: ScheduleIn, _: Operator, db: DbDep) -> dict[str, Any]:
+    """Replace name, description and groups (runs already made keep their parameters)."""
+    schedule = by_ref(db, Schedule, ref, "schedule")
+    _name_free(db, body.name, schedule.id)
+    groups = _groups(db, body)
+    schedule.name, schedule.description = body.name, body.description
+    schedule.groups.clear()
+    db.flush()
+    schedule.groups.extend(groups)
+    schedule.updated_at = utcnow()
+    db.flush()
+    return schedule_public(schedule)
+
+
+@router.delete("/schedules/{ref}", status_code=204)
+def delete_schedule(ref: str, _: Operator, db: DbDep) -> None:
+    schedule = by_ref(db, Schedule, ref, "schedule")
+    active = db.scalars(
+        select(Run.id)
+        .join(Campaign, Run.campaign_id == Campaign.id)
+        .where(Campaign.schedule_id == schedule.id, Run.state.in_(("queued", "running")))
+    ).first()
+    if active is not None:
+        raise conflict("the schedule has queued or running runs")
+    schedule.deleted_at = utcnow()
+    schedule.name = f"{schedule.name}~deleted-{schedule.id}"
+
+
+@router.post("/schedules/{ref}/start", status_code=201)
+async def start(ref: str, body: StartIn, who: Operator, ctx: CtxDep, db: DbDep) -> dict[str, Any]:
+    """Queue every group x repetition on one bench, in order; answers the run ids."""
+    schedule = by_ref(db, Schedule, ref, "schedule")
+    campaign, runs = start_schedule(
+        db, schedule, body.pace, body.bench, who.name, set(ctx.hub.links)
+    )
+    db.commit()
+    await ctx.hub.dispatch()
+    return {"campaign_id": campaign.id, "run_ids": [r.id for r in runs], "state": "queued"}
+
+
+def campaign_public(ctx: CtxDep, db: DbDep, c: Campaign) -> dict[str, Any]:
+    runs = db.scalars(select(Run).where(Run.campaign_id == c.id).order_by(Run.id)).all()
+    total = sum(r.cycle.duration_s for r in runs)
+    done_s = sum(r.cycle.duration_s for r in runs if r.state in ("completed", "aborted", "failed"))
+    running = [r for r in runs if r.state == "running"]
+    if running:
+        done_s += min(running[0].cycle.duration_s, running[0].stored_rows / 500.0)
+    ended = [r for r in runs if r.ended_at is not None]
+    return {
+        "id": c.id,
+        "schedule_id": c.schedule_id,
+        "schedule": c.schedule_name,
+        "pace": c.pace,
+        "created_at": iso(c.created_at),
+        "created_by": c.created_by,
+        "state": "running" if any(r.state in ("queued", "running") for r in runs) else "finished",
+        "progress": done_s / total if total > 0 else 1.0,
+        "cycle_time_total_s": total,
+        "cycle_time_done_s": done_s,
+        "ended_at": iso(max(r.ended_at for r in ended if r.ended_at))
+        if ended and len(ended) == len(runs)
+        else None,
+        "runs": [run_public(r, ctx.hub.phase(r.wire_id), full=False) for r in runs],
+    }
+
+
+@router.get("/campaigns")
+def list_campaigns(
+    _: Viewer, ctx: CtxDep, db: DbDep, limit: Annotated[int, Query(ge=1, le=500)] = 50
+) -> list[dict[str, Any]]:
+    rows = db.scalars(select(Campaign).order_by(Campaign.id.desc()).limit(limit))
+    return [campaign_public(ctx, db, c) for c in rows]
+
+
+@router.get("/campaigns/{campaign_id}")
+def read_campaign(campaign_id: int, _: Viewer, ctx: CtxDep, db: DbDep) -> dict[str, Any]:
+    c = db.get(Campaign, campaign_id)
+    if c is None:
+        raise not_found("campaign", campaign_id)
+    return campaign_public(ctx, db, c)
+
+
+def _campaign_of(db: DbDep, ref: str, campaign: int | None) -> Campaign:
+    schedule = by_ref(db, Schedule, ref, "schedule")
+    query = select(Campaign).where(Campaign.schedule_id == schedule.id)
+    if campaign is not None:
+        query = query.where(Campaign.id == campaign)
+    row = db.scalars(query.order_by(Campaign.id.desc()).limit(1)).first()
+    if row is None:
+        raise conflict(f"schedule {schedule.name!r} has not been started yet")
+    return row
+
+
+@router.get("/schedules/{ref}/report.csv")
+def schedule_csv(
+    ref: str, _: Viewer, ctx: CtxDep, db: DbDep, campaign: int | None = None
+) -> StreamingResponse:
+    """One row per run of the schedule's latest campaign (or ``?campaign=ID``)."""
+    from server.reports.csv import campaign_csv
+
+    record = campaign_record(ctx.sessions, db, _campaign_of(db, ref, campaign))
+    name = f"campaign-{record.meta['campaign_id']}.csv"
+    return StreamingResponse(
+        campaign_csv(record),
+        media_type="text/csv",
+        headers={"Content-Disposition": f'attachment; filename="{name}"'},
+    )
+
+
+@router.get("/schedules/{ref}/report.pdf")
+def schedule_pdf(
+    ref: str, _: Viewer, ctx: CtxDep, db: DbDep, campaign: int | None = None
+) -> FileResponse:
+    from server.api.routes.reports import temp_path, unlink
+    from server.reports.pdf import write_campaign_pdf
+
+    record = campaign_record(ctx.sessions, db, _campaign_of(db, ref, campaign))
+    path = temp_path(ctx, ".pdf")
+    write_campaign_pdf(record, path)
+    return FileResponse(
+        path,
+        media_type="application/pdf",
+        filename=f"campaign-{record.meta['campaign_id']}.pdf",
+        background=BackgroundTask(unlink, path),
+    )

@@ -1,0 +1,134 @@
+"""Users, roles and secrets: argon2 password hashes, random tokens stored as SHA-256.
+
+Roles, each including the one before: ``viewer`` (read), ``operator`` (run, stop,
+e-stop, edit profiles, cycles and schedules), ``admin`` (users, benches, tokens). E-stop
+is allowed to every signed-in user. Kinds of token: ``api`` (``Authorization: Bearer``
+for scripts, carries a role), ``bench`` (a controller worker's, carries the bench),
+``session`` (the console's HttpOnly cookie), ``signin`` (a one-time link that becomes a
+session).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import secrets
+from dataclasses import dataclass
+from datetime import datetime, timedelta
+
+from argon2 import PasswordHasher
+from argon2.exceptions import InvalidHashError, VerificationError
+from sqlalchemy import select, update
+from sqlalchemy.orm import Session
+
+from server.db.models import ROLES, Token, User, utcnow
+
+SESSION_COOKIE = "ddtv_session"
+_hasher = PasswordHasher()
+
+
+@dataclass(frozen=True)
+class Principal:
+    """Who is asking: a user (console or their token), an API token, or a bench."""
+
+    name: str
+    role: str
+    kind: str  # "session", "api", "bench"
+    user_id: int | None = None
+    bench_id: int | None = None
+    token_id: int | None = None
+
+    def allows(self, role: str) -> bool:
+        return role_rank(self.role) >= role_rank(role)
+
+
+def role_rank(role: str) -> int:
+    """0 viewer, 1 operator, 2 admin; -1 for anything else (a bench token)."""
+    return ROLES.index(role) if role in ROLES else -1
+
+
+def hash_password(password: str) -> str:
+    return _hasher.hash(password)
+
+
+def verify_password(password_hash: str | None, password: str) -> bool:
+    if not password_hash:
+        return False
+    try:
+        return _hasher.verify(password_hash, password)
+    except (VerificationError, InvalidHashError):
+        return False
+
+
+def token_digest(secret: str) -> str:
+    return hashlib.sha256(secret.encode("utf-8")).hexdigest()
+
+
+def new_token(
+    db: Session,
+    kind: str,
+    role: str,
+    *,
+    name: str = "",
+    user_id: int | None = None,
+    bench_id: int | None = None,
+    lifetime: timedelta | None = None,
+) -> tuple[str, Token]:
+    """A new secret and its row (the secret itself is never stored)."""
+    prefix = {"api": "ddtv_api_", "bench": "ddtv_bench_", "session": "", "signin": ""}[kind]
+    secret = prefix + secrets.token_urlsafe(32)
+    row = Token(
+        kind=kind,
+        token_hash=token_digest(secret),
+        role=role,
+        name=name,
+        user_id=user_id,
+        bench_id=bench_id,
+        expires_at=utcnow() + lifetime if lifetime is not None else None,
+    )
+    db.add(row)
+    db.flush()
+    return secret, row
+
+
+def find_token(db: Session, secret: str, kinds: tuple[str, ...]) -> Token | None:
+    """The live token with this secret (not revoked, not expired, of one of ``kinds``)."""
+    if not secret or len(secret) > 200:
+        return None
+    row = db.scalars(select(Token).where(Token.token_hash == token_digest(secret))).first()
+    if row is None or row.revoked or row.kind not in kinds:
+        return None
+    if row.expires_at is not None and row.expires_at <= utcnow():
+        return None
+    if row.user is not None and row.user.disabled:
+        return None
+    return row
+
+
+def principal_for(row: Token) -> Principal:
+    if row.kind == "bench":
+        return Principal(f"bench:{row.bench_id}", "bench", "bench", bench_id=row.bench_id)
+    if row.user is not None:
+        kind = "session" if row.kind == "session" else "api"
+        return Principal(
+            row.user.username, row.user.role, kind, user_id=row.user_id, token_id=row.id
+        )
+    return Principal(row.name or f"token {row.id}", row.role, "api", token_id=row.id)
+
+
+def touch(db: Session, row: Token, now: datetime | None = None) -> None:
+    """Note the token's use (at most once a minute, to keep reads read-only)."""
+    now = now or utcnow()
+    if row.last_used_at is None or now - row.last_used_at > timedelta(minutes=1):
+        db.execute(update(Token).where(Token.id == row.id).values(last_used_at=now))
+
+
+def ensure_first_admin(db: Session, signin_lifetime: timedelta) -> str | None:
+    """With no users yet: create ``admin`` (no password until they set one) and return a
+    one-time sign-in secret; otherwise None."""
+    if db.scalars(select(User.id).limit(1)).first() is not None:
+        return None
+    admin = User(username="admin", role="admin", password_hash=None)
+    db.add(admin)
+    db.flush()
+    secret, _ = new_token(db, "signin", "admin", user_id=admin.id, lifetime=signin_lifetime)
+    return secret

@@ -1,0 +1,118 @@
+"""The server's own simulated bench: one controller worker process on this machine.
+
+``ddtv serve --local-bench NAME`` (what ``make serve`` uses) makes sure a bench ``NAME``
+exists, gives it a fresh token (the previous local tokens are revoked) and runs
+``ddtv controller --server ws://127.0.0.1:PORT/ws/bench --bench sim`` as a child process
+with the token in its environment. A worker that exits is started again (after 2 s);
+stopping the server sends it SIGTERM, on which the worker e-stops a run going on, waits
+for the safe state and exits.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import os
+import signal
+import sys
+from typing import TYPE_CHECKING
+
+from sqlalchemy import select, update
+
+from server.auth import new_token
+from server.db.base import transaction
+from server.db.models import Bench, Token
+
+if TYPE_CHECKING:
+    from server.context import AppContext
+
+log = logging.getLogger("ddtv.local-bench")
+RESTART_S = 2.0
+STOP_TIMEOUT_S = 20.0
+
+
+def ensure_bench(ctx: AppContext, name: str, local: bool = True) -> tuple[int, str]:
+    """The bench ``name`` (created if new) and a new token for it (older ones of a local
+    bench are revoked)."""
+    with transaction(ctx.sessions) as db:
+        bench = db.scalars(select(Bench).where(Bench.name == name)).first()
+        if bench is None:
+            bench = Bench(name=name, local=local, description="simulated bench run by the server")
+            db.add(bench)
+            db.flush()
+        if local:
+            db.execute(
+                update(Token)
+                .where(Token.bench_id == bench.id, Token.kind == "bench")
+                .values(revoked=True)
+            )
+        secret, _ = new_token(db, "bench", "bench", name=f"bench {name}", bench_id=bench.id)
+        return bench.id, secret
+
+
+class LocalBench:
+    def __init__(self, ctx: AppContext) -> None:
+        self.ctx = ctx
+        assert ctx.settings.local_bench
+        self.name = ctx.settings.local_bench
+        self.process: asyncio.subprocess.Process | None = None
+        self.starts = 0
+        self._task: asyncio.Task[None] | None = None
+        self._stopping = False
+
+    @property
+    def runs_dir(self) -> str:
+        return str((self.ctx.settings.data_dir / "benches" / self.name / "runs").resolve())
+
+    def command(self, port: int) -> list[str]:
+        return [
+            sys.executable,
+            "-m",
+            "controller.cli",
+            "controller",
+            "--server",
+            f"ws://127.0.0.1:{port}/ws/bench",
+            "--bench",
+            "sim",
+            "--name",
+            self.name,
+            "--runs-dir",
+            self.runs_dir,
+        ]
+
+    async def start(self) -> None:
+        self._bench_id, self._token = await asyncio.to_thread(ensure_bench, self.ctx, self.name)
+        self._task = asyncio.create_task(self._keep_running(), name="ddtv-local-bench")
+
+    async def _keep_running(self) -> None:
+        while not self._stopping:
+            env = {**os.environ, "DDTV_TOKEN": self._token}
+            self.process = await asyncio.create_subprocess_exec(
+                *self.command(self.ctx.settings.port), env=env
+            )
+            self.starts += 1
+            log.info("local bench %s: worker started (pid %d)", self.name, self.process.pid)
+            code = await self.process.wait()
+            if self._stopping:
+                return
+            log.warning("local bench %s: worker exited (%s); restarting", self.name, code)
+            await asyncio.sleep(RESTART_S)
+
+    async def stop(self) -> None:
+        self._stopping = True
+        proc = self.process
+        if proc is not None and proc.returncode is None:
+            with contextlib.suppress(ProcessLookupError):
+                proc.send_signal(signal.SIGTERM)
+            try:
+                await asyncio.wait_for(proc.wait(), STOP_TIMEOUT_S)
+            except TimeoutError:
+                log.error("local bench %s: worker did not stop; killing it", self.name)
+                with contextlib.suppress(ProcessLookupError):
+                    proc.kill()
+                await proc.wait()
+        if self._task is not None:
+            self._task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await self._task

@@ -1,0 +1,52 @@
+"""The FastAPI application: ``create_app(settings)``; ``ddtv serve`` runs it with uvicorn."""
+
+from __future__ import annotations
+
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+
+from fastapi import FastAPI
+
+from controller import __version__
+from server.api.routes import (
+    auth,
+    benches,
+    cycles,
+    profiles,
+    recordings,
+    reports,
+    runs,
+    schedules,
+    ws,
+)
+from server.context import AppContext
+from server.settings import Settings
+
+
+def create_app(settings: Settings, ctx: AppContext | None = None) -> FastAPI:
+    """The app; migrates, seeds and starts the hub (and the local bench) on startup."""
+    context = ctx or AppContext(settings)
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        context.prepare()
+        await context.startup()
+        try:
+            yield
+        finally:
+            await context.shutdown()
+
+    app = FastAPI(
+        title="DDTV Bench",
+        version=__version__,
+        description="Test-campaign server of a dual-dynamometer load-emulation bench for "
+        "dual-motor electric-drive tracked vehicles.",
+        lifespan=lifespan,
+    )
+    app.state.ctx = context
+    for module in (auth, profiles, cycles, benches, schedules, runs, reports, recordings, ws):
+        app.include_router(module.router)
+    from server.frontend import mount_frontend
+
+    mount_frontend(app)
+    return app

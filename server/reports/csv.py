@@ -1,0 +1,162 @@
+"""CSV downloads: a run's full-rate data, and a campaign's one row per run.
+
+:func:`run_csv` writes the public run-data format of ``ddtv simulate --out`` (README, "File
+formats"): the header line ``",".join(RUN_COLUMNS)``, then one line per sample, 9 significant
+digits (``%.9g``), ``nan`` for an undefined value. It is a generator of byte blocks, one per
+chunk of the run, so an HTTP response can stream a 1 h run (1.8 M rows, about 350 MB) in the
+memory of one chunk.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from collections.abc import Iterator
+from typing import Any
+
+from controller.data.rundata import RUN_COLUMNS
+from server.reports.columns import iter_columns
+from server.reports.record import CampaignRecord, FloatArray, RunRecord
+
+NUMBER_FORMAT = "%.9g"
+
+CAMPAIGN_COLUMNS: tuple[str, ...] = (
+    "run_id",
+    "schedule_name",
+    "group_name",
+    "repetition",
+    "profile",
+    "profile_version",
+    "cycle",
+    "cycle_sha256",
+    "bench_name",
+    "pace",
+    "state",
+    "reason",
+    "samples",
+    "duration_s",
+    "mu_raw_within_2pct",
+    "mu_raw_within_5pct",
+    "mu_raw_rms_pct",
+    "mu_raw_max_abs_pct",
+    "mu_filtered_within_2pct",
+    "mu_filtered_within_5pct",
+    "mu_filtered_rms_pct",
+    "mu_filtered_max_abs_pct",
+    "tracking_rms_l_kmh",
+    "tracking_rms_r_kmh",
+    "drive_l_kwh",
+    "drive_r_kwh",
+    "regen_l_kwh",
+    "regen_r_kwh",
+    "passed",
+)
+"""Header of :func:`campaign_csv`. ``within_*`` are shares (0..1) as in the run summary."""
+
+# summary path of each summary-derived campaign column
+_SUMMARY_PATHS: dict[str, tuple[str, ...]] = {
+    "duration_s": ("duration_s",),
+    **{
+        f"mu_{kind}_{stat}": ("mu", kind, stat)
+        for kind in ("raw", "filtered")
+        for stat in ("within_2pct", "within_5pct", "rms_pct", "max_abs_pct")
+    },
+    "tracking_rms_l_kmh": ("tracking", "left", "rms_kmh"),
+    "tracking_rms_r_kmh": ("tracking", "right", "rms_kmh"),
+    **{key: ("energy_kwh", key) for key in ("drive_l_kwh", "drive_r_kwh")},
+    **{key: ("energy_kwh", key) for key in ("regen_l_kwh", "regen_r_kwh")},
+}
+_META_KEYS: dict[str, str] = {
+    "run_id": "run_id",
+    "schedule_name": "schedule_name",
+    "group_name": "group_name",
+    "repetition": "repetition",
+    "profile": "profile_name",
+    "profile_version": "profile_version",
+    "cycle": "cycle_name",
+    "cycle_sha256": "cycle_sha256",
+    "bench_name": "bench_name",
+    "pace": "pace",
+    "state": "state",
+    "reason": "reason",
+    "samples": "samples",
+}
+
+
+def format_rows(block: FloatArray) -> bytes:
+    """CSV lines of a float block (n, m), byte for byte what ``numpy.savetxt(fmt="%.9g",
+    delimiter=",")`` writes (``nan``, ``inf``, ``-0``).
+
+    One ``%`` over the whole block's Python floats: the formatting itself (correctly rounded
+    to 9 digits) is the cost, about 0.2 us a value; a vectorised numpy formatter tried here
+    was no faster, because it needs many passes over a (values x 17 bytes) buffer.
+    """
+    n_rows, n_cols = block.shape
+    if n_rows == 0:
+        return b""
+    line = ",".join([NUMBER_FORMAT] * n_cols) + "\n"
+    text: str = (line * n_rows) % tuple(block.ravel().tolist())
+    return text.encode("ascii")
+
+
+def run_csv(record: RunRecord) -> Iterator[bytes]:
+    """The run's samples as the ``ddtv simulate --out`` CSV, one byte block per chunk.
+
+    The first block is the header line; each further block holds the ``RUN_COLUMNS`` of one
+    chunk (picked by name from ``record.columns``; the worker's extra columns are left out).
+    A run without samples yields the header only.
+    """
+    yield (",".join(RUN_COLUMNS) + "\n").encode("ascii")
+    for block in iter_columns(record.chunks, record.columns, RUN_COLUMNS):
+        yield format_rows(block)
+
+
+def campaign_csv(campaign: CampaignRecord) -> Iterator[bytes]:
+    """One row per run of ``campaign`` (``CAMPAIGN_COLUMNS``), the header line first.
+
+    Values a run does not have (the summary of a run that failed before it started) are
+    empty; ``passed`` is ``true``, ``false`` or empty (no acceptance criteria).
+    """
+    yield _csv_line(CAMPAIGN_COLUMNS)
+    for run in campaign.runs:
+        yield _csv_line([_cell(v) for v in campaign_row(run).values()])
+
+
+def campaign_row(run: RunRecord) -> dict[str, Any]:
+    """The values of one :func:`campaign_csv` row (None where the run has none)."""
+    row: dict[str, Any] = {}
+    for column in CAMPAIGN_COLUMNS:
+        if column in _META_KEYS:
+            row[column] = run.meta.get(_META_KEYS[column])
+        elif column in _SUMMARY_PATHS:
+            row[column] = summary_value(run.summary, _SUMMARY_PATHS[column])
+    row["passed"] = run.passed
+    return row
+
+
+def summary_value(summary: dict[str, Any], path: tuple[str, ...]) -> Any:
+    """``summary[path[0]][path[1]]...``, or None where a level is missing."""
+    value: Any = summary
+    for key in path:
+        if not isinstance(value, dict) or key not in value:
+            return None
+        value = value[key]
+    return value
+
+
+def _cell(value: Any) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return "" if math.isnan(value) else NUMBER_FORMAT % value
+    return str(value)
+
+
+def _csv_line(values: Any) -> bytes:
+    buf = io.StringIO()
+    # "\n" as in the run CSV; csv quotes a field with a comma, quote or newline (a reason)
+    csv.writer(buf, lineterminator="\n").writerow(values)
+    return buf.getvalue().encode("utf-8")

@@ -1,0 +1,117 @@
+"""Section 6.2 model validation of a stored run: replay its measured torques, compare speeds.
+
+The run's measured drive torques (``T_d_meas_l_Nm``, ``T_d_meas_r_Nm``, the torque sensors)
+and its slope drive the bench model (reference model, controller, plant) as the test object;
+the simulated bench speeds are compared per side with the run's *measured* ones
+(``omega_meas_l_rad_s``, ``omega_meas_r_rad_s``, the speed sensors): RMSE, max |error| and
+NRMSE (RMSE over the measured speed's range). A small error says the model, and so every
+batch result made with it, describes this bench; the paper's Figs. 14-15.
+
+This is :func:`controller.analysis.validation.validate_model`'s computation, step for step
+(the tests check the results are identical), arranged for a long stored run: the six input
+columns are read chunk by chunk, and the replay keeps only the two simulated speeds, not
+every column of every simulated sample. For 1 h (1.8 M samples) that is about 0.25 GB
+instead of about 1.2 GB.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from controller.analysis.validation import ModelValidation, speed_fit
+from controller.data.bench import BenchConfig
+from controller.data.cycle import validate_cycle
+from controller.data.profile import VehicleProfile
+from controller.data.rundata import COL
+from controller.sim.run import simulate
+from server.reports.columns import read_columns
+from server.reports.record import ChunkSource, FloatArray
+
+INPUT_COLUMNS = (
+    "t_s",
+    "slope_deg",
+    "T_d_meas_l_Nm",
+    "T_d_meas_r_Nm",
+    "omega_meas_l_rad_s",
+    "omega_meas_r_rad_s",
+)
+_SIM_COLUMNS = [COL["t_s"], COL["omega_act_l_rad_s"], COL["omega_act_r_rad_s"]]
+
+
+def validate_run(
+    profile: VehicleProfile,
+    bench: BenchConfig,
+    chunks: ChunkSource,
+    columns: Sequence[str],
+    law: str = "speed-tracking",
+) -> ModelValidation:
+    """Replay the run in ``chunks`` (with ``columns``) on the bench model; compare speeds.
+
+    Parameters
+    ----------
+    profile, bench
+        The vehicle profile and bench the run used (the bench's sample rate must be the run's).
+    chunks, columns
+        The run's rows (a :data:`~server.reports.record.ChunkSource`) and their column names;
+        only :data:`INPUT_COLUMNS` are read.
+    law
+        Controller law of the model (``speed-tracking``, ``speed-tracking-paper``, ``imd``).
+
+    Returns
+    -------
+    ModelValidation
+        Per side RMSE / max (rad/s and km/h) and NRMSE; ``t_s`` (s) and the simulated and
+        measured speeds (n, 2) in rad/s for the Figs. 14-15 plot. ``as_dict()`` is what the
+        run's record keeps as ``validation``.
+
+    Raises
+    ------
+    ValueError
+        A column is missing, the run has fewer than 2 samples, or its data is not a valid
+        replay (``InputError``, a ValueError: non-finite values, uneven time steps).
+    """
+    data = read_columns(chunks, columns, INPUT_COLUMNS)
+    n = data["t_s"].shape[0]
+    if n < 2:
+        raise ValueError(
+            f"model validation needs at least 2 samples of the run; it has {n}"
+            " (the run recorded no data to replay)"
+        )
+    cycle = validate_cycle(
+        "recorded run",
+        {
+            "t_s": data.pop("t_s"),
+            "slope_deg": data.pop("slope_deg"),
+            "T_d_l_Nm": data.pop("T_d_meas_l_Nm"),
+            "T_d_r_Nm": data.pop("T_d_meas_r_Nm"),
+        },
+        bench.sample_rate_hz,
+    )
+    recorded = np.column_stack([data.pop("omega_meas_l_rad_s"), data.pop("omega_meas_r_rad_s")])
+    R = profile.drive_wheel_radius_m
+    # the start speed the model begins from, as validate_model picks it
+    v0_kmh = float(np.mean(recorded[0])) * R * 3.6
+    kept: list[FloatArray] = []
+    run = simulate(
+        profile,
+        bench,
+        cycle,
+        law,
+        initial_speed_kmh=v0_kmh,
+        sink=lambda rows: kept.append(rows[:, _SIM_COLUMNS]),
+        keep_rows=False,
+    )
+    sim = np.concatenate(kept) if kept else np.zeros((0, 3))
+    kept.clear()
+    rec = recorded[: sim.shape[0]]
+    speeds = np.ascontiguousarray(sim[:, 1:])
+    return ModelValidation(
+        status=run.status,
+        left=speed_fit(speeds[:, 0], rec[:, 0], R),
+        right=speed_fit(speeds[:, 1], rec[:, 1], R),
+        t_s=np.ascontiguousarray(sim[:, 0]),
+        simulated_rad_s=speeds,
+        recorded_rad_s=rec,
+    )

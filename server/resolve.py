@@ -1,0 +1,86 @@
+"""Names or ids to rows, and bench parameters to a bench configuration.
+
+Wherever the API takes a profile, cycle, bench or schedule, a number is an id and anything
+else a name. Bench parameters are a built-in bench name (``paper``, ``combined``) or an
+object: ``{"base": "combined", "nonideal": {"torque_noise_nm": 0}}`` is the built-in
+``base`` (default ``combined``) with the given fields replaced, section by section; an
+object without ``base`` but with every field is a complete bench.
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import Any, TypeVar
+
+from pydantic import ValidationError
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from controller.data.bench import BenchConfig
+from controller.data.builtin import bench_names, load_bench
+from controller.data.errors import InputError, from_validation_error
+from server.db.models import Bench, Cycle, Profile, Schedule
+from server.errors import from_input_error, not_found, unprocessable
+
+DEFAULT_BENCH = "combined"
+T = TypeVar("T", Profile, Cycle, Bench, Schedule)
+
+
+def by_ref(db: Session, model: type[T], ref: str | int, what: str, field: str | None = None) -> T:
+    """The live row named or numbered ``ref``: 404, or 422 on ``field`` when a body field
+    names it."""
+    text = str(ref).strip()
+    row: T | None
+    if text.isdigit():
+        row = db.get(model, int(text))
+    else:
+        row = db.scalars(select(model).where(model.name == text)).first()
+    if row is not None and getattr(row, "deleted_at", None) is not None:
+        row = None
+    if row is None:
+        if field is not None:
+            raise unprocessable(field, f"no {what} {text!r}")
+        raise not_found(what, text)
+    return row
+
+
+def _merge(base: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
+    out = copy.deepcopy(base)
+    for key, value in overrides.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def bench_config(
+    parameters: str | dict[str, Any] | None, field: str = "bench_parameters"
+) -> BenchConfig:
+    """The bench configuration for ``parameters`` (see the module docstring); 422 naming
+    the field for anything wrong."""
+    if parameters is None:
+        parameters = DEFAULT_BENCH
+    if isinstance(parameters, str):
+        if parameters not in bench_names():
+            raise unprocessable(
+                field, f"no built-in bench {parameters!r} (built-in: {', '.join(bench_names())})"
+            )
+        return load_bench(parameters)
+    doc = dict(parameters)
+    base_name = doc.pop("base", None)
+    if base_name is not None or "name" not in doc:
+        base_name = base_name or DEFAULT_BENCH
+        if not isinstance(base_name, str) or base_name not in bench_names():
+            raise unprocessable(
+                f"{field}.base",
+                f"no built-in bench {base_name!r} (built-in: {', '.join(bench_names())})",
+            )
+        base = load_bench(base_name).model_dump(mode="json")
+        doc = _merge(base, doc)
+    try:
+        return BenchConfig.model_validate(doc)
+    except ValidationError as exc:
+        raise from_input_error(from_validation_error(field, exc), prefix=field) from None
+    except InputError as exc:
+        raise from_input_error(exc, prefix=field) from None

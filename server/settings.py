@@ -1,0 +1,88 @@
+"""The server's settings: one typed object, read from ``DDTV_*`` environment variables and
+the ``ddtv serve`` options, that refuses unsafe or impossible values."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Annotated
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+from controller.data.errors import from_validation_error
+
+
+class Settings(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    data_dir: Path = Path("data")
+    """Where the SQLite file, uploaded files and the local bench's run files live."""
+    database_url: str | None = None
+    """SQLAlchemy URL; None: SQLite at ``<data_dir>/ddtv.sqlite3`` (WAL mode)."""
+    host: str = "127.0.0.1"
+    port: Annotated[int, Field(ge=0, le=65535)] = 8000
+    public_url: str | None = None
+    """The address users reach the server at (for the printed sign-in link); default
+    ``http://<host>:<port>``."""
+    telemetry_hz: Annotated[float, Field(gt=0, le=500)] = 50.0
+    """Default rate of the decimated stream to browsers (samples per second)."""
+    client_queue: Annotated[int, Field(ge=2, le=10_000)] = 64
+    """Messages waiting per browser before it is decimated further."""
+    client_stall_s: Annotated[float, Field(gt=0)] = 10.0
+    """A browser whose queue stayed full this long is dropped."""
+    chunk_rows: Annotated[int, Field(ge=1, le=100_000)] = 1000
+    """Telemetry rows gathered before they are stored (and acknowledged) as one chunk."""
+    chunk_flush_s: Annotated[float, Field(gt=0, le=60)] = 1.0
+    """Longest time received rows wait before they are stored."""
+    lost_link_s: Annotated[float, Field(gt=0)] = 10.0
+    """A running run whose bench has been away this long ends aborted, reason lost link."""
+    rejoin_grace_s: Annotated[float, Field(gt=0)] = 5.0
+    """After a bench reconnects without the run, how long it may take to deliver its end."""
+    session_hours: Annotated[float, Field(gt=0, le=24 * 30)] = 12.0
+    signin_link_hours: Annotated[float, Field(gt=0, le=24 * 7)] = 24.0
+    secure_cookies: bool = False
+    """Mark cookies Secure (set this when the server is behind HTTPS)."""
+    local_bench: str | None = None
+    """Name of a simulated bench worker the server starts as its own process (``make serve``)."""
+
+    @field_validator("database_url")
+    @classmethod
+    def _known_database(cls, value: str | None) -> str | None:
+        if value is None or value == "":
+            return None
+        if not value.startswith(("sqlite", "postgresql")):
+            raise ValueError("must be a sqlite:// or postgresql:// URL")
+        return value
+
+    @property
+    def sqlalchemy_url(self) -> str:
+        if self.database_url is not None:
+            url = self.database_url
+            if url.startswith("postgresql://"):
+                url = "postgresql+psycopg://" + url[len("postgresql://") :]
+            return url
+        return f"sqlite:///{(self.data_dir / 'ddtv.sqlite3').resolve()}"
+
+    @property
+    def base_url(self) -> str:
+        return self.public_url or f"http://{self.host}:{self.port}"
+
+
+def settings_from_env(**overrides: object) -> Settings:
+    """Settings from ``DDTV_DATA_DIR``, ``DDTV_DATABASE_URL``, ``DDTV_PUBLIC_URL``,
+    ``DDTV_TELEMETRY_HZ``, ``DDTV_LOST_LINK_S`` and ``DDTV_SECURE_COOKIES``, then
+    ``overrides`` (None values are ignored); :class:`InputError` names a bad one."""
+    env = {
+        "data_dir": os.environ.get("DDTV_DATA_DIR"),
+        "database_url": os.environ.get("DDTV_DATABASE_URL"),
+        "public_url": os.environ.get("DDTV_PUBLIC_URL"),
+        "telemetry_hz": os.environ.get("DDTV_TELEMETRY_HZ"),
+        "lost_link_s": os.environ.get("DDTV_LOST_LINK_S"),
+        "secure_cookies": os.environ.get("DDTV_SECURE_COOKIES"),
+    }
+    doc = {k: v for k, v in env.items() if v not in (None, "")}
+    doc.update({k: v for k, v in overrides.items() if v is not None})
+    try:
+        return Settings.model_validate(doc)
+    except ValidationError as exc:
+        raise from_validation_error("settings", exc) from None

@@ -1,0 +1,119 @@
+"""Run and campaign records built from batch simulations, as the server would build them."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from typing import Any
+
+import numpy as np
+
+from controller.analysis.summary import summarise
+from controller.data.bench import BenchConfig
+from controller.data.cycle import Cycle
+from controller.data.profile import VehicleProfile
+from controller.data.synthetic import Segment, build_cycle
+from controller.jsonsafe import json_safe
+from controller.rt.recorder import RUN_FILE_COLUMNS
+from controller.sim.run import simulate
+from server.reports.record import CriterionResult, FloatArray, RunRecord
+
+WINDOWS_S = ((0.5, 1.0), (2.0, 2.5), (3.2, 3.8))
+"""Table 3 style windows inside :func:`short_cycle`: flat, 8 deg, 12 deg."""
+
+
+def short_cycle(name: str = "short") -> Cycle:
+    """4 s at 500 Hz: flat at 10 km/h, up 8 deg accelerating to 20 km/h, 12 deg at 15 km/h."""
+    return build_cycle(
+        name,
+        [Segment(1.0, 10.0, 0.0), Segment(1.5, 20.0, 8.0, 1.0), Segment(1.5, 15.0, 12.0, 0.5)],
+        v0_kmh=10.0,
+    )
+
+
+def run_file_rows(rows: FloatArray) -> FloatArray:
+    """Simulation rows with the worker's extra columns: k, run_state 1, drive statuses 0."""
+    n = rows.shape[0]
+    extra = np.column_stack([np.arange(n, dtype=np.float64), np.ones(n), np.zeros(n), np.zeros(n)])
+    return np.hstack([rows, extra])
+
+
+def chunk_source(data: FloatArray, block: int) -> Any:
+    """A re-iterable chunk source over ``data`` in blocks of ``block`` rows."""
+
+    def chunks() -> Iterator[FloatArray]:
+        for i in range(0, data.shape[0], block):
+            yield data[i : i + block]
+
+    return chunks
+
+
+def meta_for(
+    run_id: str, profile: VehicleProfile, bench: BenchConfig, cycle: Cycle, samples: int, **extra: Any
+) -> dict[str, Any]:
+    meta: dict[str, Any] = {
+        "run_id": run_id,
+        "state": "completed",
+        "reason": None,
+        "detail": "",
+        "bench_name": bench.name,
+        "pace": "fast",
+        "controller": "speed-tracking",
+        "profile_name": profile.name,
+        "profile_version": 3,
+        "cycle_name": cycle.name,
+        "cycle_sha256": "ab" * 32,
+        "seed": bench.seed,
+        "server_software_version": "0.1.0",
+        "worker_software_version": "0.1.0-worker",
+        "created_at": "2026-01-02T03:04:05Z",
+        "started_at": "2026-01-02T03:04:06Z",
+        "ended_at": "2026-01-02T03:04:10Z",
+        "samples": samples,
+        "schedule_name": None,
+        "group_name": None,
+        "repetition": None,
+    }
+    meta.update(extra)
+    return meta
+
+
+def mu_criterion(summary: dict[str, Any], threshold: float = 0.99) -> CriterionResult:
+    value = summary.get("mu", {}).get("filtered", {}).get("within_2pct")
+    return CriterionResult(
+        metric="mu.filtered.within_2pct",
+        op=">=",
+        threshold=threshold,
+        value=value,
+        passed=value is not None and value >= threshold,
+        label="filtered µ within ±2 %",
+    )
+
+
+def simulated_record(
+    profile: VehicleProfile,
+    bench: BenchConfig,
+    cycle: Cycle | None = None,
+    *,
+    run_id: str = "run-0001",
+    block: int = 500,
+    threshold: float = 0.99,
+    **meta: Any,
+) -> tuple[RunRecord, FloatArray]:
+    """A completed run's record from a batch simulation, and its run-file rows."""
+    cycle = cycle or short_cycle()
+    sim = simulate(profile, bench, cycle, "speed-tracking", keep_rows=True)
+    assert sim.rows is not None
+    data = run_file_rows(sim.rows)
+    summary = json_safe(summarise(sim, WINDOWS_S))
+    record = RunRecord(
+        meta=meta_for(run_id, profile, bench, cycle, data.shape[0], **meta),
+        profile=profile.model_dump(mode="json"),
+        bench=bench.model_dump(mode="json"),
+        summary=summary,
+        columns=RUN_FILE_COLUMNS,
+        chunks=chunk_source(data, block),
+        loop_stats={"ticks": data.shape[0], "overruns": 0, "period_error_p99_us": 12.5},
+        alarms=[],
+        criteria=[mu_criterion(summary, threshold)],
+    )
+    return record, data
