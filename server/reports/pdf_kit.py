@@ -66,9 +66,7 @@ STYLES: dict[str, ParagraphStyle] = {
 
 def is_number(value: Any) -> bool:
     """A finite int or float (not a bool)."""
-    return (
-        isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
-    )
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
 
 
 def fixed(value: Any, decimals: int = 2, unit: str = "") -> str:

@@ -48,7 +48,12 @@ def chunk_source(data: FloatArray, block: int) -> Any:
 
 
 def meta_for(
-    run_id: str, profile: VehicleProfile, bench: BenchConfig, cycle: Cycle, samples: int, **extra: Any
+    run_id: str,
+    profile: VehicleProfile,
+    bench: BenchConfig,
+    cycle: Cycle,
+    samples: int,
+    **extra: Any,
 ) -> dict[str, Any]:
     meta: dict[str, Any] = {
         "run_id": run_id,
