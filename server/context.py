@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import asyncio
 import logging
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from datetime import timedelta
-from typing import Any
 
 from sqlalchemy import Engine
 from sqlalchemy.orm import Session, sessionmaker
@@ -32,7 +31,7 @@ class AppContext:
         self.local_bench: LocalBench | None = None
         self.signin_secret: str | None = None
         self._analysis = ThreadPoolExecutor(max_workers=1, thread_name_prefix="ddtv-analysis")
-        self._pending: set[asyncio.Future[Any]] = set()
+        self._pending: set[Future[None]] = set()
 
     def prepare(self) -> None:
         """Migrate to head, seed, and create the first admin (synchronous, before serving)."""
@@ -61,7 +60,7 @@ class AppContext:
         await self.hub.stop()
         for fut in list(self._pending):
             try:
-                await asyncio.wait_for(asyncio.wrap_future(fut), timeout=30)  # type: ignore[arg-type]
+                await asyncio.wait_for(asyncio.wrap_future(fut), timeout=30)
             except Exception:
                 log.exception("post-run analysis did not finish")
         self._analysis.shutdown(wait=True)
@@ -72,5 +71,5 @@ class AppContext:
         from server.runs import compute_validation
 
         fut = self._analysis.submit(compute_validation, self.sessions, run_id)
-        self._pending.add(fut)  # type: ignore[arg-type]
-        fut.add_done_callback(lambda f: self._pending.discard(f))  # type: ignore[arg-type]
+        self._pending.add(fut)
+        fut.add_done_callback(self._pending.discard)

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
@@ -68,7 +68,7 @@ class Settings(BaseModel):
         return self.public_url or f"http://{self.host}:{self.port}"
 
 
-def settings_from_env(**overrides: object) -> Settings:
+def settings_from_env(**overrides: Any) -> Settings:
     """Settings from ``DDTV_DATA_DIR``, ``DDTV_DATABASE_URL``, ``DDTV_PUBLIC_URL``,
     ``DDTV_TELEMETRY_HZ``, ``DDTV_LOST_LINK_S`` and ``DDTV_SECURE_COOKIES``, then
     ``overrides`` (None values are ignored); :class:`InputError` names a bad one."""
@@ -80,7 +80,7 @@ def settings_from_env(**overrides: object) -> Settings:
         "lost_link_s": os.environ.get("DDTV_LOST_LINK_S"),
         "secure_cookies": os.environ.get("DDTV_SECURE_COOKIES"),
     }
-    doc = {k: v for k, v in env.items() if v not in (None, "")}
+    doc: dict[str, Any] = {k: v for k, v in env.items() if v not in (None, "")}
     doc.update({k: v for k, v in overrides.items() if v is not None})
     try:
         return Settings.model_validate(doc)

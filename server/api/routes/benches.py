@@ -77,7 +77,7 @@ def create_bench(body: BenchCreate, _: Admin, ctx: CtxDep, db: DbDep) -> dict[st
     bench = Bench(name=body.name, description=body.description)
     db.add(bench)
     db.flush()
-    secret, _ = new_token(db, "bench", "bench", name=f"bench {bench.name}", bench_id=bench.id)
+    secret, _row = new_token(db, "bench", "bench", name=f"bench {bench.name}", bench_id=bench.id)
     return {**bench_public(ctx, db, bench), "token": secret}
 
 
@@ -88,7 +88,7 @@ def renew_bench_token(ref: str, _: Admin, db: DbDep) -> dict[str, Any]:
     db.execute(
         update(Token).where(Token.bench_id == bench.id, Token.kind == "bench").values(revoked=True)
     )
-    secret, _ = new_token(db, "bench", "bench", name=f"bench {bench.name}", bench_id=bench.id)
+    secret, _row = new_token(db, "bench", "bench", name=f"bench {bench.name}", bench_id=bench.id)
     return {"id": bench.id, "name": bench.name, "token": secret}
 
 

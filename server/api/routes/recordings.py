@@ -96,7 +96,8 @@ async def upload_recording(
     file: Annotated[
         UploadFile,
         File(
-            description="CSV (t_s, slope_deg, T_d_l_Nm, T_d_r_Nm, omega_act_l_rad_s, omega_act_r_rad_s) or MDF4"
+            description="CSV (t_s, slope_deg, T_d_l_Nm, T_d_r_Nm, omega_act_l_rad_s, "
+            "omega_act_r_rad_s) or MDF4 with those channels"
         ),
     ],
     profile: Annotated[str, Form(min_length=1, max_length=128)],

@@ -17,6 +17,10 @@ from server.resolve import by_ref
 from server.runs import RunCreate, create_run, run_public
 
 router = APIRouter(prefix="/api", tags=["runs"])
+SERIES_DEFAULT = (
+    "t_s,omega_ref_rad_s,omega_act_l_rad_s,omega_act_r_rad_s,T_ref_total_Nm,T_act_total_Nm,"
+    "mu_pct,slope_deg"
+)
 
 
 def get_run(db: DbDep, run_id: int) -> Run:
@@ -161,9 +165,7 @@ def run_series(
     _: Viewer,
     ctx: CtxDep,
     db: DbDep,
-    columns: Annotated[
-        str, Query(max_length=2000)
-    ] = "t_s,omega_ref_rad_s,omega_act_l_rad_s,omega_act_r_rad_s,T_ref_total_Nm,T_act_total_Nm,mu_pct,slope_deg",
+    columns: Annotated[str, Query(max_length=2000)] = SERIES_DEFAULT,
     points: Annotated[int, Query(ge=10, le=200_000)] = 4000,
     t_from: float | None = None,
     t_to: float | None = None,

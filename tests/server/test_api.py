@@ -1,0 +1,345 @@
+"""The REST API in process, on SQLite and on PostgreSQL: resources, roles, bad input."""
+
+from __future__ import annotations
+
+import copy
+from typing import Any
+
+import pytest
+
+from controller.data.builtin import load_profile
+from controller.physics.eri import eri_breakdown
+from tests.server.conftest import Api, cycle_csv, upload_cycle
+
+
+def profile_doc(name: str = "25t", **changes: Any) -> dict[str, Any]:
+    doc = load_profile("20t").model_dump(mode="json")
+    doc.update(name=name, **changes)
+    return doc
+
+
+def register_bench(api: Api, name: str = "b1") -> dict[str, Any]:
+    r = api.post("/api/benches", role="admin", json={"name": name})
+    assert r.status_code == 201, r.text
+    doc: dict[str, Any] = r.json()
+    return doc
+
+
+# --- fixed points ------------------------------------------------------------------------
+
+
+def test_health_needs_no_sign_in(api: Api) -> None:
+    r = api.client.get("/api/health")
+    assert r.status_code == 200
+    assert r.json() == {"status": "ok"}
+
+
+def test_seeded_profiles_carry_the_core_eri_breakdown(api: Api) -> None:
+    profiles = {p["name"]: p for p in api.get("/api/profiles").json()}
+    assert set(profiles) >= {"20t", "30t"}
+    for name in ("20t", "30t"):
+        expected = eri_breakdown(load_profile(name)).as_dict()
+        assert profiles[name]["eri"] == pytest.approx(expected)
+        assert isinstance(profiles[name]["id"], int)
+    assert profiles["30t"]["eri"]["total"] == pytest.approx(2777.2539, abs=1e-3)
+
+
+def test_table2_schedule_is_seeded_with_its_three_groups(api: Api) -> None:
+    schedules = api.get("/api/schedules").json()
+    table2 = next(s for s in schedules if s["name"] == "Table 2 (paper)")
+    assert [(g["profile"], g["cycle"]) for g in table2["groups"]] == [
+        ("20t", "straight"),
+        ("30t", "straight"),
+        ("30t", "slopes"),
+    ]
+    crit = table2["groups"][0]["criteria"][0]
+    assert (crit["metric"], crit["op"], crit["threshold"]) == (
+        "mu.filtered.within_2pct",
+        ">=",
+        0.99,
+    )
+
+
+def test_cycles_seeded_and_previewed(api: Api) -> None:
+    names = {c["name"]: c for c in api.get("/api/cycles").json()}
+    assert names["straight"]["n_samples"] == 50001
+    assert names["straight"]["duration_s"] == pytest.approx(100.0)
+    prev = api.get(f"/api/cycles/{names['slopes']['id']}/preview", params={"points": 500}).json()
+    assert 500 <= len(prev["t_s"]) <= 501
+    assert max(prev["slope_deg"]) == pytest.approx(20.0)
+    assert len(prev["v_target_kmh"]) == len(prev["t_s"])
+
+
+# --- roles -------------------------------------------------------------------------------
+
+
+def test_no_credentials_is_401_and_bad_token_is_401(api: Api) -> None:
+    assert api.client.get("/api/profiles").status_code == 401
+    r = api.client.get("/api/profiles", headers={"Authorization": "Bearer nope"})
+    assert r.status_code == 401
+
+
+def test_viewer_reads_but_cannot_start_edit_or_administer(api: Api) -> None:
+    register_bench(api)
+    assert api.get("/api/runs", role="viewer").status_code == 200
+    r = api.post("/api/runs", role="viewer", json={"profile": "20t", "cycle": "straight"})
+    assert r.status_code == 403
+    assert api.post("/api/profiles", role="viewer", json=profile_doc()).status_code == 403
+    assert api.get("/api/users", role="operator").status_code == 403
+    assert api.post("/api/benches", role="operator", json={"name": "x"}).status_code == 403
+    assert api.get("/api/runs", role="viewer").json() == []
+
+
+def test_estop_is_allowed_to_a_viewer(api: Api) -> None:
+    r = api.post("/api/estop", role="viewer")
+    assert r.status_code == 200
+    assert r.json()["cancelled_runs"] == []
+
+
+def test_bench_token_is_not_an_api_token(api: Api) -> None:
+    token = register_bench(api)["token"]
+    r = api.client.get("/api/runs", headers={"Authorization": f"Bearer {token}"})
+    assert r.status_code == 401
+
+
+def test_password_sign_in_sets_an_httponly_samesite_cookie(api: Api) -> None:
+    r = api.post(
+        "/api/users",
+        role="admin",
+        json={"username": "ana", "password": "correct horse", "role": "operator"},
+    )
+    assert r.status_code == 201
+    bad = api.client.post("/api/auth/login", json={"username": "ana", "password": "wrong pass"})
+    assert bad.status_code == 401
+    ok = api.client.post("/api/auth/login", json={"username": "ana", "password": "correct horse"})
+    assert ok.status_code == 200
+    cookie = ok.headers["set-cookie"].lower()
+    assert "httponly" in cookie and "samesite=strict" in cookie
+    me = api.client.get("/api/auth/me").json()
+    assert (me["name"], me["role"], me["kind"]) == ("ana", "operator", "session")
+    api.client.post("/api/auth/logout")
+    api.client.cookies.clear()
+    assert api.client.get("/api/auth/me").status_code == 401
+
+
+def test_first_admin_link_signs_in_once(api: Api) -> None:
+    secret = api.ctx.signin_secret
+    assert secret is not None
+    r = api.client.get("/signin", params={"token": secret}, follow_redirects=False)
+    assert r.status_code == 303
+    assert api.client.get("/api/auth/me").json()["role"] == "admin"
+    api.client.cookies.clear()
+    again = api.client.get("/signin", params={"token": secret}, follow_redirects=False)
+    assert again.status_code == 401
+
+
+def test_every_api_endpoint_accepts_a_bearer_token(api: Api) -> None:
+    """No endpoint answers 401 to an admin's bearer token (GETs with no path parameters)."""
+    paths = api.client.get("/openapi.json").json()["paths"]
+    checked = 0
+    for path, ops in paths.items():
+        if "{" in path or "get" not in ops or not path.startswith("/api"):
+            continue
+        r = api.get(path, role="admin")
+        assert r.status_code != 401, path
+        checked += 1
+    assert checked >= 8
+
+
+# --- profiles ----------------------------------------------------------------------------
+
+
+def test_profile_create_update_keeps_versions(api: Api) -> None:
+    r = api.post("/api/profiles", json=profile_doc("25t", mass_kg=25000))
+    assert r.status_code == 201, r.text
+    created = r.json()
+    assert created["version"] == 1
+    assert created["eri"] == pytest.approx(
+        eri_breakdown(load_profile("20t").model_copy(update={"mass_kg": 25000})).as_dict()
+    )
+    r = api.put(f"/api/profiles/{created['id']}", json=profile_doc("25t", mass_kg=26000))
+    assert r.status_code == 200
+    assert r.json()["version"] == 2
+    versions = api.get(f"/api/profiles/{created['id']}/versions").json()
+    assert [v["data"]["mass_kg"] for v in versions] == [25000, 26000]
+    assert api.get("/api/profiles/25t").json()["data"]["mass_kg"] == 26000
+
+
+def test_run_keeps_the_profile_version_it_used(api: Api) -> None:
+    register_bench(api)
+    api.post("/api/profiles", json=profile_doc("25t", mass_kg=25000))
+    run = api.post("/api/runs", json={"profile": "25t", "cycle": "straight"}).json()
+    api.put("/api/profiles/25t", json=profile_doc("25t", mass_kg=27000))
+    got = api.get(f"/api/runs/{run['id']}").json()
+    assert got["profile_version"] == 1
+    assert got["reproduction"]["profile"]["mass_kg"] == 25000
+
+
+def test_bad_profile_is_422_naming_the_field_and_changes_nothing(api: Api) -> None:
+    before = api.get("/api/profiles").json()
+    bad = profile_doc("bad")
+    bad["track"] = copy.deepcopy(bad["track"])
+    bad["track"]["front_kg"] = -3
+    r = api.post("/api/profiles", json=bad)
+    assert r.status_code == 422
+    assert r.json()["detail"][0]["loc"] == ["body", "track", "front_kg"]
+    r = api.post("/api/profiles", json=profile_doc("bad", approach_angle_deg=95))
+    assert r.status_code == 422
+    first = r.json()["detail"][0]
+    assert first["loc"] == ["body", "approach_angle_deg"]
+    assert "between 0 and 90" in first["msg"]
+    r = api.put("/api/profiles/20t", json=profile_doc("20t", mass_kg=100))  # < both tracks
+    assert r.status_code == 422
+    assert api.get("/api/profiles").json() == before
+
+
+def test_profile_name_clash_and_delete_rules(api: Api) -> None:
+    r = api.post("/api/profiles", json=profile_doc("20t"))
+    assert r.status_code == 422
+    assert r.json()["detail"][0]["loc"] == ["body", "name"]
+    assert api.delete("/api/profiles/20t").status_code == 409  # used by Table 2
+    api.post("/api/profiles", json=profile_doc("tmp"))
+    assert api.delete("/api/profiles/tmp").status_code == 204
+    assert api.get("/api/profiles/tmp").status_code == 404
+    assert api.post("/api/profiles", json=profile_doc("tmp")).status_code == 201
+
+
+def test_eri_endpoint_computes_without_saving(api: Api) -> None:
+    count = len(api.get("/api/profiles").json())
+    r = api.post("/api/eri", role="viewer", json=profile_doc("preview"))
+    assert r.json()["total"] == pytest.approx(eri_breakdown(load_profile("20t")).total)
+    assert len(api.get("/api/profiles").json()) == count
+
+
+# --- cycles ------------------------------------------------------------------------------
+
+
+def test_cycle_upload_validates_with_the_core_rules(api: Api) -> None:
+    doc = upload_cycle(api.post, "short", 2.0)
+    assert doc["n_samples"] == 1001
+    assert doc["kind"] == "target"
+    before = api.get("/api/cycles").json()
+    bad = b"t_s,slope_deg,v_target_kmh\n0,0,0\n0.002,0,1\n0.005,0,2\n"
+    r = api.post("/api/cycles", data={"name": "bad"}, files={"file": ("bad.csv", bad)})
+    assert r.status_code == 422
+    detail = r.json()["detail"][0]
+    assert detail["loc"][:2] == ["file", "t_s"]
+    assert "row" in detail["msg"] or "sample" in detail["msg"]
+    r = api.post("/api/cycles", data={"name": "bad"}, files={"file": ("x.csv", b"a,b\n1,2\n")})
+    assert r.status_code == 422
+    r = api.post("/api/cycles", data={"name": "short"}, files={"file": ("s.csv", cycle_csv(1))})
+    assert r.status_code == 422
+    assert r.json()["detail"][0]["loc"] == ["body", "name"]
+    assert api.get("/api/cycles").json() == before
+    download = api.get(f"/api/cycles/{doc['id']}/cycle.csv")
+    assert download.content == cycle_csv(2.0)
+
+
+# --- schedules and runs ------------------------------------------------------------------
+
+
+def test_schedule_validation_names_the_group_field(api: Api) -> None:
+    body = {
+        "name": "mine",
+        "groups": [
+            {"name": "g1", "profile": "20t", "cycle": "straight"},
+            {"name": "g2", "profile": "nope", "cycle": "straight"},
+        ],
+    }
+    r = api.post("/api/schedules", json=body)
+    assert r.status_code == 422
+    assert r.json()["detail"][0]["loc"] == ["body", "groups", 1, "profile"]
+    body["groups"][1] = {
+        "name": "g2",
+        "profile": "30t",
+        "cycle": "slopes",
+        "bench_parameters": {"base": "paper", "gains": {"bandwidth_rad_s": -1}},
+    }
+    r = api.post("/api/schedules", json=body)
+    assert r.status_code == 422
+    assert r.json()["detail"][0]["loc"] == [
+        "body",
+        "groups",
+        1,
+        "bench_parameters",
+        "gains",
+        "bandwidth_rad_s",
+    ]
+    body["groups"][1]["bench_parameters"] = "paper"
+    body["groups"][1]["criteria"] = [{"metric": "mu.bogus", "threshold": 1}]
+    r = api.post("/api/schedules", json=body)
+    assert r.status_code == 422
+    assert "unknown metric" in r.json()["detail"][0]["msg"]
+    assert [s["name"] for s in api.get("/api/schedules").json()] == ["Table 2 (paper)"]
+
+
+def test_starting_table2_queues_its_groups_in_order(api: Api) -> None:
+    register_bench(api)
+    table2 = api.get("/api/schedules").json()[0]
+    r = api.post(f"/api/schedules/{table2['id']}/start", json={"pace": "fast"})
+    assert r.status_code == 201, r.text
+    ids = r.json()["run_ids"]
+    assert len(ids) == 3
+    runs = [api.get(f"/api/runs/{i}").json() for i in ids]
+    assert [(x["profile"], x["cycle"], x["state"]) for x in runs] == [
+        ("20t", "straight", "queued"),
+        ("30t", "straight", "queued"),
+        ("30t", "slopes", "queued"),
+    ]
+    assert runs[0]["reproduction"]["bench_parameters"]["name"] == "combined"
+    assert runs[0]["group"].startswith("Group 1")
+    campaign = api.get(f"/api/campaigns/{r.json()['campaign_id']}").json()
+    assert campaign["progress"] == 0.0
+    assert campaign["cycle_time_total_s"] == pytest.approx(300.0)
+    listed = api.get("/api/runs", params={"schedule": "Table 2 (paper)", "state": "queued"}).json()
+    assert sorted(x["id"] for x in listed) == sorted(ids)
+
+
+def test_run_request_errors_name_the_field(api: Api) -> None:
+    register_bench(api)
+    cases = [
+        ({"profile": "nope", "cycle": "straight"}, ["body", "profile"]),
+        ({"profile": "20t", "cycle": "nope"}, ["body", "cycle"]),
+        ({"profile": "20t", "cycle": "straight", "pace": "slow"}, ["body", "pace"]),
+        ({"profile": "20t", "cycle": "straight", "controller": "pid"}, ["body", "controller"]),
+        ({"profile": "20t", "cycle": "straight", "bench": "nope"}, ["body", "bench"]),
+        (
+            {"profile": "20t", "cycle": "straight", "bench_parameters": "nope"},
+            ["body", "bench_parameters"],
+        ),
+        ({"profile": "20t", "cycle": "straight", "extra": 1}, ["body", "extra"]),
+    ]
+    for body, loc in cases:
+        r = api.post("/api/runs", json=body)
+        assert r.status_code == 422, body
+        assert r.json()["detail"][0]["loc"] == loc, body
+    assert api.get("/api/runs").json() == []
+
+
+def test_stop_of_a_queued_run_and_estop_cancel_the_queue(api: Api) -> None:
+    register_bench(api)
+    a = api.post("/api/runs", json={"profile": "20t", "cycle": "straight"}).json()
+    b = api.post("/api/runs", json={"profile": "30t", "cycle": "straight"}).json()
+    r = api.post(f"/api/runs/{a['id']}/stop")
+    assert r.status_code == 202
+    assert (r.json()["state"], r.json()["reason"]) == ("aborted", "operator")
+    assert api.post(f"/api/runs/{a['id']}/stop").status_code == 409
+    r = api.post("/api/estop", role="viewer")
+    assert r.json()["cancelled_runs"] == [b["id"]]
+    got = api.get(f"/api/runs/{b['id']}").json()
+    assert (got["state"], got["reason"]) == ("aborted", "e-stop")
+    assert api.get("/api/runs", params={"state": "aborted"}).json()[0]["id"] == b["id"]
+
+
+def test_bench_list_shows_offline_bench_with_its_queue(api: Api) -> None:
+    bench = register_bench(api, "rig-2")
+    run = api.post(
+        "/api/runs", json={"profile": "20t", "cycle": "straight", "bench": "rig-2"}
+    ).json()
+    benches = api.get("/api/benches").json()
+    assert benches[0]["name"] == "rig-2"
+    assert benches[0]["state"] == "offline"
+    assert benches[0]["queued_runs"] == [run["id"]]
+    assert "token" not in benches[0]
+    renewed = api.post(f"/api/benches/{bench['id']}/token", role="admin").json()["token"]
+    assert renewed != bench["token"]
