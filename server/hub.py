@@ -99,6 +99,10 @@ class Ingest:
     stored_rows: int
     columns: list[str] | None
     pending: list[tuple[int, int, FloatArray]] = field(default_factory=list)
+    storing: list[tuple[int, int, FloatArray]] = field(default_factory=list)
+    """Batches taken from ``pending`` whose chunk is being stored right now."""
+    flush_lock: asyncio.Lock = field(default_factory=asyncio.Lock)
+    """One flush at a time (the supervisor's timer and the receive loop both flush)."""
     pending_since: float = 0.0
     phase: str = "queued"
     last_message: float = field(default_factory=time.monotonic)
@@ -108,11 +112,11 @@ class Ingest:
 
     @property
     def next_seq(self) -> int:
-        return self.stored_seq + 1 + len(self.pending)
+        return self.stored_seq + 1 + len(self.storing) + len(self.pending)
 
     @property
     def next_k(self) -> int:
-        return self.stored_rows + sum(int(b.shape[0]) for _, _, b in self.pending)
+        return self.stored_rows + sum(int(b.shape[0]) for _, _, b in (*self.storing, *self.pending))
 
 
 class Hub:
@@ -367,29 +371,33 @@ class Hub:
 
     async def _flush(self, ingest: Ingest, link: BenchLink | None = None) -> None:
         """Store the pending batches as one chunk, then acknowledge them."""
-        if ingest.pending:
-            batches, ingest.pending = ingest.pending, []
-            rows = np.vstack([b for _, _, b in batches])
-            seq_first, seq_last = batches[0][0], batches[-1][0]
-            assert ingest.columns is not None
-            try:
-                await self._db(
-                    self._store,
-                    ingest.run_id,
-                    seq_first,
-                    seq_last,
-                    batches[0][1],
-                    rows,
-                    ingest.columns,
-                )
-            except Exception:
-                log.exception(
-                    "run %s: storing seqs %d-%d failed", ingest.wire_id, seq_first, seq_last
-                )
-                ingest.pending = batches + ingest.pending
-                return
-            ingest.stored_seq = seq_last
-            ingest.stored_rows += int(rows.shape[0])
+        async with ingest.flush_lock:
+            if ingest.pending:
+                batches, ingest.pending = ingest.pending, []
+                ingest.storing = batches  # still counted by next_seq while being stored
+                rows = np.vstack([b for _, _, b in batches])
+                seq_first, seq_last = batches[0][0], batches[-1][0]
+                assert ingest.columns is not None
+                try:
+                    await self._db(
+                        self._store,
+                        ingest.run_id,
+                        seq_first,
+                        seq_last,
+                        batches[0][1],
+                        rows,
+                        ingest.columns,
+                    )
+                except Exception:
+                    log.exception(
+                        "run %s: storing seqs %d-%d failed", ingest.wire_id, seq_first, seq_last
+                    )
+                    ingest.storing = []
+                    ingest.pending = batches + ingest.pending
+                    return
+                ingest.storing = []
+                ingest.stored_seq = seq_last
+                ingest.stored_rows += int(rows.shape[0])
         link = link or (self.links.get(ingest.bench_id) if ingest.bench_id is not None else None)
         if link is not None and ingest.stored_seq >= 0:
             await link.send(Ack(run_id=ingest.wire_id, seq=ingest.stored_seq, ended=ingest.ended))

@@ -32,7 +32,7 @@ def by_ref(db: Session, model: type[T], ref: str | int, what: str, field: str | 
     text = str(ref).strip()
     row: T | None
     if text.isdigit():
-        row = db.get(model, int(text))
+        row = db.get(model, int(text)) if len(text) < 10 else None
     else:
         row = db.scalars(select(model).where(model.name == text)).first()
     if row is not None and getattr(row, "deleted_at", None) is not None:

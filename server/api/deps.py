@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Iterator
 from typing import TYPE_CHECKING, Annotated
 
-from fastapi import Depends, HTTPException, Request, WebSocket
+from fastapi import Depends, HTTPException, Path, Request, WebSocket
 from sqlalchemy.orm import Session
 
 from server.auth import SESSION_COOKIE, Principal, find_token, principal_for, touch
@@ -20,6 +20,9 @@ def get_ctx(request: Request) -> AppContext:
 
 
 CtxDep = Annotated["AppContext", Depends(get_ctx)]
+MAX_ID = 2**31 - 1
+RowId = Annotated[int, Path(ge=1, le=MAX_ID)]
+"""A row id in a path: a positive 32-bit integer (what both databases store)."""
 
 
 def get_db(request: Request) -> Iterator[Session]:

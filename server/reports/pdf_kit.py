@@ -9,6 +9,7 @@ embedded.
 from __future__ import annotations
 
 import io
+import json
 import math
 import struct
 from collections.abc import Sequence
@@ -35,6 +36,7 @@ PAGE_SIZE = A4
 MARGIN = 16 * mm
 TEXT_WIDTH = PAGE_SIZE[0] - 2 * MARGIN
 NA = "n/a"
+MONO_LINE_CHARS = 118  # Courier 6.8 pt: 0.6 x 6.8 pt a character, 178 mm of text
 
 PASS_COLOR = colors.HexColor("#1b7f3b")
 FAIL_COLOR = colors.HexColor("#b3261e")
@@ -209,8 +211,19 @@ def figure(png: bytes, width: float = TEXT_WIDTH) -> Image:
 
 
 def mono(text: str) -> Preformatted:
-    """Verbatim text (JSON), small fixed-width."""
-    return Preformatted(text, STYLES["mono"])
+    """Verbatim text (JSON), small fixed-width; lines longer than the page are wrapped."""
+    return Preformatted(
+        text, STYLES["mono"], maxLineLength=MONO_LINE_CHARS, splitChars=", ", newLineChars="    "
+    )
+
+
+def json_block(doc: dict[str, Any]) -> Preformatted:
+    """A JSON object one top-level key per line: a bench's 70 lines of ``indent=1`` JSON
+    would take two pages, this takes a quarter of one."""
+    if not doc:
+        return mono("{}")
+    items = [f" {json.dumps(k)}: {json.dumps(v, sort_keys=True)}" for k, v in sorted(doc.items())]
+    return mono("{\n" + ",\n".join(items) + "\n}")
 
 
 def gap(height_mm: float = 3.0) -> Spacer:

@@ -4,7 +4,6 @@ the bench and its non-idealities, the real-time loop and alarms, the reproductio
 
 from __future__ import annotations
 
-import json
 from typing import Any
 
 from pydantic import ValidationError
@@ -21,8 +20,8 @@ from server.reports.pdf_kit import (
     colored,
     fixed,
     gap,
+    json_block,
     key_values,
-    mono,
     para,
     sig,
     table,
@@ -133,8 +132,8 @@ def bench_section(record: RunRecord) -> list[Flowable]:
             ", ".join(
                 [
                     sig(dyno.get("time_constant_s"), 4, "s"),
-                    sig(dyno.get("torque_limit_nm"), 6, "N·m"),
-                    sig(dyno.get("power_limit_w"), 6, "W"),
+                    fixed(dyno.get("torque_limit_nm"), 0, "N·m"),
+                    fixed(dyno.get("power_limit_w"), 0, "W"),
                 ]
             ),
         ),
@@ -219,6 +218,6 @@ def reproduction_section(record: RunRecord) -> list[Flowable]:
     ]
     if analysis:
         out += [gap(2), key_values(analysis, 0.32)]
-    out += [para("Bench JSON", "h2"), mono(json.dumps(record.bench, indent=1, sort_keys=True))]
-    out += [para("Profile JSON", "h2"), mono(json.dumps(record.profile, indent=1, sort_keys=True))]
+    out += [para("Bench JSON", "h2"), json_block(record.bench)]
+    out += [para("Profile JSON", "h2"), json_block(record.profile)]
     return out

@@ -10,7 +10,7 @@ from fastapi.responses import RedirectResponse
 from pydantic import BaseModel, ConfigDict, Field
 from sqlalchemy import select
 
-from server.api.deps import Admin, CtxDep, DbDep, SignedIn
+from server.api.deps import Admin, CtxDep, DbDep, RowId, SignedIn
 from server.auth import SESSION_COOKIE, find_token, hash_password, new_token, verify_password
 from server.db.models import ROLES, Token, User
 from server.db.runstore import iso
@@ -150,7 +150,7 @@ def create_user(body: UserCreate, _: Admin, db: DbDep) -> dict[str, Any]:
 
 
 @router.patch("/api/users/{user_id}")
-def update_user(user_id: int, body: UserUpdate, who: Admin, db: DbDep) -> dict[str, Any]:
+def update_user(user_id: RowId, body: UserUpdate, who: Admin, db: DbDep) -> dict[str, Any]:
     user = db.get(User, user_id)
     if user is None:
         raise not_found("user", user_id)
@@ -192,7 +192,7 @@ def create_token(body: TokenCreate, who: Admin, db: DbDep) -> dict[str, Any]:
 
 
 @router.delete("/api/tokens/{token_id}", status_code=204)
-def revoke_token(token_id: int, _: Admin, db: DbDep) -> None:
+def revoke_token(token_id: RowId, _: Admin, db: DbDep) -> None:
     row = db.get(Token, token_id)
     if row is None or row.kind not in ("api", "bench"):
         raise not_found("token", token_id)

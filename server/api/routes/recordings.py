@@ -17,7 +17,7 @@ from controller.data.bench import BenchConfig
 from controller.data.errors import InputError
 from controller.data.profile import VehicleProfile
 from controller.data.recorded import Recording, parse_recorded, recording_from_columns
-from server.api.deps import CtxDep, DbDep, Operator, Viewer
+from server.api.deps import CtxDep, DbDep, Operator, RowId, Viewer
 from server.api.routes.reports import temp_path, unlink, validation_curves
 from server.db.models import Profile, ProfileVersion
 from server.db.models import Recording as RecordingRow
@@ -161,13 +161,13 @@ def _load(db: DbDep, recording_id: int) -> tuple[RecordingRow, ModelValidation]:
 
 
 @router.get("/recordings/{recording_id}")
-def read_recording(recording_id: int, _: Viewer, db: DbDep, points: int = 2000) -> dict[str, Any]:
+def read_recording(recording_id: RowId, _: Viewer, db: DbDep, points: int = 2000) -> dict[str, Any]:
     row, result = _load(db, recording_id)
     return {**recording_public(row), **validation_curves(result, max(10, min(points, 100_000)))}
 
 
 @router.get("/recordings/{recording_id}/report.pdf")
-def recording_pdf(recording_id: int, _: Viewer, ctx: CtxDep, db: DbDep) -> FileResponse:
+def recording_pdf(recording_id: RowId, _: Viewer, ctx: CtxDep, db: DbDep) -> FileResponse:
     from server.reports.pdf import write_run_pdf
 
     row, result = _load(db, recording_id)

@@ -14,7 +14,7 @@ from starlette.background import BackgroundTask
 
 from controller.data.bench import BenchConfig
 from controller.data.profile import VehicleProfile
-from server.api.deps import CtxDep, DbDep, Viewer
+from server.api.deps import CtxDep, DbDep, RowId, Viewer
 from server.api.routes.runs import get_run
 from server.context import AppContext
 from server.runs import run_record
@@ -35,13 +35,13 @@ def unlink(path: Path) -> None:
         path.unlink()
 
 
-def _with_data(run_id: int, stored_rows: int) -> None:
+def _with_data(run_id: RowId, stored_rows: int) -> None:
     if stored_rows == 0:
         raise HTTPException(409, detail=f"run {run_id} has no stored data")
 
 
 @router.get("/runs/{run_id}/report.csv")
-def report_csv(run_id: int, _: Viewer, ctx: CtxDep, db: DbDep) -> StreamingResponse:
+def report_csv(run_id: RowId, _: Viewer, ctx: CtxDep, db: DbDep) -> StreamingResponse:
     """Every stored sample, in the ``ddtv simulate --out`` columns, streamed."""
     from server.reports.csv import run_csv
 
@@ -55,7 +55,7 @@ def report_csv(run_id: int, _: Viewer, ctx: CtxDep, db: DbDep) -> StreamingRespo
 
 
 @router.get("/runs/{run_id}/data.mf4")
-def report_mf4(run_id: int, _: Viewer, ctx: CtxDep, db: DbDep) -> FileResponse:
+def report_mf4(run_id: RowId, _: Viewer, ctx: CtxDep, db: DbDep) -> FileResponse:
     """ASAM MDF 4: every column as a channel with its unit, time master ``t_s``."""
     from server.reports.mf4 import write_run_mf4
 
@@ -73,7 +73,7 @@ def report_mf4(run_id: int, _: Viewer, ctx: CtxDep, db: DbDep) -> FileResponse:
 
 
 @router.get("/runs/{run_id}/report.pdf")
-def report_pdf(run_id: int, _: Viewer, ctx: CtxDep, db: DbDep) -> FileResponse:
+def report_pdf(run_id: RowId, _: Viewer, ctx: CtxDep, db: DbDep) -> FileResponse:
     """The run report: summary, ERI, bench, Fig. 11-13 figures, windows, criteria, model
     validation (Figs. 14-15) and the reproduction record."""
     from server.reports.pdf import write_run_pdf
@@ -105,7 +105,7 @@ def report_pdf(run_id: int, _: Viewer, ctx: CtxDep, db: DbDep) -> FileResponse:
 
 @router.get("/runs/{run_id}/validation")
 def run_validation(
-    run_id: int,
+    run_id: RowId,
     _: Viewer,
     ctx: CtxDep,
     db: DbDep,

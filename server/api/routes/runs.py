@@ -9,8 +9,17 @@ import numpy as np
 from fastapi import APIRouter, HTTPException, Query
 from sqlalchemy import select
 
-from server.api.deps import CtxDep, DbDep, Operator, SignedIn, Viewer
-from server.db.models import ACTIVE_STATES, Campaign, Profile, ProfileVersion, Run, RunEvent, utcnow
+from server.api.deps import MAX_ID, CtxDep, DbDep, Operator, RowId, SignedIn, Viewer
+from server.db.models import (
+    ACTIVE_STATES,
+    Campaign,
+    Profile,
+    ProfileVersion,
+    Run,
+    RunEvent,
+    Schedule,
+    utcnow,
+)
 from server.db.runstore import iso, iter_rows
 from server.errors import not_found, unprocessable
 from server.resolve import by_ref
@@ -50,34 +59,25 @@ def list_runs(
     ] = None,
     profile: str | None = None,
     schedule: str | None = None,
-    bench: int | None = None,
-    campaign: int | None = None,
+    bench: Annotated[int | None, Query(ge=1, le=MAX_ID)] = None,
+    campaign: Annotated[int | None, Query(ge=1, le=MAX_ID)] = None,
     since: datetime | None = None,
     until: datetime | None = None,
     limit: Annotated[int, Query(ge=1, le=1000)] = 100,
-    offset: Annotated[int, Query(ge=0)] = 0,
+    offset: Annotated[int, Query(ge=0, le=MAX_ID)] = 0,
 ) -> list[dict[str, Any]]:
     """Newest first, with filters (profile and schedule by name or id; dates ISO 8601)."""
     q = select(Run)
     if state:
         q = q.where(Run.state == state)
     if profile:
-        p = (
-            by_ref(db, Profile, profile, "profile", field="profile")
-            if not profile.isdigit()
-            else None
-        )
-        pid = p.id if p is not None else int(profile)
+        pid = by_ref(db, Profile, profile, "profile", field="profile").id
         q = q.join(ProfileVersion, Run.profile_version_id == ProfileVersion.id).where(
             ProfileVersion.profile_id == pid
         )
     if schedule:
-        q = q.join(Campaign, Run.campaign_id == Campaign.id)
-        q = (
-            q.where(Campaign.schedule_id == int(schedule))
-            if schedule.isdigit()
-            else q.where(Campaign.schedule_name == schedule)
-        )
+        sid = by_ref(db, Schedule, schedule, "schedule", field="schedule").id
+        q = q.join(Campaign, Run.campaign_id == Campaign.id).where(Campaign.schedule_id == sid)
     if bench is not None:
         q = q.where(Run.bench_id == bench)
     if campaign is not None:
@@ -94,13 +94,13 @@ def list_runs(
 
 
 @router.get("/runs/{run_id}")
-def read_run(run_id: int, _: Viewer, ctx: CtxDep, db: DbDep) -> dict[str, Any]:
+def read_run(run_id: RowId, _: Viewer, ctx: CtxDep, db: DbDep) -> dict[str, Any]:
     run = get_run(db, run_id)
     return run_public(run, ctx.hub.phase(run.wire_id))
 
 
 @router.post("/runs/{run_id}/stop", status_code=202)
-async def stop_run(run_id: int, who: Operator, ctx: CtxDep, db: DbDep) -> dict[str, Any]:
+async def stop_run(run_id: RowId, who: Operator, ctx: CtxDep, db: DbDep) -> dict[str, Any]:
     """A controlled stop (reason operator). A queued run is taken off the queue."""
     run = get_run(db, run_id)
     if run.state not in ACTIVE_STATES:
@@ -153,7 +153,7 @@ async def estop(who: SignedIn, ctx: CtxDep, db: DbDep) -> dict[str, Any]:
 
 
 @router.get("/runs/{run_id}/events")
-def run_events(run_id: int, _: Viewer, db: DbDep) -> list[dict[str, Any]]:
+def run_events(run_id: RowId, _: Viewer, db: DbDep) -> list[dict[str, Any]]:
     get_run(db, run_id)
     rows = db.scalars(select(RunEvent).where(RunEvent.run_id == run_id).order_by(RunEvent.id))
     return [{"id": e.id, "kind": e.kind, "at": iso(e.at), "k": e.k, "data": e.data} for e in rows]
@@ -161,7 +161,7 @@ def run_events(run_id: int, _: Viewer, db: DbDep) -> list[dict[str, Any]]:
 
 @router.get("/runs/{run_id}/series")
 def run_series(
-    run_id: int,
+    run_id: RowId,
     _: Viewer,
     ctx: CtxDep,
     db: DbDep,

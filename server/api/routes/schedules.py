@@ -10,7 +10,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from sqlalchemy import select
 from starlette.background import BackgroundTask
 
-from server.api.deps import CtxDep, DbDep, Operator, Viewer
+from server.api.deps import MAX_ID, CtxDep, DbDep, Operator, RowId, Viewer
 from server.criteria import Criterion
 from server.db.models import Campaign, Cycle, Profile, Run, Schedule, ScheduleGroup, utcnow
 from server.db.runstore import iso
@@ -19,6 +19,9 @@ from server.resolve import bench_config, by_ref
 from server.runs import campaign_record, check_controller, run_public, start_schedule
 
 router = APIRouter(prefix="/api", tags=["schedules"])
+CampaignQuery = Annotated[
+    int | None, Query(ge=1, le=MAX_ID, description="campaign id (default latest)")
+]
 
 
 class GroupIn(BaseModel):
@@ -198,7 +201,7 @@ def list_campaigns(
 
 
 @router.get("/campaigns/{campaign_id}")
-def read_campaign(campaign_id: int, _: Viewer, ctx: CtxDep, db: DbDep) -> dict[str, Any]:
+def read_campaign(campaign_id: RowId, _: Viewer, ctx: CtxDep, db: DbDep) -> dict[str, Any]:
     c = db.get(Campaign, campaign_id)
     if c is None:
         raise not_found("campaign", campaign_id)
@@ -218,7 +221,7 @@ def _campaign_of(db: DbDep, ref: str, campaign: int | None) -> Campaign:
 
 @router.get("/schedules/{ref}/report.csv")
 def schedule_csv(
-    ref: str, _: Viewer, ctx: CtxDep, db: DbDep, campaign: int | None = None
+    ref: str, _: Viewer, ctx: CtxDep, db: DbDep, campaign: CampaignQuery = None
 ) -> StreamingResponse:
     """One row per run of the schedule's latest campaign (or ``?campaign=ID``)."""
     from server.reports.csv import campaign_csv
@@ -234,7 +237,7 @@ def schedule_csv(
 
 @router.get("/schedules/{ref}/report.pdf")
 def schedule_pdf(
-    ref: str, _: Viewer, ctx: CtxDep, db: DbDep, campaign: int | None = None
+    ref: str, _: Viewer, ctx: CtxDep, db: DbDep, campaign: CampaignQuery = None
 ) -> FileResponse:
     from server.api.routes.reports import temp_path, unlink
     from server.reports.pdf import write_campaign_pdf

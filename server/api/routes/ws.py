@@ -6,7 +6,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Query, WebSocket
 
-from server.api.deps import bearer, websocket_principal
+from server.api.deps import RowId, bearer, websocket_principal
 from server.auth import find_token
 from server.context import AppContext
 from server.db.models import Bench, Run
@@ -62,7 +62,7 @@ Hz = Annotated[float | None, Query(gt=0, le=500)]
 
 
 @router.websocket("/ws/runs/{run_id}")
-async def run_socket(ws: WebSocket, run_id: int, hz: Hz = None) -> None:
+async def run_socket(ws: WebSocket, run_id: RowId, hz: Hz = None) -> None:
     """A run's decimated telemetry (``hz``, default 50) and events; first its history."""
     await _browser(ws, ("run", run_id), hz)
 

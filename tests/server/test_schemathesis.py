@@ -1,0 +1,52 @@
+"""Property-based requests from the OpenAPI schema (schemathesis): no input makes a 5xx."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from typing import Any
+
+import pytest
+import schemathesis
+from hypothesis import HealthCheck, given, settings
+
+from server.settings import Settings
+from tests.server.conftest import LiveServer, free_port
+
+
+@pytest.fixture(scope="module")
+def schema_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
+    data = tmp_path_factory.mktemp("schemathesis") / "data"
+    server = LiveServer(Settings(data_dir=data, port=free_port())).start()
+    r = server.http.post("/api/benches", headers=server.headers("admin"), json={"name": "b1"})
+    assert r.status_code == 201
+    try:
+        yield server
+    finally:
+        server.stop()
+
+
+def test_no_input_makes_a_server_error(schema_server: LiveServer) -> None:
+    """Every operation of the OpenAPI schema, with generated valid and invalid inputs, as
+    an admin (so requests get past the role checks and into the endpoints)."""
+    schema = schemathesis.openapi.from_url(f"{schema_server.url}/openapi.json")
+    failures: list[str] = []
+    operations = 0
+    for result in schema.get_all_operations():
+        operation = result.ok()
+        operations += 1
+
+        @given(case=operation.as_strategy())
+        @settings(
+            max_examples=15, deadline=None, suppress_health_check=list(HealthCheck), database=None
+        )
+        def check(case: Any) -> None:
+            response = case.call(base_url=schema_server.url, headers=schema_server.headers("admin"))
+            if response.status_code >= 500:
+                failures.append(
+                    f"{case.method} {case.formatted_path}: {response.status_code}"
+                    f" {response.text[:300]}"
+                )
+
+        check()
+    assert operations >= 30
+    assert failures == []
