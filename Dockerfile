@@ -1,9 +1,13 @@
-# DDTV Bench image: the emulation core and the `ddtv` command line.
+# DDTV Bench image: the campaign server (`ddtv serve`) and the controller worker
+# (`ddtv controller`). Installed editable so that migrations/ and frontend/ are found beside
+# the package, as in a source checkout.
 FROM python:3.11-slim
 WORKDIR /app
-COPY pyproject.toml README.md ./
+COPY pyproject.toml README.md alembic.ini ./
 COPY controller ./controller
 COPY server ./server
-RUN pip install --no-cache-dir .
-# Until the campaign server lands, the product is the Table 2 campaign in the simulator.
-CMD ["ddtv", "campaign"]
+COPY migrations ./migrations
+COPY frontend ./frontend
+RUN pip install --no-cache-dir -e .
+EXPOSE 8000
+CMD ["ddtv", "serve", "--host", "0.0.0.0", "--port", "8000", "--data-dir", "/data"]

@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install serve test lint check bench clean
+.PHONY: install browser serve test lint check bench clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -14,13 +14,22 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
-## serve: the product. Until the campaign server lands: run the paper's Table 2 campaign in
-## the simulator and print its mu summary.
-serve: install
-	$(BIN)/ddtv campaign
+## browser: Debian's chromium for the console's browser tests (Playwright drives it; it never
+## downloads a browser of its own).
+browser:
+	@[ -x /usr/bin/chromium ] || { echo "installing chromium (apt)"; \
+	  $(if $(filter 0,$(shell id -u)),,sudo) apt-get install -y -q chromium >/dev/null || \
+	  { $(if $(filter 0,$(shell id -u)),,sudo) apt-get update -q >/dev/null && \
+	    $(if $(filter 0,$(shell id -u)),,sudo) apt-get install -y -q chromium >/dev/null; }; }
 
-## test: every test (physics, control, analysis, data, CLI).
-test: install
+## serve: the product: migrate, seed, and serve on 127.0.0.1:8000 (SQLite in ./data) with one
+## local simulated bench worker; prints the first sign-in link. Ctrl-C stops both.
+serve: install
+	$(BIN)/ddtv serve --host 127.0.0.1 --port 8000 --data-dir data --local-bench sim-1
+
+## test: every test (physics, control, analysis, data, CLI, server on SQLite and PostgreSQL,
+## the console in a real browser).
+test: install browser
 	$(BIN)/python -m pytest
 
 ## lint: format check, lint and types.

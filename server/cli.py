@@ -93,7 +93,10 @@ def cmd_serve(args: argparse.Namespace) -> int:
         log_level=args.log_level,
         ws_max_size=16 * 2**20,
     )
-    uvicorn.Server(config).run()
+    try:
+        uvicorn.Server(config).run()
+    except KeyboardInterrupt:  # uvicorn re-raises the Ctrl-C it handled, after shutdown
+        pass
     return 0
 
 

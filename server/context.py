@@ -49,6 +49,10 @@ class AppContext:
         return f"{self.settings.base_url}/signin?token={self.signin_secret}"
 
     async def startup(self) -> None:
+        from server.local_bench import ensure_bench
+
+        for name, secret in self.settings.bench_tokens.items():
+            await asyncio.to_thread(ensure_bench, self, name, False, secret)
         await self.hub.start()
         if self.settings.local_bench:
             self.local_bench = LocalBench(self)

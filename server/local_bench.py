@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING
 
 from sqlalchemy import select, update
 
-from server.auth import new_token
+from server.auth import new_token, token_digest
 from server.db.base import transaction
 from server.db.models import Bench, Token
 
@@ -32,23 +32,28 @@ RESTART_S = 2.0
 STOP_TIMEOUT_S = 20.0
 
 
-def ensure_bench(ctx: AppContext, name: str, local: bool = True) -> tuple[int, str]:
-    """The bench ``name`` (created if new) and a new token for it (older ones of a local
-    bench are revoked)."""
+def ensure_bench(
+    ctx: AppContext, name: str, local: bool = True, secret: str | None = None
+) -> tuple[int, str]:
+    """The bench ``name`` (created if new) and a new token for it (``secret`` if given);
+    the bench's older tokens are revoked for a local bench or a given secret."""
     with transaction(ctx.sessions) as db:
         bench = db.scalars(select(Bench).where(Bench.name == name)).first()
         if bench is None:
             bench = Bench(name=name, local=local, description="simulated bench run by the server")
             db.add(bench)
             db.flush()
-        if local:
+        if local or secret is not None:
             db.execute(
                 update(Token)
                 .where(Token.bench_id == bench.id, Token.kind == "bench")
                 .values(revoked=True)
             )
-        secret, _ = new_token(db, "bench", "bench", name=f"bench {name}", bench_id=bench.id)
-        return bench.id, secret
+        made, row = new_token(db, "bench", "bench", name=f"bench {name}", bench_id=bench.id)
+        if secret is not None:
+            row.token_hash = token_digest(secret)
+            made = secret
+        return bench.id, made
 
 
 class LocalBench:

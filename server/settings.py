@@ -44,6 +44,9 @@ class Settings(BaseModel):
     """Mark cookies Secure (set this when the server is behind HTTPS)."""
     local_bench: str | None = None
     """Name of a simulated bench worker the server starts as its own process (``make serve``)."""
+    bench_tokens: dict[str, Annotated[str, Field(min_length=16)]] = Field(default_factory=dict)
+    """Benches registered at start with a pre-shared token, ``{name: token}`` (from
+    ``DDTV_BENCHES="sim-1=TOKEN,rig-2=TOKEN"``: how docker-compose pairs its worker)."""
 
     @field_validator("database_url")
     @classmethod
@@ -81,6 +84,10 @@ def settings_from_env(**overrides: Any) -> Settings:
         "secure_cookies": os.environ.get("DDTV_SECURE_COOKIES"),
     }
     doc: dict[str, Any] = {k: v for k, v in env.items() if v not in (None, "")}
+    benches = os.environ.get("DDTV_BENCHES", "").strip()
+    if benches:
+        pairs = [item.partition("=") for item in benches.split(",") if item.strip()]
+        doc["bench_tokens"] = {name.strip(): token.strip() for name, _, token in pairs}
     doc.update({k: v for k, v in overrides.items() if v is not None})
     try:
         return Settings.model_validate(doc)

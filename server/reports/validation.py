@@ -11,7 +11,7 @@ This is :func:`controller.analysis.validation.validate_model`'s computation, ste
 (the tests check the results are identical), arranged for a long stored run: the six input
 columns are read chunk by chunk, and the replay keeps only the two simulated speeds, not
 every column of every simulated sample. For 1 h (1.8 M samples) that is about 0.25 GB
-instead of about 1.2 GB.
+instead of about 1.2 GB (measured by ``python -m bench.reports``).
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ INPUT_COLUMNS = (
     "omega_meas_l_rad_s",
     "omega_meas_r_rad_s",
 )
-_SIM_COLUMNS = [COL["t_s"], COL["omega_act_l_rad_s"], COL["omega_act_r_rad_s"]]
+_SPEED_COLUMNS = [COL["omega_act_l_rad_s"], COL["omega_act_r_rad_s"]]
 
 
 def validate_run(
@@ -93,25 +93,26 @@ def validate_run(
     R = profile.drive_wheel_radius_m
     # the start speed the model begins from, as validate_model picks it
     v0_kmh = float(np.mean(recorded[0])) * R * 3.6
-    kept: list[FloatArray] = []
-    run = simulate(
-        profile,
-        bench,
-        cycle,
-        law,
-        initial_speed_kmh=v0_kmh,
-        sink=lambda rows: kept.append(rows[:, _SIM_COLUMNS]),
-        keep_rows=False,
-    )
-    sim = np.concatenate(kept) if kept else np.zeros((0, 3))
-    kept.clear()
-    rec = recorded[: sim.shape[0]]
-    speeds = np.ascontiguousarray(sim[:, 1:])
+    # filled in place: a list of chunks joined at the end would hold the speeds twice
+    n = cycle.n_samples
+    t_sim, speeds = np.empty(n), np.empty((n, 2))
+    filled = 0
+
+    def keep(rows: FloatArray) -> None:
+        nonlocal filled
+        m = rows.shape[0]
+        t_sim[filled : filled + m] = rows[:, COL["t_s"]]
+        speeds[filled : filled + m] = rows[:, _SPEED_COLUMNS]
+        filled += m
+
+    run = simulate(profile, bench, cycle, law, initial_speed_kmh=v0_kmh, sink=keep, keep_rows=False)
+    # an unstable replay stops early: compare the samples it made
+    t_sim, speeds, rec = t_sim[:filled], speeds[:filled], recorded[:filled]
     return ModelValidation(
         status=run.status,
         left=speed_fit(speeds[:, 0], rec[:, 0], R),
         right=speed_fit(speeds[:, 1], rec[:, 1], R),
-        t_s=np.ascontiguousarray(sim[:, 0]),
+        t_s=t_sim,
         simulated_rad_s=speeds,
         recorded_rad_s=rec,
     )
