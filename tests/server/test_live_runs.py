@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import io
-from typing import Any
 
 import numpy as np
 import pytest
@@ -41,3 +40,103 @@ def test_fast_run_completes_with_every_sample_stored(
         ],
         "validation",
     )
+
+
+def test_campaign_runs_in_order_passes_and_reports(
+    live: LiveServer, live_bench: WorkerThread
+) -> None:
+    """A two-group schedule (20 t and 30 t on a short cycle) run fast: criteria evaluated,
+    run PDF/MDF4 and the campaign PDF/CSV produced from the stored data."""
+    from asammdf import MDF
+    from pypdf import PdfReader
+
+    hdr = live.headers()
+    upload_cycle(lambda u, **kw: live.http.post(u, headers=hdr, **kw), "straight-2s", 2.0)
+    crit = [{"metric": "mu.filtered.within_2pct", "op": ">=", "threshold": 0.5}]
+    body = {
+        "name": "mini Table 2",
+        "groups": [
+            {"name": "g1 20t", "profile": "20t", "cycle": "straight-2s", "criteria": crit},
+            {"name": "g2 30t", "profile": "30t", "cycle": "straight-2s", "criteria": crit},
+        ],
+    }
+    r = live.http.post("/api/schedules", headers=hdr, json=body)
+    assert r.status_code == 201, r.text
+    started = live.http.post(
+        f"/api/schedules/{r.json()['id']}/start", headers=hdr, json={"pace": "fast"}
+    )
+    assert started.status_code == 201, started.text
+    ids = started.json()["run_ids"]
+    runs = [wait_run(live, i, ("completed", "aborted", "failed")) for i in ids]
+    assert [x["state"] for x in runs] == ["completed", "completed"]
+    assert [x["profile"] for x in runs] == ["20t", "30t"]
+    assert runs[0]["ended_at"] <= runs[1]["started_at"]  # one bench: one after the other
+    assert all(x["passed"] is True for x in runs)
+    assert runs[0]["criteria"][0]["value"] >= 0.5
+    v = runs[0]["summary"]["eri_kg_m2"]["total"]
+    assert v == pytest.approx(1959.29, abs=0.01)
+
+    view = live.headers("viewer")
+    pdf = live.http.get(f"/api/runs/{ids[1]}/report.pdf", headers=view)
+    assert pdf.status_code == 200 and pdf.content.startswith(b"%PDF")
+    text = "".join(page.extract_text() for page in PdfReader(io.BytesIO(pdf.content)).pages)
+    assert "2777.25" in text
+    mf4 = live.http.get(f"/api/runs/{ids[1]}/data.mf4", headers=view)
+    assert mf4.status_code == 200
+    path = live.ctx.settings.data_dir / "check.mf4"
+    path.write_bytes(mf4.content)
+    mdf = MDF(path)
+    try:
+        speed = mdf.get("omega_act_l_rad_s")
+        assert speed.unit == "rad/s"
+        assert len(speed.samples) == runs[1]["samples"]
+    finally:
+        mdf.close()
+    camp_pdf = live.http.get(f"/api/schedules/{r.json()['id']}/report.pdf", headers=view)
+    assert camp_pdf.content.startswith(b"%PDF")
+    camp_csv = live.http.get(f"/api/schedules/{r.json()['id']}/report.csv", headers=view)
+    assert len(camp_csv.text.strip().splitlines()) == 3  # header + two runs
+    campaign = live.http.get(f"/api/campaigns/{started.json()['campaign_id']}", headers=view).json()
+    assert campaign["progress"] == pytest.approx(1.0)
+    assert campaign["state"] == "finished"
+
+
+def test_recorded_data_upload_gets_the_model_validation(
+    live: LiveServer, live_bench: WorkerThread
+) -> None:
+    """A run's own CSV export is a valid recording: replaying its drive torques through the
+    same bench model reproduces its speeds closely; a recording with a bad column is 422."""
+    hdr = live.headers()
+    upload_cycle(lambda u, **kw: live.http.post(u, headers=hdr, **kw), "slopes-1s", 1.0)
+    run = live.http.post(
+        "/api/runs",
+        headers=hdr,
+        json={"profile": "30t", "cycle": "slopes-1s", "pace": "fast", "bench_parameters": "paper"},
+    ).json()
+    done = wait_run(live, run["id"], ("completed", "aborted", "failed"))
+    assert done["state"] == "completed"
+    full = live.http.get(f"/api/runs/{run['id']}/report.csv", headers=hdr).content
+    # the test part only: after the cycle the bench ramps to its safe state, which the
+    # emulation model does not describe
+    csv = b"\n".join(full.split(b"\n")[: 1 + 501]) + b"\n"
+    r = live.http.post(
+        "/api/recordings",
+        headers=hdr,
+        data={"profile": "30t", "bench_parameters": "paper", "name": "export"},
+        files={"file": ("run.csv", csv, "text/csv")},
+    )
+    assert r.status_code == 201, r.text
+    fit: dict[str, Any] = r.json()["validation"]
+    assert fit["left"]["rmse_kmh"] < 0.05 and fit["right"]["rmse_kmh"] < 0.05
+    bad = csv.replace(b"slope_deg", b"slope", 1)
+    r = live.http.post(
+        "/api/recordings",
+        headers=hdr,
+        data={"profile": "30t"},
+        files={"file": ("bad.csv", bad, "text/csv")},
+    )
+    assert r.status_code == 422
+    assert r.json()["detail"][0]["loc"] == ["file", "slope_deg"]
+    assert len(live.http.get("/api/recordings", headers=hdr).json()) == 1
+    curves = live.http.get(f"/api/runs/{run['id']}/validation", headers=hdr).json()
+    assert len(curves["t_s"]) == len(curves["measured_l_rad_s"]) > 100
