@@ -40,6 +40,7 @@ MONO_LINE_CHARS = 118  # Courier 6.8 pt: 0.6 x 6.8 pt a character, 178 mm of tex
 
 PASS_COLOR = colors.HexColor("#1b7f3b")
 FAIL_COLOR = colors.HexColor("#b3261e")
+WARN_COLOR = colors.HexColor("#b06000")
 NEUTRAL_COLOR = colors.HexColor("#5f6368")
 HEADER_FILL = colors.HexColor("#e8eaed")
 
@@ -108,9 +109,9 @@ def para(text: str, style: str = "body") -> Paragraph:
     return Paragraph(escape(text), STYLES[style])
 
 
-def markup(text: str, style: str = "body") -> Paragraph:
-    """A paragraph of reportlab markup (the caller escapes any plain text in it)."""
-    return Paragraph(text, STYLES[style])
+def heading(text: str) -> Paragraph:
+    """A section heading."""
+    return para(text, "h1")
 
 
 def colored(text: str, color: Any, style: str = "cell_bold") -> Paragraph:

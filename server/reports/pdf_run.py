@@ -17,6 +17,7 @@ from server.reports.pdf_kit import (
     figure,
     fixed,
     gap,
+    heading,
     key_values,
     para,
     pass_cell,
@@ -41,10 +42,6 @@ def run_verdict(record: RunRecord) -> bool | None:
     if record.meta.get("state") != "completed":
         return False
     return record.passed
-
-
-def _h1(text: str) -> Flowable:
-    return para(text, "h1")
 
 
 def _missing(record: RunRecord, what: str) -> Flowable:
@@ -91,7 +88,7 @@ def title_section(record: RunRecord) -> list[Flowable]:
 
 
 def criteria_section(record: RunRecord) -> list[Flowable]:
-    out: list[Flowable] = [_h1("Acceptance criteria")]
+    out: list[Flowable] = [heading("Acceptance criteria")]
     if not record.criteria:
         return [*out, para("No acceptance criteria were set for this run.")]
     rows: list[list[Any]] = [["criterion", "metric", "condition", "value", "result"]]
@@ -111,7 +108,7 @@ def criteria_section(record: RunRecord) -> list[Flowable]:
 def results_section(record: RunRecord) -> list[Flowable]:
     """mu raw and filtered, tracking per side, energy."""
     s = record.summary
-    out: list[Flowable] = [_h1("Load emulation error µ, eq. (26)")]
+    out: list[Flowable] = [heading("Load emulation error µ, eq. (26)")]
     mu = s.get("mu")
     if not isinstance(mu, dict):
         out.append(_missing(record, "µ statistics"))
@@ -146,7 +143,7 @@ def results_section(record: RunRecord) -> list[Flowable]:
                 "small",
             )
         )
-    out.append(_h1("Speed tracking and energy"))
+    out.append(heading("Speed tracking and energy"))
     tracking = s.get("tracking")
     if not isinstance(tracking, dict):
         out.append(_missing(record, "Tracking errors"))
@@ -180,7 +177,7 @@ def results_section(record: RunRecord) -> list[Flowable]:
 
 
 def figures_section(series: RunSeries | None) -> list[Flowable]:
-    out: list[Flowable] = [_h1("Figures (the paper's Fig. 11-13)")]
+    out: list[Flowable] = [heading("Figures (the paper's Fig. 11-13)")]
     if series is None or series.samples == 0:
         return [*out, para("No samples were recorded: nothing to plot.")]
     out.append(
@@ -196,7 +193,7 @@ def figures_section(series: RunSeries | None) -> list[Flowable]:
 
 
 def windows_section(record: RunRecord) -> list[Flowable]:
-    out: list[Flowable] = [_h1("Load torque per window (Table 3 style)")]
+    out: list[Flowable] = [heading("Load torque per window (Table 3 style)")]
     windows = record.summary.get("windows")
     if not isinstance(windows, list):
         return [*out, _missing(record, "The window table")]
@@ -257,7 +254,7 @@ def _fit_rows(left: dict[str, Any], right: dict[str, Any]) -> list[list[Any]]:
 
 def validation_section(record: RunRecord, validation: ModelValidation | None) -> list[Flowable]:
     out: list[Flowable] = [
-        _h1("Model validation (Section 6.2)"),
+        heading("Model validation (Section 6.2)"),
         para(
             "The run's measured drive torques and slope replayed through the bench model;"
             " simulated vs measured bench speed per side. NRMSE: RMSE over the measured"

@@ -16,10 +16,11 @@ from server.reports.csv import summary_value
 from server.reports.pdf_kit import (
     FAIL_COLOR,
     NA,
-    PASS_COLOR,
+    WARN_COLOR,
     colored,
     fixed,
     gap,
+    heading,
     json_block,
     key_values,
     para,
@@ -42,10 +43,6 @@ ERI_KEYS = (
 )
 
 
-def _h1(text: str) -> Flowable:
-    return para(text, "h1")
-
-
 def eri_values(record: RunRecord) -> dict[str, Any] | None:
     """The ERI breakdown (kg m²): the summary's, else computed from the profile."""
     eri = record.summary.get("eri_kg_m2")
@@ -59,7 +56,7 @@ def eri_values(record: RunRecord) -> dict[str, Any] | None:
 
 def profile_section(record: RunRecord) -> list[Flowable]:
     p = record.profile
-    out: list[Flowable] = [_h1(f"Vehicle profile {text_of(p.get('name'))}")]
+    out: list[Flowable] = [heading(f"Vehicle profile {text_of(p.get('name'))}")]
     track, rw = p.get("track") or {}, p.get("roadwheels") or {}
     pairs = [
         ("mass (whole vehicle, both tracks)", fixed(p.get("mass_kg"), 1, "kg")),
@@ -102,7 +99,7 @@ def profile_section(record: RunRecord) -> list[Flowable]:
 
 def bench_section(record: RunRecord) -> list[Flowable]:
     b = record.bench
-    out: list[Flowable] = [_h1(f"Bench {text_of(b.get('name'))}")]
+    out: list[Flowable] = [heading(f"Bench {text_of(b.get('name'))}")]
     try:
         cfg: BenchConfig | None = BenchConfig.model_validate(b)
     except ValidationError:
@@ -173,7 +170,7 @@ def bench_section(record: RunRecord) -> list[Flowable]:
 
 def operation_section(record: RunRecord) -> list[Flowable]:
     """Loop statistics and alarms."""
-    out: list[Flowable] = [_h1("Real-time loop and alarms")]
+    out: list[Flowable] = [heading("Real-time loop and alarms")]
     if record.loop_stats:
         out.append(key_values([(k, v) for k, v in record.loop_stats.items()], 0.4))
     else:
@@ -184,7 +181,7 @@ def operation_section(record: RunRecord) -> list[Flowable]:
     rows: list[list[Any]] = [["t (s)", "sample", "quantity", "level", "value", "threshold"]]
     for a in record.alarms:
         level = str(a.get("level", ""))
-        cell: Any = colored(level, FAIL_COLOR if level in ("stop", "estop") else PASS_COLOR)
+        cell: Any = colored(level, FAIL_COLOR if level in ("stop", "estop") else WARN_COLOR)
         rows.append(
             [
                 fixed(a.get("t_s"), 3),
@@ -200,7 +197,7 @@ def operation_section(record: RunRecord) -> list[Flowable]:
 
 def reproduction_section(record: RunRecord) -> list[Flowable]:
     s = record.summary
-    out: list[Flowable] = [PageBreak(), _h1("Reproduction record")]
+    out: list[Flowable] = [PageBreak(), heading("Reproduction record")]
     out.append(key_values([(str(k), v) for k, v in record.meta.items()], 0.32))
     analysis = [
         (f"analysis {key}", summary_value(s, (key,)))

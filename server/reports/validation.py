@@ -9,9 +9,10 @@ batch result made with it, describes this bench; the paper's Figs. 14-15.
 
 This is :func:`controller.analysis.validation.validate_model`'s computation, step for step
 (the tests check the results are identical), arranged for a long stored run: the six input
-columns are read chunk by chunk, and the replay keeps only the two simulated speeds, not
-every column of every simulated sample. For 1 h (1.8 M samples) that is about 0.25 GB
-instead of about 1.2 GB (measured by ``python -m bench.reports``).
+columns are read chunk by chunk, and the replay keeps only the two simulated speeds, filled
+in place, not every column of every simulated sample. For 1 h (1.8 M samples) this peaks
+at about 0.45 GB RSS, imports included (``python -m bench.reports``); ``validate_model`` on
+the same arrays peaked at 1.2 GB here (it keeps every column of the replay twice over).
 """
 
 from __future__ import annotations
@@ -38,6 +39,8 @@ INPUT_COLUMNS = (
     "omega_meas_r_rad_s",
 )
 _SPEED_COLUMNS = [COL["omega_act_l_rad_s"], COL["omega_act_r_rad_s"]]
+RUNNING_CODE = 1
+"""``run_state`` while the run emulates the road (the worker's run file; 2 stopping, 3 e-stop)."""
 
 
 def validate_run(
@@ -55,7 +58,8 @@ def validate_run(
         The vehicle profile and bench the run used (the bench's sample rate must be the run's).
     chunks, columns
         The run's rows (a :data:`~server.reports.record.ChunkSource`) and their column names;
-        only :data:`INPUT_COLUMNS` are read.
+        only :data:`INPUT_COLUMNS` are read, and ``run_state`` when there is one: then only
+        the leading samples while the run was running (1) are replayed.
     law
         Controller law of the model (``speed-tracking``, ``speed-tracking-paper``, ``imd``).
 
@@ -72,7 +76,15 @@ def validate_run(
         A column is missing, the run has fewer than 2 samples, or its data is not a valid
         replay (``InputError``, a ValueError: non-finite values, uneven time steps).
     """
-    data = read_columns(chunks, columns, INPUT_COLUMNS)
+    phased = "run_state" in columns
+    data = read_columns(chunks, columns, (*INPUT_COLUMNS, "run_state") if phased else INPUT_COLUMNS)
+    if phased:
+        # the emulation part only: once the run stops, the bench ramps its dynamometers to
+        # the safe state, which the emulation model does not describe
+        state = data.pop("run_state")
+        other = np.flatnonzero(state != RUNNING_CODE)
+        keep_n = int(other[0]) if other.size else state.shape[0]
+        data = {name: values[:keep_n] for name, values in data.items()}
     n = data["t_s"].shape[0]
     if n < 2:
         raise ValueError(
@@ -107,12 +119,12 @@ def validate_run(
 
     run = simulate(profile, bench, cycle, law, initial_speed_kmh=v0_kmh, sink=keep, keep_rows=False)
     # an unstable replay stops early: compare the samples it made
-    t_sim, speeds, rec = t_sim[:filled], speeds[:filled], recorded[:filled]
+    sim, rec = speeds[:filled], recorded[:filled]
     return ModelValidation(
         status=run.status,
-        left=speed_fit(speeds[:, 0], rec[:, 0], R),
-        right=speed_fit(speeds[:, 1], rec[:, 1], R),
-        t_s=t_sim,
-        simulated_rad_s=speeds,
+        left=speed_fit(sim[:, 0], rec[:, 0], R),
+        right=speed_fit(sim[:, 1], rec[:, 1], R),
+        t_s=t_sim[:filled],
+        simulated_rad_s=sim,
         recorded_rad_s=rec,
     )

@@ -8,7 +8,15 @@ import numpy as np
 import pytest
 
 from controller.data.rundata import RUN_COLUMNS
-from tests.server.conftest import LiveServer, WorkerThread, upload_cycle, wait_for, wait_run
+from server.settings import Settings
+from tests.server.conftest import (
+    LiveServer,
+    WorkerThread,
+    free_port,
+    upload_cycle,
+    wait_for,
+    wait_run,
+)
 
 
 def test_fast_run_completes_with_every_sample_stored(
@@ -138,5 +146,42 @@ def test_recorded_data_upload_gets_the_model_validation(
     assert r.status_code == 422
     assert r.json()["detail"][0]["loc"] == ["file", "slope_deg"]
     assert len(live.http.get("/api/recordings", headers=hdr).json()) == 1
+    # the run's own Section 6.2 check replays its running part only (not the ramp to safe)
+    stored = wait_for(
+        lambda: live.http.get(f"/api/runs/{run['id']}", headers=hdr).json()["validation"],
+        "the run's model validation",
+    )
+    assert stored["left"]["rmse_kmh"] < 0.05 and stored["right"]["rmse_kmh"] < 0.05
     curves = live.http.get(f"/api/runs/{run['id']}/validation", headers=hdr).json()
     assert len(curves["t_s"]) == len(curves["measured_l_rad_s"]) > 100
+
+
+@pytest.mark.parametrize("database_url", ["postgresql"], indirect=True)
+def test_fast_run_stores_every_sample_on_postgresql(settings: Settings, tmp_path: Path) -> None:
+    """The same path (hub, chunk store, acks, analysis) against PostgreSQL."""
+    server = LiveServer(settings.model_copy(update={"port": free_port()})).start()
+    worker = WorkerThread(
+        server.ws_url, server.bench_token("pg-bench"), "pg-bench", tmp_path / "runs"
+    )
+    worker.start()
+    try:
+        wait_for(lambda: server.ctx.hub.links, "the worker to connect")
+        hdr = server.headers()
+        upload_cycle(lambda u, **kw: server.http.post(u, headers=hdr, **kw), "slopes-1s", 1.0)
+        run = server.http.post(
+            "/api/runs", headers=hdr, json={"profile": "20t", "cycle": "slopes-1s", "pace": "fast"}
+        ).json()
+        done = wait_run(server, run["id"], ("completed", "aborted", "failed"))
+        assert done["state"] == "completed"
+        assert done["stored_rows"] == done["samples"] > 500
+        rows = server.http.get(
+            f"/api/runs/{run['id']}/series",
+            headers=hdr,
+            params={"columns": "t_s", "points": 100_000},
+        ).json()
+        ts = [r[0] for r in rows["rows"]]
+        assert len(ts) == done["samples"]
+        assert ts == sorted(ts) and len(set(ts)) == len(ts)
+    finally:
+        worker.stop()
+        server.stop()
