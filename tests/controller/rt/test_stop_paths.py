@@ -114,7 +114,9 @@ def test_estop_from_the_command_line(
     backend = SimBackend(pace="fast")
 
     def on_rows(rows: np.ndarray) -> None:
-        if rows[-1, -4] >= 2000 and not (tmp_path / "ESTOP").exists():
+        # early, on a long cycle: the command's process may take seconds to start on a
+        # loaded machine, and the run must still be going when it arrives
+        if rows[-1, -4] >= 200 and not (tmp_path / "ESTOP").exists():
             out = subprocess.run(
                 [str(DDTV), "controller", "estop", str(tmp_path)],
                 capture_output=True,
@@ -127,7 +129,7 @@ def test_estop_from_the_command_line(
         backend,
         profile_30t,
         paper_bench,
-        part_of("straight", 10.0),
+        part_of("straight", 40.0),
         tmp_path,
         pace="fast",
         on_rows=on_rows,
