@@ -5,6 +5,7 @@ worker (the real worker and simulated bench, in a thread)."""
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import io
 import secrets
 import socket
@@ -16,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 import httpx
+import httpx2
 import numpy as np
 import pytest
 import uvicorn
@@ -91,16 +93,16 @@ class Api:
     def as_(self, role: str) -> dict[str, str]:
         return {"Authorization": f"Bearer {self.tokens[role]}"}
 
-    def get(self, url: str, role: str = "viewer", **kw: Any) -> httpx.Response:
+    def get(self, url: str, role: str = "viewer", **kw: Any) -> httpx2.Response:
         return self.client.get(url, headers=self.as_(role), **kw)
 
-    def post(self, url: str, role: str = "operator", **kw: Any) -> httpx.Response:
+    def post(self, url: str, role: str = "operator", **kw: Any) -> httpx2.Response:
         return self.client.post(url, headers=self.as_(role), **kw)
 
-    def put(self, url: str, role: str = "operator", **kw: Any) -> httpx.Response:
+    def put(self, url: str, role: str = "operator", **kw: Any) -> httpx2.Response:
         return self.client.put(url, headers=self.as_(role), **kw)
 
-    def delete(self, url: str, role: str = "operator", **kw: Any) -> httpx.Response:
+    def delete(self, url: str, role: str = "operator", **kw: Any) -> httpx2.Response:
         return self.client.delete(url, headers=self.as_(role), **kw)
 
 
@@ -198,11 +200,9 @@ class WorkerThread:
     def _main(self) -> None:
         async def main() -> None:
             self.loop = asyncio.get_running_loop()
-            self.task = asyncio.current_task()  # type: ignore[assignment]
-            try:
+            self.task = asyncio.current_task()
+            with contextlib.suppress(asyncio.CancelledError):
                 await self.worker.serve(self.url, self.token, self.name, sim_factory)
-            except asyncio.CancelledError:
-                pass
 
         asyncio.run(main())
 
@@ -262,7 +262,7 @@ def cycle_csv(seconds: float, name: str = "slopes") -> bytes:
     return out.getvalue().encode()
 
 
-def upload_cycle(post: Callable[..., httpx.Response], name: str, seconds: float) -> dict[str, Any]:
+def upload_cycle(post: Callable[..., Any], name: str, seconds: float) -> dict[str, Any]:
     r = post(
         "/api/cycles",
         data={"name": name},

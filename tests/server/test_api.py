@@ -239,7 +239,7 @@ def test_cycle_upload_validates_with_the_core_rules(api: Api) -> None:
 
 
 def test_schedule_validation_names_the_group_field(api: Api) -> None:
-    body = {
+    body: dict[str, Any] = {
         "name": "mine",
         "groups": [
             {"name": "g1", "profile": "20t", "cycle": "straight"},

@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import io
+from pathlib import Path
+from typing import Any
 
+import httpx
 import numpy as np
 import pytest
 
@@ -22,7 +25,9 @@ from tests.server.conftest import (
 def test_fast_run_completes_with_every_sample_stored(
     live: LiveServer, live_bench: WorkerThread
 ) -> None:
-    post = lambda url, **kw: live.http.post(url, headers=live.headers(), **kw)  # noqa: E731
+    def post(url: str, **kw: Any) -> httpx.Response:
+        return live.http.post(url, headers=live.headers(), **kw)
+
     upload_cycle(post, "slopes-2s", 2.0)
     r = post("/api/runs", json={"profile": "30t", "cycle": "slopes-2s", "pace": "fast"})
     assert r.status_code == 201, r.text

@@ -32,7 +32,7 @@ def test_no_input_makes_a_server_error(schema_server: LiveServer) -> None:
     failures: list[str] = []
     operations = 0
     for result in schema.get_all_operations():
-        operation = result.ok()
+        operation = result.ok()  # type: ignore[union-attr]
         operations += 1
 
         @given(case=operation.as_strategy())
