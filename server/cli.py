@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 from pathlib import Path
 from typing import Any
@@ -93,10 +94,9 @@ def cmd_serve(args: argparse.Namespace) -> int:
         log_level=args.log_level,
         ws_max_size=16 * 2**20,
     )
-    try:
+    # uvicorn re-raises the Ctrl-C it handled, after its shutdown
+    with contextlib.suppress(KeyboardInterrupt):
         uvicorn.Server(config).run()
-    except KeyboardInterrupt:  # uvicorn re-raises the Ctrl-C it handled, after shutdown
-        pass
     return 0
 
 

@@ -39,6 +39,15 @@ HISTORY_S = 60.0
 MAX_SLOWDOWN = 64
 
 
+BUCKET_EPS = 1e-6
+"""A row at an exact multiple of the interval starts its bucket, however ``t / interval``
+rounds (4.76 / 0.02 is 237.99999999999997)."""
+
+
+def _bucket(t: float, interval_s: float) -> int:
+    return math.floor(t / interval_s + BUCKET_EPS)
+
+
 def _json_rows(rows: FloatArray) -> list[list[float | None]]:
     return [[v if math.isfinite(v) else None for v in row] for row in rows.tolist()]
 
@@ -66,6 +75,8 @@ class _History:
     columns: list[str]
     rows: deque[list[float | None]]
     last_bucket: int = -1
+    last_t: float | None = None
+    """``t_s`` of the last row seen (picked or not)."""
 
 
 class Fanout:
@@ -97,6 +108,8 @@ class Fanout:
                     }
                 ),
             )
+            if h.last_t is not None:  # the stream goes on where the history ends
+                sub.last_bucket[topic[1]] = _bucket(h.last_t, sub.interval_s)
         self.subscribers.add(sub)
         sender = asyncio.create_task(self._send_loop(sub))
         try:
@@ -182,12 +195,12 @@ class Fanout:
             text = cache[key]
             if text is None:
                 continue
-            sub.last_bucket[run_id] = math.floor(t[-1] / sub.interval_s)
+            sub.last_bucket[run_id] = _bucket(float(t[-1]), sub.interval_s)
             self._offer(sub, text)
 
     @staticmethod
     def _pick(t: FloatArray, interval_s: float, last_bucket: int) -> npt.NDArray[np.intp]:
-        buckets = np.floor(t / interval_s).astype(np.int64)
+        buckets = np.floor(t / interval_s + BUCKET_EPS).astype(np.int64)
         new = np.flatnonzero(np.diff(buckets, prepend=last_bucket) > 0)
         return new
 
@@ -222,9 +235,10 @@ class Fanout:
             if len(self.history) > 32:  # forget the oldest runs' histories
                 self.history.pop(next(iter(self.history)))
         picked = self._pick(t, interval, h.last_bucket)
+        h.last_t = float(t[-1])
         if picked.size:
             h.rows.extend(_json_rows(rows[picked]))
-            h.last_bucket = math.floor(t[-1] / interval)
+            h.last_bucket = _bucket(h.last_t, interval)
 
     def run_event(self, run_id: int, bench_id: int | None, doc: dict[str, Any]) -> None:
         text = json.dumps(doc, default=str)

@@ -241,6 +241,8 @@ def run_public(run: Run, phase: str | None = None, full: bool = True) -> dict[st
         "passed": verdict,
         "criteria": [r.__dict__ for r in results] if results else run.criteria,
     }
+    mu = (run.summary or {}).get("mu")
+    doc["mu"] = {k: mu[k] for k in ("raw", "filtered") if k in mu} if mu else None
     if full:
         doc.update(
             summary=run.summary,

@@ -223,7 +223,7 @@ def test_cycle_upload_validates_with_the_core_rules(api: Api) -> None:
     r = api.post("/api/cycles", data={"name": "bad"}, files={"file": ("bad.csv", bad)})
     assert r.status_code == 422
     detail = r.json()["detail"][0]
-    assert detail["loc"][:2] == ["file", "t_s"]
+    assert detail["loc"][:3] == ["body", "file", "t_s"]
     assert "row" in detail["msg"] or "sample" in detail["msg"]
     r = api.post("/api/cycles", data={"name": "bad"}, files={"file": ("x.csv", b"a,b\n1,2\n")})
     assert r.status_code == 422
@@ -343,3 +343,14 @@ def test_bench_list_shows_offline_bench_with_its_queue(api: Api) -> None:
     assert "token" not in benches[0]
     renewed = api.post(f"/api/benches/{bench['id']}/token", role="admin").json()["token"]
     assert renewed != bench["token"]
+
+
+def test_session_probe_and_meta(api: Api) -> None:
+    assert api.client.get("/api/auth/session").json() == {"signed_in": False}
+    probe = api.client.get("/api/auth/session", headers=api.as_("operator")).json()
+    assert probe["signed_in"] is True and probe["role"] == "operator"
+    meta = api.get("/api/meta").json()
+    assert set(meta["bench_parameters"]) == {"paper", "combined"}
+    assert "speed-tracking" in meta["controllers"] and "imd" in meta["controllers"]
+    assert "mu.filtered.within_2pct" in meta["metrics"]
+    assert api.client.get("/api/meta").status_code == 401

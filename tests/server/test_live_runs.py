@@ -149,7 +149,7 @@ def test_recorded_data_upload_gets_the_model_validation(
         files={"file": ("bad.csv", bad, "text/csv")},
     )
     assert r.status_code == 422
-    assert r.json()["detail"][0]["loc"] == ["file", "slope_deg"]
+    assert r.json()["detail"][0]["loc"] == ["body", "file", "slope_deg"]
     assert len(live.http.get("/api/recordings", headers=hdr).json()) == 1
     # the run's own Section 6.2 check replays its running part only (not the ramp to safe)
     stored = wait_for(

@@ -5,12 +5,12 @@ from __future__ import annotations
 from datetime import timedelta
 from typing import Annotated, Any
 
-from fastapi import APIRouter, HTTPException, Query, Response
+from fastapi import APIRouter, HTTPException, Query, Request, Response
 from fastapi.responses import RedirectResponse
 from pydantic import BaseModel, ConfigDict, Field
 from sqlalchemy import select
 
-from server.api.deps import Admin, CtxDep, DbDep, RowId, SignedIn
+from server.api.deps import Admin, CtxDep, DbDep, RowId, SignedIn, Viewer, principal_from
 from server.auth import SESSION_COOKIE, find_token, hash_password, new_token, verify_password
 from server.db.models import ROLES, Token, User
 from server.db.runstore import iso
@@ -87,6 +87,27 @@ def health() -> dict[str, str]:
     return {"status": "ok"}
 
 
+@router.get("/api/meta")
+def meta(_: Viewer) -> dict[str, Any]:
+    """What forms offer: built-in bench parameter sets (their JSON), controller laws,
+    acceptance-criteria metrics and operators, paces, roles, the server's version."""
+    from controller import __version__
+    from controller.control.records import LAWS
+    from controller.data.builtin import bench_names, load_bench
+    from server.criteria import KNOWN_METRICS
+
+    return {
+        "software_version": __version__,
+        "bench_parameters": {n: load_bench(n).model_dump(mode="json") for n in bench_names()},
+        "default_bench_parameters": "combined",
+        "controllers": list(LAWS),
+        "metrics": list(KNOWN_METRICS),
+        "criteria_ops": [">=", "<=", ">", "<"],
+        "paces": ["realtime", "fast"],
+        "roles": list(ROLES),
+    }
+
+
 @router.post("/api/auth/login")
 def login(body: Login, ctx: CtxDep, db: DbDep, response: Response) -> dict[str, Any]:
     """Check the password and set the session cookie (HttpOnly, SameSite=Strict)."""
@@ -118,6 +139,17 @@ def logout(who: SignedIn, db: DbDep, response: Response) -> None:
         if row is not None:
             row.revoked = True
     response.delete_cookie(SESSION_COOKIE, path="/")
+
+
+@router.get("/api/auth/session")
+def session(request: Request, db: DbDep) -> dict[str, Any]:
+    """Who is signed in, if anyone (200 either way: a page asks this before it signs in)."""
+    who = principal_from(
+        db, request.headers.get("authorization"), request.cookies.get(SESSION_COOKIE)
+    )
+    if who is None:
+        return {"signed_in": False}
+    return {"signed_in": True, "name": who.name, "role": who.role, "kind": who.kind}
 
 
 @router.get("/api/auth/me")

@@ -44,7 +44,7 @@ def parse(name: str, data: bytes) -> CoreCycle:
     try:
         return parse_cycle_csv(name, data)
     except InputError as err:
-        raise from_input_error(err, "file") from None
+        raise from_input_error(err, prefix="file") from None
 
 
 @router.get("/cycles")

@@ -62,7 +62,7 @@ def _parse(name: str, filename: str, data: bytes) -> Recording:
             return read_mf4(filename, data)
         return parse_recorded(filename, data)
     except InputError as err:
-        raise from_input_error(err, "file") from None
+        raise from_input_error(err, prefix="file") from None
 
 
 def _validate(

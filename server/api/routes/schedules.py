@@ -194,9 +194,19 @@ def campaign_public(ctx: CtxDep, db: DbDep, c: Campaign) -> dict[str, Any]:
 
 @router.get("/campaigns")
 def list_campaigns(
-    _: Viewer, ctx: CtxDep, db: DbDep, limit: Annotated[int, Query(ge=1, le=500)] = 50
+    _: Viewer,
+    ctx: CtxDep,
+    db: DbDep,
+    limit: Annotated[int, Query(ge=1, le=500)] = 50,
+    schedule: Annotated[str | None, Query(max_length=128, description="name or id")] = None,
 ) -> list[dict[str, Any]]:
-    rows = db.scalars(select(Campaign).order_by(Campaign.id.desc()).limit(limit))
+    """Newest first; ``schedule`` keeps one schedule's campaigns."""
+    q = select(Campaign)
+    if schedule:
+        q = q.where(
+            Campaign.schedule_id == by_ref(db, Schedule, schedule, "schedule", "schedule").id
+        )
+    rows = db.scalars(q.order_by(Campaign.id.desc()).limit(limit))
     return [campaign_public(ctx, db, c) for c in rows]
 
 

@@ -48,13 +48,15 @@ async def _browser(ws: WebSocket, topic: tuple[str, int | None], hz: float | Non
             exists = db.get(Run, topic[1]) is not None
         elif topic[0] == "bench":
             exists = db.get(Bench, topic[1]) is not None
+    # accepted, then closed with the reason: a browser sees 1008 "sign in first", which a
+    # refused handshake (1006) would not tell it
+    await ws.accept()
     if who is None or not who.allows("viewer"):
         await ws.close(1008, "sign in first")
         return
     if not exists:
         await ws.close(1008, f"no such {topic[0]}")
         return
-    await ws.accept()
     await ctx.hub.fanout.serve(ws, topic, hz)
 
 

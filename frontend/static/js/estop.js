@@ -1,0 +1,84 @@
+// The emergency stop: a large red button on every page while a run is queued or running,
+// and a keyboard shortcut that works on every page. A plain HTTP POST, so it works while
+// the websockets are down.
+
+import { activeRuns, refreshBenches, store, subscribe } from "./store.js";
+import { h, mount, toast } from "./dom.js";
+
+export const SHORTCUT = "Ctrl+Shift+X";
+const SHORTCUT_ARIA = "Control+Shift+X";
+
+let busy = false;
+
+export async function estop() {
+  if (busy || !store.session) return;
+  busy = true;
+  render();
+  try {
+    const response = await fetch("/api/estop", {
+      method: "POST",
+      credentials: "same-origin",
+      headers: { "Content-Type": "application/json" },
+      body: "{}",
+    });
+    const doc = await response.json().catch(() => ({}));
+    if (!response.ok) throw new Error(doc.detail || `HTTP ${response.status}`);
+    const parts = [`E-stop sent to ${doc.estopped_benches.length ? doc.estopped_benches.join(", ") : "no connected bench"}`];
+    if (doc.cancelled_runs.length) parts.push(`queued runs cancelled: ${doc.cancelled_runs.join(", ")}`);
+    if (doc.unreachable_benches.length) {
+      parts.push(`NOT REACHED (their workers stop by the lost-link policy): ${doc.unreachable_benches.join(", ")}`);
+    }
+    toast(parts.join(" · "), doc.unreachable_benches.length ? "error" : "warn", 10000);
+  } catch (err) {
+    toast(`E-STOP request failed: ${err.message}. Use the hardware emergency stop.`, "error", 15000);
+  } finally {
+    busy = false;
+    refreshBenches();
+    render();
+  }
+}
+
+function render() {
+  const bar = document.getElementById("estop-bar");
+  if (!bar) return;
+  const runs = activeRuns();
+  const show = Boolean(store.session) && runs.length > 0;
+  bar.hidden = !show;
+  if (!show) {
+    bar.replaceChildren();
+    return;
+  }
+  const label = runs.length === 1 ? `Run ${runs[0]} is active` : `Runs ${runs.join(", ")} are active`;
+  mount(
+    bar,
+    h("span", { class: "estop-info" }, label),
+    h(
+      "button",
+      {
+        type: "button",
+        class: "estop",
+        id: "estop-button",
+        "aria-keyshortcuts": SHORTCUT_ARIA,
+        disabled: busy,
+        onclick: estop,
+      },
+      h("span", { class: "estop-label" }, "E-STOP"),
+      h("kbd", {}, SHORTCUT),
+    ),
+  );
+}
+
+export function installEstop() {
+  subscribe(render);
+  document.addEventListener(
+    "keydown",
+    (event) => {
+      if (event.ctrlKey && event.shiftKey && !event.altKey && event.code === "KeyX") {
+        event.preventDefault();
+        estop();
+      }
+    },
+    { capture: true },
+  );
+  render();
+}

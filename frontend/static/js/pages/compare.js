@@ -1,0 +1,117 @@
+// Compare runs: 2+ runs overlaid on the same axes, mu statistics side by side.
+
+import { get, query } from "../api.js";
+import { h, mount, num, share, stateBadge, verdictBadge, when } from "../dom.js";
+import { layout, muLayout, PALETTE, plot, purge } from "../plots.js";
+import { params, setParams } from "../router.js";
+
+const COLUMNS = "t_s,omega_ref_rad_s,omega_act_l_rad_s,omega_act_r_rad_s,T_ref_total_Nm,T_act_total_Nm,mu_pct";
+
+export async function render(main) {
+  const recent = await get(`/api/runs${query({ limit: 100 })}`);
+  const chosen = new Set((params().get("runs") || "").split(",").map(Number).filter((n) => n > 0));
+  const pickEl = h("div", { class: "table-wrap picker" });
+  const tableEl = h("div", { class: "table-wrap", "data-testid": "compare-table" });
+  const plots = {
+    speed: h("div", { class: "plot", "data-testid": "compare-speed" }),
+    torque: h("div", { class: "plot", "data-testid": "compare-torque" }),
+    mu: h("div", { class: "plot", "data-testid": "compare-mu" }),
+  };
+  const status = h("p", { class: "muted", role: "status" });
+  const show = h("button", { type: "button" }, "Compare");
+  const candidates = recent.filter((r) => r.stored_rows > 0 || chosen.has(r.id));
+
+  mount(
+    pickEl,
+    h(
+      "table",
+      { class: "data compact" },
+      h("thead", {}, h("tr", {}, ["", "Run", "Profile", "Cycle", "Schedule · group", "State", "Ended"].map((c) => h("th", { scope: "col" }, c)))),
+      h(
+        "tbody",
+        {},
+        candidates.map((r) => {
+          const box = h("input", { type: "checkbox", checked: chosen.has(r.id), "aria-label": `Compare run ${r.id}` });
+          box.addEventListener("change", () => (box.checked ? chosen.add(r.id) : chosen.delete(r.id)));
+          return h("tr", {}, h("td", {}, box), h("td", {}, h("a", { href: `/runs/${r.id}` }, `Run ${r.id}`)), h("td", {}, r.profile), h("td", {}, r.cycle), h("td", {}, r.schedule ? `${r.schedule} · ${r.group}` : "—"), h("td", {}, stateBadge(r)), h("td", {}, when(r.ended_at)));
+        }),
+      ),
+    ),
+  );
+
+  const draw = async () => {
+    const ids = [...chosen].sort((a, b) => a - b);
+    setParams({ runs: ids.join(",") });
+    if (ids.length < 2) {
+      status.textContent = "Choose two runs or more.";
+      return;
+    }
+    status.textContent = "Loading…";
+    const runs = await Promise.all(ids.map((id) => get(`/api/runs/${id}`)));
+    const series = await Promise.all(ids.map((id) => get(`/api/runs/${id}/series?points=3000&columns=${COLUMNS}`)));
+    status.textContent = `${ids.length} runs on the same axes.`;
+    const speed = [];
+    const torque = [];
+    const mu = [];
+    runs.forEach((run, i) => {
+      const s = series[i];
+      const ix = Object.fromEntries(s.columns.map((c, j) => [c, j]));
+      const kmh = (run.reproduction?.profile?.drive_wheel_radius_m ?? 0.286) * 3.6;
+      const col = (c, k = 1) => s.rows.map((r) => (r[ix[c]] === null ? null : r[ix[c]] * k));
+      const t = col("t_s");
+      const color = PALETTE[i % PALETTE.length];
+      const tag = `run ${run.id}`;
+      speed.push({ type: "scatter", mode: "lines", name: `${tag} reference`, x: t, y: col("omega_ref_rad_s", kmh), line: { color, width: 1.2, dash: "dash" }, legendgroup: tag });
+      speed.push({ type: "scatter", mode: "lines", name: `${tag} actual left`, x: t, y: col("omega_act_l_rad_s", kmh), line: { color, width: 1.6 }, legendgroup: tag });
+      torque.push({ type: "scatter", mode: "lines", name: `${tag} reference`, x: t, y: col("T_ref_total_Nm"), line: { color, width: 1.2, dash: "dash" }, legendgroup: tag });
+      torque.push({ type: "scatter", mode: "lines", name: `${tag} actual`, x: t, y: col("T_act_total_Nm"), line: { color, width: 1.6 }, legendgroup: tag });
+      mu.push({ type: "scatter", mode: "markers", name: tag, x: t, y: col("mu_pct"), marker: { color, size: 3, opacity: 0.7 } });
+    });
+    await Promise.all([
+      plot(plots.speed, speed, layout("Speed: reference (dashed) and actual left side", "v (km/h)")),
+      plot(plots.torque, torque, layout("Total load torque: reference (dashed) and actual", "T (N·m)")),
+      plot(plots.mu, mu, muLayout("Relative error μ")),
+    ]);
+    renderTable(tableEl, runs);
+  };
+  show.addEventListener("click", draw);
+
+  main.append(
+    h("h1", {}, "Compare runs"),
+    h("section", { class: "card" }, h("h2", {}, "Runs"), pickEl, h("div", { class: "actions" }, show, status)),
+    h("section", { class: "card" }, h("h2", {}, "μ statistics side by side"), tableEl),
+    h("div", { class: "plots" }, h("figure", {}, plots.speed), h("figure", {}, plots.torque), h("figure", {}, plots.mu)),
+  );
+  if (chosen.size >= 2) await draw();
+  else status.textContent = "Choose two runs or more.";
+  return () => Object.values(plots).forEach(purge);
+}
+
+function renderTable(el, runs) {
+  const m = (run, kind, key) => run.summary?.mu?.[kind]?.[key];
+  const rows = [
+    ["Profile", (r) => `${r.profile} v${r.profile_version}`],
+    ["Cycle", (r) => r.cycle],
+    ["State", (r) => stateBadge(r)],
+    ["Verdict", (r) => (r.criteria?.length ? verdictBadge(r.passed) : "—")],
+    ["μ filtered within ±2 %", (r) => share(m(r, "filtered", "within_2pct"), 2)],
+    ["μ filtered within ±5 %", (r) => share(m(r, "filtered", "within_5pct"), 2)],
+    ["μ raw within ±2 %", (r) => share(m(r, "raw", "within_2pct"), 2)],
+    ["μ raw within ±5 %", (r) => share(m(r, "raw", "within_5pct"), 2)],
+    ["μ filtered mean", (r) => `${num(m(r, "filtered", "mean_pct"), 3)} %`],
+    ["μ filtered RMS", (r) => `${num(m(r, "filtered", "rms_pct"), 3)} %`],
+    ["μ filtered max |μ|", (r) => `${num(m(r, "filtered", "max_abs_pct"), 2)} %`],
+    ["Tracking RMS left / right", (r) => `${num(r.summary?.tracking?.left?.rms_kmh, 3)} / ${num(r.summary?.tracking?.right?.rms_kmh, 3)} km/h`],
+    ["Lag left / right", (r) => `${num(r.summary?.tracking?.left?.lag_ms, 1)} / ${num(r.summary?.tracking?.right?.lag_ms, 1)} ms`],
+    ["Samples", (r) => num(r.samples, 0)],
+  ];
+  mount(
+    el,
+    h(
+      "table",
+      { class: "data" },
+      h("thead", {}, h("tr", {}, h("th", { scope: "col" }, ""), runs.map((r, i) => h("th", { scope: "col", style: `color: ${PALETTE[i % PALETTE.length]}` }, h("a", { href: `/runs/${r.id}` }, `Run ${r.id}`))))),
+      h("tbody", {}, rows.map(([label, f]) => h("tr", {}, h("th", { scope: "row" }, label), runs.map((r) => h("td", {}, f(r)))))),
+    ),
+  );
+}

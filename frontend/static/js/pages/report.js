@@ -1,0 +1,181 @@
+// A finished run's report: verdict and criteria, mu statistics, tracking, the Table 3 style
+// window table, energy, ERI, model validation, events and the downloads.
+
+import { get } from "../api.js";
+import { h, mount, num, share, table, verdictBadge, when } from "../dom.js";
+
+export async function renderReport(el, run) {
+  const s = run.summary || {};
+  const mu = s.mu || {};
+  const downloads = h(
+    "section",
+    { class: "card" },
+    h("h2", {}, "Downloads"),
+    h(
+      "ul",
+      { class: "downloads" },
+      h("li", {}, h("a", { href: `/api/runs/${run.id}/report.pdf`, download: `run-${run.id}.pdf`, class: "button" }, "Report (PDF)")),
+      h("li", {}, h("a", { href: `/api/runs/${run.id}/report.csv`, download: `run-${run.id}.csv`, class: "button secondary" }, "All samples (CSV)")),
+      run.stored_rows
+        ? h("li", {}, h("a", { href: `/api/runs/${run.id}/data.mf4`, download: `run-${run.id}.mf4`, class: "button secondary" }, "ASAM MDF4 (.mf4)"))
+        : null,
+    ),
+  );
+  const verdict = h(
+    "section",
+    { class: "card" },
+    h("h2", {}, "Verdict ", verdictBadge(run.passed)),
+    run.criteria?.length
+      ? table(
+          ["Criterion", "Value", "Result"],
+          run.criteria.map((c) => [
+            c.label || `${c.metric} ${c.op} ${c.threshold}`,
+            c.value === undefined ? "—" : `${num(c.value, 4)} (${c.metric} ${c.op} ${c.threshold})`,
+            c.passed === undefined ? "—" : verdictBadge(c.passed),
+          ]),
+        )
+      : h("p", { class: "muted" }, "No acceptance criteria for this run."),
+  );
+  const muRow = (label, key, f) => [label, f(mu.raw?.[key]), f(mu.filtered?.[key])];
+  const muCard = h(
+    "section",
+    { class: "card" },
+    h("h2", {}, "Load emulation error μ (eq. 26)"),
+    mu.raw
+      ? table(
+          ["", "raw", `filtered (${mu.filter || "low-pass"})`],
+          [
+            muRow("within ±2 %", "within_2pct", (v) => share(v, 2)),
+            muRow("within ±5 %", "within_5pct", (v) => share(v, 2)),
+            muRow("mean", "mean_pct", (v) => `${num(v, 3)} %`),
+            muRow("RMS", "rms_pct", (v) => `${num(v, 3)} %`),
+            muRow("max |μ|", "max_abs_pct", (v) => `${num(v, 2)} %`),
+            muRow("samples included", "n_included", (v) => num(v, 0)),
+            muRow(`excluded (|T_ref| < ${num(mu.exclusion_nm, 0)} N·m)`, "n_excluded", (v) => num(v, 0)),
+          ],
+          { "data-testid": "mu-table" },
+        )
+      : h("p", { class: "muted" }, "No analysis (the run has no cycle samples)."),
+  );
+  const tr = s.tracking || {};
+  const tracking = h(
+    "section",
+    { class: "card" },
+    h("h2", {}, "Speed tracking"),
+    table(
+      ["Side", "RMS error", "max |error|", "lag"],
+      ["left", "right"].map((side) => [
+        side,
+        `${num(tr[side]?.rms_kmh, 3)} km/h`,
+        `${num(tr[side]?.max_abs_kmh, 3)} km/h`,
+        `${num(tr[side]?.lag_ms, 1)} ms`,
+      ]),
+    ),
+  );
+  const windows = h(
+    "section",
+    { class: "card" },
+    h("h2", {}, "Window table (Table 3 style)"),
+    table(
+      ["Time range (s)", "Slope", "Reference load (N·m)", "Actual load (N·m)", "Relative error", "Road load only (N·m)"],
+      (s.windows || []).map((w) => [
+        `${num(w.start_s, 0)}–${num(w.end_s, 0)}`,
+        `${num(w.slope_deg, 1)}°`,
+        num(w.reference_load_nm, 2),
+        num(w.actual_load_nm, 2),
+        `${num(w.error_pct, 2)} %`,
+        num(w.road_load_only_nm, 2),
+      ]),
+      { "data-testid": "window-table" },
+    ),
+  );
+  const e = s.energy_kwh || {};
+  const energy = h(
+    "section",
+    { class: "card" },
+    h("h2", {}, "Energy"),
+    table(
+      ["", "left", "right"],
+      [
+        ["drive (kWh)", num(e.drive_l_kwh, 4), num(e.drive_r_kwh, 4)],
+        ["regenerated (kWh)", num(e.regen_l_kwh, 4), num(e.regen_r_kwh, 4)],
+      ],
+    ),
+  );
+  const eri = s.eri_kg_m2 || {};
+  const eriCard = h(
+    "section",
+    { class: "card" },
+    h("h2", {}, "Equivalent rotational inertia"),
+    table(
+      ["Part", "kg·m²"],
+      [
+        ["body", num(eri.body, 1)],
+        ["track per side (front, upper, rear, lower)", `${num(eri.track_side, 1)} (${num(eri.track_front, 1)}, ${num(eri.track_upper, 1)}, ${num(eri.track_rear, 1)}, ${num(eri.track_lower, 1)})`],
+        ["road wheels per side", num(eri.roadwheels_side, 1)],
+        ["total / per side", `${num(eri.total, 1)} / ${num(eri.side, 1)}`],
+      ],
+    ),
+  );
+  const validation = h("section", { class: "card", "data-testid": "report-validation" });
+  const drawValidation = (v) => mount(
+    validation,
+    h("h2", {}, "Model validation (Section 6.2)"),
+    !v
+      ? h("p", { class: "muted" }, run.stored_rows ? "Being computed after the run…" : "No data to validate.")
+      : v.status === "failed"
+        ? h("p", { class: "form-error" }, `Validation failed: ${v.error}`)
+        : table(
+            ["Side", "RMSE", "max |error|", "NRMSE"],
+            ["left", "right"].map((side) => [side, `${num(v[side]?.rmse_kmh, 3)} km/h`, `${num(v[side]?.max_abs_kmh, 3)} km/h`, share(v[side]?.nrmse, 2)]),
+          ),
+    h("p", {}, h("a", { href: `/validation?run=${run.id}` }, "Figs. 14–15: simulated vs measured speed")),
+  );
+  drawValidation(run.validation);
+  if (!run.validation && run.stored_rows) waitValidation(run.id, validation, drawValidation);
+  const events = h("section", { class: "card" }, h("h2", {}, "Events"), h("p", { class: "muted" }, "loading…"));
+  mount(
+    el,
+    h("h2", { class: "report-title" }, `Report: ${run.state}${run.reason ? ` (${run.reason})` : ""}, ended ${when(run.ended_at)}`),
+    h("div", { class: "grid2" }, verdict, downloads, muCard, tracking, windows, energy, eriCard, validation, events),
+    h("details", { class: "card" }, h("summary", {}, "Reproduction record"), h("pre", {}, JSON.stringify(run.reproduction, null, 2))),
+  );
+  try {
+    const list = await get(`/api/runs/${run.id}/events`);
+    mount(
+      events,
+      h("h2", {}, "Events"),
+      table(
+        ["At", "Sample", "Event"],
+        list.map((ev) => [when(ev.at), ev.k ?? "—", describeEvent(ev)]),
+      ),
+    );
+  } catch (err) {
+    mount(events, h("h2", {}, "Events"), h("p", { class: "form-error" }, err.message));
+  }
+}
+
+/** The validation is computed in the background after the run: look again a few times. */
+function waitValidation(runId, el, draw, tries = 15) {
+  setTimeout(async () => {
+    if (!el.isConnected) return;
+    try {
+      const doc = await get(`/api/runs/${runId}`);
+      if (doc.validation) {
+        draw(doc.validation);
+        return;
+      }
+    } catch {
+      // try again
+    }
+    if (tries > 1) waitValidation(runId, el, draw, tries - 1);
+  }, 2000);
+}
+
+function describeEvent(ev) {
+  const d = ev.data || {};
+  if (ev.kind === "alarm") return `alarm ${d.level}: ${d.quantity} ${num(d.value, 2)} (threshold ${num(d.threshold, 2)})`;
+  if (ev.kind === "end") return `end: ${d.status}${d.reason ? ` (${d.reason})` : ""}${d.detail ? ` — ${d.detail}` : ""}`;
+  if (ev.kind === "state") return `state ${d.state}${d.reason ? ` (${d.reason})` : ""}${d.detail ? ` — ${d.detail}` : ""}`;
+  return `${ev.kind} ${JSON.stringify(d)}`;
+}

@@ -1,0 +1,366 @@
+// One run: live while it is queued or running (Fig. 11's views, slope, limits, loop
+// statistics over a rolling window), then the full run from stored data and its report.
+
+import { get, post } from "../api.js";
+import { ACTIVE, debounce, duration, h, mount, num, stateBadge, toast, verdictBadge, when } from "../dom.js";
+import { LiveFigures } from "../livefig.js";
+import { describeSocket, LiveSocket } from "../live.js";
+import { columnsFrom, draw, purge, runFigures } from "../plots.js";
+import { params, setParams } from "../router.js";
+import { can, markActive } from "../store.js";
+import { renderReport } from "./report.js";
+
+const WINDOWS_S = [30, 60, 120, 300];
+const POLL_MS = 2000;
+const HZ = 50;
+const LIMIT_LABELS = {
+  shaft_speed_rad_s: ["Shaft speed", "rad/s"],
+  dyno_torque_nm: ["Dynamometer torque", "N·m"],
+  dyno_power_w: ["Dynamometer power", "W"],
+  tracking_error_rad_s: ["Tracking error", "rad/s"],
+  command_slope_nm_s: ["Command slope", "N·m/s"],
+};
+const LEVELS = ["ok", "warn", "stop", "estop"];
+
+export async function render(main, [idText]) {
+  const id = Number(idText);
+  let run = await get(`/api/runs/${id}`);
+  const radiusM = run.reproduction?.profile?.drive_wheel_radius_m ?? 0.286;
+  const ui = skeleton(run);
+  main.append(ui.root);
+  let live = null;
+  let poll = null;
+  let gone = false;
+
+  const showHeader = () => {
+    mount(ui.state, stateBadge(run), " ", run.criteria?.length ? verdictBadge(run.passed) : null);
+    ui.state.querySelector(".badge").dataset.testid = "run-state";
+    ui.detail.textContent = run.detail || "";
+    ui.stop.hidden = !(ACTIVE.has(run.state) && can("operator"));
+  };
+
+  const finish = async () => {
+    if (gone) return;
+    if (live) {
+      live.stop();
+      live = null;
+    }
+    clearInterval(poll);
+    markActive(id, false);
+    run = await get(`/api/runs/${id}`);
+    showHeader();
+    await showStored(ui, run, radiusM);
+    if (!gone) await renderReport(ui.report, run);
+  };
+
+  const refresh = async () => {
+    try {
+      run = await get(`/api/runs/${id}`);
+    } catch {
+      return; // the connection state says why; the next poll tries again
+    }
+    if (gone) return;
+    showHeader();
+    if (!ACTIVE.has(run.state)) finish();
+  };
+
+  ui.stop.addEventListener("click", async () => {
+    ui.stop.disabled = true;
+    try {
+      run = await post(`/api/runs/${id}/stop`);
+      toast(`Stop sent to run ${id} (controlled stop).`, "info");
+      showHeader();
+    } catch (err) {
+      toast(`Stop failed: ${err.message}`, "error");
+    } finally {
+      ui.stop.disabled = false;
+    }
+  });
+
+  showHeader();
+  if (ACTIVE.has(run.state)) {
+    markActive(id, true);
+    live = startLive(ui, run, radiusM, { onEnd: finish, onState: refresh });
+    poll = setInterval(refresh, POLL_MS);
+  } else {
+    await finish();
+  }
+
+  return () => {
+    gone = true;
+    clearInterval(poll);
+    if (live) live.stop();
+    for (const el of Object.values(ui.plots)) purge(el);
+  };
+}
+
+function skeleton(run) {
+  const plots = {
+    speed: h("div", { class: "plot", id: "plot-speed", "data-testid": "plot-speed" }),
+    torque: h("div", { class: "plot", id: "plot-torque", "data-testid": "plot-torque" }),
+    mu: h("div", { class: "plot", id: "plot-mu", "data-testid": "plot-mu" }),
+    slope: h("div", { class: "plot plot-small", id: "plot-slope", "data-testid": "plot-slope" }),
+  };
+  const ui = {
+    plots,
+    state: h("span", { class: "run-state" }),
+    detail: h("p", { class: "muted run-detail" }),
+    stop: h("button", { type: "button", class: "secondary stop-button", hidden: true }, "Stop run"),
+    strip: h("div", { class: "strip", "aria-label": "Live status" }),
+    limits: h("div", { class: "limits" }),
+    loop: h("div", { class: "loop" }),
+    windowSelect: null,
+    mode: h("p", { class: "mode muted" }),
+    report: h("div", { class: "report" }),
+  };
+  const meta = [
+    ["Profile", `${run.profile} v${run.profile_version}`],
+    ["Cycle", `${run.cycle} (${duration(run.duration_s)})`],
+    ["Bench", run.bench || "—"],
+    ["Pace", run.pace],
+    ["Controller", run.controller],
+    run.schedule ? ["Schedule", `${run.schedule} · ${run.group} · repetition ${run.repetition}`] : null,
+    ["Created", `${when(run.created_at)} by ${run.created_by}`],
+  ].filter(Boolean);
+  ui.root = h(
+    "div",
+    { class: "run-page" },
+    h(
+      "div",
+      { class: "page-head" },
+      h("h1", {}, `Run ${run.id} `, ui.state),
+      h(
+        "div",
+        { class: "actions" },
+        ui.stop,
+        h("a", { class: "button secondary", href: `/compare?runs=${run.id}` }, "Compare…"),
+        h("a", { class: "button secondary", href: `/validation?run=${run.id}` }, "Model validation"),
+      ),
+    ),
+    ui.detail,
+    h("dl", { class: "meta" }, meta.map(([k, v]) => h("div", {}, h("dt", {}, k), h("dd", {}, v)))),
+    ui.strip,
+    ui.mode,
+    h(
+      "div",
+      { class: "plots" },
+      h("figure", {}, plots.speed),
+      h("figure", {}, plots.torque),
+      h("figure", {}, plots.mu),
+      h("figure", {}, plots.slope),
+    ),
+    h("div", { class: "grid2" }, h("section", { class: "card" }, h("h2", {}, "Limits"), ui.limits), h("section", { class: "card" }, h("h2", {}, "Loop statistics"), ui.loop)),
+    ui.report,
+  );
+  renderLoop(ui.loop, run.loop_stats || run.summary?.loop_stats);
+  renderLimits(ui.limits, run, {});
+  return ui;
+}
+
+// --- live ------------------------------------------------------------------------------
+
+function startLive(ui, run, radiusM, { onEnd, onState }) {
+  const windowS = WINDOWS_S.includes(Number(params().get("window"))) ? Number(params().get("window")) : 60;
+  const alarms = {};
+  let socketState = { name: "connecting" };
+  let points = 0;
+  let lastMsgAt = 0;
+  const conn = h("span", { class: "conn", "data-testid": "run-conn" });
+  const clock = h("span", { "data-testid": "run-clock" });
+  const slopeNow = h("span", { "data-testid": "slope-now" });
+  const phase = h("span", { "data-testid": "run-phase" });
+  const select = h(
+    "select",
+    { id: "window-select" },
+    WINDOWS_S.map((s) => h("option", { value: s, selected: s === windowS }, `${s} s`)),
+  );
+  const figures = new LiveFigures(ui.plots, radiusM, {
+    windowS,
+    hz: HZ,
+    onDraw: (n) => {
+      points = n;
+      ui.strip.dataset.draws = String(figures.draws);
+      ui.strip.dataset.drawMs = String(Math.round(figures.drawMs || 0));
+      updateStrip();
+    },
+  });
+  select.addEventListener("change", () => {
+    figures.setWindow(Number(select.value));
+    setParams({ window: select.value });
+  });
+  mount(
+    ui.strip,
+    h("div", { class: "strip-item" }, h("span", { class: "k" }, "Link"), conn),
+    h("div", { class: "strip-item" }, h("span", { class: "k" }, "Phase"), phase),
+    h("div", { class: "strip-item" }, h("span", { class: "k" }, "Cycle time"), clock),
+    h("div", { class: "strip-item" }, h("span", { class: "k" }, "Slope"), slopeNow),
+    h("div", { class: "strip-item" }, h("label", { class: "k", for: "window-select" }, "Window"), select),
+  );
+  mount(ui.mode, `Live: the last ${windowS} s at ${HZ} samples/s. The full run at full rate is shown from stored data when it ends.`);
+
+  function updateStrip() {
+    const stale = socketState.name === "open" && lastMsgAt && performance.now() - lastMsgAt > 3000;
+    conn.textContent = describeSocket(socketState) + (stale ? " (no data for 3 s)" : "");
+    conn.className = `conn ${socketState.name === "open" ? (stale ? "warn" : "ok") : "warn"}`;
+    conn.dataset.state = socketState.name;
+    const t = figures.latest("t_s");
+    clock.textContent = Number.isNaN(t) ? "waiting for data" : `${num(t, 1)} / ${num(run.duration_s, 1)} s`;
+    const slope = figures.latest("slope_deg");
+    slopeNow.textContent = Number.isNaN(slope) ? "—" : `${num(slope, 1)}°`;
+    phase.textContent = run.phase || run.state;
+    ui.strip.dataset.points = String(points);
+  }
+  const staleTimer = setInterval(updateStrip, 1000);
+  const refreshSoon = debounce(onState, 100);
+
+  const socket = new LiveSocket(`/ws/runs/${run.id}?hz=${HZ}`, {
+    onState: (state) => {
+      socketState = state;
+      updateStrip();
+      if (state.name === "open") refreshSoon();
+    },
+    onMessage: (msg) => {
+      lastMsgAt = performance.now();
+      switch (msg.type) {
+        case "history":
+          figures.reset(msg.columns, msg.rows);
+          break;
+        case "telemetry":
+          figures.push(msg.columns, msg.rows);
+          break;
+        case "run_state":
+          run.phase = msg.state;
+          updateStrip();
+          refreshSoon();
+          break;
+        case "alarm": {
+          const seen = alarms[msg.quantity];
+          if (!seen || LEVELS.indexOf(msg.level) >= LEVELS.indexOf(seen.level)) alarms[msg.quantity] = msg;
+          renderLimits(ui.limits, run, alarms);
+          break;
+        }
+        case "loop_stats":
+          renderLoop(ui.loop, msg.stats);
+          break;
+        case "run_end":
+          onEnd();
+          break;
+        default:
+          break;
+      }
+    },
+  }).start();
+
+  // alarms raised before this page opened
+  get(`/api/runs/${run.id}/events`)
+    .then((events) => {
+      for (const e of events) if (e.kind === "alarm") alarms[e.data.quantity] = e.data;
+      renderLimits(ui.limits, run, alarms);
+    })
+    .catch(() => {});
+  updateStrip();
+  return {
+    socket,
+    stop() {
+      clearInterval(staleTimer);
+      refreshSoon.cancel();
+      socket.close();
+      figures.destroy();
+    },
+  };
+}
+
+// --- after the run -----------------------------------------------------------------------
+
+async function showStored(ui, run, radiusM) {
+  ui.strip.replaceChildren();
+  ui.strip.hidden = true;
+  if (!run.stored_rows) {
+    mount(ui.mode, "No stored data: the run ended before its first sample.");
+    for (const el of Object.values(ui.plots)) el.closest("figure").hidden = true;
+    return;
+  }
+  mount(ui.mode, `The whole run from stored data (${num(run.stored_rows, 0)} samples at 500 Hz, decimated for the plots).`);
+  const doc = await get(
+    `/api/runs/${run.id}/series?points=4000&columns=t_s,omega_ref_rad_s,omega_act_l_rad_s,omega_act_r_rad_s,T_ref_total_Nm,T_act_total_Nm,mu_pct,slope_deg`,
+  );
+  const figs = runFigures(columnsFrom(doc.columns, doc.rows, radiusM));
+  ui.strip.dataset.points = String(doc.rows.length);
+  await Promise.all(Object.entries(figs).map(([k, fig]) => draw(ui.plots[k], fig)));
+  renderLoop(ui.loop, run.loop_stats || run.summary?.loop_stats);
+  renderLimits(ui.limits, run, await alarmsOf(run.id));
+}
+
+async function alarmsOf(runId) {
+  const out = {};
+  try {
+    for (const e of await get(`/api/runs/${runId}/events`)) {
+      if (e.kind !== "alarm") continue;
+      const seen = out[e.data.quantity];
+      if (!seen || LEVELS.indexOf(e.data.level) >= LEVELS.indexOf(seen.level)) out[e.data.quantity] = e.data;
+    }
+  } catch {
+    // no events: leave the table as "ok"
+  }
+  return out;
+}
+
+// --- panels --------------------------------------------------------------------------------
+
+function renderLimits(el, run, alarms) {
+  const limits = run.reproduction?.bench_parameters?.limits || {};
+  const rows = Object.entries(limits).map(([key, levels]) => {
+    const [label, unit] = LIMIT_LABELS[key] || [key, ""];
+    const a = alarms[key];
+    const level = a ? a.level : "ok";
+    const status = a ? `${level} at t = ${num(a.t_s, 2)} s (${num(a.value, 1)} vs ${num(a.threshold, 1)})` : "within limits";
+    return h(
+      "tr",
+      { class: `limit-${level}` },
+      h("th", { scope: "row" }, label),
+      ["warn", "stop", "estop"].map((lv) => h("td", {}, levels?.[lv] == null ? "—" : num(levels[lv], Math.abs(levels[lv]) < 10 ? 1 : 0))),
+      h("td", {}, unit),
+      h("td", {}, h("span", { class: `badge level-${level}` }, status)),
+    );
+  });
+  const extra = Object.keys(alarms).filter((k) => !(k in limits));
+  for (const key of extra) {
+    const a = alarms[key];
+    rows.push(h("tr", { class: `limit-${a.level}` }, h("th", { scope: "row" }, key), h("td", { colspan: 4 }, ""), h("td", {}, h("span", { class: `badge level-${a.level}` }, `${a.level} (${num(a.value, 1)})`))));
+  }
+  const worst = Object.values(alarms).reduce((w, a) => Math.max(w, LEVELS.indexOf(a.level)), 0);
+  mount(
+    el,
+    h("p", { class: `limit-summary level-${LEVELS[worst]}`, "data-testid": "limit-status" }, worst ? `Limit ${LEVELS[worst]} raised` : "All limits OK"),
+    h(
+      "table",
+      { class: "data compact" },
+      h("thead", {}, h("tr", {}, ["Quantity", "warn", "stop", "e-stop", "unit", "status"].map((c) => h("th", { scope: "col" }, c)))),
+      h("tbody", {}, rows),
+    ),
+  );
+}
+
+function renderLoop(el, stats) {
+  if (!stats) {
+    mount(el, h("p", { class: "muted" }, "No loop statistics yet (the worker sends them about once a second)."));
+    return;
+  }
+  const us = (key) => (stats[key] == null ? "—" : `${num(stats[key], 0)} µs`);
+  mount(
+    el,
+    h(
+      "table",
+      { class: "data compact", "data-testid": "loop-stats" },
+      h("thead", {}, h("tr", {}, ["", "p50", "p99", "max"].map((c) => h("th", { scope: "col" }, c)))),
+      h(
+        "tbody",
+        {},
+        h("tr", {}, h("th", { scope: "row" }, "Period error"), h("td", {}, us("period_error_p50_us")), h("td", {}, us("period_error_p99_us")), h("td", {}, us("period_error_max_us"))),
+        h("tr", {}, h("th", { scope: "row" }, "Compute"), h("td", {}, us("compute_p50_us")), h("td", {}, us("compute_p99_us")), h("td", {}, us("compute_max_us"))),
+        h("tr", {}, h("th", { scope: "row" }, "CAN round trip"), h("td", {}, us("can_rtt_p50_us")), h("td", {}, us("can_rtt_p99_us")), h("td", {}, us("can_rtt_max_us"))),
+      ),
+    ),
+    h("p", {}, `Ticks ${num(stats.ticks, 0)} · overruns ${num(stats.overruns, 0)} · skipped ${num(stats.skipped, 0)}`),
+  );
+}

@@ -1,0 +1,195 @@
+// Run history with filters (profile, schedule, state, dates), selection for comparing, and
+// the form that starts a single run.
+
+import { get, post, query } from "../api.js";
+import { field, h, mount, stateBadge, verdictBadge, when } from "../dom.js";
+import { benchParameters, CONTROLLERS, nameOptions, select } from "../controls.js";
+import { clearErrors, showErrors } from "../errors.js";
+import { navigate, params, setParams } from "../router.js";
+import { can } from "../store.js";
+
+const STATES = ["", "queued", "running", "completed", "aborted", "failed"];
+
+export async function render(main) {
+  const [profiles, schedules, cycles, benches] = await Promise.all([
+    get("/api/profiles"),
+    get("/api/schedules"),
+    get("/api/cycles"),
+    get("/api/benches"),
+  ]);
+  const p = params();
+  const filters = {
+    profile: select([["", "any profile"], ...nameOptions(profiles)], p.get("profile") || "", { name: "profile" }),
+    schedule: select([["", "any schedule"], ...schedules.map((s) => [s.id, s.name])], p.get("schedule") || "", { name: "schedule" }),
+    state: select(STATES.map((s) => [s, s || "any state"]), p.get("state") || "", { name: "state" }),
+    since: h("input", { type: "date", name: "since", value: p.get("since") || "" }),
+    until: h("input", { type: "date", name: "until", value: p.get("until") || "" }),
+  };
+  const filterForm = h(
+    "form",
+    { class: "card", "aria-label": "Filters" },
+    h("h2", {}, "Filters"),
+    h(
+      "div",
+      { class: "fields" },
+      field("Profile", filters.profile, { path: "profile" }),
+      field("Schedule", filters.schedule, { path: "schedule" }),
+      field("State", filters.state, { path: "state" }),
+      field("From (date)", filters.since, { path: "since" }),
+      field("To (date)", filters.until, { path: "until" }),
+    ),
+    h("p", { class: "form-error", hidden: true }),
+    h("div", { class: "actions" }, h("button", { type: "submit" }, "Apply filters"), h("button", { type: "reset", class: "secondary" }, "Clear")),
+  );
+  const selected = new Set();
+  const compareButton = h("button", { type: "button", class: "secondary", disabled: true }, "Compare selected");
+  compareButton.addEventListener("click", () => navigate(`/compare?runs=${[...selected].join(",")}`));
+  const listEl = h("div", { class: "table-wrap" });
+
+  const load = async () => {
+    const q = {
+      profile: filters.profile.value,
+      schedule: filters.schedule.value,
+      state: filters.state.value,
+      since: filters.since.value ? new Date(`${filters.since.value}T00:00:00`).toISOString() : "",
+      until: filters.until.value ? new Date(`${filters.until.value}T23:59:59.999`).toISOString() : "",
+      limit: 200,
+    };
+    setParams({
+      profile: q.profile,
+      schedule: q.schedule,
+      state: q.state,
+      since: filters.since.value,
+      until: filters.until.value,
+    });
+    clearErrors(filterForm);
+    try {
+      const runs = await get(`/api/runs${query(q)}`);
+      renderList(listEl, runs, selected, compareButton);
+    } catch (err) {
+      showErrors(filterForm, err);
+    }
+  };
+  filterForm.addEventListener("submit", (e) => {
+    e.preventDefault();
+    load();
+  });
+  filterForm.addEventListener("reset", () => setTimeout(load, 0));
+
+  main.append(
+    h("div", { class: "page-head" }, h("h1", {}, "Runs"), h("div", { class: "actions" }, compareButton)),
+    filterForm,
+    h("section", { class: "card" }, h("h2", {}, "History"), listEl),
+    can("operator") ? newRunForm(profiles, cycles, benches) : null,
+  );
+  await load();
+  if (location.hash === "#new-run") document.getElementById("new-run")?.scrollIntoView();
+}
+
+function renderList(el, runs, selected, compareButton) {
+  const update = () => {
+    compareButton.disabled = selected.size < 2;
+    compareButton.textContent = `Compare selected (${selected.size})`;
+  };
+  selected.clear();
+  update();
+  mount(
+    el,
+    h(
+      "table",
+      { class: "data", "data-testid": "run-table" },
+      h("thead", {}, h("tr", {}, ["", "Run", "Created", "Profile", "Cycle", "Schedule · group", "Bench", "Pace", "State", "Verdict"].map((c) => h("th", { scope: "col" }, c)))),
+      h(
+        "tbody",
+        {},
+        runs.length
+          ? runs.map((r) => {
+              const box = h("input", { type: "checkbox", "aria-label": `Select run ${r.id} to compare` });
+              const tr = h(
+                "tr",
+                { "data-run": r.id },
+                h("td", {}, box),
+                h("td", {}, h("a", { href: `/runs/${r.id}` }, `Run ${r.id}`)),
+                h("td", {}, when(r.created_at)),
+                h("td", {}, `${r.profile} v${r.profile_version}`),
+                h("td", {}, r.cycle),
+                h("td", {}, r.schedule ? `${r.schedule} · ${r.group}` : "—"),
+                h("td", {}, r.bench || "—"),
+                h("td", {}, r.pace),
+                h("td", {}, stateBadge(r)),
+                h("td", {}, r.criteria?.length ? verdictBadge(r.passed) : "—"),
+              );
+              box.addEventListener("change", () => {
+                if (box.checked) selected.add(r.id);
+                else selected.delete(r.id);
+                tr.classList.toggle("selected", box.checked);
+                update();
+              });
+              return tr;
+            })
+          : h("tr", {}, h("td", { colspan: 10, class: "muted" }, "No run matches.")),
+      ),
+    ),
+  );
+}
+
+function newRunForm(profiles, cycles, benches) {
+  const profile = select(nameOptions(profiles), "20t", { name: "profile", id: "run-profile" });
+  const cycle = select(cycles.map((c) => [c.name, `${c.name} (${c.duration_s} s)`]), "straight", { name: "cycle", id: "run-cycle" });
+  const bench = select([["", "any free bench"], ...benches.map((b) => [b.name, `${b.name} (${b.state})`])], "", { name: "bench", id: "run-bench" });
+  const params_ = benchParameters("combined");
+  params_.control.id = "run-bench-parameters";
+  const controller = select(CONTROLLERS, "speed-tracking", { name: "controller", id: "run-controller" });
+  const paceReal = h("input", { type: "radio", name: "pace", value: "realtime", id: "pace-realtime", checked: true });
+  const paceFast = h("input", { type: "radio", name: "pace", value: "fast", id: "pace-fast" });
+  const submit = h("button", { type: "submit" }, "Start run");
+  const form = h(
+    "form",
+    { class: "card", id: "new-run", "aria-labelledby": "new-run-title" },
+    h("h2", { id: "new-run-title" }, "Start a single run"),
+    h(
+      "div",
+      { class: "fields" },
+      field("Profile", profile, { path: "profile" }),
+      field("Cycle", cycle, { path: "cycle" }),
+      field("Bench", bench, { path: "bench" }),
+      field("Bench parameters", params_, { path: "bench_parameters" }),
+      field("Controller", controller, { path: "controller" }),
+    ),
+    h(
+      "fieldset",
+      { "data-path": "pace" },
+      h("legend", {}, "Pace"),
+      h(
+        "div",
+        { class: "radio-row" },
+        h("label", { for: "pace-realtime" }, paceReal, "realtime (500 Hz on the bench clock)"),
+        h("label", { for: "pace-fast" }, paceFast, "fast (as fast as the simulator goes)"),
+      ),
+    ),
+    h("p", { class: "form-error", hidden: true }),
+    h("div", { class: "actions" }, submit),
+  );
+  form.addEventListener("submit", async (e) => {
+    e.preventDefault();
+    clearErrors(form);
+    submit.disabled = true;
+    try {
+      const body = {
+        profile: profile.value,
+        cycle: cycle.value,
+        pace: paceFast.checked ? "fast" : "realtime",
+        bench_parameters: params_.value(),
+        controller: controller.value,
+      };
+      if (bench.value) body.bench = bench.value;
+      const run = await post("/api/runs", body);
+      navigate(`/runs/${run.id}`);
+    } catch (err) {
+      showErrors(form, err);
+    } finally {
+      submit.disabled = false;
+    }
+  });
+  return form;
+}

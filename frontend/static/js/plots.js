@@ -1,0 +1,183 @@
+// Plotly figures: the paper's Fig. 11 views (speed, total load torque, mu scatter), slope,
+// and the look shared by every plot. plotly.js comes from /static/vendor (no CDN).
+
+export const FONT = 'system-ui, -apple-system, "Segoe UI", Roboto, "Noto Sans", "Liberation Sans", Arial, sans-serif';
+export const COLORS = {
+  reference: "#1b1f24",
+  left: "#0060a8",
+  right: "#c44e00",
+  target: "#6b7280",
+  actual: "#00805a",
+  slope: "#7a3e9d",
+  band2: "rgba(0, 128, 90, 0.16)",
+  band5: "rgba(200, 140, 0, 0.13)",
+};
+/** Run colours for overlays (colour-blind safe, Okabe-Ito). */
+export const PALETTE = ["#0060a8", "#c44e00", "#00805a", "#a3267a", "#8a6d00", "#3a9ad9", "#1b1f24"];
+
+export const CONFIG = {
+  displaylogo: false,
+  responsive: true,
+  modeBarButtonsToRemove: ["select2d", "lasso2d", "autoScale2d"],
+};
+
+export function Plotly() {
+  if (!window.Plotly) throw new Error("plotly.js did not load (/static/vendor/plotly.min.js)");
+  return window.Plotly;
+}
+
+/** Plot type follows the page's (larger on a wall display). */
+function fontScale() {
+  const root = parseFloat(getComputedStyle(document.documentElement).fontSize);
+  return Number.isFinite(root) ? root / 15 : 1;
+}
+
+export function layout(title, yTitle, extra = {}) {
+  const k = fontScale();
+  const out = {
+    title: { text: title, font: { size: Math.round(15 * k) }, x: 0.01, xanchor: "left", y: 0.985, yanchor: "top", yref: "container" },
+    font: { family: FONT, size: Math.round(13 * k), color: "#1b1f24" },
+    margin: { l: 64, r: 20, t: title ? 66 : 20, b: 44 },
+    paper_bgcolor: "#ffffff",
+    plot_bgcolor: "#ffffff",
+    xaxis: { title: { text: "t (s)" }, gridcolor: "#e3e6ea", zeroline: false, ...(extra.xaxis || {}) },
+    yaxis: { title: { text: yTitle }, gridcolor: "#e3e6ea", zerolinecolor: "#c5cad1", ...(extra.yaxis || {}) },
+    legend: { orientation: "h", x: 0, xanchor: "left", y: 1.0, yanchor: "bottom" },
+    hovermode: "x unified",
+    uirevision: "keep",
+    ...Object.fromEntries(Object.entries(extra).filter(([key]) => key !== "xaxis" && key !== "yaxis")),
+  };
+  out.margin = Object.fromEntries(Object.entries(out.margin).map(([side, px]) => [side, Math.round(px * k)]));
+  return out;
+}
+
+export function line(name, x, y, color, extra = {}) {
+  return { type: "scatter", mode: "lines", name, x, y, line: { color, width: 1.6 }, ...extra };
+}
+
+/** The ±2 % and ±5 % bands of Figs. 11c/12c as shapes. */
+export function muBands() {
+  const band = (lim, fill) => ({
+    type: "rect",
+    xref: "paper",
+    x0: 0,
+    x1: 1,
+    y0: -lim,
+    y1: lim,
+    fillcolor: fill,
+    line: { width: 0 },
+    layer: "below",
+  });
+  const edge = (y, dash) => ({
+    type: "line",
+    xref: "paper",
+    x0: 0,
+    x1: 1,
+    y0: y,
+    y1: y,
+    line: { color: "#6b7280", width: 1, dash },
+    layer: "below",
+  });
+  return [
+    band(5, COLORS.band5),
+    band(2, COLORS.band2),
+    edge(2, "dot"),
+    edge(-2, "dot"),
+    edge(5, "dash"),
+    edge(-5, "dash"),
+  ];
+}
+
+export function muLayout(title) {
+  return layout(title, "μ (%)", {
+    shapes: muBands(),
+    yaxis: { range: [-8, 8], zeroline: true },
+    annotations: [
+      { xref: "paper", x: 1, y: 2, text: "±2 %", showarrow: false, xanchor: "right", yanchor: "bottom", font: { size: Math.round(11 * fontScale()) } },
+      { xref: "paper", x: 1, y: 5, text: "±5 %", showarrow: false, xanchor: "right", yanchor: "bottom", font: { size: Math.round(11 * fontScale()) } },
+    ],
+  });
+}
+
+/** The four run figures from column arrays: {t, vRef, vL, vR, vTarget, tRef, tAct, mu, slope}
+ * (speeds already in km/h). */
+export function runFigures(d) {
+  return {
+    speed: {
+      data: [
+        line("reference", d.t, d.vRef, COLORS.reference, { line: { color: COLORS.reference, width: 1.6, dash: "dash" } }),
+        line("actual left", d.t, d.vL, COLORS.left),
+        line("actual right", d.t, d.vR, COLORS.right),
+      ],
+      layout: layout("(a) Speed tracking: reference and actual speed per side", "v (km/h)"),
+    },
+    torque: {
+      data: [
+        line("reference load", d.t, d.tRef, COLORS.reference, { line: { color: COLORS.reference, width: 1.6, dash: "dash" } }),
+        line("actual load", d.t, d.tAct, COLORS.actual),
+      ],
+      layout: layout("(b) Total load torque: reference (eq. 24) and actual (eq. 25)", "T (N·m)"),
+    },
+    mu: {
+      data: [
+        {
+          type: "scatter",
+          mode: "markers",
+          name: "μ",
+          x: d.t,
+          y: d.mu,
+          marker: { color: COLORS.left, size: 3.5 },
+        },
+      ],
+      layout: muLayout("(c) Relative error of the load emulation μ (eq. 26)"),
+    },
+    slope: {
+      data: [line("slope", d.t, d.slope, COLORS.slope, { line: { color: COLORS.slope, width: 1.6, shape: "hv" } })],
+      layout: layout("Slope of the road", "θ (°)", { showlegend: false, margin: { l: 64, r: 20, t: 40, b: 44 } }),
+    },
+  };
+}
+
+/** Column arrays (km/h for speeds) from rows of the run-file columns. */
+export function columnsFrom(columns, rows, radiusM) {
+  const ix = Object.fromEntries(columns.map((c, i) => [c, i]));
+  const kmh = radiusM * 3.6;
+  const col = (name, scale = 1) => {
+    const i = ix[name];
+    if (i === undefined) return rows.map(() => null);
+    return rows.map((r) => (r[i] === null ? null : r[i] * scale));
+  };
+  return {
+    t: col("t_s"),
+    vRef: col("omega_ref_rad_s", kmh),
+    vL: col("omega_act_l_rad_s", kmh),
+    vR: col("omega_act_r_rad_s", kmh),
+    vTarget: col("v_target_kmh"),
+    tRef: col("T_ref_total_Nm"),
+    tAct: col("T_act_total_Nm"),
+    mu: col("mu_pct"),
+    slope: col("slope_deg"),
+  };
+}
+
+/** Plotly.react into ``el``, unless the page has gone (a plot into a removed element, or
+ * a purge while a plot is under way, makes plotly throw later). */
+export function plot(el, data, lay) {
+  if (!el || !el.isConnected) return Promise.resolve();
+  const pending = Plotly().react(el, data, lay, CONFIG);
+  el.plotPending = pending;
+  return pending;
+}
+
+export function draw(el, fig) {
+  return plot(el, fig.data, fig.layout);
+}
+
+/** Free a plot's listeners once any plot under way is done and it has left the page. */
+export function purge(el) {
+  if (!el || !window.Plotly) return;
+  const done = () => {
+    if (!el.isConnected) window.Plotly.purge(el);
+  };
+  Promise.resolve(el.plotPending).then(done, done);
+}

@@ -1,0 +1,278 @@
+"""Browser tests of the operator console: Debian's Chromium driven by Playwright (sync API)
+against a live server (uvicorn in a thread) with a live simulated bench (the real controller
+worker in a thread), both from ``tests/server/conftest.py``.
+
+One server and one bench serve the whole session (starting them costs seconds); every test
+makes its own names, so none depends on another. Every page a test opens fails the test on
+a request to anywhere but 127.0.0.1 and on any error in the browser console; a test that
+makes the server answer 4xx on purpose (the sign-in check before signing in, a field the
+server refuses) says which status it expects, since Chromium logs each such answer as a
+console error.
+"""
+
+from __future__ import annotations
+
+import io
+import re
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+from urllib.parse import urlsplit
+
+import httpx
+import pytest
+from PIL import Image
+from playwright.sync_api import (
+    Browser,
+    BrowserContext,
+    ConsoleMessage,
+    Error,
+    FilePayload,
+    Page,
+    Route,
+    ViewportSize,
+    WebSocketRoute,
+    expect,
+    sync_playwright,
+)
+
+from server.settings import Settings
+from tests.server.conftest import LiveServer, WorkerThread, free_port, upload_cycle, wait_for
+
+CHROMIUM = Path("/usr/bin/chromium")
+CHROMIUM_ARGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+]
+VIEWPORT: ViewportSize = {"width": 1280, "height": 800}
+SCREENSHOTS = Path(__file__).resolve().parent / "screenshots"
+PASSWORD = "e2e-secret-password"
+USERS = {"admin": "ada", "operator": "otto", "viewer": "vera"}
+HTTP_STATUS_LOG = re.compile(
+    r"^Failed to load resource: the server responded with a status of (\d{3})"
+)
+LOCAL_HOST = "127.0.0.1"
+# assertions wait this long: the bench worker, the server and Chromium share a small machine
+expect.set_options(timeout=15_000)
+
+
+@pytest.fixture(scope="session")
+def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
+    """The campaign server with one connected simulated bench, ``sim-1``, and one user per
+    role (password :data:`PASSWORD`)."""
+    tmp = tmp_path_factory.mktemp("e2e")
+    settings = Settings(
+        data_dir=tmp / "data", port=free_port(), lost_link_s=2.0, rejoin_grace_s=1.0
+    )
+    live = LiveServer(settings).start()
+    worker = WorkerThread(live.ws_url, live.bench_token("sim-1"), "sim-1", tmp / "runs")
+    worker.start()
+    try:
+        wait_for(lambda: live.ctx.hub.links, "the simulated bench worker to connect")
+        for role, name in USERS.items():
+            r = live.http.post(
+                "/api/users",
+                headers=live.headers("admin"),
+                json={"username": name, "password": PASSWORD, "role": role},
+            )
+            assert r.status_code == 201, r.text
+        yield live
+    finally:
+        worker.stop()
+        live.stop()
+
+
+@pytest.fixture(scope="session")
+def browser() -> Iterator[Browser]:
+    if not CHROMIUM.exists():
+        pytest.fail(
+            f"{CHROMIUM} is missing: the browser tests drive Debian's Chromium "
+            "(apt-get install -y chromium); `playwright install` is not used"
+        )
+    with sync_playwright() as pw:
+        chromium = pw.chromium.launch(
+            executable_path=str(CHROMIUM), args=CHROMIUM_ARGS, headless=True
+        )
+        try:
+            yield chromium
+        finally:
+            chromium.close()
+
+
+@dataclass
+class Guard:
+    """What a browser context did that a test must not allow."""
+
+    outside: list[str] = field(default_factory=list)
+    errors: list[str] = field(default_factory=list)
+    allowed_statuses: set[int] = field(default_factory=set)
+
+    def watch(self, page: Page) -> None:
+        page.on("console", self.on_console)
+        page.on("pageerror", self.on_page_error)
+
+    def on_console(self, msg: ConsoleMessage) -> None:
+        if msg.type != "error":
+            return
+        status = HTTP_STATUS_LOG.match(msg.text)
+        if status and int(status.group(1)) in self.allowed_statuses:
+            return
+        self.errors.append(f"console error: {msg.text} ({msg.location.get('url', '')})")
+
+    def on_page_error(self, err: Error) -> None:
+        self.errors.append(f"page error: {err.message}\n{err.stack or ''}")
+
+    def on_request(self, route: Route) -> None:
+        url = route.request.url
+        parts = urlsplit(url)
+        if parts.scheme in ("http", "https") and parts.hostname != LOCAL_HOST:
+            self.outside.append(url)
+            route.abort()
+            return
+        route.continue_()
+
+    def on_websocket(self, ws: WebSocketRoute) -> None:
+        self.outside.append(ws.url)
+        ws.close(code=1008, reason="outside address")
+
+
+class Console:
+    """Browser pages on the live server, signed in as a role, each under a :class:`Guard`."""
+
+    def __init__(self, browser: Browser, server: LiveServer) -> None:
+        self.browser = browser
+        self.server = server
+        self.contexts: list[tuple[BrowserContext, Guard]] = []
+
+    @property
+    def url(self) -> str:
+        return self.server.url
+
+    def context(
+        self, role: str | None = "operator", viewport: ViewportSize | None = None
+    ) -> tuple[BrowserContext, Guard]:
+        guard = Guard()
+        ctx = self.browser.new_context(
+            viewport=viewport or VIEWPORT,
+            base_url=self.url,
+            accept_downloads=True,
+            locale="en-GB",
+            timezone_id="UTC",
+        )
+        ctx.set_default_timeout(20_000)
+        ctx.route("**/*", guard.on_request)
+        ctx.route_web_socket(lambda url: urlsplit(url).hostname != LOCAL_HOST, guard.on_websocket)
+        ctx.on("page", guard.watch)
+        if role is not None:
+            r = ctx.request.post(
+                "/api/auth/login", data={"username": USERS[role], "password": PASSWORD}
+            )
+            assert r.status == 200, r.text()
+        self.contexts.append((ctx, guard))
+        return ctx, guard
+
+    def page(
+        self, role: str | None = "operator", viewport: ViewportSize | None = None
+    ) -> tuple[Page, Guard]:
+        ctx, guard = self.context(role, viewport)
+        return ctx.new_page(), guard
+
+    def api(self, role: str = "operator") -> Callable[..., httpx.Response]:
+        """``call(method, url, **kw)`` with the role's API token."""
+
+        def call(method: str, url: str, **kw: Any) -> httpx.Response:
+            return self.server.http.request(method, url, headers=self.server.headers(role), **kw)
+
+        return call
+
+    def upload_cycle(self, name: str, seconds: float) -> dict[str, Any]:
+        post = self.api("operator")
+        return upload_cycle(lambda url, **kw: post("POST", url, **kw), name, seconds)
+
+    def check(self) -> None:
+        problems = []
+        for _, guard in self.contexts:
+            problems += [f"request to an outside address: {u}" for u in guard.outside]
+            problems += guard.errors
+        assert not problems, "\n".join(problems)
+
+    def keep_evidence(self, folder: Path) -> None:
+        """After a failure: each open page's screenshot and text, for the report."""
+        for i, (ctx, guard) in enumerate(self.contexts):
+            for j, page in enumerate(ctx.pages):
+                stem = folder / f"failed-{i}-{j}"
+                page.screenshot(path=f"{stem}.png", full_page=True)
+                stem.with_suffix(".txt").write_text(
+                    f"{page.url}\n{guard}\n\n{page.locator('body').inner_text()}"
+                )
+                print(f"evidence of the failure: {stem}.png / .txt")
+
+    def close(self) -> None:
+        for ctx, _ in self.contexts:
+            ctx.close()
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[None]) -> Any:
+    report = yield
+    if report.when == "call":
+        item.stash[CALL_FAILED] = report.failed
+    return report
+
+
+CALL_FAILED = pytest.StashKey[bool]()
+
+
+@pytest.fixture
+def console(
+    browser: Browser, server: LiveServer, request: pytest.FixtureRequest, tmp_path: Path
+) -> Iterator[Console]:
+    c = Console(browser, server)
+    try:
+        yield c
+        if request.node.stash.get(CALL_FAILED, False):
+            c.keep_evidence(tmp_path)
+        c.check()
+    finally:
+        c.close()
+
+
+def shoot(page: Page, name: str) -> None:
+    """A 1280x800 screenshot in ``tests/e2e/screenshots/NAME.png``, reduced to a palette
+    so the committed files stay small."""
+    SCREENSHOTS.mkdir(exist_ok=True)
+    page.wait_for_timeout(300)  # let the last plot redraw finish
+    raw = page.screenshot(animations="disabled", caret="hide")
+    image = Image.open(io.BytesIO(raw)).convert("RGB")
+    image.quantize(colors=96, dither=Image.Dither.NONE).save(
+        SCREENSHOTS / f"{name}.png", optimize=True
+    )
+
+
+def csv_file(name: str, data: bytes) -> FilePayload:
+    """A file for ``set_input_files`` made in memory."""
+    return {"name": name, "mimeType": "text/csv", "buffer": data}
+
+
+def plot_points(page: Page, selector: str, trace: int = 0) -> int:
+    """Points in one trace of a plotly figure, read from the div's ``.data``."""
+    count: int = page.evaluate(
+        """([sel, i]) => {
+            const el = document.querySelector(sel);
+            return el && el.data && el.data[i] ? el.data[i].x.length : 0;
+        }""",
+        [selector, trace],
+    )
+    return count
+
+
+def no_horizontal_overflow(page: Page) -> bool:
+    wide: bool = page.evaluate(
+        "() => document.documentElement.scrollWidth <= window.innerWidth + 1"
+    )
+    return wide
