@@ -431,8 +431,10 @@ class RunEngine:
             "shaft_speed_rad_s": max(abs(w) for w in r.speed_rad_s),
             "dyno_torque_nm": max(abs(t) for t in cmd),
             "dyno_power_w": max(abs(t * w) for t, w in zip(cmd, r.speed_rad_s, strict=True)),
+            # per nominal sample at least: a tick that comes early after a late one (jitter)
+            # must not turn an ordinary step into a huge slope
             "command_slope_nm_s": max(abs(a - b) for a, b in zip(cmd, self._prev_cmd, strict=True))
-            / dt,
+            / max(dt, self.h),
         }
         if self.phase == RUNNING:
             values["tracking_error_rad_s"] = max(abs(w - omega_ref) for w in r.speed_rad_s)

@@ -83,3 +83,21 @@ def test_run_directory_holds_the_record(
         "DriveFeedback_R",
         "Heartbeat_Ctrl",
     } <= names
+
+
+def test_command_slope_is_measured_per_nominal_sample_at_least(tmp_path: Path) -> None:
+    """A tick that comes 0.1 ms after the previous one (after an overrun) does not make an
+    ordinary 2 kNm step a 2e7 N m/s slope; a 20 kNm step (1e7 N m/s per 2 ms) still is."""
+    from controller.hw.interface import Readings
+
+    bench = load_bench("combined")
+    engine = RunEngine(
+        SimBackend(pace="fast"), load_profile("30t"), bench, part_of("straight", 1.0), tmp_path
+    )
+    readings = Readings(counter=0, torque_nm=(1000.0, 1000.0), speed_rad_s=(10.0, 10.0))
+    engine._prev_cmd = (0.0, 0.0)
+    engine._check_limits(readings, (2000.0, 2000.0), 10.0, dt=1e-4)
+    assert engine.phase == "running"
+    engine._check_limits(readings, (20000.0, 2000.0), 10.0, dt=1e-4)
+    assert engine.phase == "estop"
+    assert engine.reason == "limit"
