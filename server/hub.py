@@ -173,6 +173,7 @@ class Hub:
             columns=run.columns,
             phase=run.state,
             ended=run.end_received,
+            lost_link=run.reason == "lost link" and not run.end_received,
         )
 
     async def _db(self, fn: Callable[..., R], *args: Any) -> R:
@@ -351,6 +352,16 @@ class Hub:
                 msg.seq,
                 msg.first_k,
                 ingest.next_k,
+            )
+        if ingest.phase == "queued":
+            # data before (or without) the run_state: the start's answer was lost with a
+            # server restart; the run is evidently running
+            ingest.phase = "running"
+            if self.starting.get(link.bench_id) == msg.run_id:
+                del self.starting[link.bench_id]
+            doc = {"type": "run_state", "run_id": msg.run_id, "state": "running", "k": msg.first_k}
+            await self._db(
+                self._mark_running, ingest.run_id, link.hello.software_version, True, doc
             )
         rows = rows_to_array(msg.rows)
         if not ingest.pending:
