@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import secrets
+import threading
 from dataclasses import dataclass
 from datetime import datetime, timedelta
 
@@ -115,11 +116,27 @@ def principal_for(row: Token) -> Principal:
     return Principal(row.name or f"token {row.id}", row.role, "api", token_id=row.id)
 
 
+_TOUCH_EVERY = timedelta(minutes=1)
+_touched: dict[int, datetime] = {}
+_touch_lock = threading.Lock()
+
+
 def touch(db: Session, row: Token, now: datetime | None = None) -> None:
-    """Note the token's use (at most once a minute, to keep reads read-only)."""
+    """Note the token's use, at most once a minute per token, in a short transaction of its
+    own: the request's session stays read-only, so 50 concurrent requests on SQLite never
+    queue for its one writer while they hold pooled connections."""
     now = now or utcnow()
-    if row.last_used_at is None or now - row.last_used_at > timedelta(minutes=1):
-        db.execute(update(Token).where(Token.id == row.id).values(last_used_at=now))
+    with _touch_lock:
+        last = _touched.get(row.id) or row.last_used_at
+        if last is not None and now - last < _TOUCH_EVERY:
+            return
+        _touched[row.id] = now
+    try:
+        with Session(db.get_bind()) as own, own.begin():
+            own.execute(update(Token).where(Token.id == row.id).values(last_used_at=now))
+    except Exception:  # bookkeeping only: never fail a request over it
+        with _touch_lock:
+            _touched.pop(row.id, None)
 
 
 def ensure_first_admin(db: Session, signin_lifetime: timedelta) -> str | None:

@@ -97,9 +97,11 @@ class Recorder(threading.Thread):
             return
         np.savetxt(self._file, rows, fmt="%.9g", delimiter=",")
         self.rows_written += rows.shape[0]
+        # out of the process before anyone is told of them: rows the server may store (and
+        # acknowledge) must survive a crash of this process; fsync (power loss) once a second
+        self._file.flush()
         now = time.monotonic()
         if now - self._last_sync >= FLUSH_S:
-            self._file.flush()
             os.fsync(self._file.fileno())
             self._last_sync = now
         if self.on_rows is not None:

@@ -19,6 +19,11 @@ NAMING = {
 """Constraint names fixed by convention, so migrations name them the same on both databases."""
 
 
+POOL_SIZE = 20
+POOL_OVERFLOW = 30
+"""Connections: enough for the 40 threads FastAPI runs sync endpoints in, plus the hub's."""
+
+
 class Base(DeclarativeBase):
     metadata = MetaData(naming_convention=NAMING)
 
@@ -27,7 +32,12 @@ def make_engine(url: str) -> Engine:
     """An engine for ``url``. SQLite: WAL journal (readers never wait for the telemetry
     writer), foreign keys enforced, a 30 s busy timeout."""
     if url.startswith("sqlite"):
-        engine = create_engine(url, connect_args={"check_same_thread": False, "timeout": 30})
+        engine = create_engine(
+            url,
+            connect_args={"check_same_thread": False, "timeout": 30},
+            pool_size=POOL_SIZE,
+            max_overflow=POOL_OVERFLOW,
+        )
 
         @event.listens_for(engine, "connect")
         def _sqlite_pragmas(dbapi_conn: Any, _record: Any) -> None:
@@ -38,7 +48,7 @@ def make_engine(url: str) -> Engine:
             cur.close()
 
         return engine
-    return create_engine(url, pool_pre_ping=True, pool_size=10, max_overflow=20)
+    return create_engine(url, pool_pre_ping=True, pool_size=POOL_SIZE, max_overflow=POOL_OVERFLOW)
 
 
 def make_sessionmaker(engine: Engine) -> sessionmaker[Session]:

@@ -9,8 +9,8 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from server.db.base import transaction
-from server.db.runstore import iter_rows, read_rows, store_chunk
 from server.db.rundata import ChunkFormatError, decode_chunk, encode_chunk
+from server.db.runstore import iter_rows, read_rows, store_chunk
 from tests.server.conftest import Api
 
 

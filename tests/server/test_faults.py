@@ -1,0 +1,572 @@
+"""Faults on a live system: the worker or the server killed mid-run, operator stop and e-stop.
+
+Real processes: ``ddtv controller`` (the worker, simulated bench) and ``ddtv serve`` run as
+subprocesses where a test kills them (SIGKILL: no clean-up, as a power cut or an OOM kill
+would); the server of the ``live`` fixture runs in a thread of this process. What must hold:
+
+* the server keeps every row it acknowledged, each sample once, ``k`` = 0, 1, 2, ...;
+* those rows are exactly the first rows of the worker's own ``run.csv`` (the authoritative
+  record, 9 significant digits);
+* a run whose bench goes away ends ``aborted`` (reason ``lost link``); a run whose *server*
+  goes away goes on (``safety.on_server_link_lost = "finish"``) and is delivered in full
+  after the restart, or stops in a controlled way (``"stop"``) and still arrives complete.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import IO, Any
+
+import httpx
+import numpy as np
+import numpy.typing as npt
+import pytest
+
+from controller.cli import main as cli_main
+from controller.data.rundata import COL, RUN_COLUMNS
+from controller.rt.engine import SETTLE_TICKS
+from controller.rt.recorder import RUN_FILE_COLUMNS
+from server.db.base import make_engine, make_sessionmaker
+from server.db.runstore import read_rows
+from server.settings import Settings
+from tests.server.conftest import (
+    LiveServer,
+    WorkerThread,
+    free_port,
+    upload_cycle,
+    wait_for,
+)
+
+ROOT = Path(__file__).resolve().parents[2]
+H = 0.002  # s per sample at 500 Hz
+ENDED = ("completed", "aborted", "failed")
+FloatArray = npt.NDArray[np.float64]
+K = RUN_FILE_COLUMNS.index("k")
+STATE = RUN_FILE_COLUMNS.index("run_state")
+RUNNING_CODE, ESTOP_CODE = 1, 3
+
+
+def bench_parameters(**safety: object) -> dict[str, Any]:
+    """The combined bench with safety settings that let a realtime run of the simulated
+    bench ride out a busy machine (2 cores, other test processes): these tests are about
+    the server link and the stop paths, not about lost CAN feedback (the simulated bench's
+    thread starved for 50 ms), bursts of loop overruns, or the command slope (after such a
+    starvation the command can step by 16 kN m in one sample: 8 MN m/s, over the 5 MN m/s
+    e-stop limit, seen at sample 82 of a run here)."""
+    return {
+        "base": "combined",
+        "safety": {"feedback_timeout_s": 2.0, "overrun_limit": 400, **safety},
+        "limits": {"command_slope_nm_s": {"estop": 50_000_000.0}},
+    }
+
+
+# --- processes ------------------------------------------------------------------------
+
+
+class Proc:
+    """A ``ddtv`` subprocess with its output in a log file (shown when a test fails)."""
+
+    def __init__(self, args: list[str], log: Path, env: dict[str, str] | None = None) -> None:
+        self.log = log
+        self._out: IO[bytes] = log.open("ab")
+        self.popen = subprocess.Popen(
+            [sys.executable, "-m", "controller.cli", *args],
+            cwd=ROOT,
+            env={**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})},
+            stdout=self._out,
+            stderr=subprocess.STDOUT,
+        )
+
+    @property
+    def alive(self) -> bool:
+        return self.popen.poll() is None
+
+    def kill(self) -> None:
+        """SIGKILL: the process gets no chance to clean up."""
+        if self.alive:
+            self.popen.send_signal(signal.SIGKILL)
+        self.popen.wait(30)
+        self._out.close()
+
+    def stop(self, timeout: float = 20.0) -> None:
+        """SIGTERM (the worker e-stops a run going on), SIGKILL if it does not exit."""
+        if self.alive:
+            self.popen.send_signal(signal.SIGTERM)
+            try:
+                self.popen.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.popen.kill()
+        self.popen.wait(30)
+        self._out.close()
+
+    def tail(self, lines: int = 40) -> str:
+        with contextlib.suppress(OSError):
+            return "\n".join(self.log.read_text(errors="replace").splitlines()[-lines:])
+        return ""
+
+
+def start_worker(ws_url: str, token: str, name: str, runs_dir: Path, log: Path) -> Proc:
+    return Proc(
+        [
+            "controller",
+            "--server",
+            ws_url,
+            "--bench",
+            "sim",
+            "--name",
+            name,
+            "--runs-dir",
+            str(runs_dir),
+        ],
+        log,
+        env={"DDTV_TOKEN": token},
+    )
+
+
+class ServerProc:
+    """``ddtv serve`` on a fixed port and data directory, killed and restarted at will."""
+
+    def __init__(self, port: int, data_dir: Path, log: Path) -> None:
+        self.port, self.data_dir, self.log = port, data_dir, log
+        self.proc: Proc | None = None
+
+    @property
+    def url(self) -> str:
+        return f"http://127.0.0.1:{self.port}"
+
+    @property
+    def ws_url(self) -> str:
+        return f"ws://127.0.0.1:{self.port}/ws/bench"
+
+    def start(self, token: str) -> ServerProc:
+        self.proc = Proc(
+            ["serve", "--port", str(self.port), "--data-dir", str(self.data_dir)],
+            self.log,
+            env={"DDTV_LOST_LINK_S": "10"},
+        )
+
+        def up() -> bool:
+            assert self.proc is not None
+            if not self.proc.alive:
+                raise AssertionError(f"the server exited:\n{self.proc.tail()}")
+            try:
+                r = httpx.get(f"{self.url}/api/benches", headers=bearer(token), timeout=2)
+            except httpx.TransportError:
+                return False
+            return r.status_code == 200
+
+        wait_for(up, "the server to answer", timeout=30)
+        return self
+
+    def kill(self) -> None:
+        assert self.proc is not None
+        self.proc.kill()
+
+    def stop(self) -> None:
+        if self.proc is not None:
+            self.proc.stop()
+
+
+def bearer(token: str) -> dict[str, str]:
+    return {"Authorization": f"Bearer {token}"}
+
+
+def ddtv_token(data_dir: Path, role: str) -> str:
+    """``ddtv token create --role ROLE --data-dir DIR`` (in this process: it is quick)."""
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        assert cli_main(["token", "create", "--role", role, "--data-dir", str(data_dir)]) == 0
+    return out.getvalue().split()[-1]
+
+
+# --- data -----------------------------------------------------------------------------
+
+
+def worker_rows(runs_dir: Path, wire_id: str) -> FloatArray:
+    """The complete lines of the worker's ``run.csv`` (a killed worker may leave half a
+    line at the end)."""
+    text = (runs_dir / wire_id / "run.csv").read_text()
+    lines = text.split("\n")[:-1]  # the last piece has no newline: incomplete or empty
+    assert lines[0] == ",".join(RUN_FILE_COLUMNS)
+    if len(lines) == 1:
+        return np.empty((0, len(RUN_FILE_COLUMNS)))
+    rows: FloatArray = np.loadtxt(lines[1:], delimiter=",", ndmin=2)
+    return rows
+
+
+def report_rows(http: httpx.Client, run_id: int, token: str) -> FloatArray:
+    r = http.get(f"/api/runs/{run_id}/report.csv", headers=bearer(token))
+    assert r.status_code == 200, r.text
+    assert r.text.splitlines()[0] == ",".join(RUN_COLUMNS)
+    table: FloatArray = np.loadtxt(io.StringIO(r.text), delimiter=",", skiprows=1, ndmin=2)
+    return table
+
+
+def check_stored(db_rows: FloatArray, report: FloatArray, file_rows: FloatArray, n: int) -> None:
+    """``n`` rows stored, k = 0..n-1 once each, the report's rows, and the worker's first
+    ``n`` rows of ``run.csv`` value for value."""
+    assert db_rows.shape == (n, len(RUN_FILE_COLUMNS))
+    np.testing.assert_array_equal(db_rows[:, K], np.arange(n))
+    assert report.shape == (n, len(RUN_COLUMNS))
+    np.testing.assert_array_equal(np.rint(report[:, COL["t_s"]] / H), np.arange(n))
+    np.testing.assert_array_equal(report, db_rows[:, : len(RUN_COLUMNS)])
+    # both are the values rounded to 9 significant digits: equal, NaN where NaN
+    m = min(n, file_rows.shape[0])
+    np.testing.assert_array_equal(db_rows[:m], file_rows[:m])
+    # the worker's file holds every row the server has: rows leave the worker's process
+    # before they are sent (controller/rt/recorder.py)
+    assert file_rows.shape[0] >= n, (
+        f"server has {n} rows, the killed worker's file {file_rows.shape[0]}"
+    )
+
+
+def get_run(http: httpx.Client, run_id: int, token: str) -> dict[str, Any]:
+    r = http.get(f"/api/runs/{run_id}", headers=bearer(token))
+    assert r.status_code == 200, r.text
+    doc: dict[str, Any] = r.json()
+    return doc
+
+
+def wait_ended(http: httpx.Client, run_id: int, token: str, timeout: float) -> dict[str, Any]:
+    def ended() -> dict[str, Any] | None:
+        doc = get_run(http, run_id, token)
+        return doc if doc["state"] in ENDED else None
+
+    result: dict[str, Any] = wait_for(ended, f"run {run_id} to end", timeout)
+    return result
+
+
+def bench_connected(live: LiveServer, name: str) -> bool:
+    return any(link.name == name for link in list(live.ctx.hub.links.values()))
+
+
+# --- a: the worker killed --------------------------------------------------------------
+
+
+def test_worker_killed_mid_run_keeps_every_acknowledged_row(
+    live: LiveServer, tmp_path: Path
+) -> None:
+    name = "kill-worker"
+    runs_dir = tmp_path / "worker-runs"
+    worker = start_worker(
+        live.ws_url, live.bench_token(name), name, runs_dir, tmp_path / "worker.log"
+    )
+    try:
+        wait_for(lambda: bench_connected(live, name), "the worker to connect", 30)
+
+        def post(url: str, **kw: Any) -> httpx.Response:
+            return live.http.post(url, headers=live.headers(), **kw)
+
+        upload_cycle(post, "slopes-20s", 20.0)
+        r = post(
+            "/api/runs",
+            json={
+                "profile": "30t",
+                "cycle": "slopes-20s",
+                "pace": "realtime",
+                "bench": name,
+                "bench_parameters": bench_parameters(),
+            },
+        )
+        assert r.status_code == 201, r.text
+        run_id = r.json()["id"]
+        viewer = live.tokens["viewer"]
+        wait_for(
+            lambda: get_run(live.http, run_id, viewer)["stored_rows"] > 0,
+            "rows to be stored",
+            20,
+        )
+        time.sleep(0.5)  # mid-chunk: some rows received, not yet stored
+        worker.kill()
+        killed_at = time.monotonic()
+        done = wait_ended(live.http, run_id, viewer, 15)
+        waited = time.monotonic() - killed_at
+    finally:
+        worker.stop()
+    assert done["state"] == "aborted", (done, worker.tail())
+    assert done["reason"] == "lost link"
+    assert "lost link" in done["detail"]
+    assert 2.0 <= waited < 10.0  # lost_link_s is 2 s in the live fixture
+    n = done["stored_rows"]
+    assert n > 0 and done["samples"] == n
+    db_rows = read_rows(live.ctx.sessions, run_id, len(RUN_FILE_COLUMNS))
+    report = report_rows(live.http, run_id, viewer)
+    check_stored(db_rows, report, worker_rows(runs_dir, done["wire_id"]), n)
+
+
+# --- b: the server killed --------------------------------------------------------------
+
+
+@pytest.fixture
+def served(tmp_path: Path) -> Iterator[tuple[ServerProc, str]]:
+    """``ddtv serve`` as a subprocess on a data dir with an admin token made beforehand."""
+    data_dir = tmp_path / "server-data"
+    admin = ddtv_token(data_dir, "admin")
+    server = ServerProc(free_port(), data_dir, tmp_path / "server.log")
+    try:
+        yield server.start(admin), admin
+    finally:
+        server.stop()
+
+
+def _server_killed_run(
+    served: tuple[ServerProc, str], tmp_path: Path, policy: str, cycle_s: float
+) -> tuple[dict[str, Any], FloatArray, FloatArray, FloatArray]:
+    """A realtime run with the bench's ``on_server_link_lost = policy``; the server is
+    SIGKILLed a few seconds in and started again. The run's end and its rows (database,
+    report, the worker's file)."""
+    server, admin = served
+    http = httpx.Client(base_url=server.url, timeout=30)
+    name = f"link-{policy}"
+    r = http.post("/api/benches", json={"name": name}, headers=bearer(admin))
+    assert r.status_code == 201, r.text
+    runs_dir = tmp_path / "worker-runs"
+    worker = start_worker(server.ws_url, r.json()["token"], name, runs_dir, tmp_path / "w.log")
+    try:
+        wait_for(
+            lambda: http.get(f"/api/benches/{name}", headers=bearer(admin)).json()["connected"],
+            "the worker to connect",
+            30,
+        )
+        cycle = f"slopes-{cycle_s:g}s"
+        upload_cycle(lambda url, **kw: http.post(url, headers=bearer(admin), **kw), cycle, cycle_s)
+        r = http.post(
+            "/api/runs",
+            json={
+                "profile": "30t",
+                "cycle": cycle,
+                "pace": "realtime",
+                "bench": name,
+                "bench_parameters": bench_parameters(on_server_link_lost=policy),
+            },
+            headers=bearer(admin),
+        )
+        assert r.status_code == 201, r.text
+        run_id, wire_id = r.json()["id"], r.json()["wire_id"]
+        wait_for(lambda: get_run(http, run_id, admin)["stored_rows"] > 0, "stored rows", 20)
+        time.sleep(1.5)
+        server.kill()
+        if policy == "stop":  # away longer than server_link_timeout_s (2 s): it stops
+
+            def stopping() -> bool:
+                rows = worker_rows(runs_dir, wire_id)
+                return bool(rows.shape[0] > 0 and rows[-1, STATE] != RUNNING_CODE)
+
+            wait_for(stopping, "the worker to stop the run", 15)
+        else:
+            time.sleep(1.0)
+        server.start(admin)
+        done = wait_ended(http, run_id, admin, 40)
+        # the end the worker delivered (not the server's own lost-link verdict), every row
+        wait_for(
+            lambda: (d := get_run(http, run_id, admin))["stored_rows"] == d["samples"],
+            "the worker to deliver every row",
+            15,
+        )
+        done = get_run(http, run_id, admin)
+        wait_for(lambda: (runs_dir / wire_id / "summary.json").exists(), "the run's end", 10)
+        assert worker.alive
+        # the same worker process, back on the restarted server
+        assert "connected to the server (connection 2)" in (tmp_path / "w.log").read_text()
+        report = report_rows(http, run_id, admin)
+    finally:
+        worker.stop()
+        http.close()
+    engine = make_engine(f"sqlite:///{server.data_dir / 'ddtv.sqlite3'}")
+    try:
+        db_rows = read_rows(make_sessionmaker(engine), run_id, len(RUN_FILE_COLUMNS))
+    finally:
+        engine.dispose()
+    return done, db_rows, report, worker_rows(runs_dir, wire_id)
+
+
+def test_server_killed_mid_run_finish_policy_delivers_every_sample(
+    served: tuple[ServerProc, str], tmp_path: Path
+) -> None:
+    done, db_rows, report, file_rows = _server_killed_run(served, tmp_path, "finish", 8.0)
+    assert done["state"] == "completed", done
+    assert done["reason"] is None
+    assert done["safe_state"] is True
+    n = done["samples"]
+    assert n >= 8.0 / H + 1  # the cycle, then the ramp to rest
+    assert done["stored_rows"] == n
+    assert file_rows.shape[0] == n  # the worker's record: the same samples, no more
+    check_stored(db_rows, report, file_rows, n)
+
+
+def test_server_killed_mid_run_stop_policy_stops_and_delivers(
+    served: tuple[ServerProc, str], tmp_path: Path
+) -> None:
+    done, db_rows, report, file_rows = _server_killed_run(served, tmp_path, "stop", 20.0)
+    assert done["state"] == "aborted", done
+    assert done["reason"] == "lost link"
+    assert "server link lost" in done["detail"]  # the worker's end, not the server's verdict
+    assert done["safe_state"] is True
+    n = done["samples"]
+    assert n < 20.0 / H  # stopped before the cycle's end
+    assert done["stored_rows"] == n
+    assert file_rows.shape[0] == n
+    check_stored(db_rows, report, file_rows, n)
+    # a controlled stop: running, then braking to rest, then torque off
+    running = db_rows[:, STATE] == RUNNING_CODE
+    assert running[0] and not running[-1]
+    assert not running[int(np.argmin(running)) :].any()
+    last = db_rows[-SETTLE_TICKS:]
+    np.testing.assert_array_equal(last[:, [COL["T_D_cmd_l_Nm"], COL["T_D_cmd_r_Nm"]]], 0.0)
+
+
+# --- c: operator stop and e-stop on a live run -------------------------------------------
+
+
+def _start_live_run(live: LiveServer, seconds: float) -> int:
+    def post(url: str, **kw: Any) -> httpx.Response:
+        return live.http.post(url, headers=live.headers(), **kw)
+
+    upload_cycle(post, f"slopes-{seconds:g}s", seconds)
+    r = post(
+        "/api/runs",
+        json={
+            "profile": "30t",
+            "cycle": f"slopes-{seconds:g}s",
+            "bench_parameters": bench_parameters(),
+        },
+    )
+    assert r.status_code == 201, r.text
+    run_id: int = r.json()["id"]
+    wait_for(
+        lambda: get_run(live.http, run_id, live.tokens["viewer"])["stored_rows"] >= 1000,
+        "two seconds of the run to be stored",
+        20,
+    )
+    return run_id
+
+
+def _cmd(rows: FloatArray) -> FloatArray:
+    cmd: FloatArray = np.abs(rows[:, [COL["T_D_cmd_l_Nm"], COL["T_D_cmd_r_Nm"]]])
+    return cmd
+
+
+def test_operator_stop_ramps_the_torque_to_zero(live: LiveServer, live_bench: WorkerThread) -> None:
+    run_id = _start_live_run(live, 20.0)
+    viewer = live.tokens["viewer"]
+    r = live.http.post(f"/api/runs/{run_id}/stop", headers=live.headers("viewer"))
+    assert r.status_code == 403  # viewers may not stop a run (they may e-stop everything)
+    r = live.http.post(f"/api/runs/{run_id}/stop", headers=live.headers("operator"))
+    assert r.status_code == 202, r.text
+    done = wait_ended(live.http, run_id, viewer, 20)
+    assert done["state"] == "aborted", done
+    assert done["reason"] == "operator"
+    assert done["safe_state"] is True
+    n = done["samples"]
+    assert n < 20.0 / H and done["stored_rows"] == n
+    rows = read_rows(live.ctx.sessions, run_id, len(RUN_FILE_COLUMNS))
+    report = report_rows(live.http, run_id, viewer)
+    np.testing.assert_array_equal(report, rows[:, : len(RUN_COLUMNS)])
+    np.testing.assert_array_equal(rows[:, K], np.arange(n))
+    running = rows[:, STATE] == RUNNING_CODE
+    stop_k = int(np.argmin(running))  # the first sample after the stop
+    assert stop_k > 0 and not running[stop_k:].any()
+    assert not (rows[stop_k:, STATE] == ESTOP_CODE).any()  # controlled, not an e-stop
+    cmd = _cmd(report)
+    # braking at the stop deceleration: the command falls, ending at exactly zero
+    np.testing.assert_array_equal(cmd[-SETTLE_TICKS:], 0.0)
+    braking = cmd[stop_k : n - SETTLE_TICKS]
+    assert braking.shape[0] > 10
+    tenth = max(1, braking.shape[0] // 10)
+    assert (braking[-tenth:].mean(axis=0) < braking[:tenth].mean(axis=0)).all()
+    speeds = report[:, [COL["omega_act_l_rad_s"], COL["omega_act_r_rad_s"]]]
+    assert (np.abs(speeds[-1]) < 0.05).all() and (np.abs(speeds[stop_k]) > 1.0).any()
+    np.testing.assert_allclose(report[-1, [COL["T_D_l_Nm"], COL["T_D_r_Nm"]]], 0.0, atol=100)
+
+
+def test_estop_by_a_viewer_takes_the_torque_off_at_once(
+    live: LiveServer, live_bench: WorkerThread
+) -> None:
+    r = live.http.post(
+        "/api/runs",
+        json={"profile": "30t", "cycle": "slopes", "pace": "fast"},
+        headers=live.headers("viewer"),
+    )
+    assert r.status_code == 403, r.text  # a viewer cannot start runs
+    run_id = _start_live_run(live, 20.0)
+    viewer = live.tokens["viewer"]
+    r = live.http.post("/api/estop", headers=live.headers("viewer"))
+    assert r.status_code == 200, r.text
+    assert r.json()["estopped_benches"] == ["sim-1"]
+    assert r.json()["running_runs"] == [run_id]
+    done = wait_ended(live.http, run_id, viewer, 20)
+    assert done["state"] == "aborted", done
+    assert done["reason"] == "e-stop"
+    assert done["safe_state"] is True
+    n = done["samples"]
+    assert done["stored_rows"] == n
+    rows = read_rows(live.ctx.sessions, run_id, len(RUN_FILE_COLUMNS))
+    report = report_rows(live.http, run_id, viewer)
+    np.testing.assert_array_equal(report, rows[:, : len(RUN_COLUMNS)])
+    np.testing.assert_array_equal(rows[:, K], np.arange(n))
+    estop = rows[:, STATE] == ESTOP_CODE
+    estop_k = int(np.argmax(estop))
+    assert estop_k > 0 and (rows[:estop_k, STATE] == RUNNING_CODE).all()
+    cmd = _cmd(report)
+    assert (cmd[estop_k - 50 : estop_k] > 0).any()  # it was braking or driving just before
+    # e-stop: dynamometer torque off from the e-stop's sample on; the drives brake
+    np.testing.assert_array_equal(cmd[estop_k:], 0.0)
+    dyno = np.abs(report[:, [COL["T_D_l_Nm"], COL["T_D_r_Nm"]]])
+    assert (dyno[-1] < 100.0).all()
+    speeds = report[:, [COL["omega_act_l_rad_s"], COL["omega_act_r_rad_s"]]]
+    assert (np.abs(speeds[-1]) < 0.05).all()
+    events = live.http.get(f"/api/runs/{run_id}/events", headers=live.headers("viewer")).json()
+    states = [e["data"].get("state") for e in events if e["kind"] == "state"]
+    assert "estop" in states
+
+
+# --- a slow database -------------------------------------------------------------------
+
+
+def test_slow_database_stores_every_batch_once(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Storing a chunk takes 0.3 s while batches keep arriving (the supervisor's timed
+    flush: ``chunk_rows`` is out of reach). None may be taken for a gap and dropped."""
+    settings = Settings(
+        data_dir=tmp_path / "data", port=free_port(), chunk_rows=100_000, chunk_flush_s=0.5
+    )
+    live = LiveServer(settings).start()
+    worker = WorkerThread(live.ws_url, live.bench_token("sim-1"), "sim-1", tmp_path / "runs")
+    try:
+        hub = live.ctx.hub
+        store = hub._store
+
+        def slow_store(*args: Any) -> None:
+            time.sleep(0.3)
+            store(*args)
+
+        monkeypatch.setattr(hub, "_store", slow_store)
+        worker.start()
+        wait_for(lambda: hub.links, "the worker to connect")
+
+        def post(url: str, **kw: Any) -> httpx.Response:
+            return live.http.post(url, headers=live.headers(), **kw)
+
+        upload_cycle(post, "slopes-4s", 4.0)
+        r = post("/api/runs", json={"profile": "30t", "cycle": "slopes-4s", "pace": "fast"})
+        assert r.status_code == 201, r.text
+        run_id = r.json()["id"]
+        done = wait_ended(live.http, run_id, live.tokens["viewer"], 60)
+        rows = read_rows(live.ctx.sessions, run_id, len(RUN_FILE_COLUMNS))
+    finally:
+        worker.stop()
+        live.stop()
+    assert done["state"] == "completed", done
+    n = done["samples"]
+    assert n > 4.0 / H and done["stored_rows"] == n
+    np.testing.assert_array_equal(rows[:, K], np.arange(n))
+    np.testing.assert_array_equal(rows, worker_rows(tmp_path / "runs", done["wire_id"]))
