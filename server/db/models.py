@@ -144,7 +144,8 @@ class Cycle(Base):
     name: Mapped[str] = mapped_column(String(128), unique=True)
     description: Mapped[str] = mapped_column(Text, default="")
     builtin: Mapped[bool] = mapped_column(Boolean, default=False)
-    csv: Mapped[bytes] = mapped_column(LargeBinary)
+    csv: Mapped[bytes] = mapped_column(LargeBinary, deferred=True)
+    """The CSV as uploaded (deferred: a run list must not load every cycle's samples)."""
     sha256: Mapped[str] = mapped_column(String(64))
     kind: Mapped[str] = mapped_column(String(16))
     """``target`` (target speed) or ``replay`` (drive torques)."""
@@ -302,7 +303,7 @@ class Recording(Base):
     profile_version_id: Mapped[int] = mapped_column(ForeignKey("profile_versions.id"))
     bench_parameters: Mapped[dict[str, Any]] = mapped_column(JSON)
     n_samples: Mapped[int] = mapped_column(Integer)
-    data: Mapped[bytes] = mapped_column(LargeBinary)
+    data: Mapped[bytes] = mapped_column(LargeBinary, deferred=True)
     """Columns t_s, slope_deg, T_d_l_Nm, T_d_r_Nm, omega_act_l_rad_s, omega_act_r_rad_s."""
     validation: Mapped[dict[str, Any]] = mapped_column(JSON)
     created_by: Mapped[str] = mapped_column(String(128), default="")

@@ -57,12 +57,8 @@ export function setSession(session) {
 
 /** Who is signed in (null when nobody is). */
 export async function checkSession() {
-  try {
-    const me = await api("GET", "/api/auth/me", undefined, { quiet401: true });
-    setSession(me);
-  } catch (err) {
-    if (err.status === 401) setSession(null);
-    else throw err;
-  }
+  // 200 either way (signed in or not): no 401 in the browser console before signing in
+  const probe = await api("GET", "/api/auth/session");
+  setSession(probe.signed_in ? probe : null);
   return store.session;
 }

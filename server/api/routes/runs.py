@@ -8,6 +8,7 @@ from typing import Annotated, Any
 import numpy as np
 from fastapi import APIRouter, HTTPException, Query
 from sqlalchemy import select
+from sqlalchemy.orm import selectinload
 
 from server.api.deps import MAX_ID, CtxDep, DbDep, Operator, RowId, SignedIn, Viewer
 from server.db.models import (
@@ -67,7 +68,12 @@ def list_runs(
     offset: Annotated[int, Query(ge=0, le=MAX_ID)] = 0,
 ) -> list[dict[str, Any]]:
     """Newest first, with filters (profile and schedule by name or id; dates ISO 8601)."""
-    q = select(Run)
+    q = select(Run).options(
+        selectinload(Run.profile_version),
+        selectinload(Run.cycle),
+        selectinload(Run.bench),
+        selectinload(Run.campaign),
+    )
     if state:
         q = q.where(Run.state == state)
     if profile:
