@@ -190,3 +190,35 @@ def test_fast_run_stores_every_sample_on_postgresql(settings: Settings, tmp_path
     finally:
         worker.stop()
         server.stop()
+
+
+def test_recorded_mdf4_upload_is_read_by_channel_name(
+    live: LiveServer, live_bench: WorkerThread
+) -> None:
+    """The run's own data.mf4 is a valid recording (channels by the CSV's names)."""
+    hdr = live.headers()
+    upload_cycle(lambda u, **kw: live.http.post(u, headers=hdr, **kw), "straight-1s", 1.0)
+    run = live.http.post(
+        "/api/runs", headers=hdr, json={"profile": "20t", "cycle": "straight-1s", "pace": "fast"}
+    ).json()
+    assert wait_run(live, run["id"], ("completed", "aborted", "failed"))["state"] == "completed"
+    mf4 = live.http.get(f"/api/runs/{run['id']}/data.mf4", headers=hdr).content
+    r = live.http.post(
+        "/api/recordings",
+        headers=hdr,
+        data={"profile": "20t", "bench_parameters": "combined"},
+        files={"file": ("run.mf4", mf4, "application/octet-stream")},
+    )
+    assert r.status_code == 201, r.text
+    doc = r.json()
+    assert doc["format"] == "mf4"
+    assert doc["n_samples"] == wait_run(live, run["id"], ("completed",))["samples"]
+    assert doc["validation"]["left"]["rmse_kmh"] >= 0
+    broken = live.http.post(
+        "/api/recordings",
+        headers=hdr,
+        data={"profile": "20t"},
+        files={"file": ("bad.mf4", mf4[:2000], "application/octet-stream")},
+    )
+    assert broken.status_code == 422
+    assert broken.json()["detail"][0]["loc"][:2] == ["body", "file"]

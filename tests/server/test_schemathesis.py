@@ -25,6 +25,12 @@ def schema_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServ
         server.stop()
 
 
+# schemathesis draws from the `random` module inside its strategies; hypothesis deprecates
+# that (a warning, made an error by our filterwarnings), which is schemathesis's to change
+@pytest.mark.filterwarnings(
+    "ignore:Do not use the `random` module inside strategies"
+    ":hypothesis.errors.HypothesisDeprecationWarning"
+)
 def test_no_input_makes_a_server_error(schema_server: LiveServer) -> None:
     """Every operation of the OpenAPI schema, with generated valid and invalid inputs, as
     an admin (so requests get past the role checks and into the endpoints)."""

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import gc
 import json
+import sys
 import tempfile
 from typing import Annotated, Any
 
@@ -32,17 +34,31 @@ MAX_UPLOAD_BYTES = 512 * 2**20
 COLUMNS = ("t_s", "slope_deg", "T_d_l_Nm", "T_d_r_Nm", "omega_act_l_rad_s", "omega_act_r_rad_s")
 
 
-def read_mf4(source: str, data: bytes) -> Recording:
-    """A recording from an MDF4 file's channels (the CSV's names)."""
+def _open_mdf(source: str, path: str) -> Any:
     from asammdf import MDF
 
+    problem = None
+    # asammdf's MDF4.__del__ raises on an object whose constructor failed (a truncated
+    # file): that goes to sys.unraisablehook when the traceback is freed, here, not later
+    hook = sys.unraisablehook
+    sys.unraisablehook = lambda _u: None
+    try:
+        try:
+            return MDF(path)
+        except Exception as err:
+            problem = str(err) or type(err).__name__
+        gc.collect()
+    finally:
+        sys.unraisablehook = hook
+    raise InputError(source, "(file)", f"not a readable MDF4 file: {problem}")
+
+
+def read_mf4(source: str, data: bytes) -> Recording:
+    """A recording from an MDF4 file's channels (the CSV's names)."""
     with tempfile.NamedTemporaryFile(suffix=".mf4") as f:
         f.write(data)
         f.flush()
-        try:
-            mdf = MDF(f.name)
-        except Exception as err:
-            raise InputError(source, "(file)", f"not an MDF4 file: {err}") from None
+        mdf = _open_mdf(source, f.name)
         try:
             columns: dict[str, np.ndarray] = {}
             for name in mdf.channels_db:
