@@ -44,6 +44,15 @@ def by_ref(db: Session, model: type[T], ref: str | int, what: str, field: str | 
     return row
 
 
+def name_free(
+    db: Session, model: type[T], name: str, what: str, except_id: int | None = None
+) -> None:
+    """422 on ``name`` when another row of ``model`` has it (deleted ones were renamed)."""
+    other = db.scalars(select(model).where(model.name == name)).first()
+    if other is not None and other.id != except_id:
+        raise unprocessable("name", f"a {what} named {name!r} exists")
+
+
 def _merge(base: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
     out = copy.deepcopy(base)
     for key, value in overrides.items():

@@ -13,8 +13,8 @@ from server.auth import new_token
 from server.context import AppContext
 from server.db.models import Bench, Run, Token
 from server.db.runstore import iso
-from server.errors import conflict, unprocessable
-from server.resolve import by_ref
+from server.errors import conflict
+from server.resolve import by_ref, name_free
 
 router = APIRouter(prefix="/api", tags=["benches"])
 
@@ -72,8 +72,7 @@ def read_bench(ref: str, _: Viewer, ctx: CtxDep, db: DbDep) -> dict[str, Any]:
 @router.post("/benches", status_code=201)
 def create_bench(body: BenchCreate, _: Admin, ctx: CtxDep, db: DbDep) -> dict[str, Any]:
     """Register a bench; the answer carries its token (shown once) for ``ddtv controller``."""
-    if db.scalars(select(Bench).where(Bench.name == body.name)).first() is not None:
-        raise unprocessable("name", f"a bench named {body.name!r} exists")
+    name_free(db, Bench, body.name, "bench")
     bench = Bench(name=body.name, description=body.description)
     db.add(bench)
     db.flush()

@@ -16,7 +16,7 @@ from server.api.deps import DbDep, Operator, Viewer
 from server.db.models import Cycle, Run, ScheduleGroup, utcnow
 from server.db.runstore import iso
 from server.errors import conflict, from_input_error, unprocessable
-from server.resolve import by_ref
+from server.resolve import by_ref, name_free
 from server.seed import cycle_row
 
 router = APIRouter(prefix="/api", tags=["cycles"])
@@ -67,8 +67,7 @@ async def upload_cycle(
     data = await file.read(MAX_UPLOAD_BYTES + 1)
     if len(data) > MAX_UPLOAD_BYTES:
         raise unprocessable("file", f"larger than {MAX_UPLOAD_BYTES // 2**20} MiB", "body")
-    if db.scalars(select(Cycle).where(Cycle.name == name)).first() is not None:
-        raise unprocessable("name", f"a cycle named {name!r} exists")
+    name_free(db, Cycle, name, "cycle")
     cycle = parse(name, data)
     row = cycle_row(name, data, cycle, builtin=False, description=description)
     db.add(row)

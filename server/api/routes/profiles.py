@@ -12,8 +12,8 @@ from controller.physics.eri import eri_breakdown
 from server.api.deps import DbDep, Operator, Viewer
 from server.db.models import Profile, ProfileVersion, ScheduleGroup, utcnow
 from server.db.runstore import iso
-from server.errors import conflict, unprocessable
-from server.resolve import by_ref
+from server.errors import conflict
+from server.resolve import by_ref, name_free
 from server.seed import profile_version
 
 router = APIRouter(prefix="/api", tags=["profiles"])
@@ -38,12 +38,6 @@ def profile_public(profile: Profile, version: ProfileVersion | None = None) -> d
     }
 
 
-def _name_free(db: DbDep, name: str, except_id: int | None = None) -> None:
-    other = db.scalars(select(Profile).where(Profile.name == name)).first()
-    if other is not None and other.id != except_id:
-        raise unprocessable("name", f"a profile named {name!r} exists")
-
-
 @router.get("/profiles")
 def list_profiles(_: Viewer, db: DbDep) -> list[dict[str, Any]]:
     rows = db.scalars(select(Profile).where(Profile.deleted_at.is_(None)).order_by(Profile.id))
@@ -53,7 +47,7 @@ def list_profiles(_: Viewer, db: DbDep) -> list[dict[str, Any]]:
 @router.post("/profiles", status_code=201)
 def create_profile(body: VehicleProfile, _: Operator, db: DbDep) -> dict[str, Any]:
     """A new profile from the profile JSON (the core's format, ``name`` included)."""
-    _name_free(db, body.name)
+    name_free(db, Profile, body.name, "profile")
     row = Profile(name=body.name, current_version=1)
     row.versions.append(profile_version(body, 1))
     db.add(row)
@@ -83,7 +77,7 @@ def update_profile(ref: str, body: VehicleProfile, _: Operator, db: DbDep) -> di
     """A new version of the profile (runs that used an older one keep it)."""
     profile = by_ref(db, Profile, ref, "profile")
     if body.name != profile.name:
-        _name_free(db, body.name, profile.id)
+        name_free(db, Profile, body.name, "profile", profile.id)
         profile.name = body.name
     latest = max(v.version for v in profile.versions)
     profile.versions.append(profile_version(body, latest + 1))

@@ -14,8 +14,8 @@ from server.api.deps import MAX_ID, CtxDep, DbDep, Operator, RowId, Viewer
 from server.criteria import Criterion
 from server.db.models import Campaign, Cycle, Profile, Run, Schedule, ScheduleGroup, utcnow
 from server.db.runstore import iso
-from server.errors import conflict, not_found, unprocessable
-from server.resolve import bench_config, by_ref
+from server.errors import conflict, not_found
+from server.resolve import bench_config, by_ref, name_free
 from server.runs import campaign_record, check_controller, run_public, start_schedule
 
 router = APIRouter(prefix="/api", tags=["schedules"])
@@ -98,12 +98,6 @@ def _groups(db: DbDep, body: ScheduleIn) -> list[ScheduleGroup]:
     return out
 
 
-def _name_free(db: DbDep, name: str, except_id: int | None = None) -> None:
-    other = db.scalars(select(Schedule).where(Schedule.name == name)).first()
-    if other is not None and other.id != except_id:
-        raise unprocessable("name", f"a schedule named {name!r} exists")
-
-
 @router.get("/schedules")
 def list_schedules(_: Viewer, db: DbDep) -> list[dict[str, Any]]:
     rows = db.scalars(select(Schedule).where(Schedule.deleted_at.is_(None)).order_by(Schedule.id))
@@ -112,7 +106,7 @@ def list_schedules(_: Viewer, db: DbDep) -> list[dict[str, Any]]:
 
 @router.post("/schedules", status_code=201)
 def create_schedule(body: ScheduleIn, _: Operator, db: DbDep) -> dict[str, Any]:
-    _name_free(db, body.name)
+    name_free(db, Schedule, body.name, "schedule")
     schedule = Schedule(name=body.name, description=body.description)
     schedule.groups = _groups(db, body)
     db.add(schedule)
@@ -129,7 +123,7 @@ def read_schedule(ref: str, _: Viewer, db: DbDep) -> dict[str, Any]:
 def update_schedule(ref: str, body: ScheduleIn, _: Operator, db: DbDep) -> dict[str, Any]:
     """Replace name, description and groups (runs already made keep their parameters)."""
     schedule = by_ref(db, Schedule, ref, "schedule")
-    _name_free(db, body.name, schedule.id)
+    name_free(db, Schedule, body.name, "schedule", schedule.id)
     groups = _groups(db, body)
     schedule.name, schedule.description = body.name, body.description
     schedule.groups.clear()
