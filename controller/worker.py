@@ -614,7 +614,14 @@ class Worker:
                 await self._send(ws, msg)
                 run.outbox.sent(batch.seq)
                 await asyncio.sleep(0)  # let acks, pings and commands in
-            if run.end is not None and run.end_sent_on != conn and run.outbox.all_sent:
+            # the end goes last: after its final run_state (queued while this pass sent
+            # batches) and after every batch
+            if (
+                run.end is not None
+                and run.end_sent_on != conn
+                and run.outbox.all_sent
+                and not run.events
+            ):
                 await self._send(ws, run.end)
                 run.end_sent_on = conn
         return blocked

@@ -429,6 +429,8 @@ class Hub:
 
     async def _run_state(self, link: BenchLink, msg: RunState) -> None:
         ingest = self.ingests.get(msg.run_id)
+        if ingest is None:  # a state after the run's end (an older worker sends it so)
+            ingest = await self._db(self._reload_ingest, msg.run_id)
         if ingest is None:
             log.warning("run_state for unknown run %s ignored", msg.run_id)
             return
