@@ -12,7 +12,6 @@ import numpy as np
 from fastapi import APIRouter, File, Form, UploadFile
 from fastapi.responses import FileResponse
 from sqlalchemy import select
-from starlette.background import BackgroundTask
 
 from controller.analysis.validation import ModelValidation, validate_model
 from controller.data.bench import BenchConfig
@@ -20,7 +19,7 @@ from controller.data.errors import InputError
 from controller.data.profile import VehicleProfile
 from controller.data.recorded import Recording, parse_recorded, recording_from_columns
 from server.api.deps import CtxDep, DbDep, Operator, RowId, Viewer
-from server.api.routes.reports import temp_path, unlink, validation_curves
+from server.api.routes.reports import validation_curves, written_file
 from server.db.models import Profile, ProfileVersion
 from server.db.models import Recording as RecordingRow
 from server.db.rundata import decode_chunk, encode_chunk
@@ -205,11 +204,9 @@ def recording_pdf(recording_id: RowId, _: Viewer, ctx: CtxDep, db: DbDep) -> Fil
         chunks=lambda: iter(()),
         validation=row.validation,
     )
-    path = temp_path(ctx, ".pdf")
-    write_run_pdf(record, path, result)
-    return FileResponse(
-        path,
-        media_type="application/pdf",
-        filename=f"recording-{row.id}.pdf",
-        background=BackgroundTask(unlink, path),
+    return written_file(
+        ctx,
+        f"recording-{row.id}.pdf",
+        "application/pdf",
+        lambda p: write_run_pdf(record, p, result),
     )

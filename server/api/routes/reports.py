@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import os
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -12,11 +13,13 @@ from fastapi import APIRouter, HTTPException, Query
 from fastapi.responses import FileResponse, StreamingResponse
 from starlette.background import BackgroundTask
 
+from controller.analysis.validation import ModelValidation
 from controller.data.bench import BenchConfig
 from controller.data.profile import VehicleProfile
 from server.api.deps import CtxDep, DbDep, RowId, Viewer
 from server.api.routes.runs import get_run
 from server.context import AppContext
+from server.reports.record import RunRecord
 from server.runs import run_record
 
 router = APIRouter(prefix="/api", tags=["reports"])
@@ -33,6 +36,35 @@ def temp_path(ctx: AppContext, suffix: str) -> Path:
 def unlink(path: Path) -> None:
     with contextlib.suppress(FileNotFoundError):
         path.unlink()
+
+
+def written_file(
+    ctx: AppContext, filename: str, media_type: str, write: Callable[[Path], None]
+) -> FileResponse:
+    """``write`` a report into a temporary file of the data dir and send it; the file goes
+    once it is sent (or at once if writing fails)."""
+    path = temp_path(ctx, Path(filename).suffix)
+    try:
+        write(path)
+    except BaseException:
+        unlink(path)
+        raise
+    return FileResponse(
+        path, media_type=media_type, filename=filename, background=BackgroundTask(unlink, path)
+    )
+
+
+def replay(record: RunRecord, law: str) -> ModelValidation:
+    """Section 6.2 for a stored run (``validate_run`` with the run's own profile and bench)."""
+    from server.reports.validation import validate_run
+
+    return validate_run(
+        VehicleProfile.model_validate(record.profile),
+        BenchConfig.model_validate(record.bench),
+        record.chunks,
+        record.columns,
+        law,
+    )
 
 
 def _with_data(run_id: RowId, stored_rows: int) -> None:
@@ -62,13 +94,8 @@ def report_mf4(run_id: RowId, _: Viewer, ctx: CtxDep, db: DbDep) -> FileResponse
     run = get_run(db, run_id)
     _with_data(run_id, run.stored_rows)
     record = run_record(ctx.sessions, db, run)
-    path = temp_path(ctx, ".mf4")
-    write_run_mf4(record, path)
-    return FileResponse(
-        path,
-        media_type="application/octet-stream",
-        filename=f"run-{run_id}.mf4",
-        background=BackgroundTask(unlink, path),
+    return written_file(
+        ctx, f"run-{run_id}.mf4", "application/octet-stream", lambda p: write_run_mf4(record, p)
     )
 
 
@@ -77,29 +104,15 @@ def report_pdf(run_id: RowId, _: Viewer, ctx: CtxDep, db: DbDep) -> FileResponse
     """The run report: summary, ERI, bench, Fig. 11-13 figures, windows, criteria, model
     validation (Figs. 14-15) and the reproduction record."""
     from server.reports.pdf import write_run_pdf
-    from server.reports.validation import validate_run
 
     run = get_run(db, run_id)
     record = run_record(ctx.sessions, db, run)
     validation = None
     if run.stored_rows >= 2:
-        try:
-            validation = validate_run(
-                VehicleProfile.model_validate(record.profile),
-                BenchConfig.model_validate(record.bench),
-                record.chunks,
-                record.columns,
-                run.controller,
-            )
-        except ValueError:
-            validation = None
-    path = temp_path(ctx, ".pdf")
-    write_run_pdf(record, path, validation)
-    return FileResponse(
-        path,
-        media_type="application/pdf",
-        filename=f"run-{run_id}.pdf",
-        background=BackgroundTask(unlink, path),
+        with contextlib.suppress(ValueError):
+            validation = replay(record, run.controller)
+    return written_file(
+        ctx, f"run-{run_id}.pdf", "application/pdf", lambda p: write_run_pdf(record, p, validation)
     )
 
 
@@ -113,18 +126,10 @@ def run_validation(
 ) -> dict[str, Any]:
     """Section 6.2 for this run: its measured drive torques replayed through the bench
     model; simulated vs measured speed per side (RMSE, max, NRMSE) and the curves."""
-    from server.reports.validation import validate_run
-
     run = get_run(db, run_id)
     _with_data(run_id, run.stored_rows)
     record = run_record(ctx.sessions, db, run)
-    result = validate_run(
-        VehicleProfile.model_validate(record.profile),
-        BenchConfig.model_validate(record.bench),
-        record.chunks,
-        record.columns,
-        run.controller,
-    )
+    result = replay(record, run.controller)
     return {"run_id": run_id, **result.as_dict(), **validation_curves(result, points)}
 
 

@@ -8,7 +8,6 @@ from fastapi import APIRouter, Query
 from fastapi.responses import FileResponse, StreamingResponse
 from pydantic import BaseModel, ConfigDict, Field
 from sqlalchemy import select
-from starlette.background import BackgroundTask
 
 from server.api.deps import MAX_ID, CtxDep, DbDep, Operator, RowId, Viewer
 from server.criteria import Criterion
@@ -243,15 +242,9 @@ def schedule_csv(
 def schedule_pdf(
     ref: str, _: Viewer, ctx: CtxDep, db: DbDep, campaign: CampaignQuery = None
 ) -> FileResponse:
-    from server.api.routes.reports import temp_path, unlink
+    from server.api.routes.reports import written_file
     from server.reports.pdf import write_campaign_pdf
 
     record = campaign_record(ctx.sessions, db, _campaign_of(db, ref, campaign))
-    path = temp_path(ctx, ".pdf")
-    write_campaign_pdf(record, path)
-    return FileResponse(
-        path,
-        media_type="application/pdf",
-        filename=f"campaign-{record.meta['campaign_id']}.pdf",
-        background=BackgroundTask(unlink, path),
-    )
+    name = f"campaign-{record.meta['campaign_id']}.pdf"
+    return written_file(ctx, name, "application/pdf", lambda p: write_campaign_pdf(record, p))
