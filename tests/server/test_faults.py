@@ -64,7 +64,11 @@ def bench_parameters(**safety: object) -> dict[str, Any]:
     return {
         "base": "combined",
         "safety": {"feedback_timeout_s": 2.0, "overrun_limit": 400, **safety},
-        "limits": {"command_slope_nm_s": {"estop": 50_000_000.0}},
+        "limits": {
+            "command_slope_nm_s": {"estop": 50_000_000.0},
+            # a starved tick at the start can put the shafts 2 rad/s off (seen at sample 22)
+            "tracking_error_rad_s": {"warn": 1.0, "stop": 20.0, "estop": 50.0},
+        },
     }
 
 

@@ -293,10 +293,13 @@ def test_run_file_is_flushed_while_running(
             sizes.append((tmp_path / "run.csv").read_text().count("\n") - 1)
 
     backend = SimBackend(pace="realtime")
+    # about the record, not the loop: a burst of overruns on a busy machine (seen at sample
+    # 414 of a fresh clone's first run) must not stop the run before the file can grow
+    patient = bench_with(paper_bench, safety={"overrun_limit": 450, "feedback_timeout_s": 1.0})
     RunEngine(
         backend,
         profile_30t,
-        paper_bench,
+        patient,
         part_of("straight", 3.0),
         tmp_path,
         pace="realtime",
