@@ -20,6 +20,7 @@ import pytest
 
 from controller.control.step import controller_step as real_step
 from controller.data.bench import BenchConfig
+from controller.data.builtin import load_bench
 from controller.data.profile import VehicleProfile
 from controller.hw.interface import DRIVE_OFF, DRIVE_WATCHDOG
 from controller.hw.sim_backend import Faults, SimBackend
@@ -141,6 +142,13 @@ def test_estop_from_the_command_line(
 
 def test_estop_from_a_signal(tmp_path: Path) -> None:
     """A standalone real-time run: SIGINT e-stops it; exit status 4; the record says why."""
+    # about the signal path: a busy machine's overrun burst or starved feedback (seen as
+    # "aborted (fault)" in a fresh clone's first run) must not end the run before it
+    patient = bench_with(
+        load_bench("paper"), safety={"overrun_limit": 450, "feedback_timeout_s": 1.0}
+    )
+    params = tmp_path.parent / f"{tmp_path.name}-bench.json"
+    params.write_text(patient.model_dump_json())
     proc = subprocess.Popen(
         [
             str(DDTV),
@@ -152,6 +160,8 @@ def test_estop_from_a_signal(tmp_path: Path) -> None:
             "30t",
             "--cycle",
             "straight",
+            "--bench-params",
+            str(params),
             "--out",
             str(tmp_path),
         ],
