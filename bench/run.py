@@ -139,9 +139,11 @@ if __name__ == "__main__":
     rt_pacer.main(10.0)
     print()
     rt_loop.main(60.0)
-    from bench import reports, server
+    from bench import console, reports, server
 
     print()
     reports.main()
     print()
     server.main()
+    print()
+    console.main()

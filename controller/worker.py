@@ -11,7 +11,7 @@ backoff (0.5 s doubling to 5 s) for as long as it runs.
 Telemetry. The recorder hands every block of completed rows to the run's :class:`Outbox`
 (thread-safe, never blocks: a lock held for a few list operations). Blocks become batches
 with consecutive seqs; they stay until the server's ``ack`` covers them. At most
-``outbox_limit`` batches (default 300, 30 s of data) stay in memory: beyond that the oldest
+``outbox_limit`` batches (default 600, 30 s of data) stay in memory: beyond that the oldest
 are dropped from memory and only remembered as (seq, first row, row count), and the sender
 re-reads their rows from ``run.csv`` when it (re)sends them. After a reconnect everything
 unacknowledged is sent again in seq order. So memory stays bounded when the server is slow
@@ -91,7 +91,7 @@ FloatArray = npt.NDArray[np.float64]
 BackendFactory = Callable[[str, Path | None], BenchBackend]
 """``backend_factory(pace, log_path)``: a new, unopened backend for one run."""
 
-OUTBOX_BLOCKS = 300
+OUTBOX_BLOCKS = 600  # 30 s of 50 ms batches
 BACKOFF_INITIAL_S = 0.5
 BACKOFF_MAX_S = 5.0
 STATS_INTERVAL_S = 1.0

@@ -16,7 +16,7 @@ def field_error(
     """An error about one field: ``loc`` is ``[where, *field.split(".")]``."""
     loc: list[Any] = [where]
     if field and field != "(document)":
-        loc += [int(p) if p.isdigit() else p for p in field.split(".")]
+        loc += [int(p) if p.isascii() and p.isdigit() else p for p in field.split(".")]
     return HTTPException(status, detail=[{"loc": loc, "msg": rule, "type": kind}])
 
 

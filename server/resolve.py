@@ -31,7 +31,7 @@ def by_ref(db: Session, model: type[T], ref: str | int, what: str, field: str | 
     names it."""
     text = str(ref).strip()
     row: T | None
-    if text.isdigit():
+    if text.isascii() and text.isdigit():  # "¹" and "٣" are digits to str.isdigit, not to int
         row = db.get(model, int(text)) if len(text) < 10 else None
     else:
         row = db.scalars(select(model).where(model.name == text)).first()

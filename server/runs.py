@@ -155,13 +155,23 @@ def start_schedule(
     bench_ref: str | int | None,
     created_by: str,
     connected: set[int],
+    only: list[int] | None = None,
 ) -> tuple[Campaign, list[Run]]:
+    """A campaign of the schedule's groups (``only``: their 1-based positions, default all)
+    x repetitions, queued in schedule order on one bench."""
     if not schedule.groups:
         raise unprocessable("schedule", "has no groups")
+    for i, n in enumerate(only or []):
+        if n > len(schedule.groups):
+            raise unprocessable(
+                f"groups.{i}", f"there is no group {n}: the schedule has {len(schedule.groups)}"
+            )
+    groups = [g for n, g in enumerate(schedule.groups, 1) if only is None or n in only]
     bench = pick_bench(db, bench_ref, connected)
     configs = [
         bench_config(g.bench_parameters, f"groups.{i}.bench_parameters")
         for i, g in enumerate(schedule.groups)
+        if g in groups
     ]
     campaign = Campaign(
         schedule_id=schedule.id,
@@ -173,7 +183,7 @@ def start_schedule(
     db.add(campaign)
     db.flush()
     runs = []
-    for group, config in zip(schedule.groups, configs, strict=True):
+    for group, config in zip(groups, configs, strict=True):
         profile = db.get(Profile, group.profile_id)
         if profile is None or profile.deleted_at is not None:
             raise unprocessable("schedule", f"group {group.name!r}: its profile was deleted")

@@ -40,6 +40,7 @@ from controller.hw.interface import (
 )
 from controller.physics.plant import DYNO_TORQUE, OMEGA
 from controller.rt.pacer import Pacer
+from controller.rt.sched import try_realtime
 from controller.sim.hardware import DEMAND_ZERO, SimHardware, build_hardware, quantise
 
 log = logging.getLogger("ddtv.sim")
@@ -62,6 +63,10 @@ class Faults:
 
 def _clip(value: float, limit: float) -> float:
     return max(-limit, min(limit, value))
+
+
+SIM_PRIORITY = 49
+"""SCHED_FIFO priority of the simulated bench's thread in realtime pace (the loop has 50)."""
 
 
 class SimBenchThread(threading.Thread):
@@ -95,6 +100,13 @@ class SimBenchThread(threading.Thread):
     # --- thread ---------------------------------------------------------------------------
 
     def run(self) -> None:
+        if self.pace != "fast":
+            # The simulated hardware stands in for drives and sensors that answer by
+            # themselves: with the controller's loop it gets SCHED_FIFO (one step below it)
+            # on the loop's CPU, where it was allowed. As a normal thread, any busy process
+            # on the PC (a browser drawing the live plots) delayed its frames past the
+            # loop's deadline: overruns doubled with the console open (bench/console.py).
+            try_realtime(priority=SIM_PRIORITY)
         try:
             self._send_feedback()  # present readings, before sample 0
             self._send_sensors(COUNTER_MOD - 1)

@@ -25,6 +25,7 @@ from __future__ import annotations
 import json
 import logging
 import math
+import sys
 import threading
 import time
 from dataclasses import dataclass, field
@@ -64,7 +65,15 @@ log = logging.getLogger("ddtv.rt")
 
 FloatArray = npt.NDArray[np.float64]
 
-BLOCK_TICKS = 50
+GIL_SWITCH_S = 0.0005
+"""The interpreter's thread switch interval during a realtime run (Python's default is 5 ms).
+A thread that holds the interpreter lock (the recorder formatting a block, the telemetry
+encoding one) is asked to let go of it after this long when the loop wakes up and wants it:
+at 5 ms, one such wait made the 2 ms period overrun."""
+
+BLOCK_TICKS = 25
+"""Rows handed to the recorder at a time: 50 ms at 500 Hz, so telemetry (and the console's
+live plots) get 20 updates a second; at 0.1 s a live page could not redraw 10 times a second."""
 REST_RAD_S = 0.05
 REST_TORQUE_NM = 100.0
 HEARTBEAT_TICKS = 5
@@ -174,6 +183,9 @@ class RunEngine:
         recorder.start()
         failed: BaseException | None = None
         rt = try_realtime() if self.pace == "realtime" else None
+        switch_s = sys.getswitchinterval()
+        if rt is not None:
+            sys.setswitchinterval(GIL_SWITCH_S)
         try:
             self._loop(first, recorder)
         except BaseException as err:  # exception in the loop: emergency stop, keep the data
@@ -184,6 +196,7 @@ class RunEngine:
         finally:
             if rt is not None:
                 restore(rt)
+                sys.setswitchinterval(switch_s)
             safe = self.phase == SAFE
             self.backend.close()
             if self._block:  # every row measured, up to the fault

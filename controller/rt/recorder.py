@@ -1,6 +1,6 @@
 """The run's recorder: the authoritative local run file, written from its own thread.
 
-The control loop hands over blocks of raw rows (every 0.1 s); the recorder completes them
+The control loop hands over blocks of raw rows (every 50 ms); the recorder completes them
 (T_ref, mu: ``analysis.load.LoadColumns``), feeds the streaming analysis of the cycle's
 samples, appends them to ``run.csv`` (flushed and fsynced at least every second, so a crash
 loses at most the last second) and passes them on to the telemetry sink. The queue between
@@ -37,7 +37,7 @@ heartbeat's value table: 1 running, 2 stopping, 3 e-stop), drives' status."""
 RUN_FILE_COLUMNS = RUN_COLUMNS + EXTRA_COLUMNS
 STATE_COL = len(RUN_COLUMNS) + 1
 FLUSH_S = 1.0
-QUEUE_BLOCKS = 600  # 60 s of 0.1 s blocks
+QUEUE_BLOCKS = 1200  # 60 s of 50 ms blocks
 
 
 class Recorder(threading.Thread):

@@ -271,6 +271,29 @@ def plot_points(page: Page, selector: str, trace: int = 0) -> int:
     return count
 
 
+RUN_FIGURE = "#plot-run"
+"""The run page's figure: Fig. 11's three views and the slope on one time axis."""
+
+
+def trace_points(page: Page, name: str, selector: str = RUN_FIGURE) -> int:
+    """Points in the trace called ``name`` of a plotly figure (-1: no such trace)."""
+    count: int = page.evaluate(
+        """([sel, name]) => {
+            const el = document.querySelector(sel);
+            const trace = el && el.data ? el.data.find((t) => t.name === name) : null;
+            return trace ? trace.x.length : -1;
+        }""",
+        [selector, name],
+    )
+    return count
+
+
+def window_samples(page: Page) -> int:
+    """Samples in the live page's window (the strip's ``data-points``; the figure shows
+    them thinned: min/max per bucket for lines, every n-th for the mu scatter)."""
+    return int(page.locator(".strip").get_attribute("data-points") or 0)
+
+
 def no_horizontal_overflow(page: Page) -> bool:
     wide: bool = page.evaluate(
         "() => document.documentElement.scrollWidth <= window.innerWidth + 1"

@@ -9,7 +9,8 @@ from typing import Any
 
 from playwright.sync_api import Page, WebSocketRoute, expect
 
-from tests.e2e.conftest import Console, plot_points, shoot
+from tests.e2e.conftest import Console, shoot, trace_points, window_samples
+from tests.server.conftest import wait_for
 
 # The worker runs as a thread of the test process, next to uvicorn and Playwright, on a
 # small shared machine. Under that load a realtime loop misses ticks, and the combined
@@ -32,20 +33,19 @@ TOLERANT = {
     },
 }
 LIMIT_STATUS = re.compile(r"^(All limits OK|Limit warn raised)$")
-SPEED = "#plot-speed"
+FIG11 = ("speed reference", "actual left", "actual right", "load reference", "actual load", "μ")
 
 
-def grows(page: Page, selector: str, trace: int = 1, wait_ms: int = 1500) -> tuple[int, int]:
-    """Points in the trace now and ``wait_ms`` later (both read from plotly's ``.data``)."""
+def grows(page: Page, wait_ms: int = 1500) -> tuple[int, int]:
+    """Samples in the live window now and ``wait_ms`` later, once the figure has drawn."""
     page.wait_for_function(
-        """([sel, i]) => { const d = document.querySelector(sel);
-            return d && d.data && d.data[i] && d.data[i].x.length > 0; }""",
-        arg=[selector, trace],
+        """() => { const d = document.querySelector("#plot-run");
+            return d && d.data && d.data.length && d.data[1].x.length > 0; }""",
         timeout=20_000,
     )
-    before = plot_points(page, selector, trace)
+    before = window_samples(page)
     page.wait_for_timeout(wait_ms)
-    return before, plot_points(page, selector, trace)
+    return before, window_samples(page)
 
 
 def start_campaign(console: Console, name: str, cycle: str) -> dict[str, Any]:
@@ -81,14 +81,14 @@ def test_live_run_plots_grow_and_the_estop_button_ends_it(console: Console) -> N
     run_id = int(page.url.rsplit("/", 1)[1])
     expect(page.get_by_test_id("run-state")).to_have_text("running", timeout=20_000)
     expect(page.get_by_test_id("run-conn")).to_have_text("live")
-    first, second = grows(page, SPEED)
+    first, second = grows(page)
     assert second > first > 0, (first, second)
-    third = plot_points(page, SPEED, 1)
+    drawn = {name: trace_points(page, name) for name in FIG11}
     page.wait_for_timeout(1000)
-    assert plot_points(page, SPEED, 1) > third
-    # the other Fig. 11 views grow with it
-    for selector, trace in (("#plot-torque", 1), ("#plot-mu", 0), ("#plot-slope", 0)):
-        assert plot_points(page, selector, trace) > 0
+    # every Fig. 11 view grows with it (the window is not full yet: nothing is thinned)
+    for name, before in drawn.items():
+        assert trace_points(page, name) > before > 0, name
+    assert trace_points(page, "slope") > 0
     expect(page.get_by_test_id("limit-status")).to_have_text(LIMIT_STATUS)
     expect(page.locator(".limits tbody tr")).to_have_count(5)
     expect(page.get_by_test_id("loop-stats")).to_be_visible()
@@ -159,15 +159,16 @@ def test_reconnect_catches_up_and_the_shortcut_estops_without_websockets(
     conn = page.get_by_test_id("run-conn")
     expect(page.get_by_test_id("run-state")).to_have_text("running", timeout=20_000)
     expect(conn).to_have_text("live")
-    grows(page, SPEED)
+    grows(page)
     # the link drops: the page says so, reconnects by itself and catches up (history)
     live_socket = next(ws for ws in sockets if f"/ws/runs/{run['id']}" in ws.url)
-    before = plot_points(page, SPEED, 1)
+    before = window_samples(page)
     live_socket.close(code=4001, reason="test: dropped")
     expect(conn).not_to_have_text("live")
     expect(conn).to_have_text("live", timeout=10_000)
     page.wait_for_function(
-        f"() => document.querySelector('{SPEED}').data[1].x.length > {before}", timeout=10_000
+        f"() => Number(document.querySelector('.strip').dataset.points) > {before}",
+        timeout=10_000,
     )
     # the network goes: every websocket closes and stays closed
     link["up"] = False
@@ -180,3 +181,64 @@ def test_reconnect_catches_up_and_the_shortcut_estops_without_websockets(
     expect(page.get_by_test_id("run-state")).to_have_text("aborted (e-stop)", timeout=20_000)
     doc = console.api()("GET", f"/api/runs/{run['id']}").json()
     assert (doc["state"], doc["reason"]) == ("aborted", "e-stop")
+
+
+def test_a_lost_history_is_filled_from_stored_data_and_stop_ends_the_run(
+    console: Console,
+) -> None:
+    """A server that restarts during a run keeps no history of it (the 60 s a subscriber
+    gets first live in memory): the page fills its window from the stored rows. Then the
+    operator's (non-emergency) Stop ends the running run."""
+    console.upload_cycle("e2e-backfill-30s", 30.0)
+    call = console.api()
+    r = call(
+        "POST",
+        "/api/runs",
+        json={"profile": "20t", "cycle": "e2e-backfill-30s", "bench_parameters": TOLERANT},
+    )
+    assert r.status_code == 201, r.text
+    run_id = r.json()["id"]
+    page, _ = console.page("operator")
+    sockets: list[WebSocketRoute] = []
+
+    def through(ws: WebSocketRoute) -> None:
+        ws.connect_to_server()
+        sockets.append(ws)
+
+    page.route_web_socket(re.compile(r"/ws/runs/"), through)
+    page.goto(f"/runs/{run_id}")
+    expect(page.get_by_test_id("run-state")).to_have_text("running", timeout=20_000)
+    conn = page.get_by_test_id("run-conn")
+    expect(conn).to_have_text("live")
+    # at least 6 s of the run stored
+    stored = (
+        wait_for(
+            lambda: max(0, call("GET", f"/api/runs/{run_id}").json()["stored_rows"] - 3000),
+            "6 s of the run to be stored",
+            timeout=30.0,
+        )
+        + 3000
+    )
+    # the server forgets the run's history, as a restarted one would (a dict pop: atomic
+    # under the GIL, and the hub only ever looks the entry up), and the page's link drops
+    console.server.ctx.hub.fanout.history.pop(run_id, None)
+    for ws in sockets:
+        ws.close(code=4001, reason="test: dropped")
+    expect(conn).not_to_have_text("live")
+    expect(conn).to_have_text("live", timeout=10_000)
+    strip = page.locator(".strip")
+    expect(strip).to_have_attribute("data-backfilled", re.compile(r"^[1-9]\d+$"))
+    # the window starts at the run's start again, with about 50 samples a second of it
+    page.wait_for_function(
+        """() => { const d = document.querySelector('#plot-run').data;
+            const left = d && d.find((t) => t.name === 'actual left');
+            return left && left.x.length > 0 && left.x[0] < 0.5; }""",
+        timeout=10_000,
+    )
+    assert window_samples(page) >= 0.8 * 50 * stored / 500
+    # Stop (not E-STOP): a controlled stop of the running run
+    page.get_by_role("button", name="Stop run").click()
+    expect(page.get_by_test_id("run-state")).to_have_text("aborted (operator)", timeout=20_000)
+    expect(page.get_by_role("heading", name=re.compile(r"^Report: aborted"))).to_be_visible()
+    done = call("GET", f"/api/runs/{run_id}").json()
+    assert (done["state"], done["reason"]) == ("aborted", "operator")

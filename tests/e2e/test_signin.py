@@ -57,13 +57,14 @@ def test_a_viewer_cannot_start_a_run(console: Console) -> None:
     assert page.get_by_role("button", name="Start schedule").count() == 0
     assert page.get_by_role("button", name="Save schedule").count() == 0
     shoot(page, "schedules_viewer")
-    page.get_by_role("link", name="Runs", exact=True).click()
+    nav = page.get_by_role("navigation", name="Main")
+    nav.get_by_role("link", name="Runs", exact=True).click()
     expect(page.get_by_role("heading", name="History")).to_be_visible()
     assert page.get_by_role("button", name="Start run").count() == 0
-    page.get_by_role("link", name="Dashboard", exact=True).click()
+    nav.get_by_role("link", name="Dashboard", exact=True).click()
     expect(page.get_by_role("heading", name="Benches")).to_be_visible()
     assert page.get_by_role("link", name="Start a schedule…").count() == 0
-    page.get_by_role("link", name="Profiles", exact=True).click()
+    nav.get_by_role("link", name="Profiles", exact=True).click()
     expect(page.get_by_test_id("eri-total")).to_contain_text("Total")
     assert page.get_by_role("button", name="New profile").count() == 0
     assert page.get_by_role("button", name="Save as version 2").count() == 0
@@ -75,3 +76,23 @@ def test_a_viewer_cannot_start_a_run(console: Console) -> None:
     assert start.status == 403, start.text()
     runs = console.api("viewer")("GET", "/api/runs?limit=1000").json()
     assert not [r for r in runs if r["created_by"] == "vera"]
+
+
+def test_the_first_start_link_signs_in_once(console: Console) -> None:
+    secret = console.server.ctx.signin_secret
+    assert secret is not None, "a fresh server prints a first-admin sign-in link"
+    link = f"/signin?token={secret}"
+    page, _ = console.page(role=None)
+    page.goto(link)
+    expect(page).to_have_url(f"{console.url}/")
+    expect(page.get_by_test_id("who")).to_have_text("Signed in as admin")
+    expect(page.get_by_test_id("role")).to_have_text("admin")
+    expect(page.get_by_role("heading", name="Benches")).to_be_visible()
+    # spent: the same link in another browser is refused, with a page that says what to do
+    other, guard = console.page(role=None)
+    guard.allowed_statuses.add(401)
+    response = other.goto(link)
+    assert response is not None and response.status == 401
+    expect(other.get_by_role("heading", name="This sign-in link is not valid")).to_be_visible()
+    other.get_by_role("link", name="Sign in with your username and password").click()
+    expect(other.get_by_role("heading", name="Sign in to DDTV Bench")).to_be_visible()

@@ -131,6 +131,9 @@ def test_first_admin_link_signs_in_once(api: Api) -> None:
     api.client.cookies.clear()
     again = api.client.get("/signin", params={"token": secret}, follow_redirects=False)
     assert again.status_code == 401
+    assert again.headers["content-type"].startswith("text/html")
+    assert "This sign-in link is not valid" in again.text and "/signin-form" in again.text
+    assert api.client.get("/api/auth/me").status_code == 401
 
 
 def test_every_api_endpoint_accepts_a_bearer_token(api: Api) -> None:
@@ -202,6 +205,18 @@ def test_profile_name_clash_and_delete_rules(api: Api) -> None:
     assert api.delete("/api/profiles/tmp").status_code == 204
     assert api.get("/api/profiles/tmp").status_code == 404
     assert api.post("/api/profiles", json=profile_doc("tmp")).status_code == 201
+
+
+def test_references_by_name_or_id(api: Api) -> None:
+    """A path reference is an id when it is ASCII digits, else a name: digits of other
+    scripts are names (found by schemathesis: "¹" made int() fail, a 500)."""
+    cycle = api.get("/api/cycles/straight").json()
+    assert api.get(f"/api/cycles/{cycle['id']}").json()["name"] == "straight"
+    for ref in ("¹", "٣", "²³", "999999999999"):
+        for path in (f"/api/cycles/{ref}", f"/api/cycles/{ref}/cycle.csv", f"/api/profiles/{ref}"):
+            r = api.get(path)
+            assert r.status_code == 404, (path, r.text)
+            assert ref in r.json()["detail"]
 
 
 def test_eri_endpoint_computes_without_saving(api: Api) -> None:
@@ -293,6 +308,36 @@ def test_starting_table2_queues_its_groups_in_order(api: Api) -> None:
     assert campaign["cycle_time_total_s"] == pytest.approx(300.0)
     listed = api.get("/api/runs", params={"schedule": "Table 2 (paper)", "state": "queued"}).json()
     assert sorted(x["id"] for x in listed) == sorted(ids)
+
+
+def test_starting_some_groups_of_a_schedule(api: Api) -> None:
+    register_bench(api)
+    table2 = api.get("/api/schedules").json()[0]
+    url = f"/api/schedules/{table2['id']}/start"
+    # order is the schedule's, whatever order they are named in
+    r = api.post(url, json={"pace": "fast", "groups": [3, 1]})
+    assert r.status_code == 201, r.text
+    runs = [api.get(f"/api/runs/{i}").json() for i in r.json()["run_ids"]]
+    assert [(x["group"][:7], x["profile"], x["cycle"]) for x in runs] == [
+        ("Group 1", "20t", "straight"),
+        ("Group 3", "30t", "slopes"),
+    ]
+    campaign = api.get(f"/api/campaigns/{r.json()['campaign_id']}").json()
+    assert campaign["cycle_time_total_s"] == pytest.approx(200.0)
+    # bad selections name the field and the rule, and queue nothing
+    queued = len(api.get("/api/runs", params={"state": "queued"}).json())
+    for groups, loc, rule in (
+        ([4], ["body", "groups", 0], "there is no group 4: the schedule has 3"),
+        ([1, 1], ["body", "groups"], "at most once"),
+        ([0], ["body", "groups", 0], "greater than or equal to 1"),
+        ([], ["body", "groups"], "at least 1 item"),
+    ):
+        r = api.post(url, json={"pace": "fast", "groups": groups})
+        assert r.status_code == 422, (groups, r.text)
+        detail = r.json()["detail"][0]
+        assert detail["loc"] == loc, (groups, detail)
+        assert rule in detail["msg"], (groups, detail)
+    assert len(api.get("/api/runs", params={"state": "queued"}).json()) == queued
 
 
 def test_run_request_errors_name_the_field(api: Api) -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import itertools
 from pathlib import Path
 from typing import Any
 
@@ -222,3 +223,42 @@ def test_recorded_mdf4_upload_is_read_by_channel_name(
     )
     assert broken.status_code == 422
     assert broken.json()["detail"][0]["loc"][:2] == ["body", "file"]
+
+
+def test_series_of_a_time_range_is_stepped_by_the_rows_in_it(
+    live: LiveServer, live_bench: WorkerThread
+) -> None:
+    """What the live page fills its window from when the server has no history: a time
+    range of a long run comes back at the resolution asked for, not the run's."""
+    hdr = live.headers()
+    upload_cycle(lambda u, **kw: live.http.post(u, headers=hdr, **kw), "slopes-4s", 4.0)
+    run = live.http.post(
+        "/api/runs", headers=hdr, json={"profile": "20t", "cycle": "slopes-4s", "pace": "fast"}
+    ).json()
+    done = wait_run(live, run["id"], ("completed", "aborted", "failed"))
+    assert done["state"] == "completed" and done["stored_rows"] > 2000
+
+    def series(**params: Any) -> dict[str, Any]:
+        r = live.http.get(f"/api/runs/{run['id']}/series", headers=hdr, params=params)
+        assert r.status_code == 200, r.text
+        doc: dict[str, Any] = r.json()
+        return doc
+
+    full = series(columns="t_s,mu_pct", points=100_000)["rows"]
+    in_range = [row for row in full if 1.0 <= row[0] <= 2.0]
+    assert len(in_range) == 501  # 1 s at 500 Hz, both ends included
+    # enough points asked for: exactly the stored rows of the range
+    assert series(columns="t_s,mu_pct", points=1000, t_from=1.0, t_to=2.0)["rows"] == in_range
+    # 100 points: every 6th row of the range (about 503 rows with the edges' margin; the
+    # step of the whole run would be 21 or more)
+    doc = series(columns="t_s", points=100, t_from=1.0, t_to=2.0)
+    ts = [row[0] for row in doc["rows"]]
+    assert doc["step"] == 6
+    assert 80 <= len(ts) <= 100
+    assert all(1.0 <= t <= 2.0 for t in ts)
+    assert all(abs(b - a - 0.012) < 1e-9 for a, b in itertools.pairwise(ts))
+    # the whole run: at most the points asked for
+    assert 90 <= len(series(columns="t_s", points=100)["rows"]) <= 100
+    # an open-ended range: from 3 s to the end
+    tail = series(columns="t_s", points=100_000, t_from=3.0)["rows"]
+    assert [row[0] for row in tail] == [row[0] for row in full if row[0] >= 3.0]

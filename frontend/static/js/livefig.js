@@ -1,7 +1,13 @@
-// Live run figures: fixed-size typed ring buffers (memory stays flat however long the run)
-// and Plotly.react at most every MIN_FRAME_MS, driven by requestAnimationFrame.
+// The live run figure: fixed-size typed ring buffers (memory stays flat however long the
+// run) and Plotly.react at most every MIN_FRAME_MS, driven by requestAnimationFrame.
+//
+// What a redraw costs is mostly plotly's per-point work, so the window is thinned before it
+// is drawn, on a grid fixed in run time (the picture does not shimmer as the window moves):
+// each line keeps the lowest and the highest sample of every 1/LIVE_BUCKETS of the window
+// (min/max decimation: every peak stays), and the mu scatter keeps every step-th sample.
+// `make bench` (bench/console.py) measures the redraw rate during a 500 Hz run.
 
-import { draw, runFigures } from "./plots.js";
+import { draw, runFigure } from "./plots.js";
 
 const SERIES = [
   "t_s",
@@ -13,10 +19,13 @@ const SERIES = [
   "mu_pct",
   "slope_deg",
 ];
-const MIN_FRAME_MS = 80; // about 12 redraws per second at most
+const MIN_FRAME_MS = 66; // about 15 redraws per second at most
 // SVG markers cost a DOM node each (about 40 us apiece here, software rendering): the live
 // mu scatter shows at most this many points of the window; the stored view shows them all.
-const MAX_LIVE_MARKERS = 600;
+const MAX_LIVE_MARKERS = 300;
+// buckets of min/max decimation across the window: 2 points each, a point per 2 px or so
+const LIVE_BUCKETS = 300;
+const LINES = [1, 2, 3, 4, 5, 7]; // SERIES drawn as lines (t_s and mu_pct are not)
 
 class Ring {
   constructor(capacity) {
@@ -40,22 +49,98 @@ class Ring {
   /** Plain arrays of the rows with t >= tFrom (NaN as null, for plotly). */
   window(tFrom) {
     const out = SERIES.map(() => []);
-    const t = this.data[0];
-    for (let i = 0; i < this.length; i += 1) {
-      const k = (this.start + i) % this.capacity;
-      if (t[k] < tFrom) continue;
+    this.each(tFrom, (k) => {
       for (let s = 0; s < SERIES.length; s += 1) {
         const v = this.data[s][k];
         out[s].push(Number.isNaN(v) ? null : v);
       }
-    }
+    });
     return out;
+  }
+
+  /** Calls fn(k) with the ring index of every row with t >= tFrom, oldest first. */
+  each(tFrom, fn) {
+    const t = this.data[0];
+    for (let i = 0; i < this.length; i += 1) {
+      const k = (this.start + i) % this.capacity;
+      if (t[k] >= tFrom) fn(k);
+    }
+  }
+
+  /**
+   * Series s from tFrom on, decimated: per bucket of bucketS seconds (a grid fixed in t),
+   * its lowest and its highest value in time order; a bucket with no value is a gap
+   * (null). Values are multiplied by scale.
+   * @returns {{x: number[], y: (number|null)[]}}
+   */
+  minMax(s, tFrom, bucketS, scale = 1) {
+    const t = this.data[0];
+    const v = this.data[s];
+    const x = [];
+    const y = [];
+    let bucket = NaN;
+    let lo = -1;
+    let hi = -1;
+    let first = -1;
+    const flush = () => {
+      if (first < 0) return;
+      if (lo < 0) {
+        x.push(t[first]);
+        y.push(null);
+      } else {
+        const [a, b] = t[lo] <= t[hi] ? [lo, hi] : [hi, lo];
+        x.push(t[a]);
+        y.push(v[a] * scale);
+        if (b !== a) {
+          x.push(t[b]);
+          y.push(v[b] * scale);
+        }
+      }
+    };
+    this.each(tFrom, (k) => {
+      const b = Math.floor(t[k] / bucketS);
+      if (b !== bucket) {
+        flush();
+        bucket = b;
+        lo = -1;
+        hi = -1;
+        first = k;
+      }
+      const value = v[k];
+      if (Number.isNaN(value)) return;
+      if (lo < 0 || value < v[lo]) lo = k;
+      if (hi < 0 || value > v[hi]) hi = k;
+    });
+    flush();
+    return { x, y };
+  }
+
+  /** Series s from tFrom on, every step-th sample of a grid fixed in t (hz samples/s). */
+  thinned(s, tFrom, step, hz) {
+    const t = this.data[0];
+    const v = this.data[s];
+    const x = [];
+    const y = [];
+    this.each(tFrom, (k) => {
+      if (step > 1 && Math.round(t[k] * hz) % step !== 0) return;
+      x.push(t[k]);
+      y.push(Number.isNaN(v[k]) ? null : v[k]);
+    });
+    return { x, y };
+  }
+
+  count(tFrom) {
+    let n = 0;
+    this.each(tFrom, () => {
+      n += 1;
+    });
+    return n;
   }
 }
 
 export class LiveFigures {
   /**
-   * @param {{speed: HTMLElement, torque: HTMLElement, mu: HTMLElement, slope: HTMLElement}} els
+   * @param {{run: HTMLElement}} els the run figure's element
    * @param {number} radiusM drive-wheel radius (rad/s to km/h)
    */
   constructor(els, radiusM, { windowS = 60, hz = 50, onDraw = () => {} } = {}) {
@@ -86,6 +171,31 @@ export class LiveFigures {
   reset(columns, rows) {
     this.ring = new Ring(this.ring.capacity);
     this.push(columns, rows);
+  }
+
+  /** Older rows (from stored data) in front of what the ring holds: only those before its
+   * first row are taken, so a late answer never duplicates or reorders anything. */
+  prepend(columns, rows) {
+    const idx = SERIES.map((name) => columns.indexOf(name));
+    if (idx[0] < 0) return;
+    const have = this.ring.window(-Infinity);
+    const firstT = have[0].length ? have[0][0] : Infinity;
+    const ring = new Ring(this.ring.capacity);
+    let lastT = -Infinity;
+    for (const row of rows) {
+      const t = row[idx[0]];
+      if (t === null || t >= firstT || t <= lastT) continue;
+      ring.push(idx.map((i) => (i < 0 || row[i] === null ? NaN : row[i])));
+      lastT = t;
+    }
+    for (let i = 0; i < have[0].length; i += 1) ring.push(have.map((c) => c[i] ?? NaN));
+    this.ring = ring;
+    this.schedule();
+  }
+
+  /** t of the oldest row held (NaN when empty). */
+  first() {
+    return this.ring.length ? this.ring.data[0][this.ring.start] : NaN;
   }
 
   push(columns, rows) {
@@ -129,36 +239,38 @@ export class LiveFigures {
   redraw() {
     const tLast = this.ring.last(0);
     const tFrom = Number.isNaN(tLast) ? 0 : tLast - this.windowS;
-    const [t, wRef, wL, wR, tRef, tAct, mu, slope] = this.ring.window(tFrom);
-    const k = this.kmh;
-    const scale = (a) => a.map((v) => (v === null ? null : v * k));
-    const step = Math.ceil(t.length / MAX_LIVE_MARKERS);
-    const figs = runFigures({
-      t,
-      vRef: scale(wRef),
-      vL: scale(wL),
-      vR: scale(wR),
-      tRef,
-      tAct,
-      mu,
-      slope,
+    const bucketS = this.windowS / LIVE_BUCKETS;
+    const lines = {};
+    for (const s of LINES) {
+      const scale = s <= 3 ? this.kmh : 1; // rad/s to km/h for the speeds
+      lines[SERIES[s]] = this.ring.minMax(s, tFrom, bucketS, scale);
+    }
+    const step = Math.ceil((this.windowS * this.hz) / MAX_LIVE_MARKERS);
+    const mu = this.ring.thinned(SERIES.indexOf("mu_pct"), tFrom, step, this.hz);
+    const fig = runFigure(
+      {
+        t: [],
+        vRef: lines.omega_ref_rad_s.y,
+        vL: lines.omega_act_l_rad_s.y,
+        vR: lines.omega_act_r_rad_s.y,
+        tRef: lines.T_ref_total_Nm.y,
+        tAct: lines.T_act_total_Nm.y,
+        slope: lines.slope_deg.y,
+      },
+      { muT: mu.x, muY: mu.y, muNote: step > 1 ? ` — live: 1 sample in ${step}` : "" },
+    );
+    const xs = [lines.omega_ref_rad_s, lines.omega_act_l_rad_s, lines.omega_act_r_rad_s, lines.T_ref_total_Nm, lines.T_act_total_Nm];
+    xs.forEach((line, i) => {
+      fig.data[i].x = line.x;
     });
-    if (step > 1) {
-      const keep = (_, i) => i % step === 0;
-      figs.mu.data[0].x = t.filter(keep);
-      figs.mu.data[0].y = mu.filter(keep);
-      figs.mu.layout.title.text += ` — live: 1 sample in ${step}`;
-    }
-    const x0 = Math.max(0, Number.isNaN(tLast) ? 0 : tLast - this.windowS);
-    const range = [x0, x0 + this.windowS];
-    for (const [key, fig] of Object.entries(figs)) {
-      fig.layout.xaxis.range = range;
-      fig.layout.xaxis.autorange = false;
-      fig.layout.uirevision = undefined;
-      draw(this.els[key], fig);
-    }
+    fig.data[6].x = lines.slope_deg.x;
+    const x0 = Math.max(0, tFrom);
+    fig.layout.xaxis.range = [x0, x0 + this.windowS];
+    fig.layout.xaxis.autorange = false;
+    fig.layout.uirevision = undefined;
+    draw(this.els.run, fig);
     this.draws += 1;
-    this.onDraw(t.length);
+    this.onDraw(this.ring.count(tFrom));
   }
 
   destroy() {

@@ -21,6 +21,10 @@ export const CONFIG = {
   modeBarButtonsToRemove: ["select2d", "lasso2d", "autoScale2d"],
 };
 
+/** Every axis: light grid; tick labels are not measured for overflow on each redraw
+ * (plotly's default "hide past div" check took about a sixth of a live redraw). */
+const AXIS = { gridcolor: "#e3e6ea", ticklabeloverflow: "allow" };
+
 export function Plotly() {
   if (!window.Plotly) throw new Error("plotly.js did not load (/static/vendor/plotly.min.js)");
   return window.Plotly;
@@ -40,8 +44,8 @@ export function layout(title, yTitle, extra = {}) {
     margin: { l: 64, r: 20, t: title ? 66 : 20, b: 44 },
     paper_bgcolor: "#ffffff",
     plot_bgcolor: "#ffffff",
-    xaxis: { title: { text: "t (s)" }, gridcolor: "#e3e6ea", zeroline: false, ...(extra.xaxis || {}) },
-    yaxis: { title: { text: yTitle }, gridcolor: "#e3e6ea", zerolinecolor: "#c5cad1", ...(extra.yaxis || {}) },
+    xaxis: { title: { text: "t (s)" }, ...AXIS, zeroline: false, ...(extra.xaxis || {}) },
+    yaxis: { title: { text: yTitle }, ...AXIS, zerolinecolor: "#c5cad1", ...(extra.yaxis || {}) },
     legend: { orientation: "h", x: 0, xanchor: "left", y: 1.0, yanchor: "bottom" },
     hovermode: "x unified",
     uirevision: "keep",
@@ -56,10 +60,11 @@ export function line(name, x, y, color, extra = {}) {
 }
 
 /** The ±2 % and ±5 % bands of Figs. 11c/12c as shapes. */
-export function muBands() {
+export function muBands(yref = "y") {
   const band = (lim, fill) => ({
     type: "rect",
     xref: "paper",
+    yref,
     x0: 0,
     x1: 1,
     y0: -lim,
@@ -71,6 +76,7 @@ export function muBands() {
   const edge = (y, dash) => ({
     type: "line",
     xref: "paper",
+    yref,
     x0: 0,
     x1: 1,
     y0: y,
@@ -99,43 +105,64 @@ export function muLayout(title) {
   });
 }
 
-/** The four run figures from column arrays: {t, vRef, vL, vR, vTarget, tRef, tAct, mu, slope}
- * (speeds already in km/h). */
-export function runFigures(d) {
-  return {
-    speed: {
-      data: [
-        line("reference", d.t, d.vRef, COLORS.reference, { line: { color: COLORS.reference, width: 1.6, dash: "dash" } }),
-        line("actual left", d.t, d.vL, COLORS.left),
-        line("actual right", d.t, d.vR, COLORS.right),
-      ],
-      layout: layout("(a) Speed tracking: reference and actual speed per side", "v (km/h)"),
-    },
-    torque: {
-      data: [
-        line("reference load", d.t, d.tRef, COLORS.reference, { line: { color: COLORS.reference, width: 1.6, dash: "dash" } }),
-        line("actual load", d.t, d.tAct, COLORS.actual),
-      ],
-      layout: layout("(b) Total load torque: reference (eq. 24) and actual (eq. 25)", "T (N·m)"),
-    },
-    mu: {
-      data: [
-        {
-          type: "scatter",
-          mode: "markers",
-          name: "μ",
-          x: d.t,
-          y: d.mu,
-          marker: { color: COLORS.left, size: 3.5 },
-        },
-      ],
-      layout: muLayout("(c) Relative error of the load emulation μ (eq. 26)"),
-    },
-    slope: {
-      data: [line("slope", d.t, d.slope, COLORS.slope, { line: { color: COLORS.slope, width: 1.6, shape: "hv" } })],
-      layout: layout("Slope of the road", "θ (°)", { showlegend: false, margin: { l: 64, r: 20, t: 40, b: 44 } }),
-    },
+/** The rows of the run figure, top to bottom: the paper's Fig. 11 (a)-(c) and the slope,
+ * each with its share of the figure's height (paper coordinates). */
+const RUN_ROWS = [
+  { key: "speed", y: "y", domain: [0.725, 0.97], title: "(a) Speed tracking: reference and actual speed per side", unit: "v (km/h)" },
+  { key: "torque", y: "y2", domain: [0.44, 0.665], title: "(b) Total load torque: reference (eq. 24) and actual (eq. 25)", unit: "T (N·m)" },
+  { key: "mu", y: "y3", domain: [0.165, 0.38], title: "(c) Relative error of the load emulation μ (eq. 26)", unit: "μ (%)" },
+  { key: "slope", y: "y4", domain: [0, 0.105], title: "Slope of the road", unit: "θ (°)" },
+];
+
+/** One figure of a run: the three views of Fig. 11 and the slope, stacked on one shared
+ * time axis (one hover reads every view at a time; zoom and pan move them together).
+ * ``d`` holds column arrays {t, vRef, vL, vR, tRef, tAct, mu, slope} (speeds in km/h);
+ * ``muT``/``muY`` (optional) are the mu markers when they are thinned out of ``t``/``mu``.
+ * One figure, not four: a live redraw costs plotly one layout pass instead of four. */
+export function runFigure(d, { muT = d.t, muY = d.mu, muNote = "" } = {}) {
+  const k = fontScale();
+  const dashed = (color) => ({ line: { color, width: 1.6, dash: "dash" } });
+  const data = [
+    line("speed reference", d.t, d.vRef, COLORS.reference, { ...dashed(COLORS.reference), legend: "legend" }),
+    line("actual left", d.t, d.vL, COLORS.left, { legend: "legend" }),
+    line("actual right", d.t, d.vR, COLORS.right, { legend: "legend" }),
+    line("load reference", d.t, d.tRef, COLORS.reference, { ...dashed(COLORS.reference), yaxis: "y2", legend: "legend2" }),
+    line("actual load", d.t, d.tAct, COLORS.actual, { yaxis: "y2", legend: "legend2" }),
+    { type: "scatter", mode: "markers", name: "μ", x: muT, y: muY, yaxis: "y3", showlegend: false, marker: { color: COLORS.left, size: 3.5 } },
+    line("slope", d.t, d.slope, COLORS.slope, { yaxis: "y4", showlegend: false, line: { color: COLORS.slope, width: 1.6, shape: "hv" } }),
+  ];
+  const base = layout("", "", { hoversubplots: "axis", showlegend: true });
+  const lay = {
+    ...base,
+    // the top margin keeps row (a)'s title and legend clear of plotly's mode bar
+    margin: { l: Math.round(64 * k), r: Math.round(20 * k), t: Math.round(40 * k), b: Math.round(44 * k) },
+    xaxis: { ...base.xaxis, anchor: "y4" },
+    shapes: muBands("y3"),
+    annotations: [],
   };
+  const legendAt = (row) => ({ orientation: "h", x: 1, xanchor: "right", y: row.domain[1], yanchor: "bottom", bgcolor: "rgba(255,255,255,0)", font: { size: Math.round(12 * k) } });
+  RUN_ROWS.forEach((row, i) => {
+    const axis = { ...AXIS, title: { text: row.unit }, domain: row.domain, anchor: "x", zerolinecolor: "#c5cad1" };
+    if (row.key === "mu") Object.assign(axis, { range: [-8, 8], zeroline: true });
+    lay[i ? `yaxis${i + 1}` : "yaxis"] = axis;
+    lay.annotations.push({
+      xref: "paper",
+      yref: "paper",
+      x: 0,
+      y: row.domain[1],
+      xanchor: "left",
+      yanchor: "bottom",
+      showarrow: false,
+      text: row.key === "mu" ? row.title + muNote : row.title,
+      font: { size: Math.round(14 * k) },
+    });
+  });
+  lay.legend = legendAt(RUN_ROWS[0]);
+  lay.legend2 = legendAt(RUN_ROWS[1]);
+  for (const y of [2, 5]) {
+    lay.annotations.push({ xref: "paper", yref: "y3", x: 1, y, text: `±${y} %`, showarrow: false, xanchor: "right", yanchor: "bottom", font: { size: Math.round(11 * k) } });
+  }
+  return { data, layout: lay };
 }
 
 /** Column arrays (km/h for speeds) from rows of the run-file columns. */

@@ -6,7 +6,7 @@ from datetime import timedelta
 from typing import Annotated, Any
 
 from fastapi import APIRouter, HTTPException, Query, Request, Response
-from fastapi.responses import RedirectResponse
+from fastapi.responses import HTMLResponse, RedirectResponse
 from pydantic import BaseModel, ConfigDict, Field
 from sqlalchemy import select
 
@@ -118,14 +118,30 @@ def login(body: Login, ctx: CtxDep, db: DbDep, response: Response) -> dict[str, 
     return user_public(user)
 
 
+SPENT_LINK_PAGE = """<!doctype html>
+<html lang="en"><head><meta charset="utf-8"><title>Sign-in link not valid - DDTV Bench</title>
+<meta name="viewport" content="width=device-width, initial-scale=1">
+<style>body{font:16px/1.5 system-ui,sans-serif;max-width:40rem;margin:4rem auto;padding:0 1rem;
+color:#1b1f24}a{color:#1a56a6}a:focus{outline:3px solid #ffbf47}</style></head>
+<body><main><h1>This sign-in link is not valid</h1>
+<p>A first-start sign-in link works once, and only until it expires: this one was used
+already, has expired, or is mistyped.</p>
+<p><a href="/signin-form">Sign in with your username and password</a>, or ask an admin for
+an account (<code>ddtv token create --role admin</code> on the server makes an API token).</p>
+</main></body></html>
+"""
+
+
 @router.get("/signin", include_in_schema=False)
 def signin_link(
     ctx: CtxDep, db: DbDep, token: Annotated[str, Query(max_length=200)] = ""
 ) -> Response:
-    """The one-time sign-in link printed at first start: becomes a session, then it is spent."""
+    """The one-time sign-in link printed at first start: becomes a session, then it is spent.
+    A spent or unknown link answers 401 with a page that says so (it is opened in a browser)
+    and points to the sign-in form."""
     row = find_token(db, token, ("signin",))
     if row is None or row.user is None:
-        raise HTTPException(401, detail="this sign-in link is not valid (used or expired)")
+        return HTMLResponse(SPENT_LINK_PAGE, status_code=401)
     row.revoked = True
     response = RedirectResponse("/", status_code=303)
     _set_session(ctx, db, response, row.user)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from datetime import datetime
 from typing import Annotated, Any
 
@@ -176,9 +177,11 @@ def run_series(
     t_from: float | None = None,
     t_to: float | None = None,
 ) -> dict[str, Any]:
-    """Stored rows for plots: every ``step``-th row (the min and max of each bucket of
-    ``mu_pct`` are not kept: ask for more points to see more), ``t_s`` within
-    ``[t_from, t_to]``."""
+    """Stored rows for plots: rows with ``t_s`` within ``[t_from, t_to]`` (default: all),
+    every ``step``-th of them so that at most ``points`` come back (the min and max of each
+    bucket of ``mu_pct`` are not kept: ask for more points to see more). A time range reads
+    only the chunks that hold it, and its step follows the rows in the range, not in the
+    run (the console fills a live window from here when its server lost the history)."""
     run = get_run(db, run_id)
     have = list(run.columns or [])
     wanted = [c for c in columns.split(",") if c]
@@ -192,10 +195,15 @@ def run_series(
     idx = [have.index(c) for c in wanted]
     t_col = have.index("t_s")
     total = run.stored_rows
-    step = max(1, total // points)
+    # rows are on the sample clock, t_s = k h: the range in samples, for the step and chunks
+    h = 1.0 / float(run.bench_parameters.get("sample_rate_hz", 500.0))
+    k_from = 0 if t_from is None else max(0, math.floor(t_from / h) - 1)
+    k_to = None if t_to is None else max(k_from, math.ceil(t_to / h) + 2)
+    in_range = max(0, min(total, total if k_to is None else k_to) - k_from)
+    step = max(1, math.ceil(in_range / points))  # at most ``points`` rows
     out: list[np.ndarray] = []
-    offset = 0
-    for block in iter_rows(ctx.sessions, run_id):
+    offset = k_from
+    for block in iter_rows(ctx.sessions, run_id, k_from, k_to):
         first = (-offset) % step
         picked = block[first::step]
         offset += block.shape[0]

@@ -6,7 +6,7 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Query
 from fastapi.responses import FileResponse, StreamingResponse
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 from sqlalchemy import select
 
 from server.api.deps import MAX_ID, CtxDep, DbDep, Operator, RowId, Viewer
@@ -45,6 +45,22 @@ class StartIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
     pace: Annotated[str, Field(pattern="^(realtime|fast)$")] = "realtime"
     bench: str | int | None = None
+    groups: Annotated[
+        list[Annotated[int, Field(ge=1, le=200)]] | None,
+        Field(
+            min_length=1,
+            max_length=200,
+            description="1-based positions of the groups to run (in schedule order,"
+            " each once); default: every group",
+        ),
+    ] = None
+
+    @field_validator("groups")
+    @classmethod
+    def _distinct(cls, v: list[int] | None) -> list[int] | None:
+        if v is not None and len(set(v)) != len(v):
+            raise ValueError("must name each group at most once")
+        return v
 
 
 def group_public(g: ScheduleGroup) -> dict[str, Any]:
@@ -149,10 +165,11 @@ def delete_schedule(ref: str, _: Operator, db: DbDep) -> None:
 
 @router.post("/schedules/{ref}/start", status_code=201)
 async def start(ref: str, body: StartIn, who: Operator, ctx: CtxDep, db: DbDep) -> dict[str, Any]:
-    """Queue every group x repetition on one bench, in order; answers the run ids."""
+    """Queue every group (or the ``groups`` named) x repetition on one bench, in schedule
+    order; answers the run ids."""
     schedule = by_ref(db, Schedule, ref, "schedule")
     campaign, runs = start_schedule(
-        db, schedule, body.pace, body.bench, who.name, set(ctx.hub.links)
+        db, schedule, body.pace, body.bench, who.name, set(ctx.hub.links), body.groups
     )
     db.commit()
     await ctx.hub.dispatch()

@@ -5,7 +5,7 @@ import { get, post } from "../api.js";
 import { ACTIVE, debounce, duration, h, mount, num, stateBadge, toast, verdictBadge, when } from "../dom.js";
 import { LiveFigures } from "../livefig.js";
 import { describeSocket, LiveSocket } from "../live.js";
-import { columnsFrom, draw, purge, runFigures } from "../plots.js";
+import { columnsFrom, draw, purge, runFigure } from "../plots.js";
 import { params, setParams } from "../router.js";
 import { can, markActive } from "../store.js";
 import { renderReport } from "./report.js";
@@ -21,6 +21,7 @@ const LIMIT_LABELS = {
   command_slope_nm_s: ["Command slope", "N·m/s"],
 };
 const LEVELS = ["ok", "warn", "stop", "estop"];
+const BACKFILL_COLUMNS = "t_s,omega_ref_rad_s,omega_act_l_rad_s,omega_act_r_rad_s,T_ref_total_Nm,T_act_total_Nm,mu_pct,slope_deg";
 
 export async function render(main, [idText]) {
   const id = Number(idText);
@@ -96,10 +97,7 @@ export async function render(main, [idText]) {
 
 function skeleton(run) {
   const plots = {
-    speed: h("div", { class: "plot", id: "plot-speed", "data-testid": "plot-speed" }),
-    torque: h("div", { class: "plot", id: "plot-torque", "data-testid": "plot-torque" }),
-    mu: h("div", { class: "plot", id: "plot-mu", "data-testid": "plot-mu" }),
-    slope: h("div", { class: "plot plot-small", id: "plot-slope", "data-testid": "plot-slope" }),
+    run: h("div", { class: "plot plot-run", id: "plot-run", "data-testid": "plot-run", role: "img", "aria-label": "Fig. 11 views of the run: speed per side, total load torque, relative error mu, slope" }),
   };
   const ui = {
     plots,
@@ -141,14 +139,7 @@ function skeleton(run) {
     h("dl", { class: "meta" }, meta.map(([k, v]) => h("div", {}, h("dt", {}, k), h("dd", {}, v)))),
     ui.strip,
     ui.mode,
-    h(
-      "div",
-      { class: "plots" },
-      h("figure", {}, plots.speed),
-      h("figure", {}, plots.torque),
-      h("figure", {}, plots.mu),
-      h("figure", {}, plots.slope),
-    ),
+    h("figure", { class: "run-figure" }, plots.run),
     h("div", { class: "grid2" }, h("section", { class: "card" }, h("h2", {}, "Limits"), ui.limits), h("section", { class: "card" }, h("h2", {}, "Loop statistics"), ui.loop)),
     ui.report,
   );
@@ -184,9 +175,33 @@ function startLive(ui, run, radiusM, { onEnd, onState }) {
       updateStrip();
     },
   });
+  // The server keeps 60 s of history for a run's subscribers, in memory: a wider window,
+  // or a server that restarted during the run (its history starts at the restart), is
+  // filled in from the stored data of the run.
+  let backfilling = false;
+  const backfill = async () => {
+    if (backfilling || !run.stored_rows) return;
+    const newest = Number.isNaN(figures.latest("t_s")) ? run.stored_rows / 500 : figures.latest("t_s");
+    const from = Math.max(0, newest - figures.windowS);
+    const first = Number.isNaN(figures.first()) ? newest : figures.first();
+    if (first - from < 1) return; // the window is (nearly) all there
+    backfilling = true;
+    try {
+      const doc = await get(
+        `/api/runs/${run.id}/series?columns=${BACKFILL_COLUMNS}&points=${Math.ceil((first - from) * HZ)}&t_from=${from}&t_to=${first}`,
+      );
+      figures.prepend(doc.columns, doc.rows);
+      ui.strip.dataset.backfilled = String(doc.rows.length);
+    } catch {
+      // the live data go on; the next history message tries again
+    } finally {
+      backfilling = false;
+    }
+  };
   select.addEventListener("change", () => {
     figures.setWindow(Number(select.value));
     setParams({ window: select.value });
+    backfill();
   });
   mount(
     ui.strip,
@@ -224,6 +239,7 @@ function startLive(ui, run, radiusM, { onEnd, onState }) {
       switch (msg.type) {
         case "history":
           figures.reset(msg.columns, msg.rows);
+          backfill();
           break;
         case "telemetry":
           figures.push(msg.columns, msg.rows);
@@ -284,9 +300,9 @@ async function showStored(ui, run, radiusM) {
   const doc = await get(
     `/api/runs/${run.id}/series?points=4000&columns=t_s,omega_ref_rad_s,omega_act_l_rad_s,omega_act_r_rad_s,T_ref_total_Nm,T_act_total_Nm,mu_pct,slope_deg`,
   );
-  const figs = runFigures(columnsFrom(doc.columns, doc.rows, radiusM));
+  const fig = runFigure(columnsFrom(doc.columns, doc.rows, radiusM));
   ui.strip.dataset.points = String(doc.rows.length);
-  await Promise.all(Object.entries(figs).map(([k, fig]) => draw(ui.plots[k], fig)));
+  await draw(ui.plots.run, fig);
   renderLoop(ui.loop, run.loop_stats || run.summary?.loop_stats);
   renderLimits(ui.limits, run, await alarmsOf(run.id));
 }

@@ -119,12 +119,33 @@ function startPanel(schedule, ctx, onStarted) {
   const fast = h("input", { type: "radio", name: "start-pace", value: "fast", id: "start-fast" });
   const submit = h("button", { type: "submit", "data-testid": "start-schedule" }, "Start schedule");
   const result = h("p", { role: "status" });
-  const total = schedule.groups.reduce((t, g) => t + g.duration_s * g.repetitions, 0);
+  const picks = schedule.groups.map((g, i) =>
+    h("input", { type: "checkbox", id: `start-group-${i + 1}`, value: String(i + 1), checked: true }),
+  );
+  const summary = h("p", { class: "muted", "data-testid": "start-summary" });
+  const chosen = () => schedule.groups.filter((_, i) => picks[i].checked);
+  const describe = () => {
+    const groups = chosen();
+    const total = groups.reduce((t, g) => t + g.duration_s * g.repetitions, 0);
+    summary.textContent = `${plural(groups.length, "group")}, ${plural(groups.reduce((n, g) => n + g.repetitions, 0), "run")}, ${duration(total)} of cycle time (realtime takes that long; fast goes as quick as the simulator).`;
+  };
+  for (const p of picks) p.addEventListener("change", describe);
+  describe();
   const form = h(
     "form",
     { class: "card", "aria-labelledby": "start-title" },
     h("h2", { id: "start-title" }, `Start “${schedule.name}”`),
-    h("p", { class: "muted" }, `${plural(schedule.groups.reduce((n, g) => n + g.repetitions, 0), "run")}, ${duration(total)} of cycle time (realtime takes that long; fast goes as quick as the simulator).`),
+    h(
+      "fieldset",
+      { "data-path": "groups" },
+      h("legend", {}, "Groups to run (in schedule order)"),
+      h(
+        "div",
+        { class: "check-list" },
+        schedule.groups.map((g, i) => h("label", { for: `start-group-${i + 1}` }, picks[i], `${i + 1}. ${g.name} (${g.repetitions} × ${duration(g.duration_s)})`)),
+      ),
+    ),
+    summary,
     h("div", { class: "fields" }, field("Bench", bench, { path: "bench" })),
     h("fieldset", { "data-path": "pace" }, h("legend", {}, "Pace"), h("div", { class: "radio-row" }, h("label", { for: "start-realtime" }, real, "realtime"), h("label", { for: "start-fast" }, fast, "fast"))),
     h("p", { class: "form-error", hidden: true }),
@@ -138,6 +159,7 @@ function startPanel(schedule, ctx, onStarted) {
     try {
       const body = { pace: fast.checked ? "fast" : "realtime" };
       if (bench.value) body.bench = bench.value;
+      if (chosen().length !== schedule.groups.length) body.groups = picks.filter((p) => p.checked).map((p) => Number(p.value));
       const started = await post(`/api/schedules/${schedule.id}/start`, body);
       mount(result, `Campaign ${started.campaign_id} queued: runs `, started.run_ids.map((id, i) => [i ? ", " : "", h("a", { href: `/runs/${id}` }, String(id))]), ".");
       onStarted(started);
