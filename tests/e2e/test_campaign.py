@@ -94,6 +94,9 @@ def test_table2_group1_fast_its_report_and_every_download(console: Console) -> N
     expect(page.locator(".run-state .badge")).to_contain_text(["completed", verdict])
     # the stored view: the whole 100 s, decimated to at most 4000 points a trace
     assert 3000 <= trace_points(page, "actual left") <= 4000
+    # the ramp to the safe state after the cycle's 100 s is shaded: it is no emulation
+    stop_from = float(page.locator("#plot-run").get_attribute("data-stop-from") or "nan")
+    assert 99.9 <= stop_from <= 100.0
     downloads = {}
     for link, suffix in (
         ("Report (PDF)", "pdf"),

@@ -117,9 +117,11 @@ const RUN_ROWS = [
 /** One figure of a run: the three views of Fig. 11 and the slope, stacked on one shared
  * time axis (one hover reads every view at a time; zoom and pan move them together).
  * ``d`` holds column arrays {t, vRef, vL, vR, tRef, tAct, mu, slope} (speeds in km/h);
- * ``muT``/``muY`` (optional) are the mu markers when they are thinned out of ``t``/``mu``.
+ * ``muT``/``muY`` (optional) are the mu markers when they are thinned out of ``t``/``mu``;
+ * ``stopFrom`` (optional, s): where the run stopped emulating (the rest is the ramp to the
+ * safe state, shaded: its reference values are no load emulation).
  * One figure, not four: a live redraw costs plotly one layout pass instead of four. */
-export function runFigure(d, { muT = d.t, muY = d.mu, muNote = "" } = {}) {
+export function runFigure(d, { muT = d.t, muY = d.mu, muNote = "", stopFrom = null } = {}) {
   const k = fontScale();
   const dashed = (color) => ({ line: { color, width: 1.6, dash: "dash" } });
   const data = [
@@ -157,6 +159,11 @@ export function runFigure(d, { muT = d.t, muY = d.mu, muNote = "" } = {}) {
       font: { size: Math.round(14 * k) },
     });
   });
+  const tEnd = d.t.length ? d.t[d.t.length - 1] : null;
+  if (stopFrom !== null && tEnd !== null && tEnd > stopFrom) {
+    lay.shapes.push({ type: "rect", xref: "x", yref: "paper", x0: stopFrom, x1: tEnd, y0: 0, y1: RUN_ROWS[0].domain[1], fillcolor: "rgba(107, 114, 128, 0.12)", line: { width: 0 }, layer: "below" });
+    lay.annotations.push({ xref: "x", yref: "paper", x: stopFrom, y: 0.99 * RUN_ROWS[0].domain[1], xanchor: "left", yanchor: "top", showarrow: false, text: "stop: ramp to the safe state (not emulation)", font: { size: Math.round(11 * k), color: "#4b5563" } });
+  }
   lay.legend = legendAt(RUN_ROWS[0]);
   lay.legend2 = legendAt(RUN_ROWS[1]);
   for (const y of [2, 5]) {

@@ -21,7 +21,7 @@ const LIMIT_LABELS = {
   command_slope_nm_s: ["Command slope", "N·m/s"],
 };
 const LEVELS = ["ok", "warn", "stop", "estop"];
-const BACKFILL_COLUMNS = "t_s,omega_ref_rad_s,omega_act_l_rad_s,omega_act_r_rad_s,T_ref_total_Nm,T_act_total_Nm,mu_pct,slope_deg";
+const FIG_COLUMNS = "t_s,omega_ref_rad_s,omega_act_l_rad_s,omega_act_r_rad_s,T_ref_total_Nm,T_act_total_Nm,mu_pct,slope_deg";
 
 export async function render(main, [idText]) {
   const id = Number(idText);
@@ -188,7 +188,7 @@ function startLive(ui, run, radiusM, { onEnd, onState }) {
     backfilling = true;
     try {
       const doc = await get(
-        `/api/runs/${run.id}/series?columns=${BACKFILL_COLUMNS}&points=${Math.ceil((first - from) * HZ)}&t_from=${from}&t_to=${first}`,
+        `/api/runs/${run.id}/series?columns=${FIG_COLUMNS}&points=${Math.ceil((first - from) * HZ)}&t_from=${from}&t_to=${first}`,
       );
       figures.prepend(doc.columns, doc.rows);
       ui.strip.dataset.backfilled = String(doc.rows.length);
@@ -298,9 +298,19 @@ async function showStored(ui, run, radiusM) {
   }
   mount(ui.mode, `The whole run from stored data (${num(run.stored_rows, 0)} samples at 500 Hz, decimated for the plots).`);
   const doc = await get(
-    `/api/runs/${run.id}/series?points=4000&columns=t_s,omega_ref_rad_s,omega_act_l_rad_s,omega_act_r_rad_s,T_ref_total_Nm,T_act_total_Nm,mu_pct,slope_deg`,
+    `/api/runs/${run.id}/series?points=4000&columns=${FIG_COLUMNS},run_state`,
   );
-  const fig = runFigure(columnsFrom(doc.columns, doc.rows, radiusM));
+  // run_state 1 is running (emulation); after the last such row the bench ramps to safe
+  const stateAt = doc.columns.indexOf("run_state");
+  let stopFrom = null;
+  for (let i = doc.rows.length - 1; i >= 0 && stateAt >= 0; i -= 1) {
+    if (doc.rows[i][stateAt] === 1) {
+      if (i < doc.rows.length - 1) stopFrom = doc.rows[i][0];
+      break;
+    }
+  }
+  const fig = runFigure(columnsFrom(doc.columns, doc.rows, radiusM), { stopFrom });
+  ui.plots.run.dataset.stopFrom = stopFrom === null ? "" : String(stopFrom);
   ui.strip.dataset.points = String(doc.rows.length);
   await draw(ui.plots.run, fig);
   renderLoop(ui.loop, run.loop_stats || run.summary?.loop_stats);
