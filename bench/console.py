@@ -33,23 +33,23 @@ import httpx
 
 from bench.server import (
     Server,
+    api_token,
     bearer,
     children,
     cpu_seconds,
-    cycle_csv,
-    ddtv,
     loop_figures,
     pct,
     report_loop,
     start_run,
+    upload_cycle,
     wait_end,
 )
 
 CHROMIUM = os.environ.get("BENCH_CHROMIUM", "/usr/bin/chromium")
+"""The browser (``BENCH_CHROMIUM``: for instance a wrapper that runs it under ``nice``)."""
 RUN_SECONDS = 75.0
-PAIRS = int(
-    os.environ.get("BENCH_CONSOLE_PAIRS", "2")
-)  # runs without and with the page, alternating: the loop's own spread is the noise
+PAIRS = int(os.environ.get("BENCH_CONSOLE_PAIRS", "2"))
+"""Runs without and with the page, alternating: the baseline's own spread is the noise."""
 SETTLE_S = 62.0  # the page's 60 s window is full: the redraws measured are the costliest
 PASSWORD = "bench-console-password"
 
@@ -153,7 +153,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
         data = tmp / "data"
-        admin = ddtv("token", "create", "--role", "admin", "--data-dir", str(data)).split()[-1]
+        admin = api_token(data, "admin")
         server = Server(data, tmp / "server.log")
         baselines: list[tuple[dict[str, Any], dict[str, float]]] = []
         pages: list[tuple[dict[str, Any], dict[str, float]]] = []
@@ -165,11 +165,7 @@ def main() -> None:
                     "/api/users",
                     json={"username": "bench", "password": PASSWORD, "role": "operator"},
                 ).raise_for_status()
-                http.post(
-                    "/api/cycles",
-                    data={"name": "slopes-console"},
-                    files={"file": ("c.csv", cycle_csv(RUN_SECONDS), "text/csv")},
-                ).raise_for_status()
+                upload_cycle(http, "slopes-console", RUN_SECONDS)
                 pid = server.proc.pid
                 for _ in range(PAIRS):
                     with Cpu(pid) as cpu:

@@ -91,6 +91,20 @@ def ddtv(*args: str) -> str:
     return out.stdout
 
 
+def api_token(data_dir: Path, role: str) -> str:
+    """A new API token of ``role`` (``ddtv token create``) in the server's data dir."""
+    return ddtv("token", "create", "--role", role, "--data-dir", str(data_dir)).split()[-1]
+
+
+def upload_cycle(http: httpx.Client, name: str, seconds: float) -> None:
+    """The first ``seconds`` of ``slopes`` as the cycle ``name``."""
+    http.post(
+        "/api/cycles",
+        data={"name": name},
+        files={"file": ("c.csv", cycle_csv(seconds), "text/csv")},
+    ).raise_for_status()
+
+
 def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -503,8 +517,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
         data = tmp / "data"
-        admin = ddtv("token", "create", "--role", "admin", "--data-dir", str(data)).split()[-1]
-        viewer = ddtv("token", "create", "--role", "viewer", "--data-dir", str(data)).split()[-1]
+        admin, viewer = api_token(data, "admin"), api_token(data, "viewer")
         with database(data) as sessions:
             new_runs(sessions, SEEDED_RUNS)
         server = Server(data, tmp / "server.log")
@@ -520,12 +533,7 @@ def main() -> None:
             report_api(lat, time.perf_counter() - t0)
 
             with httpx.Client(base_url=server.url, headers=bearer(admin), timeout=60) as http:
-                r = http.post(
-                    "/api/cycles",
-                    data={"name": "slopes-bench"},
-                    files={"file": ("c.csv", cycle_csv(RUN_SECONDS), "text/csv")},
-                )
-                r.raise_for_status()
+                upload_cycle(http, "slopes-bench", RUN_SECONDS)
                 base, _, base_cpu = measured_run(server, http, viewer, "slopes-bench", 0)
                 done, watchers, cpu = measured_run(server, http, viewer, "slopes-bench", BROWSERS)
             report_browsers(done, watchers)

@@ -166,13 +166,9 @@ def start_schedule(
             raise unprocessable(
                 f"groups.{i}", f"there is no group {n}: the schedule has {len(schedule.groups)}"
             )
-    groups = [g for n, g in enumerate(schedule.groups, 1) if only is None or n in only]
+    picked = [(i, g) for i, g in enumerate(schedule.groups) if only is None or i + 1 in only]
     bench = pick_bench(db, bench_ref, connected)
-    configs = [
-        bench_config(g.bench_parameters, f"groups.{i}.bench_parameters")
-        for i, g in enumerate(schedule.groups)
-        if g in groups
-    ]
+    configs = [bench_config(g.bench_parameters, f"groups.{i}.bench_parameters") for i, g in picked]
     campaign = Campaign(
         schedule_id=schedule.id,
         schedule_name=schedule.name,
@@ -183,7 +179,7 @@ def start_schedule(
     db.add(campaign)
     db.flush()
     runs = []
-    for group, config in zip(groups, configs, strict=True):
+    for (_, group), config in zip(picked, configs, strict=True):
         profile = db.get(Profile, group.profile_id)
         if profile is None or profile.deleted_at is not None:
             raise unprocessable("schedule", f"group {group.name!r}: its profile was deleted")

@@ -273,6 +273,22 @@ def upload_cycle(post: Callable[..., Any], name: str, seconds: float) -> dict[st
     return doc
 
 
+def fast_run(
+    live: LiveServer, cycle: str, seconds: float, profile: str = "20t", **run: Any
+) -> dict[str, Any]:
+    """Upload the first ``seconds`` of ``slopes`` as ``cycle``, run it fast (``run``: more
+    fields of the request) and wait for its end: the finished run."""
+    hdr = live.headers()
+    upload_cycle(lambda u, **kw: live.http.post(u, headers=hdr, **kw), cycle, seconds)
+    r = live.http.post(
+        "/api/runs",
+        headers=hdr,
+        json={"profile": profile, "cycle": cycle, "pace": "fast", **run},
+    )
+    assert r.status_code == 201, r.text
+    return wait_run(live, r.json()["id"], ("completed", "aborted", "failed"))
+
+
 def wait_run(
     live: LiveServer, run_id: int, states: tuple[str, ...], timeout: float = 120.0
 ) -> dict[str, Any]:

@@ -16,6 +16,7 @@ from server.settings import Settings
 from tests.server.conftest import (
     LiveServer,
     WorkerThread,
+    fast_run,
     free_port,
     upload_cycle,
     wait_for,
@@ -121,13 +122,7 @@ def test_recorded_data_upload_gets_the_model_validation(
     """A run's own CSV export is a valid recording: replaying its drive torques through the
     same bench model reproduces its speeds closely; a recording with a bad column is 422."""
     hdr = live.headers()
-    upload_cycle(lambda u, **kw: live.http.post(u, headers=hdr, **kw), "slopes-1s", 1.0)
-    run = live.http.post(
-        "/api/runs",
-        headers=hdr,
-        json={"profile": "30t", "cycle": "slopes-1s", "pace": "fast", "bench_parameters": "paper"},
-    ).json()
-    done = wait_run(live, run["id"], ("completed", "aborted", "failed"))
+    run = done = fast_run(live, "slopes-1s", 1.0, "30t", bench_parameters="paper")
     assert done["state"] == "completed"
     full = live.http.get(f"/api/runs/{run['id']}/report.csv", headers=hdr).content
     # the test part only: after the cycle the bench ramps to its safe state, which the
@@ -173,11 +168,7 @@ def test_fast_run_stores_every_sample_on_postgresql(settings: Settings, tmp_path
     try:
         wait_for(lambda: server.ctx.hub.links, "the worker to connect")
         hdr = server.headers()
-        upload_cycle(lambda u, **kw: server.http.post(u, headers=hdr, **kw), "slopes-1s", 1.0)
-        run = server.http.post(
-            "/api/runs", headers=hdr, json={"profile": "20t", "cycle": "slopes-1s", "pace": "fast"}
-        ).json()
-        done = wait_run(server, run["id"], ("completed", "aborted", "failed"))
+        run = done = fast_run(server, "slopes-1s", 1.0)
         assert done["state"] == "completed"
         assert done["stored_rows"] == done["samples"] > 500
         rows = server.http.get(
@@ -198,11 +189,8 @@ def test_recorded_mdf4_upload_is_read_by_channel_name(
 ) -> None:
     """The run's own data.mf4 is a valid recording (channels by the CSV's names)."""
     hdr = live.headers()
-    upload_cycle(lambda u, **kw: live.http.post(u, headers=hdr, **kw), "straight-1s", 1.0)
-    run = live.http.post(
-        "/api/runs", headers=hdr, json={"profile": "20t", "cycle": "straight-1s", "pace": "fast"}
-    ).json()
-    assert wait_run(live, run["id"], ("completed", "aborted", "failed"))["state"] == "completed"
+    run = fast_run(live, "straight-1s", 1.0)
+    assert run["state"] == "completed"
     mf4 = live.http.get(f"/api/runs/{run['id']}/data.mf4", headers=hdr).content
     r = live.http.post(
         "/api/recordings",
@@ -231,11 +219,7 @@ def test_series_of_a_time_range_is_stepped_by_the_rows_in_it(
     """What the live page fills its window from when the server has no history: a time
     range of a long run comes back at the resolution asked for, not the run's."""
     hdr = live.headers()
-    upload_cycle(lambda u, **kw: live.http.post(u, headers=hdr, **kw), "slopes-4s", 4.0)
-    run = live.http.post(
-        "/api/runs", headers=hdr, json={"profile": "20t", "cycle": "slopes-4s", "pace": "fast"}
-    ).json()
-    done = wait_run(live, run["id"], ("completed", "aborted", "failed"))
+    run = done = fast_run(live, "slopes-4s", 4.0)
     assert done["state"] == "completed" and done["stored_rows"] > 2000
 
     def series(**params: Any) -> dict[str, Any]:

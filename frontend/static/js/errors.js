@@ -49,6 +49,23 @@ function say(el, text) {
   return true;
 }
 
+/** Run ``action`` when ``form`` is submitted: its errors cleared first, ``button`` (if any)
+ * disabled while it runs, and whatever it throws shown in the form by :func:`showErrors`. */
+export function onSubmit(form, button, action) {
+  form.addEventListener("submit", async (e) => {
+    e.preventDefault();
+    clearErrors(form);
+    if (button) button.disabled = true;
+    try {
+      await action();
+    } catch (err) {
+      showErrors(form, err);
+    } finally {
+      if (button) button.disabled = false;
+    }
+  });
+}
+
 /** Show ``error`` in ``form``: field messages next to their fields, the rest in its
  * ``.form-error`` box. Returns the number of field messages placed. */
 export function showErrors(form, error) {

@@ -9,7 +9,8 @@
 
 import { draw, runFigure } from "./plots.js";
 
-const SERIES = [
+/** The columns the live figure keeps (and the page asks the stored series for). */
+export const SERIES = [
   "t_s",
   "omega_ref_rad_s",
   "omega_act_l_rad_s",
@@ -25,7 +26,15 @@ const MIN_FRAME_MS = 66; // about 15 redraws per second at most
 const MAX_LIVE_MARKERS = 300;
 // buckets of min/max decimation across the window: 2 points each, a point per 2 px or so
 const LIVE_BUCKETS = 300;
-const LINES = [1, 2, 3, 4, 5, 7]; // SERIES drawn as lines (t_s and mu_pct are not)
+// the series drawn as lines: [column, runFigure's key, a speed (rad/s, shown in km/h)]
+const LINES = [
+  ["omega_ref_rad_s", "vRef", true],
+  ["omega_act_l_rad_s", "vL", true],
+  ["omega_act_r_rad_s", "vR", true],
+  ["T_ref_total_Nm", "tRef", false],
+  ["T_act_total_Nm", "tAct", false],
+  ["slope_deg", "slope", false],
+];
 
 class Ring {
   constructor(capacity) {
@@ -46,16 +55,9 @@ class Ring {
     return this.length ? this.data[s][(this.start + this.length - 1) % this.capacity] : NaN;
   }
 
-  /** Plain arrays of the rows with t >= tFrom (NaN as null, for plotly). */
-  window(tFrom) {
-    const out = SERIES.map(() => []);
-    this.each(tFrom, (k) => {
-      for (let s = 0; s < SERIES.length; s += 1) {
-        const v = this.data[s][k];
-        out[s].push(Number.isNaN(v) ? null : v);
-      }
-    });
-    return out;
+  /** Appends every row of ``other``, oldest first. */
+  extend(other) {
+    other.each(-Infinity, (k) => this.push(other.data.map((column) => column[k])));
   }
 
   /** Calls fn(k) with the ring index of every row with t >= tFrom, oldest first. */
@@ -160,10 +162,7 @@ export class LiveFigures {
     const old = this.ring;
     this.windowS = windowS;
     this.ring = new Ring(Math.ceil(windowS * this.hz * 1.5) + 64);
-    if (old) {
-      const rows = old.window(-Infinity);
-      for (let i = 0; i < rows[0].length; i += 1) this.ring.push(rows.map((c) => c[i] ?? NaN));
-    }
+    if (old) this.ring.extend(old);
     this.schedule();
   }
 
@@ -178,8 +177,7 @@ export class LiveFigures {
   prepend(columns, rows) {
     const idx = SERIES.map((name) => columns.indexOf(name));
     if (idx[0] < 0) return;
-    const have = this.ring.window(-Infinity);
-    const firstT = have[0].length ? have[0][0] : Infinity;
+    const firstT = this.ring.length ? this.first() : Infinity;
     const ring = new Ring(this.ring.capacity);
     let lastT = -Infinity;
     for (const row of rows) {
@@ -188,7 +186,7 @@ export class LiveFigures {
       ring.push(idx.map((i) => (i < 0 || row[i] === null ? NaN : row[i])));
       lastT = t;
     }
-    for (let i = 0; i < have[0].length; i += 1) ring.push(have.map((c) => c[i] ?? NaN));
+    ring.extend(this.ring);
     this.ring = ring;
     this.schedule();
   }
@@ -240,30 +238,15 @@ export class LiveFigures {
     const tLast = this.ring.last(0);
     const tFrom = Number.isNaN(tLast) ? 0 : tLast - this.windowS;
     const bucketS = this.windowS / LIVE_BUCKETS;
-    const lines = {};
-    for (const s of LINES) {
-      const scale = s <= 3 ? this.kmh : 1; // rad/s to km/h for the speeds
-      lines[SERIES[s]] = this.ring.minMax(s, tFrom, bucketS, scale);
+    const d = { x: {} }; // every series on times of its own (thinned on its own)
+    for (const [column, key, speed] of LINES) {
+      const line = this.ring.minMax(SERIES.indexOf(column), tFrom, bucketS, speed ? this.kmh : 1);
+      [d[key], d.x[key]] = [line.y, line.x];
     }
     const step = Math.ceil((this.windowS * this.hz) / MAX_LIVE_MARKERS);
     const mu = this.ring.thinned(SERIES.indexOf("mu_pct"), tFrom, step, this.hz);
-    const fig = runFigure(
-      {
-        t: [],
-        vRef: lines.omega_ref_rad_s.y,
-        vL: lines.omega_act_l_rad_s.y,
-        vR: lines.omega_act_r_rad_s.y,
-        tRef: lines.T_ref_total_Nm.y,
-        tAct: lines.T_act_total_Nm.y,
-        slope: lines.slope_deg.y,
-      },
-      { muT: mu.x, muY: mu.y, muNote: step > 1 ? ` — live: 1 sample in ${step}` : "" },
-    );
-    const xs = [lines.omega_ref_rad_s, lines.omega_act_l_rad_s, lines.omega_act_r_rad_s, lines.T_ref_total_Nm, lines.T_act_total_Nm];
-    xs.forEach((line, i) => {
-      fig.data[i].x = line.x;
-    });
-    fig.data[6].x = lines.slope_deg.x;
+    [d.mu, d.x.mu] = [mu.y, mu.x];
+    const fig = runFigure(d, { muNote: step > 1 ? ` — live: 1 sample in ${step}` : "" });
     const x0 = Math.max(0, tFrom);
     fig.layout.xaxis.range = [x0, x0 + this.windowS];
     fig.layout.xaxis.autorange = false;

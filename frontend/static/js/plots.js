@@ -116,22 +116,24 @@ const RUN_ROWS = [
 
 /** One figure of a run: the three views of Fig. 11 and the slope, stacked on one shared
  * time axis (one hover reads every view at a time; zoom and pan move them together).
- * ``d`` holds column arrays {t, vRef, vL, vR, tRef, tAct, mu, slope} (speeds in km/h);
- * ``muT``/``muY`` (optional) are the mu markers when they are thinned out of ``t``/``mu``;
+ * ``d`` holds column arrays {t, vRef, vL, vR, tRef, tAct, mu, slope} (speeds in km/h) on
+ * the times ``t``, or on times of their own in ``d.x`` ({vRef: [...], ...}: a series
+ * thinned on its own, as the live window is);
  * ``stopFrom`` (optional, s): where the run stopped emulating (the rest is the ramp to the
  * safe state, shaded: its reference values are no load emulation).
  * One figure, not four: a live redraw costs plotly one layout pass instead of four. */
-export function runFigure(d, { muT = d.t, muY = d.mu, muNote = "", stopFrom = null } = {}) {
+export function runFigure(d, { muNote = "", stopFrom = null } = {}) {
   const k = fontScale();
+  const x = (key) => d.x?.[key] ?? d.t;
   const dashed = (color) => ({ line: { color, width: 1.6, dash: "dash" } });
   const data = [
-    line("speed reference", d.t, d.vRef, COLORS.reference, { ...dashed(COLORS.reference), legend: "legend" }),
-    line("actual left", d.t, d.vL, COLORS.left, { legend: "legend" }),
-    line("actual right", d.t, d.vR, COLORS.right, { legend: "legend" }),
-    line("load reference", d.t, d.tRef, COLORS.reference, { ...dashed(COLORS.reference), yaxis: "y2", legend: "legend2" }),
-    line("actual load", d.t, d.tAct, COLORS.actual, { yaxis: "y2", legend: "legend2" }),
-    { type: "scatter", mode: "markers", name: "μ", x: muT, y: muY, yaxis: "y3", showlegend: false, marker: { color: COLORS.left, size: 3.5 } },
-    line("slope", d.t, d.slope, COLORS.slope, { yaxis: "y4", showlegend: false, line: { color: COLORS.slope, width: 1.6, shape: "hv" } }),
+    line("speed reference", x("vRef"), d.vRef, COLORS.reference, { ...dashed(COLORS.reference), legend: "legend" }),
+    line("actual left", x("vL"), d.vL, COLORS.left, { legend: "legend" }),
+    line("actual right", x("vR"), d.vR, COLORS.right, { legend: "legend" }),
+    line("load reference", x("tRef"), d.tRef, COLORS.reference, { ...dashed(COLORS.reference), yaxis: "y2", legend: "legend2" }),
+    line("actual load", x("tAct"), d.tAct, COLORS.actual, { yaxis: "y2", legend: "legend2" }),
+    { type: "scatter", mode: "markers", name: "μ", x: x("mu"), y: d.mu, yaxis: "y3", showlegend: false, marker: { color: COLORS.left, size: 3.5 } },
+    line("slope", x("slope"), d.slope, COLORS.slope, { yaxis: "y4", showlegend: false, line: { color: COLORS.slope, width: 1.6, shape: "hv" } }),
   ];
   const base = layout("", "", { hoversubplots: "axis", showlegend: true });
   const lay = {
@@ -159,7 +161,7 @@ export function runFigure(d, { muT = d.t, muY = d.mu, muNote = "", stopFrom = nu
       font: { size: Math.round(14 * k) },
     });
   });
-  const tEnd = d.t.length ? d.t[d.t.length - 1] : null;
+  const tEnd = d.t?.length ? d.t[d.t.length - 1] : null;
   if (stopFrom !== null && tEnd !== null && tEnd > stopFrom) {
     lay.shapes.push({ type: "rect", xref: "x", yref: "paper", x0: stopFrom, x1: tEnd, y0: 0, y1: RUN_ROWS[0].domain[1], fillcolor: "rgba(107, 114, 128, 0.12)", line: { width: 0 }, layer: "below" });
     lay.annotations.push({ xref: "x", yref: "paper", x: stopFrom, y: 0.99 * RUN_ROWS[0].domain[1], xanchor: "left", yanchor: "top", showarrow: false, text: "stop: ramp to the safe state (not emulation)", font: { size: Math.round(11 * k), color: "#4b5563" } });

@@ -3,7 +3,7 @@
 
 import { post } from "../api.js";
 import { ago, field, h, mount, num } from "../dom.js";
-import { clearErrors, showErrors } from "../errors.js";
+import { onSubmit } from "../errors.js";
 import { can, refreshBenches, store, subscribe } from "../store.js";
 
 export async function render(main) {
@@ -65,21 +65,15 @@ function registerForm() {
     h("div", { class: "actions" }, h("button", { type: "submit" }, "Register")),
     result,
   );
-  form.addEventListener("submit", async (e) => {
-    e.preventDefault();
-    clearErrors(form);
-    try {
-      const b = await post("/api/benches", { name: name.value, description: description.value });
-      mount(
-        result,
-        h("p", {}, `Bench ${b.name} registered. Its token (shown once — copy it now):`),
-        h("pre", {}, b.token),
-        h("p", { class: "hint" }, `Start its worker with: ddtv controller --server ws://${location.host}/ws/bench --token <token>`),
-      );
-      refreshBenches();
-    } catch (err) {
-      showErrors(form, err);
-    }
+  onSubmit(form, null, async () => {
+    const b = await post("/api/benches", { name: name.value, description: description.value });
+    mount(
+      result,
+      h("p", {}, `Bench ${b.name} registered. Its token (shown once — copy it now):`),
+      h("pre", {}, b.token),
+      h("p", { class: "hint" }, `Start its worker with: ddtv controller --server ws://${location.host}/ws/bench --token <token>`),
+    );
+    refreshBenches();
   });
   return form;
 }

@@ -3,7 +3,7 @@
 
 import { api, del, get } from "../api.js";
 import { duration, field, h, mount, num, toast, when } from "../dom.js";
-import { clearErrors, showErrors } from "../errors.js";
+import { onSubmit } from "../errors.js";
 import { COLORS, layout, line, plot, purge } from "../plots.js";
 import { params, setParams } from "../router.js";
 import { can } from "../store.js";
@@ -123,24 +123,15 @@ function uploadForm(onDone) {
   file.addEventListener("change", () => {
     if (!name.value && file.files[0]) name.value = file.files[0].name.replace(/\.csv$/i, "").replace(/[^A-Za-z0-9 ._()+-]/g, "-");
   });
-  form.addEventListener("submit", async (e) => {
-    e.preventDefault();
-    clearErrors(form);
+  onSubmit(form, submit, async () => {
     const body = new FormData();
     body.set("name", name.value);
     body.set("description", description.value);
     if (file.files[0]) body.set("file", file.files[0]);
-    submit.disabled = true;
-    try {
-      const created = await api("POST", "/api/cycles", body);
-      toast(`Cycle ${created.name} uploaded (${created.n_samples} samples, ${duration(created.duration_s)}).`, "info");
-      form.reset();
-      await onDone(created);
-    } catch (err) {
-      showErrors(form, err);
-    } finally {
-      submit.disabled = false;
-    }
+    const created = await api("POST", "/api/cycles", body);
+    toast(`Cycle ${created.name} uploaded (${created.n_samples} samples, ${duration(created.duration_s)}).`, "info");
+    form.reset();
+    await onDone(created);
   });
   return form;
 }

@@ -3,7 +3,7 @@
 
 import { ApiError, del, get, post, put } from "../api.js";
 import { debounce, field, h, mount, num, toast, when } from "../dom.js";
-import { clearErrors, showErrors } from "../errors.js";
+import { clearErrors, onSubmit, showErrors } from "../errors.js";
 import { layout, plot, purge } from "../plots.js";
 import { params, setParams } from "../router.js";
 import { can } from "../store.js";
@@ -191,19 +191,11 @@ function profileEditor(profile, profiles, onSaved) {
   const onInput = debounce(updateEri, 300);
   form.addEventListener("input", onInput);
 
-  form.addEventListener("submit", async (e) => {
-    e.preventDefault();
+  onSubmit(form, submit, async () => {
     onInput.cancel();
-    submit.disabled = true;
-    try {
-      const saved = profile ? await put(`/api/profiles/${profile.id}`, doc()) : await post("/api/profiles", doc());
-      toast(`Profile ${saved.name} saved (version ${saved.version}).`, "info");
-      onSaved(saved);
-    } catch (err) {
-      showErrors(form, err);
-    } finally {
-      submit.disabled = false;
-    }
+    const saved = profile ? await put(`/api/profiles/${profile.id}`, doc()) : await post("/api/profiles", doc());
+    toast(`Profile ${saved.name} saved (version ${saved.version}).`, "info");
+    onSaved(saved);
   });
   remove.addEventListener("click", async () => {
     if (!confirm(`Delete profile ${profile.name}? Runs that used it keep their version.`)) return;

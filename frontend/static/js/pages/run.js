@@ -3,7 +3,7 @@
 
 import { get, post } from "../api.js";
 import { ACTIVE, debounce, duration, h, mount, num, stateBadge, toast, verdictBadge, when } from "../dom.js";
-import { LiveFigures } from "../livefig.js";
+import { LiveFigures, SERIES } from "../livefig.js";
 import { describeSocket, LiveSocket } from "../live.js";
 import { columnsFrom, draw, purge, runFigure } from "../plots.js";
 import { params, setParams } from "../router.js";
@@ -21,7 +21,7 @@ const LIMIT_LABELS = {
   command_slope_nm_s: ["Command slope", "N·m/s"],
 };
 const LEVELS = ["ok", "warn", "stop", "estop"];
-const FIG_COLUMNS = "t_s,omega_ref_rad_s,omega_act_l_rad_s,omega_act_r_rad_s,T_ref_total_Nm,T_act_total_Nm,mu_pct,slope_deg";
+const FIG_COLUMNS = SERIES.join(",");
 
 export async function render(main, [idText]) {
   const id = Number(idText);
@@ -181,7 +181,8 @@ function startLive(ui, run, radiusM, { onEnd, onState }) {
   let backfilling = false;
   const backfill = async () => {
     if (backfilling || !run.stored_rows) return;
-    const newest = Number.isNaN(figures.latest("t_s")) ? run.stored_rows / 500 : figures.latest("t_s");
+    const hz = run.reproduction?.bench_parameters?.sample_rate_hz ?? 500;
+    const newest = Number.isNaN(figures.latest("t_s")) ? run.stored_rows / hz : figures.latest("t_s");
     const from = Math.max(0, newest - figures.windowS);
     const first = Number.isNaN(figures.first()) ? newest : figures.first();
     if (first - from < 1) return; // the window is (nearly) all there

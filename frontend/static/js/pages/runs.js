@@ -4,7 +4,7 @@
 import { get, post, query } from "../api.js";
 import { field, h, mount, stateBadge, verdictBadge, when } from "../dom.js";
 import { benchParameters, CONTROLLERS, nameOptions, select } from "../controls.js";
-import { clearErrors, showErrors } from "../errors.js";
+import { clearErrors, onSubmit, showErrors } from "../errors.js";
 import { navigate, params, setParams } from "../router.js";
 import { can } from "../store.js";
 
@@ -170,26 +170,17 @@ function newRunForm(profiles, cycles, benches) {
     h("p", { class: "form-error", hidden: true }),
     h("div", { class: "actions" }, submit),
   );
-  form.addEventListener("submit", async (e) => {
-    e.preventDefault();
-    clearErrors(form);
-    submit.disabled = true;
-    try {
-      const body = {
-        profile: profile.value,
-        cycle: cycle.value,
-        pace: paceFast.checked ? "fast" : "realtime",
-        bench_parameters: params_.value(),
-        controller: controller.value,
-      };
-      if (bench.value) body.bench = bench.value;
-      const run = await post("/api/runs", body);
-      navigate(`/runs/${run.id}`);
-    } catch (err) {
-      showErrors(form, err);
-    } finally {
-      submit.disabled = false;
-    }
+  onSubmit(form, submit, async () => {
+    const body = {
+      profile: profile.value,
+      cycle: cycle.value,
+      pace: paceFast.checked ? "fast" : "realtime",
+      bench_parameters: params_.value(),
+      controller: controller.value,
+    };
+    if (bench.value) body.bench = bench.value;
+    const run = await post("/api/runs", body);
+    navigate(`/runs/${run.id}`);
   });
   return form;
 }

@@ -4,7 +4,7 @@
 import { del, get, post, put } from "../api.js";
 import { duration, field, h, mount, toast } from "../dom.js";
 import { benchParameters, CONTROLLERS, METRICS, nameOptions, OPS, select } from "../controls.js";
-import { clearErrors, showErrors } from "../errors.js";
+import { onSubmit, showErrors } from "../errors.js";
 import { params, setParams } from "../router.js";
 import { can } from "../store.js";
 import { campaignCard } from "./dashboard.js";
@@ -152,22 +152,13 @@ function startPanel(schedule, ctx, onStarted) {
     h("div", { class: "actions" }, submit),
     result,
   );
-  form.addEventListener("submit", async (e) => {
-    e.preventDefault();
-    clearErrors(form);
-    submit.disabled = true;
-    try {
-      const body = { pace: fast.checked ? "fast" : "realtime" };
-      if (bench.value) body.bench = bench.value;
-      if (chosen().length !== schedule.groups.length) body.groups = picks.filter((p) => p.checked).map((p) => Number(p.value));
-      const started = await post(`/api/schedules/${schedule.id}/start`, body);
-      mount(result, `Campaign ${started.campaign_id} queued: runs `, started.run_ids.map((id, i) => [i ? ", " : "", h("a", { href: `/runs/${id}` }, String(id))]), ".");
-      onStarted(started);
-    } catch (err) {
-      showErrors(form, err);
-    } finally {
-      submit.disabled = false;
-    }
+  onSubmit(form, submit, async () => {
+    const body = { pace: fast.checked ? "fast" : "realtime" };
+    if (bench.value) body.bench = bench.value;
+    if (chosen().length !== schedule.groups.length) body.groups = picks.filter((p) => p.checked).map((p) => Number(p.value));
+    const started = await post(`/api/schedules/${schedule.id}/start`, body);
+    mount(result, `Campaign ${started.campaign_id} queued: runs `, started.run_ids.map((id, i) => [i ? ", " : "", h("a", { href: `/runs/${id}` }, String(id))]), ".");
+    onStarted(started);
   });
   return form;
 }
@@ -228,31 +219,16 @@ function scheduleForm(schedule, ctx, editable, onSaved) {
     editable ? h("div", { class: "actions" }, addGroup, submit, schedule ? remove : null) : h("p", { class: "muted" }, "Viewers can look but not edit or start."),
   );
   drawGroups();
-  form.addEventListener("submit", async (e) => {
-    e.preventDefault();
-    clearErrors(form);
-    let body;
-    try {
-      syncAll();
-      body = {
-        name: name.value,
-        description: description.value,
-        groups: editors.map((ed) => ed.payload()),
-      };
-    } catch (err) {
-      showErrors(form, err);
-      return;
-    }
-    submit.disabled = true;
-    try {
-      const saved = schedule ? await put(`/api/schedules/${schedule.id}`, body) : await post("/api/schedules", body);
-      toast(`Schedule ${saved.name} saved.`, "info");
-      onSaved(saved);
-    } catch (err) {
-      showErrors(form, err);
-    } finally {
-      submit.disabled = false;
-    }
+  onSubmit(form, submit, async () => {
+    syncAll();
+    const body = {
+      name: name.value,
+      description: description.value,
+      groups: editors.map((ed) => ed.payload()),
+    };
+    const saved = schedule ? await put(`/api/schedules/${schedule.id}`, body) : await post("/api/schedules", body);
+    toast(`Schedule ${saved.name} saved.`, "info");
+    onSaved(saved);
   });
   remove.addEventListener("click", async () => {
     if (!confirm(`Delete schedule ${schedule.name}?`)) return;

@@ -4,7 +4,7 @@
 import { api, get, query } from "../api.js";
 import { field, h, mount, num, share, when } from "../dom.js";
 import { benchParameters, nameOptions, select } from "../controls.js";
-import { clearErrors, showErrors } from "../errors.js";
+import { onSubmit } from "../errors.js";
 import { COLORS, layout, line, plot, purge } from "../plots.js";
 import { params, setParams } from "../router.js";
 import { can } from "../store.js";
@@ -110,24 +110,15 @@ function uploadForm(profiles, onDone) {
     h("p", { class: "form-error", hidden: true }),
     h("div", { class: "actions" }, submit),
   );
-  form.addEventListener("submit", async (e) => {
-    e.preventDefault();
-    clearErrors(form);
-    submit.disabled = true;
-    try {
-      const body = new FormData();
-      if (file.files[0]) body.set("file", file.files[0]);
-      body.set("profile", profile.value);
-      const bp = bench.value();
-      body.set("bench_parameters", typeof bp === "string" ? bp : JSON.stringify(bp));
-      if (name.value) body.set("name", name.value);
-      const created = await api("POST", "/api/recordings", body);
-      await onDone(created);
-    } catch (err) {
-      showErrors(form, err);
-    } finally {
-      submit.disabled = false;
-    }
+  onSubmit(form, submit, async () => {
+    const body = new FormData();
+    if (file.files[0]) body.set("file", file.files[0]);
+    body.set("profile", profile.value);
+    const bp = bench.value();
+    body.set("bench_parameters", typeof bp === "string" ? bp : JSON.stringify(bp));
+    if (name.value) body.set("name", name.value);
+    const created = await api("POST", "/api/recordings", body);
+    await onDone(created);
   });
   return form;
 }
