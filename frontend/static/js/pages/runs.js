@@ -44,9 +44,14 @@ export async function render(main) {
   const selected = new Set();
   const compareButton = h("button", { type: "button", class: "secondary", disabled: true }, "Compare selected");
   compareButton.addEventListener("click", () => navigate(`/compare?runs=${[...selected].join(",")}`));
-  const listEl = h("div", { class: "table-wrap" });
+  const listEl = h("div", { class: "table-wrap", "data-testid": "run-history", "aria-busy": "true" });
+  // Each load supersedes the ones before it: a slow answer to an earlier filter must not
+  // replace the list of a later one (nor drop what was ticked on it).
+  let loads = 0;
 
   const load = async () => {
+    const seq = ++loads;
+    listEl.setAttribute("aria-busy", "true");
     const q = {
       profile: filters.profile.value,
       schedule: filters.schedule.value,
@@ -65,10 +70,13 @@ export async function render(main) {
     clearErrors(filterForm);
     try {
       const runs = await get(`/api/runs${query(q)}`);
+      if (seq !== loads) return;
       renderList(listEl, runs, selected, compareButton);
     } catch (err) {
+      if (seq !== loads) return;
       showErrors(filterForm, err);
     }
+    listEl.setAttribute("aria-busy", "false");
   };
   filterForm.addEventListener("submit", (e) => {
     e.preventDefault();
@@ -91,7 +99,9 @@ function renderList(el, runs, selected, compareButton) {
     compareButton.disabled = selected.size < 2;
     compareButton.textContent = `Compare selected (${selected.size})`;
   };
-  selected.clear();
+  // a run stays selected while the filters still list it
+  const listed = new Set(runs.map((r) => r.id));
+  for (const id of [...selected]) if (!listed.has(id)) selected.delete(id);
   update();
   mount(
     el,
@@ -105,9 +115,10 @@ function renderList(el, runs, selected, compareButton) {
         runs.length
           ? runs.map((r) => {
               const box = h("input", { type: "checkbox", "aria-label": `Select run ${r.id} to compare` });
+              box.checked = selected.has(r.id);
               const tr = h(
                 "tr",
-                { "data-run": r.id },
+                { "data-run": r.id, class: box.checked ? "selected" : null },
                 h("td", {}, box),
                 h("td", {}, h("a", { href: `/runs/${r.id}` }, `Run ${r.id}`)),
                 h("td", {}, when(r.created_at)),
