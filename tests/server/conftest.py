@@ -134,7 +134,21 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
-class LiveServer:
+class Local:
+    """A server listening on ``port`` of this machine: its HTTP and bench websocket URLs."""
+
+    port: int
+
+    @property
+    def url(self) -> str:
+        return f"http://127.0.0.1:{self.port}"
+
+    @property
+    def ws_url(self) -> str:
+        return f"ws://127.0.0.1:{self.port}/ws/bench"
+
+
+class LiveServer(Local):
     """uvicorn serving the app in a thread, on a free port."""
 
     def __init__(self, settings: Settings) -> None:
@@ -151,14 +165,6 @@ class LiveServer:
         )
         self.server = uvicorn.Server(config)
         self.thread = threading.Thread(target=self.server.run, name="test-uvicorn", daemon=True)
-
-    @property
-    def url(self) -> str:
-        return f"http://127.0.0.1:{self.port}"
-
-    @property
-    def ws_url(self) -> str:
-        return f"ws://127.0.0.1:{self.port}/ws/bench"
 
     def start(self) -> LiveServer:
         self.thread.start()

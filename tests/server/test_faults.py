@@ -39,6 +39,7 @@ from server.db.runstore import read_rows
 from server.settings import Settings
 from tests.server.conftest import (
     LiveServer,
+    Local,
     WorkerThread,
     free_port,
     upload_cycle,
@@ -135,20 +136,12 @@ def start_worker(ws_url: str, token: str, name: str, runs_dir: Path, log: Path) 
     )
 
 
-class ServerProc:
+class ServerProc(Local):
     """``ddtv serve`` on a fixed port and data directory, killed and restarted at will."""
 
     def __init__(self, port: int, data_dir: Path, log: Path) -> None:
         self.port, self.data_dir, self.log = port, data_dir, log
         self.proc: Proc | None = None
-
-    @property
-    def url(self) -> str:
-        return f"http://127.0.0.1:{self.port}"
-
-    @property
-    def ws_url(self) -> str:
-        return f"ws://127.0.0.1:{self.port}/ws/bench"
 
     def start(self, token: str) -> ServerProc:
         self.proc = Proc(
