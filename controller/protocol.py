@@ -93,6 +93,7 @@ from pydantic import (
 
 from controller.control.records import LAWS
 from controller.data.errors import first_problem
+from controller.vocabulary import Pace
 
 PROTOCOL_VERSION = 1
 
@@ -103,7 +104,6 @@ Reason = Literal["operator", "e-stop", "limit", "fault", "lost link"]
 RunStateName = Literal["queued", "running", "stopping", "estop", "completed", "aborted", "failed"]
 EndStatus = Literal["completed", "aborted", "failed"]
 AlarmLevel = Literal["warn", "stop", "estop"]
-Pace = Literal["realtime", "fast"]
 
 RunId = Annotated[str, Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]{0,127}$")]
 """A run's id, also its directory name on the worker: letters, digits, ``.``, ``_``, ``-``."""
@@ -231,7 +231,7 @@ class Start(_Message):
     bench: dict[str, Any]
     cycle: CycleSpec
     controller: str = "speed-tracking"
-    pace: Pace = "realtime"
+    pace: Pace = Pace.REALTIME
     initial_speed_kmh: Annotated[float, Field(ge=-150, le=150, allow_inf_nan=False)] | None = None
 
     @field_validator("controller")

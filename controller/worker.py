@@ -82,6 +82,7 @@ from controller.protocol import (
     encode,
     rows_to_json,
 )
+from controller.procs import start_fork_server
 from controller.rt.engine import Outcome, RunEngine
 from controller.rt.recorder import RUN_FILE_COLUMNS
 
@@ -427,6 +428,11 @@ class Worker:
         self.bench_name = bench_name
         self._backend_factory = backend_factory
         self.capabilities = json_safe(self._probe_capabilities(backend_factory))
+        # the loop's and the simulated bench's fork server, with the core compiled: the
+        # first run pays no compilation inside its loop
+        warm_s = await asyncio.to_thread(start_fork_server)
+        log.info("fork server ready in %.2f s (the emulation core compiled)", warm_s)
+        self.capabilities["startup_s"] = round(warm_s, 3)
         watch = asyncio.create_task(self._watch_link(), name="ddtv-link-watch")
         delay = self.backoff_initial_s
         try:

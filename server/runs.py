@@ -41,7 +41,7 @@ class RunCreate(BaseModel):
 
     profile: str | int = Field(description="profile name or id")
     cycle: str | int = Field(description="cycle name or id")
-    pace: str = Field("realtime", pattern="^(realtime|fast)$")
+    pace: str = Field("realtime", pattern="^(realtime|lockstep|fast)$")
     bench: str | int | None = Field(
         None, description="bench name or id (default: the only or an idle one)"
     )

@@ -17,15 +17,35 @@ from typing import Any
 
 import can
 
+from controller.data.signals import DEMAND_ZERO
 from controller.hw import codec
-from controller.hw.interface import BenchBackend, Readings, RunSetup
+from controller.hw.interface import (
+    COUNTER_MOD,
+    DRIVE_OFF,
+    SIDES,
+    BenchBackend,
+    Readings,
+    RunSetup,
+)
+from controller.vocabulary import Pace
 
 log = logging.getLogger("ddtv.hw")
 
 DEFAULT_BITRATE = 1_000_000
-COUNTER_MOD = 16
-SIDES = ("L", "R")
 LOG_QUEUE_FRAMES = 200_000
+REST_RAD_S = 0.05
+"""Below this (rad/s) a shaft counts as at rest for the survivor's stop path."""
+SAFE_STATE_PERIOD_S = 0.002
+
+
+def send_frames(bus: can.BusABC, msgs: list[can.Message]) -> None:
+    """Send ``msgs`` in order: in one datagram on a bus that batches (``ddtv_unix``)."""
+    batch = getattr(bus, "send_batch", None)
+    if batch is not None and len(msgs) > 1:
+        batch(msgs)
+    else:
+        for msg in msgs:
+            bus.send(msg)
 
 
 class CanLog:
@@ -68,7 +88,7 @@ class CanBackend(BenchBackend):
         channel: str | None = None,
         bitrate: int = DEFAULT_BITRATE,
         config_file: str | None = None,
-        pace: str = "realtime",
+        pace: Pace = Pace.REALTIME,
         log_path: Path | None = None,
     ) -> None:
         self.config: dict[str, Any] = dict(
@@ -80,7 +100,9 @@ class CanBackend(BenchBackend):
             self.config["channel"] = channel
         self.config.setdefault("bitrate", bitrate)
         self.bitrate = int(self.config["bitrate"])
-        self.pace = pace
+        self.pace = Pace(pace)
+        if self.pace not in self.paces:
+            raise ValueError(f"pace {self.pace!r}: this bench runs at {', '.join(self.paces)}")
         self.log_path = log_path
         self.bus: can.BusABC | None = None
         self.can_log: CanLog | None = None
@@ -119,7 +141,7 @@ class CanBackend(BenchBackend):
             "bitrate_bps": self.bitrate,
             "bus_load": load,
             "bus_load_warning": load > codec.BUS_LOAD_WARNING,
-            "paces": ["realtime"] if self.name == "can" else ["realtime", "fast"],
+            "paces": [str(p) for p in self.paces],
             "sides": 2,
         }
 
@@ -133,7 +155,7 @@ class CanBackend(BenchBackend):
                 100 * codec.BUS_LOAD_WARNING,
             )
         self.bus = self._make_bus()
-        if self.log_path is not None:
+        if self.log_path is not None and self.frame_sink is None:
             self.can_log = CanLog(self.log_path)
         first = self.read(-1, 0.5)
         if first is None:
@@ -144,33 +166,95 @@ class CanBackend(BenchBackend):
         return can.Bus(**self.config)
 
     def send_demand(self, k: int, mode: tuple[int, int], value: tuple[float, float]) -> None:
-        for i, side in enumerate(SIDES):
-            self._send(
-                f"DriverDemand_{side}",
-                {"DemandValue": value[i], "DemandMode": mode[i], "Counter": k % COUNTER_MOD},
+        self._send(
+            *(
+                (
+                    f"DriverDemand_{side}",
+                    {"DemandValue": value[i], "DemandMode": mode[i], "Counter": k % COUNTER_MOD},
+                )
+                for i, side in enumerate(SIDES)
             )
+        )
 
     def send_command(self, k: int, torque_nm: tuple[float, float], enable: bool) -> None:
         counter = k % COUNTER_MOD
-        for i, side in enumerate(SIDES):
-            self._send(
-                f"DynoTorqueCmd_{side}",
-                {"TorqueCmd": torque_nm[i], "DriveEnable": int(enable), "Counter": counter},
+        self._send(
+            *(
+                (
+                    f"DynoTorqueCmd_{side}",
+                    {"TorqueCmd": torque_nm[i], "DriveEnable": int(enable), "Counter": counter},
+                )
+                for i, side in enumerate(SIDES)
             )
+        )
         self._sent_ns[counter] = time.perf_counter_ns()
 
     def send_estop(self) -> None:
-        self._send("BenchEStop", {"EStopActive": 1, "Counter": self._estop_counter.next()})
+        self._send(("BenchEStop", {"EStopActive": 1, "Counter": self._estop_counter.next()}))
 
     def heartbeat(self, run_state: int) -> None:
-        self._send("Heartbeat_Ctrl", {"AliveCounter": self._alive.next(), "RunState": run_state})
+        self._send(("Heartbeat_Ctrl", {"AliveCounter": self._alive.next(), "RunState": run_state}))
 
-    def bench_alive(self, timeout_s: float = 0.1) -> bool:
-        return time.perf_counter_ns() - self._bench_heartbeat_ns < timeout_s * 1e9
+    def bring_to_safe_state(self, timeout_s: float) -> bool:
+        """On a bus of its own: e-stop, zero demand and torque off every 2 ms until both
+        drives report off at rest (``DriveFeedback``), or ``timeout_s`` passes."""
+        bus = self._make_bus()
+        estop = codec.AliveCounter.for_signal("BenchEStop", "Counter")
+        status = [-1, -1]
+        speed = [float("inf"), float("inf")]
+        deadline = time.monotonic() + timeout_s
+        k = 0
+        try:
+            while time.monotonic() < deadline:
+                frames: list[tuple[str, dict[str, float | int]]] = [
+                    ("BenchEStop", {"EStopActive": 1, "Counter": estop.next()})
+                ]
+                for side in SIDES:
+                    frames.append(
+                        (
+                            f"DriverDemand_{side}",
+                            {"DemandValue": 0.0, "DemandMode": DEMAND_ZERO, "Counter": k},
+                        )
+                    )
+                    frames.append(
+                        (
+                            f"DynoTorqueCmd_{side}",
+                            {"TorqueCmd": 0.0, "DriveEnable": 0, "Counter": k},
+                        )
+                    )
+                for name, signals in frames:
+                    bus.send(
+                        can.Message(
+                            arbitration_id=codec.frame_id(name),
+                            is_extended_id=False,
+                            data=codec.encode(name, signals),
+                        )
+                    )
+                k = (k + 1) % COUNTER_MOD
+                until = time.monotonic() + SAFE_STATE_PERIOD_S
+                while (left := until - time.monotonic()) > 0:
+                    msg = bus.recv(left)
+                    if msg is None:
+                        break
+                    try:
+                        name, sig = codec.decode(msg.arbitration_id, bytes(msg.data))
+                    except codec.FrameError:
+                        continue
+                    if name.startswith("DriveFeedback_"):
+                        i = SIDES.index(name[-1])
+                        status[i] = int(sig["DriveStatus"])
+                        speed[i] = float(sig["ActualSpeed"])
+                if all(s == DRIVE_OFF for s in status) and all(abs(w) < REST_RAD_S for w in speed):
+                    log.warning("survivor stop path: drives off at rest")
+                    return True
+            log.error("survivor stop path: drives not confirmed off within %.1f s", timeout_s)
+            return False
+        finally:
+            bus.shutdown()
 
     def read(self, k: int, timeout_s: float) -> Readings | None:
         deadline = time.perf_counter_ns() + int(timeout_s * 1e9)
-        want = None if (self.pace != "fast" or k < 0) else k % COUNTER_MOD
+        want = None if (self.pace != Pace.LOCKSTEP or k < 0) else k % COUNTER_MOD
         while True:
             if want is not None and self._complete(want):
                 break
@@ -188,7 +272,6 @@ class CanBackend(BenchBackend):
         return self._readings()
 
     def latest(self) -> Readings | None:
-        """The newest values received, fresh or not (None before any sensor frame)."""
         if self.bus is not None:
             while (msg := self._recv(0.0)) is not None:
                 self._handle(msg)
@@ -206,23 +289,34 @@ class CanBackend(BenchBackend):
 
     # --- frames ---------------------------------------------------------------------------
 
-    def _send(self, name: str, signals: dict[str, float | int]) -> None:
+    def _send(self, *frames: tuple[str, dict[str, float | int]]) -> None:
+        """Encode and send ``frames`` (message name, signals), in one go where the bus can."""
         assert self.bus is not None, "backend not open"
-        msg = can.Message(
-            arbitration_id=codec.frame_id(name),
-            is_extended_id=False,
-            data=codec.encode(name, signals),
-            timestamp=time.time(),
-        )
-        self.bus.send(msg)
-        if self.can_log is not None:
-            self.can_log.put(msg)
+        now = time.time()
+        msgs = [
+            can.Message(
+                arbitration_id=codec.frame_id(name),
+                is_extended_id=False,
+                data=codec.encode(name, signals),
+                timestamp=now,
+            )
+            for name, signals in frames
+        ]
+        send_frames(self.bus, msgs)
+        for msg in msgs:
+            if self.frame_sink is not None:
+                self.frame_sink(msg.timestamp, msg.arbitration_id, msg.data, False)
+            elif self.can_log is not None:
+                self.can_log.put(msg)
 
     def _recv(self, timeout_s: float) -> can.Message | None:
         assert self.bus is not None, "backend not open"
         msg: can.Message | None = self.bus.recv(timeout_s)
-        if msg is not None and self.can_log is not None:
-            self.can_log.put(msg)
+        if msg is not None:
+            if self.frame_sink is not None:
+                self.frame_sink(msg.timestamp, msg.arbitration_id, msg.data, True)
+            elif self.can_log is not None:
+                self.can_log.put(msg)
         return msg
 
     def _complete(self, want: int | None) -> bool:

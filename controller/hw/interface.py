@@ -1,20 +1,31 @@
 """The bench interface: what the control loop needs of the hardware, and nothing more.
 
 Backends are chosen by name (:func:`open_backend`): ``sim`` (the default: simulated drives,
-sensors and vehicle drive speaking the bench's CAN messages over python-can's ``virtual``
-interface) and ``can`` (any python-can interface and channel). The loop calls the same five
-methods whichever it is; nothing outside this package knows which backend runs.
+sensors and vehicle drive in a process of their own, speaking the bench's CAN messages over
+a bus that crosses processes, :mod:`controller.hw.unixbus`) and ``can`` (any python-can
+interface and channel). Nothing outside this package knows which backend runs.
+
+A backend object lives in two processes. In the worker's process it is the bench: it is
+asked to :meth:`~BenchBackend.prepare` a run (the simulator starts its hardware's process
+there), whether the bench is still there (:meth:`~BenchBackend.bench_lost`), and to bring
+the bench to its safe state when the loop's process died
+(:meth:`~BenchBackend.bring_to_safe_state`). A copy goes to the loop's process (it pickles),
+which opens it and calls the frame methods (:meth:`~BenchBackend.open`,
+:meth:`~BenchBackend.read`, the ``send_*`` methods, :meth:`~BenchBackend.heartbeat`).
 """
 
 from __future__ import annotations
 
 import importlib
 from abc import ABC, abstractmethod
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 from controller.data.bench import BenchConfig
+from controller.data.errors import InputError
 from controller.data.profile import VehicleProfile
+from controller.vocabulary import Pace, RunStateCode
 
 BACKENDS: dict[str, str] = {
     "sim": "controller.hw.sim_backend:SimBackend",
@@ -22,11 +33,18 @@ BACKENDS: dict[str, str] = {
 }
 """Backend name -> ``module:Class``, imported on first use."""
 
-RUN_STATE = {"idle": 0, "running": 1, "stopping": 2, "estop": 3, "fault": 4}
+RUN_STATE = {code.name.lower(): int(code) for code in RunStateCode}
 """Heartbeat ``RunState`` / ``BenchState`` values (the DBC's value table)."""
 
 DRIVE_OFF, DRIVE_READY, DRIVE_RUNNING, DRIVE_FAULT, DRIVE_WATCHDOG = 0, 1, 2, 3, 4
-DRIVE_STATUS = {0: "off", 1: "ready", 2: "running", 3: "fault", 4: "watchdog"}
+"""The drives' ``DriveStatus`` (the DBC's value table)."""
+COUNTER_MOD = 16
+"""Frame counters run modulo 16 (the DBC's 4-bit ``Counter`` signals)."""
+SIDES = ("L", "R")
+"""Message name suffixes of the two sides (index 0 left, 1 right)."""
+FrameSink = Callable[[float, int, bytes | bytearray, bool], None]
+"""``sink(timestamp_s, arbitration_id, data, received)``: where a backend reports every frame
+it sends and receives, for the run's CAN log."""
 
 
 @dataclass(frozen=True)
@@ -58,14 +76,33 @@ class RunSetup:
     initial_speed_rad_s: float
     initial_drive_torque_nm: tuple[float, float]
     replay: bool
-    pace: str  # "realtime" or "fast"
-    extra: dict[str, Any] = field(default_factory=dict)
+    pace: Pace
 
 
 class BenchBackend(ABC):
     """Hardware behind one interface. Frame counters run modulo 16 (the DBC's 4 bits)."""
 
     name: str = "abstract"
+    paces: tuple[Pace, ...] = (Pace.REALTIME,)
+    """The paces this bench runs at (``fast`` only where the bench is simulated)."""
+    frame_sink: FrameSink | None = None
+    """Set in the loop's process: every frame sent and received goes there (the CAN log)."""
+
+    # --- in the worker's process ----------------------------------------------------------
+
+    def prepare(self, setup: RunSetup) -> None:  # noqa: B027 (a hook: nothing by default)
+        """Make the bench ready for a run before the loop's process opens it."""
+
+    def bench_lost(self) -> str | None:
+        """Why the bench is gone for good (its process died), or None while it is there."""
+        return None
+
+    @abstractmethod
+    def bring_to_safe_state(self, timeout_s: float) -> bool:
+        """The survivor's stop path (the loop's process died): e-stop, zero demand, torque
+        off, until the drives report off at rest or ``timeout_s`` passes; whether they did."""
+
+    # --- in the loop's process ------------------------------------------------------------
 
     @property
     @abstractmethod
@@ -101,19 +138,18 @@ class BenchBackend(ABC):
     def heartbeat(self, run_state: int) -> None:
         """``Heartbeat_Ctrl`` with the next alive counter."""
 
-    def bench_alive(self) -> bool:
-        """Whether the bench's heartbeat is current (always true where there is none)."""
-        return True
+    @abstractmethod
+    def latest(self) -> Readings | None:
+        """The newest values received, fresh or not (None before any sensor frame)."""
 
     @abstractmethod
     def close(self) -> None:
-        """Release the bus; also ends the simulated hardware."""
+        """Release what this copy holds: the bus; in the worker, the simulated hardware."""
 
 
 def open_backend(name: str, **options: Any) -> BenchBackend:
-    """Instantiate backend ``name`` with ``options`` (see each backend)."""
-    from controller.data.errors import InputError
-
+    """Instantiate backend ``name`` with ``options`` (see each backend); an unknown option
+    is an :class:`InputError` naming it."""
     try:
         target = BACKENDS[name]
     except KeyError:
@@ -122,5 +158,8 @@ def open_backend(name: str, **options: Any) -> BenchBackend:
         ) from None
     module_name, _, class_name = target.partition(":")
     cls = getattr(importlib.import_module(module_name), class_name)
-    backend: BenchBackend = cls(**options)
+    try:
+        backend: BenchBackend = cls(**options)
+    except TypeError as err:  # an option the backend does not take
+        raise InputError("--bench", name, f"bad backend option: {err}") from None
     return backend

@@ -1,352 +1,186 @@
-"""The ``sim`` backend: a simulated bench that speaks the bench's CAN messages.
+"""The ``sim`` backend: :class:`CanBackend` on a bus to the simulated bench's own process.
 
-The simulated drives, torque and speed sensors and the vehicle's drive run in a thread of
-the worker process with their own clock, exchanging real CAN frames with the controller over
-python-can's ``virtual`` interface (which does not cross processes). Their physics is
-``controller.sim.hardware``: the same compiled functions as the batch simulator.
+The simulated drives, sensors and vehicle drive (:mod:`controller.hw.sim_node`) run in a
+process of their own, as real hardware is its own node, and exchange the bench's CAN frames
+with the loop over a bus of Unix-domain sockets in a private directory
+(:mod:`controller.hw.unixbus`: nothing leaves the machine).
 
-Pace ``realtime``: the hardware ticks at 500 Hz on its own clock, holding the latest command
-and demand, as real hardware does. Pace ``fast``: the hardware steps when the controller's
-frames of a sample have arrived (lockstep), so a run over the bus reproduces the batch run.
-
-Each simulated drive behaves like an industrial drive: it follows valid torque commands
-while enabled; ``DriveEnable = 0`` means torque off; ``BenchEStop`` makes it bring its shaft
-to rest with its own speed loop within its torque limit, then torque off; and its watchdog
-turns the torque off when no valid command arrives within ``watchdog_s``.
+In the worker's process, :meth:`SimBackend.prepare` starts the simulated bench for a run;
+the copy in the loop's process only opens the bus. :meth:`SimBackend.open` in a process
+that did not prepare does both (a bench on a desk: tests, ``bench identify``).
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
-import threading
-import time
-import uuid
-from dataclasses import dataclass
+import os
+import shutil
+import tempfile
+from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
 
-import can
-import numpy as np
-
-from controller.hw import codec
-from controller.hw.can_backend import COUNTER_MOD, SIDES, CanBackend
-from controller.hw.interface import (
-    DRIVE_OFF,
-    DRIVE_RUNNING,
-    DRIVE_WATCHDOG,
-    RUN_STATE,
-    Readings,
-    RunSetup,
+from controller.hw.can_backend import CanBackend, CanLog
+from controller.hw.interface import Readings, RunSetup
+from controller.hw.sim_node import (
+    SIM_PRIORITY,
+    Faults,
+    NodeConfig,
+    NodeSnapshot,
+    node_main,
 )
-from controller.physics.plant import DYNO_TORQUE, OMEGA
-from controller.rt.pacer import Pacer
-from controller.rt.sched import try_realtime
-from controller.sim.hardware import DEMAND_ZERO, SimHardware, build_hardware, quantise
+from controller.hw.unixbus import INTERFACE
+from controller.procs import process_context
+from controller.vocabulary import Pace
+
+__all__ = ["SIM_PRIORITY", "Faults", "NodeSnapshot", "SimBackend"]
 
 log = logging.getLogger("ddtv.sim")
 
-STOP_GAIN_NM_S_RAD = 20_000.0
-"""Speed-loop gain of a drive's own stop ramp (N m per rad/s)."""
-REST_RAD_S = 0.02
-"""Below this a drive's shaft counts as at rest."""
-
-
-@dataclass
-class Faults:
-    """Faults to inject (for tests and demonstrations), by hardware sample index."""
-
-    silence_sensors_at: int | None = None
-    """From this sample on the torque and speed sensors send nothing."""
-    freeze_at: int | None = None
-    """From this sample on the whole simulated bench stops (no frames at all)."""
-
-
-def _clip(value: float, limit: float) -> float:
-    return max(-limit, min(limit, value))
-
-
-SIM_PRIORITY = 49
-"""SCHED_FIFO priority of the simulated bench's thread in realtime pace (the loop has 50)."""
-
-
-class SimBenchThread(threading.Thread):
-    """The simulated bench hardware on its own CAN node."""
-
-    def __init__(
-        self, channel: str, hardware: SimHardware, pace: str, watchdog_s: float, faults: Faults
-    ) -> None:
-        super().__init__(name="sim-bench", daemon=True)
-        self.bus = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
-        self.hardware = hardware
-        self.pace = pace
-        self.watchdog_samples = max(1, round(watchdog_s / hardware.h))
-        self.faults = faults
-        self.stop_event = threading.Event()
-        self.j = 0  # hardware sample index
-        self.mode = np.zeros(2, dtype=np.int64)
-        self.value = np.zeros(2)
-        self.command = [float(hardware.x[0, DYNO_TORQUE]), float(hardware.x[1, DYNO_TORQUE])]
-        self.enable = [True, True]
-        self.status = [DRIVE_RUNNING, DRIVE_RUNNING]
-        self.estop = False
-        self.last_valid_cmd = 0
-        self.cmd_counter = 0
-        self.error: BaseException | None = None
-        self._pending_demand: dict[int, tuple[int, float, int]] = {}
-        self._pending_cmd: dict[int, tuple[float, int, int]] = {}
-        self._alive = codec.AliveCounter.for_signal("Heartbeat_Bench", "AliveCounter")
-        self.lock = threading.Lock()
-
-    # --- thread ---------------------------------------------------------------------------
-
-    def run(self) -> None:
-        if self.pace != "fast":
-            # The simulated hardware stands in for drives and sensors that answer by
-            # themselves: with the controller's loop it gets SCHED_FIFO (one step below it)
-            # on the loop's CPU, where it was allowed. As a normal thread, any busy process
-            # on the PC (a browser drawing the live plots) delayed its frames past the
-            # loop's deadline: overruns doubled with the console open (bench/console.py).
-            try_realtime(priority=SIM_PRIORITY)
-        try:
-            self._send_feedback()  # present readings, before sample 0
-            self._send_sensors(COUNTER_MOD - 1)
-            if self.pace == "fast":
-                self._run_lockstep()
-            else:
-                self._run_clocked()
-        except BaseException as err:  # the hardware falls silent; the controller sees it
-            log.exception("simulated bench failed")
-            self.error = err
-        finally:
-            self.bus.shutdown()
-
-    def _run_clocked(self) -> None:
-        # its own clock, half a period out of phase with the controller's (which starts as
-        # this thread does): the two do not wake at the same instant and wait on each other
-        time.sleep(0.5 * self.hardware.h)
-        pacer = Pacer(self.hardware.h)
-        pacer.start()
-        while not self.stop_event.is_set():
-            pacer.wait()
-            while (msg := self.bus.recv(0.0)) is not None:
-                self._handle(msg, clocked=True)
-            with self.lock:
-                if self.j > 0:
-                    self._actuate()
-                self._sense()
-
-    def _run_lockstep(self) -> None:
-        while not self.stop_event.is_set():
-            msg = self.bus.recv(0.05)
-            if msg is not None:
-                self._handle(msg, clocked=False)
-
-    # --- frames in ------------------------------------------------------------------------
-
-    def _handle(self, msg: can.Message, clocked: bool) -> None:
-        try:
-            name, sig = codec.decode(msg.arbitration_id, bytes(msg.data))
-        except codec.FrameError:
-            return  # an invalid frame is no command (the watchdog keeps counting)
-        side = 0 if name.endswith("_L") else 1
-        if name.startswith("DriverDemand_"):
-            demand = (int(sig["DemandMode"]), float(sig["DemandValue"]), int(sig["Counter"]))
-            if clocked:
-                self.mode[side], self.value[side] = demand[0], demand[1]
-            else:
-                self._pending_demand[side] = demand
-                if len(self._pending_demand) == 2:
-                    for s, (m, v, _) in self._pending_demand.items():
-                        self.mode[s], self.value[s] = m, v
-                    self._pending_demand.clear()
-                    with self.lock:
-                        self._sense()
-        elif name.startswith("DynoTorqueCmd_"):
-            cmd = (float(sig["TorqueCmd"]), int(sig["DriveEnable"]), int(sig["Counter"]))
-            if clocked:
-                self._take_command(side, cmd)
-                self.last_valid_cmd = self.j
-            else:
-                self._pending_cmd[side] = cmd
-                if len(self._pending_cmd) == 2:
-                    for s, c in self._pending_cmd.items():
-                        self._take_command(s, c)
-                    self._pending_cmd.clear()
-                    self.last_valid_cmd = self.j
-                    with self.lock:
-                        self._actuate()
-        elif name == "BenchEStop" and int(sig["EStopActive"]):
-            self.estop = True
-
-    def _take_command(self, side: int, cmd: tuple[float, int, int]) -> None:
-        self.command[side], enable, self.cmd_counter = cmd[0], cmd[1], cmd[2]
-        self.enable[side] = bool(enable)
-        if self.status[side] == DRIVE_OFF and enable and not self.estop:
-            self.status[side] = DRIVE_RUNNING
-
-    # --- the drives and the plant ---------------------------------------------------------
-
-    def _drive_torque(self, side: int) -> float:
-        """What drive ``side`` asks of its motor this sample (its own state machine)."""
-        hw = self.hardware
-        omega = float(hw.x[side, OMEGA])
-        limit = hw.bench.dynamometer.torque_limit_nm
-        if self.estop:  # stop category 1: brake to rest with the drive's own speed loop
-            if abs(omega) < REST_RAD_S:
-                self.status[side] = DRIVE_OFF
-                return 0.0
-            self.status[side] = DRIVE_RUNNING
-            return _clip(STOP_GAIN_NM_S_RAD * omega, limit)
-        if (
-            self.status[side] == DRIVE_RUNNING
-            and self.j - self.last_valid_cmd > self.watchdog_samples
-        ):
-            self.status[side] = DRIVE_WATCHDOG
-        if not self.enable[side] and self.status[side] == DRIVE_RUNNING:
-            self.status[side] = DRIVE_OFF
-        if self.status[side] != DRIVE_RUNNING:
-            return 0.0
-        return self.command[side]
-
-    def _actuate(self) -> None:
-        torque = [self._drive_torque(0), self._drive_torque(1)]
-        self.hardware.actuate(self.j - 1 if self.pace != "fast" else self.j, torque[0], torque[1])
-        if self.pace == "fast":
-            self.j += 1
-
-    def _sense(self) -> None:
-        if self.estop:
-            self.mode[:] = DEMAND_ZERO  # the vehicle drive obeys the e-stop too
-        self.hardware.sense(self.j, self.mode, self.value)
-        if self.faults.freeze_at is not None and self.j >= self.faults.freeze_at:
-            self.stop_event.set()
-            return
-        silent = self.faults.silence_sensors_at is not None and (
-            self.j >= self.faults.silence_sensors_at
-        )
-        self._send_feedback()  # before the sensors: a complete set of sensor frames
-        if not silent:  # then comes with current drive feedback
-            self._send_sensors(self.j % COUNTER_MOD)
-        if self.j % 5 == 0:
-            state = RUN_STATE["estop"] if self.estop else RUN_STATE["running"]
-            self._send("Heartbeat_Bench", {"AliveCounter": self._alive.next(), "BenchState": state})
-        if self.pace != "fast":
-            self.j += 1
-
-    # --- frames out -----------------------------------------------------------------------
-
-    def _send(self, name: str, signals: dict[str, float | int]) -> None:
-        self.bus.send(
-            can.Message(
-                arbitration_id=codec.frame_id(name),
-                is_extended_id=False,
-                data=codec.encode(name, signals),
-                timestamp=time.time(),
-            )
-        )
-
-    def _send_sensors(self, counter: int) -> None:
-        seen = (
-            self.hardware.seen
-            if self.j > 0 or counter != COUNTER_MOD - 1
-            else self.hardware.meas_ring[0]
-        )
-        for i, side in enumerate(SIDES):
-            torque = float(seen[i])
-            speed = float(seen[2 + i])
-            self._send(
-                f"TorqueSensor_{side}",
-                {
-                    "Torque": _clip(torque, 100_000.0),
-                    "Counter": counter,
-                    "SensorStatus": 1 if abs(torque) > 50_000.0 else 0,
-                },
-            )
-            self._send(
-                f"SpeedSensor_{side}",
-                {"Speed": _clip(speed, 2147.0), "Counter": counter, "SensorStatus": 0},
-            )
-
-    def _send_feedback(self) -> None:
-        x = self.hardware.x
-        for i, side in enumerate(SIDES):
-            self._send(
-                f"DriveFeedback_{side}",
-                {
-                    "ActualTorque": _clip(quantise(float(x[i, DYNO_TORQUE]), 0.01), 83_000.0),
-                    "ActualSpeed": _clip(float(x[i, OMEGA]), 838.0),
-                    "DriveStatus": self.status[i],
-                    "FaultCode": 0,
-                    "Counter": self.cmd_counter,
-                },
-            )
+NODE_START_TIMEOUT_S = 30.0
+"""The simulated bench's process must say ready within this (a cold start imports numba)."""
+NODE_STOP_TIMEOUT_S = 5.0
 
 
 class SimBackend(CanBackend):
-    """``sim``: :class:`CanBackend` on a private virtual channel plus the simulated bench.
+    """``sim``: the simulated bench in its own process, over a bus of Unix sockets.
 
-    Options: ``pace`` (``realtime`` or ``fast``), ``log_path``, ``watchdog_s`` (the drives'
-    command timeout; default: the bench's safety.drive_watchdog_s), ``faults`` (:class:`Faults`).
+    Options: ``pace`` (``realtime``, ``lockstep`` or ``fast``; at ``fast`` the worker runs
+    the batch simulator and the bus is not used), ``log_path``, ``watchdog_s`` (the drives'
+    command timeout; default: the bench's safety.drive_watchdog_s), ``faults``
+    (:class:`Faults`). Any other option is an error.
     """
 
     name = "sim"
+    paces = (Pace.REALTIME, Pace.LOCKSTEP, Pace.FAST)
 
     def __init__(
         self,
         *,
-        pace: str = "realtime",
+        pace: Pace = Pace.REALTIME,
         log_path: Path | None = None,
         watchdog_s: float | None = None,
         faults: Faults | None = None,
-        **_: Any,
     ) -> None:
-        # no trailing digits: log writers read those as a channel number (BLF: 16 bits)
-        self.channel = f"ddtv-sim-{uuid.uuid4().hex[:8]}-bus"
-        super().__init__(interface="virtual", channel=self.channel, pace=pace, log_path=log_path)
-        self.config["receive_own_messages"] = False
+        super().__init__(interface=INTERFACE, pace=pace, log_path=log_path)
+        self.config.pop("bitrate", None)
+        self.directory: Path | None = None  # the bus: made when the bench is prepared
         self.watchdog_s = watchdog_s
         self.faults = faults or Faults()
-        self.thread: SimBenchThread | None = None
+        self._node: Any = None  # multiprocessing Process, in the process that started it
+        self._control: Connection | None = None
+        self._prepared = False
+        self._owner = False  # this copy made the bus directory (and removes it)
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = dict(self.__dict__)
+        state["_node"] = None  # the node belongs to the process that started it
+        state["_control"] = None
+        state["_owner"] = False
+        return state
 
     def capabilities(self) -> dict[str, Any]:
         caps = super().capabilities()
         caps["simulated"] = True
+        caps["bitrate_bps"] = None
         return caps
 
-    def open(self, setup: RunSetup) -> Readings:
-        hardware = build_hardware(
-            setup.profile,
-            setup.bench,
-            setup.initial_speed_rad_s,
-            setup.initial_drive_torque_nm,
-            motor_lag=not setup.replay,
-            resolution=self.resolution,
-        )
-        self.bus = self._make_bus()
-        if self.log_path is not None:
-            from controller.hw.can_backend import CanLog
+    # --- the simulated bench's process ----------------------------------------------------
 
-            self.can_log = CanLog(self.log_path)
-        self.thread = SimBenchThread(
-            self.channel,
-            hardware,
-            self.pace,
-            self.watchdog_s if self.watchdog_s is not None else setup.bench.safety.drive_watchdog_s,
-            self.faults,
+    def prepare(self, setup: RunSetup) -> None:
+        """Start the simulated bench for ``setup`` and wait until it is up."""
+        if self._node is not None:
+            raise RuntimeError("the simulated bench is already running")
+        ctx = process_context()
+        self.directory = Path(tempfile.mkdtemp(prefix="ddtv-bus-"))
+        self.config["channel"] = str(self.directory)
+        ours, theirs = ctx.Pipe()
+        config = NodeConfig(
+            channel=str(self.directory),
+            profile=setup.profile,
+            bench=setup.bench,
+            initial_speed_rad_s=setup.initial_speed_rad_s,
+            initial_drive_torque_nm=setup.initial_drive_torque_nm,
+            replay=setup.replay,
+            pace=Pace(setup.pace),
+            watchdog_s=(
+                self.watchdog_s
+                if self.watchdog_s is not None
+                else setup.bench.safety.drive_watchdog_s
+            ),
+            resolution=self.resolution,
+            faults=self.faults,
+            owner_pid=os.getpid(),
         )
-        self.thread.start()
+        node = ctx.Process(target=node_main, args=(config, theirs), name="ddtv-sim-bench")
+        node.daemon = True
+        node.start()
+        theirs.close()
+        self._node, self._control = node, ours
+        self._owner = True
+        if not ours.poll(NODE_START_TIMEOUT_S) or ours.recv() != "ready":
+            self._stop_node()
+            raise ConnectionError("the simulated bench's process did not start")
+        self._prepared = True
+
+    @property
+    def node_pid(self) -> int | None:
+        """The simulated bench's process id (None when it is not running here)."""
+        return int(self._node.pid) if self._node is not None else None
+
+    def snapshot(self) -> NodeSnapshot | None:
+        """The simulated hardware's state (its inspection port); None when it is gone."""
+        if self._control is None:
+            return None
+        try:
+            self._control.send("snapshot")
+            if self._control.poll(2.0):
+                snap: NodeSnapshot = self._control.recv()
+                return snap
+        except (EOFError, OSError):
+            pass
+        return None
+
+    def bench_lost(self) -> str | None:
+        if self._node is None or self._node.exitcode is None:
+            return None
+        code = int(self._node.exitcode)
+        how = f"killed by signal {-code}" if code < 0 else f"exit status {code}"
+        return f"the simulated bench's process ended ({how})"
+
+    def _stop_node(self) -> None:
+        node, control = self._node, self._control
+        self._node = self._control = None
+        if node is None:
+            return
+        if control is not None:
+            with contextlib.suppress(OSError, EOFError):
+                control.send("stop")
+        node.join(NODE_STOP_TIMEOUT_S)
+        if node.is_alive():
+            node.terminate()
+            node.join(NODE_STOP_TIMEOUT_S)
+        if control is not None:
+            control.close()
+
+    # --- the loop's side ------------------------------------------------------------------
+
+    def open(self, setup: RunSetup) -> Readings:
+        if not self._prepared:
+            self.prepare(setup)
+        self.bus = self._make_bus()
+        if self.log_path is not None and self.frame_sink is None:
+            self.can_log = CanLog(self.log_path)
         first = self.read(-1, 1.0)
         if first is None:
             raise ConnectionError("the simulated bench sent nothing")
         return first
 
-    @property
-    def hardware(self) -> SimHardware:
-        assert self.thread is not None
-        return self.thread.hardware
-
     def close(self) -> None:
-        if self.thread is not None:
-            self.thread.stop_event.set()
-            self.thread.join(timeout=5)
         super().close()
+        if self._node is not None:
+            self._stop_node()
+        if self._owner and self.directory is not None:
+            shutil.rmtree(self.directory, ignore_errors=True)
+            self.directory = None

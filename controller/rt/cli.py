@@ -13,14 +13,19 @@ from __future__ import annotations
 import argparse
 import signal
 import sys
+import threading
 from pathlib import Path
 from types import FrameType
 from typing import Any
+
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn
 
 from controller.data.builtin import load_bench, load_cycle, load_profile
 from controller.data.errors import InputError
 from controller.hw.interface import BACKENDS, open_backend
 from controller.rt.engine import ESTOP_FILE, STOP_FILE, Outcome, RunEngine
+from controller.vocabulary import Pace
 
 
 def add_backend_arguments(p: argparse.ArgumentParser) -> None:
@@ -39,7 +44,7 @@ def add_backend_arguments(p: argparse.ArgumentParser) -> None:
 def backend_options(args: argparse.Namespace, pace: str, log_path: Path | None) -> dict[str, Any]:
     """Options of ``open_backend`` from the command line (CAN options only for ``can``)."""
     options: dict[str, Any] = {"pace": pace, "log_path": log_path}
-    if args.bench != "sim":
+    if args.bench == "can":
         for key, attr in (
             ("interface", "can_interface"),
             ("channel", "can_channel"),
@@ -67,7 +72,13 @@ def add_run_arguments(sub: Any) -> None:
         default="speed-tracking",
         choices=["speed-tracking", "speed-tracking-paper", "imd"],
     )
-    run.add_argument("--pace", default="realtime", choices=["realtime", "fast"])
+    run.add_argument(
+        "--pace",
+        default=str(Pace.REALTIME),
+        choices=[str(p) for p in Pace],
+        help="realtime (500 Hz), lockstep (over the bus, frame for frame, as fast as it goes) "
+        "or fast (the batch simulator; simulated bench only)",
+    )
     run.add_argument("--initial-speed-kmh", type=float, default=None)
     run.add_argument("--out", required=True, metavar="DIR")
     run.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -82,13 +93,15 @@ def add_run_arguments(sub: Any) -> None:
 def cmd_run(args: argparse.Namespace) -> int:
     from controller.cli import dump_json, print_summary
 
-    if args.pace == "fast" and args.bench != "sim":
-        raise InputError("command line", "--pace", "fast pace is for the simulated bench only")
     profile = load_profile(args.profile)
     bench = load_bench(args.bench_params)
     cycle = load_cycle(args.cycle, bench.sample_rate_hz)
     out = Path(args.out)
-    backend = open_backend(args.bench, **backend_options(args, args.pace, out / "can.blf"))
+    pace = Pace(args.pace)
+    try:
+        backend = open_backend(args.bench, **backend_options(args, pace, out / "can.blf"))
+    except ValueError as err:
+        raise InputError("command line", "--pace", str(err)) from None
     engine = RunEngine(
         backend,
         profile,
@@ -104,9 +117,12 @@ def cmd_run(args: argparse.Namespace) -> int:
         engine.request_estop("e-stop", f"signal {signal.Signals(signum).name}")
 
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    progress = ProgressLine(engine) if not args.json else None
     try:
         outcome = engine.run()
     finally:
+        if progress is not None:
+            progress.close()
         for s, handler in previous.items():
             signal.signal(s, handler)
     summary = outcome.summary
@@ -128,6 +144,52 @@ def cmd_run(args: argparse.Namespace) -> int:
             f"overruns {ls['overruns']}; compute p99 {ls['compute_p99_us']} us"
         )
     return exit_code(outcome)
+
+
+class ProgressLine:
+    """A live line on the terminal (stderr, only when it is one): run time out of the
+    cycle's, the phase, and mu so far (raw |mu| <= 2 %)."""
+
+    def __init__(self, engine: RunEngine, period_s: float = 0.2) -> None:
+        self.engine = engine
+        self.console = Console(stderr=True)
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        if self.console.is_terminal:
+            self._thread = threading.Thread(
+                target=self._run, args=(period_s,), name="progress", daemon=True
+            )
+            self._thread.start()
+
+    def _run(self, period_s: float) -> None:
+        h = self.engine.h
+        total = (self.engine.cycle.n_samples - 1) * h
+        with Progress(
+            TextColumn("{task.description}"),
+            BarColumn(),
+            TextColumn("{task.fields[time]}"),
+            TextColumn("{task.fields[phase]}"),
+            TextColumn("{task.fields[mu]}"),
+            console=self.console,
+            transient=True,
+        ) as bar:
+            task = bar.add_task("run", total=total, time="", phase="", mu="")
+            while not self._stop.wait(period_s):
+                p = self.engine.progress()
+                t = min(p.k * h, total)
+                mu = (
+                    ""
+                    if p.mu_within_2pct is None
+                    else f"mu within 2 %: {100 * p.mu_within_2pct:.2f} %"
+                )
+                bar.update(
+                    task, completed=t, time=f"{t:6.1f} / {total:.1f} s", phase=p.phase, mu=mu
+                )
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2)
 
 
 def exit_code(outcome: Outcome) -> int:

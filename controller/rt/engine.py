@@ -1,23 +1,28 @@
-"""One test run on the bench in real time (or fast, on the simulator): the control loop.
+"""One test run on the bench: the worker's side of it.
 
-Per tick k (``Pacer``: absolute deadlines; ``PacingFast``: no waiting, same code path):
-
-1. the drive demand of sample k goes to the vehicle's drive controller (``DriverDemand``);
-2. the sensor readings of sample k are read (``BenchBackend.read``);
-3. ``controller_step`` (the emulation core's step, the one the batch simulator runs) gives
-   the dynamometer commands, with the true elapsed time as dt;
-4. the limits are checked on what was read and commanded;
-5. the commands go out (``DynoTorqueCmd``); every 5th tick a heartbeat;
-6. the row goes to the recorder (in blocks; it writes, analyses and publishes).
+:class:`RunEngine` prepares the bench (the simulator starts its hardware's process), starts
+the 500 Hz loop in a process of its own (:mod:`controller.rt.loop_process`, from the
+worker's fork server: everything compiled), and while the loop runs it reads the loop's rows
+from a bounded shared-memory ring (:mod:`controller.rt.ring`) into the recorder (run file,
+analysis, telemetry) and the loop statistics, forwards stop and e-stop requests, and watches
+both children. The loop never waits on this process: a slow reader makes the ring fill up,
+and a ring about to overflow makes the loop stop the run in a controlled way.
 
 Stop paths, all ending in the safe state (driver demand zero, shafts brought to rest within
 the dynamometers' limits, then torque off), each with its reason in the outcome and in the
-run file (``run_state`` column): operator stop and limit ``stop`` and overrun bursts and a
-lost server link (``controlled stop``: the loop brakes the shafts at the bench's
-``safety.stop_deceleration_rad_s2``); e-stop (server, CLI, signal), limit ``estop``, lost CAN
-feedback and an exception in the loop (``emergency stop``: ``BenchEStop`` makes every drive
-bring its shaft to rest with its own speed loop, then torque off, and the vehicle drive
-drops its demand). The end of the cycle is followed by a controlled stop as well.
+run file (``run_state`` column): operator stop, limit ``stop``, overrun bursts, a ring about
+to overflow and a lost server link (controlled stop); e-stop (server, CLI, signal), limit
+``estop``, lost CAN feedback, an exception in the loop (emergency stop). If the loop's
+process dies (SIGKILL), this process brings the bench to its safe state itself
+(:meth:`~controller.hw.interface.BenchBackend.bring_to_safe_state`; the drives' watchdog
+has turned their torque off already) and the run ends ``aborted (fault)`` with every row
+up to the kill. If the simulated bench's process dies, the loop sees its feedback stop and
+e-stops; its drives are without power, which is their safe state.
+
+Pace ``fast`` runs the batch simulator here instead (the same compiled step and plant as
+``ddtv simulate``), then the same controlled stop to rest: the same run directory and
+telemetry, about a hundred times faster than real time. ``lockstep`` is the loop's process
+stepping with the simulated bench over the bus, frame for frame.
 """
 
 from __future__ import annotations
@@ -25,14 +30,16 @@ from __future__ import annotations
 import json
 import logging
 import math
-import sys
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
+from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
 
+import can
 import numpy as np
 import numpy.typing as npt
 
@@ -40,60 +47,51 @@ from controller import __version__
 from controller.analysis.load import LoadModel
 from controller.analysis.summary import run_header_fields
 from controller.control.records import LAWS
-from controller.control.setup import controller_params, controller_start
-from controller.control.step import controller_step
 from controller.data.bench import BenchConfig
 from controller.data.cycle import Cycle
 from controller.data.profile import VehicleProfile
 from controller.data.rundata import COL, RUN_COLUMNS
-from controller.hw.interface import DRIVE_OFF, RUN_STATE, BenchBackend, Readings, RunSetup
+from controller.data.signals import DEMAND_ZERO, R_COMMAND, quantise
+from controller.hw.interface import DRIVE_OFF, DRIVE_RUNNING, BenchBackend, Readings, RunSetup
 from controller.jsonsafe import json_safe
-from controller.rt.limits import Violation, check_limits, worst_level
-from controller.rt.pacer import make_pacer
-from controller.rt.recorder import RUN_FILE_COLUMNS, Recorder
-from controller.rt.sched import restore, try_realtime
-from controller.rt.stats import LoopStats, OverrunBurst
-from controller.sim.hardware import (
-    DEMAND_SPEED,
-    DEMAND_TORQUE,
-    DEMAND_ZERO,
-    R_COMMAND,
-    quantise,
+from controller.physics.plant import DYNO_TORQUE
+from controller.procs import process_context
+from controller.rt.loop import (
+    RING_COLUMNS,
+    SETTLE_TICKS,
+    STATE_CODE,
+    LoopResult,
 )
+from controller.rt.loop_process import LoopJob, loop_main, run_job
+from controller.rt.recorder import RUN_FILE_COLUMNS, Recorder
+from controller.rt.ring import FrameRing, RowRing
+from controller.rt.safety import stop_command
+from controller.rt.stats import LoopStats
+from controller.sim.run import BatchSimulator, start_state
+from controller.vocabulary import EndStatus, Pace, Phase, Reason, RunStateCode
 
 log = logging.getLogger("ddtv.rt")
 
 FloatArray = npt.NDArray[np.float64]
 
-GIL_SWITCH_S = 0.0005
-"""The interpreter's thread switch interval during a realtime run (Python's default is 5 ms).
-A thread that holds the interpreter lock (the recorder formatting a block, the telemetry
-encoding one) is asked to let go of it after this long when the loop wakes up and wants it:
-at 5 ms, one such wait made the 2 ms period overrun."""
-
 BLOCK_TICKS = 25
-"""Rows handed to the recorder at a time: 50 ms at 500 Hz, so telemetry (and the console's
-live plots) get 20 updates a second; at 0.1 s a live page could not redraw 10 times a second."""
-REST_RAD_S = 0.05
-REST_TORQUE_NM = 100.0
-HEARTBEAT_TICKS = 5
-ESTOP_TIMEOUT_S = 30.0
+"""Rows handed to the recorder at a time, at most: 50 ms at 500 Hz, so telemetry (and the
+console's live plots) get 20 updates a second."""
+FAST_BLOCK_ROWS = 500
+"""Pace fast: rows per block (1 s of the run; a block is a telemetry batch)."""
+RING_SECONDS = 60.0
+"""The row ring holds this much of the run (s): the loop stops the run at 3/4 of it."""
+FRAME_RING_FRAMES = 1 << 18
+"""CAN frames the log ring holds (about 40 s of the bench's traffic)."""
+READER_PERIOD_S = 0.01
+"""How often the worker looks at the ring, the pipe and its children."""
+LOOP_START_TIMEOUT_S = 30.0
+SAFE_STATE_TIMEOUT_S = 30.0
+"""The survivor's stop path gives the drives this long to report off at rest."""
+CONTROL_FILE_PERIOD_S = 0.05
 
-RUNNING, STOPPING, ESTOP, SETTLING, SAFE = "running", "stopping", "estop", "settling", "safe"
-SETTLE_TICKS = 25
-"""Torque off at rest for this long (50 ms), drives confirming off, before the run ends."""
-STATE_CODE = {
-    RUNNING: RUN_STATE["running"],
-    STOPPING: RUN_STATE["stopping"],
-    ESTOP: RUN_STATE["estop"],
-    SETTLING: RUN_STATE["stopping"],
-    SAFE: RUN_STATE["idle"],
-}
-
-ABORT_REASONS = ("operator", "e-stop", "limit", "fault", "lost link")
 STOP_FILE, ESTOP_FILE = "STOP", "ESTOP"
-FAST_FEEDBACK_TIMEOUT_S = 2.0
-FAST_ESTOP_WAIT_S = 0.005
+ABORT_REASONS = tuple(str(r) for r in Reason)
 
 
 @dataclass
@@ -115,11 +113,25 @@ class Outcome:
         return f"{self.status} ({self.reason})" if self.reason else self.status
 
 
+@dataclass
+class Progress:
+    """Where a run is: samples done of the cycle's, its phase, mu so far (for a terminal)."""
+
+    k: int
+    n: int
+    phase: str
+    mu_within_2pct: float | None
+
+
 class RunEngine:
     """Runs ``cycle`` on ``backend`` and records it in ``out_dir``.
 
     Thread-safe requests from anywhere (server commands, signal handlers, the CLI):
     :meth:`request_stop` (controlled stop) and :meth:`request_estop`.
+
+    ``loop_in``: ``"process"`` (the default: the loop alone in its process) or
+    ``"thread"`` (the same loop in a thread of this process, for tests that inject faults
+    into its code; without the real-time properties).
     """
 
     def __init__(
@@ -131,93 +143,103 @@ class RunEngine:
         out_dir: Path,
         *,
         law: str = "speed-tracking",
-        pace: str = "realtime",
+        pace: Pace | str = Pace.REALTIME,
         initial_speed_kmh: float | None = None,
-        on_rows: Any = None,
-        on_event: Any = None,
+        on_rows: Callable[[FloatArray], None] | None = None,
+        on_event: Callable[[str, dict[str, Any]], None] | None = None,
+        loop_in: str = "process",
     ) -> None:
         if law not in LAWS:
             raise ValueError(f"unknown controller {law!r}")
+        if loop_in not in ("process", "thread"):
+            raise ValueError(f"loop_in: 'process' or 'thread', not {loop_in!r}")
         self.backend, self.profile, self.bench, self.cycle = backend, profile, bench, cycle
-        self.out_dir, self.law, self.pace = out_dir, law, pace
+        self.out_dir, self.law, self.pace = out_dir, law, Pace(pace)
+        if self.pace not in backend.paces:
+            raise ValueError(
+                f"pace {self.pace}: this bench runs at {', '.join(map(str, backend.paces))}"
+            )
         self.h = bench.sample_time_s
-        self.cp = controller_params(profile, bench, law)
         self.load = LoadModel.from_profile(profile)
         self.stats = LoopStats()
-        self.burst = OverrunBurst(bench.safety.overrun_limit, bench.safety.overrun_window)
         self.on_rows, self.on_event = on_rows, on_event
         self.initial_speed_kmh = initial_speed_kmh
+        self.loop_in = loop_in
+        self.loop_pid: int | None = None
+        """The loop's process id while it runs (None in thread mode and at pace fast)."""
+        self.startup_s: float | None = None
+        """Seconds from the start of :meth:`run` to the loop's first tick."""
         self._lock = threading.Lock()
-        self._request: tuple[str, str, str] | None = None  # (phase, reason, detail)
-        self.phase = RUNNING
+        self._requests: list[tuple[str, str, str]] = []
+        self.phase = Phase.RUNNING
         self.reason: str | None = None
         self.detail = ""
         self.alarms: list[dict[str, Any]] = []
         self.k = 0
-        self._prev_cmd = (0.0, 0.0)
-        self._block: list[list[float]] = []  # rows not yet handed to the recorder
+        self._recorder: Recorder | None = None
 
     # --- requests ---------------------------------------------------------------------
 
     def request_stop(self, reason: str = "operator", detail: str = "operator stop") -> None:
         with self._lock:
-            if self._request is None or self._request[0] == STOPPING:
-                self._request = (STOPPING, reason, detail)
+            self._requests.append(("stop", str(Reason(reason)), detail))
 
     def request_estop(self, reason: str = "e-stop", detail: str = "emergency stop") -> None:
         with self._lock:
-            self._request = (ESTOP, reason, detail)
+            self._requests.append(("estop", str(Reason(reason)), detail))
+
+    def _take_requests(self) -> list[tuple[str, str, str]]:
+        with self._lock:
+            requests, self._requests = self._requests, []
+        return requests
+
+    def progress(self) -> Progress:
+        rec = self._recorder
+        return Progress(
+            self.k,
+            self.cycle.n_samples,
+            str(self.phase),
+            rec.running_within_2pct() if rec is not None else None,
+        )
 
     # --- the run ----------------------------------------------------------------------
 
     def run(self) -> Outcome:
+        t0 = time.perf_counter()
         self.out_dir.mkdir(parents=True, exist_ok=True)
         for name in (STOP_FILE, ESTOP_FILE):
             (self.out_dir / name).unlink(missing_ok=True)
         setup = self._setup()
         self._write_meta("running", None)
-        first = self.backend.open(setup)
         recorder = Recorder(
             self.out_dir / "run.csv", self.profile, self.bench, self.load, self.on_rows
         )
+        self._recorder = recorder
         recorder.start()
-        failed: BaseException | None = None
-        rt = try_realtime() if self.pace == "realtime" else None
-        switch_s = sys.getswitchinterval()
-        if rt is not None:
-            sys.setswitchinterval(GIL_SWITCH_S)
+        failed: str | None = None
+        safe = False
         try:
-            self._loop(first, recorder)
-        except BaseException as err:  # exception in the loop: emergency stop, keep the data
-            failed = err
-            log.exception("exception in the control loop")
-            self._set(ESTOP, "fault", f"exception in the loop: {err!r}")
-            self._emergency_shutdown(recorder)
+            if self.pace == Pace.FAST:
+                safe = self._run_fast(setup, recorder, t0)
+            else:
+                safe, failed = self._run_loop(setup, recorder, t0)
         finally:
-            if rt is not None:
-                restore(rt)
-                sys.setswitchinterval(switch_s)
-            safe = self.phase == SAFE
-            self.backend.close()
-            if self._block:  # every row measured, up to the fault
-                recorder.put(np.array(self._block))
-                self._block.clear()
             recorder.finish()
             self.stats.write_json(self.out_dir / "loop_stats.json")
-        status = (
-            "failed"
-            if failed is not None and not isinstance(failed, Exception)
-            else ("completed" if self.reason is None else "aborted")
-        )
+        status = EndStatus.COMPLETED if self.reason is None else EndStatus.ABORTED
+        if failed is not None:
+            log.error("the loop failed: %s", failed)
         summary = {
             **run_header_fields(
-                self.profile, self.bench, self.cycle, self.law, recorder.cycle_rows, status
+                self.profile, self.bench, self.cycle, self.law, recorder.cycle_rows, str(status)
             ),
             **recorder.result(),
             "loop_stats": self.stats.snapshot(),
         }
+        if self.startup_s is not None:
+            summary["startup_s"] = round(self.startup_s, 3)
         outcome = Outcome(
-            status,
+            str(status),
             self.reason,
             self.detail,
             recorder.rows_written,
@@ -232,177 +254,174 @@ class RunEngine:
         return outcome
 
     def _setup(self) -> RunSetup:
-        c = self.cycle
-        R = self.profile.drive_wheel_radius_m
-        if self.initial_speed_kmh is not None:
-            v0 = self.initial_speed_kmh
-        else:
-            v0 = float(c.v_target_kmh[0]) if c.v_target_kmh is not None else 0.0
-        omega0 = v0 / 3.6 / R
-        if c.drive_torque_nm is not None:
-            td0 = (float(c.drive_torque_nm[0, 0]), float(c.drive_torque_nm[0, 1]))
-        else:
-            road = float(self.load.road_load_nm(np.array([omega0]), np.radians(c.slope_deg[:1]))[0])
-            td0 = (0.5 * road, 0.5 * road)
+        omega0, td0 = start_state(self.profile, self.load, self.cycle, self.initial_speed_kmh)
         return RunSetup(
-            self.profile, self.bench, omega0, td0, c.drive_torque_nm is not None, self.pace
+            self.profile, self.bench, omega0, td0, self.cycle.drive_torque_nm is not None, self.pace
         )
 
-    def _loop(self, first: Readings, recorder: Recorder) -> None:
-        c = self.cycle
-        n = c.n_samples
-        slope = np.radians(c.slope_deg)
-        R = self.profile.drive_wheel_radius_m
-        cs = controller_start(
-            self.cp, (*first.torque_nm, *first.speed_rad_s), first.drive_torque_nm, float(slope[0])
+    # --- the loop in its process ------------------------------------------------------
+
+    def _run_loop(self, setup: RunSetup, recorder: Recorder, t0: float) -> tuple[bool, str | None]:
+        """Run the loop's process and read its rows; (safe state reached, failure)."""
+        capacity = round(RING_SECONDS / self.h)
+        ring = RowRing.create(capacity, len(RING_COLUMNS))
+        log_path = getattr(self.backend, "log_path", None)
+        frames = FrameRing.create(FRAME_RING_FRAMES) if log_path is not None else None
+        can_log = _CanLogWriter(frames, Path(log_path)) if frames and log_path else None
+        ctx = process_context()
+        ours, theirs = ctx.Pipe()
+        job = LoopJob(
+            self.backend,
+            self.profile,
+            self.bench,
+            self.cycle,
+            self.law,
+            self.pace,
+            setup,
+            str(ring.path),
+            str(frames.path) if frames is not None else None,
         )
-        self._prev_cmd = first.drive_torque_nm
-        pacer = make_pacer("fast" if self.pace == "fast" else "realtime", self.h)
-        block = self._block
-        last_fresh = time.perf_counter_ns()
-        feedback_timeout = self.bench.safety.feedback_timeout_s
-        if self.pace == "fast":
-            # lockstep with the simulator: waiting is another thread's speed, not the bus's
-            feedback_timeout = max(feedback_timeout, FAST_FEEDBACK_TIMEOUT_S)
-        stop_started: float | None = None
-        settle = 0
-        pacer.start()
-        while self.phase != SAFE:
-            tick = pacer.wait()
-            t_work = time.perf_counter_ns()
-            k = self.k
-            self._take_request()
-            if self.phase == RUNNING and k >= n:
-                self._set(STOPPING, None, "cycle complete")
-            running = self.phase == RUNNING
-            if running:
-                kk = min(k, n - 1)
-                if c.v_target_kmh is not None:
-                    v = float(c.v_target_kmh[kk]) / 3.6 / R
-                    mode, value = (DEMAND_SPEED, DEMAND_SPEED), (v, v)
-                else:
-                    assert c.drive_torque_nm is not None
-                    mode = (DEMAND_TORQUE, DEMAND_TORQUE)
-                    value = (float(c.drive_torque_nm[kk, 0]), float(c.drive_torque_nm[kk, 1]))
+        result: LoopResult | None = None
+        failure: str | None = None
+        proc: Any = None
+        self._ready = False
+        safe = False
+        try:
+            self.backend.prepare(setup)
+            if self.loop_in == "process":
+                proc = ctx.Process(target=loop_main, args=(job, theirs), name="ddtv-loop")
+                proc.daemon = True
+                proc.start()
+                theirs.close()
+                self.loop_pid = proc.pid
             else:
-                mode, value = (DEMAND_ZERO, DEMAND_ZERO), (0.0, 0.0)
-            self.backend.send_demand(k, mode, value)
-            controlling = self.phase in (RUNNING, STOPPING)  # these need fresh readings
-            wait = 0.0
-            if self.pace == "fast":  # lockstep; in an e-stop the sensors may be silent
-                wait = feedback_timeout if controlling else FAST_ESTOP_WAIT_S
-            readings = self.backend.read(k, wait)
-            now = time.perf_counter_ns()
-            if readings is not None:
-                last_fresh = now
-            elif controlling and (now - last_fresh) / 1e9 >= feedback_timeout:
-                self._set(
-                    ESTOP,
-                    "fault",
-                    f"lost CAN feedback: no sensor frame for {(now - last_fresh) / 1e6:.0f} ms",
+                proc = threading.Thread(
+                    target=run_job,
+                    args=(job, theirs),
+                    kwargs={"own_process": False},
+                    name="ddtv-loop",
+                    daemon=True,
                 )
-            latest = readings if readings is not None else self._latest()
-            omega_ref = float(cs["omega_ref_rad_s"])
-            slope_k = float(slope[min(k, n - 1)])
-            dt = tick.elapsed_s if self.pace != "fast" else self.h
-            enable = True
-            if self.phase == RUNNING and latest is not None:
-                cmd = controller_step(
-                    cs,
-                    self.cp,
-                    latest.torque_nm[0],
-                    latest.torque_nm[1],
-                    latest.speed_rad_s[0],
-                    latest.speed_rad_s[1],
-                    slope_k,
-                    dt,
+                proc.start()
+            result, failure = self._supervise(proc, ours, ring, recorder, t0)
+        finally:
+            if proc is not None:
+                proc.join(timeout=10)
+            self._drain(ring, recorder)
+            if result is None and self._ready:
+                # the loop's process died: the survivors bring the bench to its safe state
+                how = _death(proc)
+                self._fail(Reason.FAULT, f"the loop's process died ({how})")
+                safe = self.backend.bring_to_safe_state(SAFE_STATE_TIMEOUT_S)
+                self.detail += (
+                    "; bench brought to its safe state by the worker"
+                    if safe
+                    else "; safe state not confirmed"
                 )
-            elif self.phase == STOPPING and latest is not None:
-                if stop_started is None:
-                    stop_started = time.monotonic()
-                cmd, at_rest = self._stop_command(latest)
-                if at_rest:
-                    cmd, enable = (0.0, 0.0), False
-                    self.phase, settle = SETTLING, 0
-                elif time.monotonic() - stop_started > self.bench.safety.stop_timeout_s:
-                    self._set(ESTOP, self.reason or "fault", "controlled stop timed out")
-            else:
-                cmd, enable = (0.0, 0.0), False
-            if self.phase == ESTOP:
-                cmd, enable = (0.0, 0.0), False
-                if stop_started is None:
-                    stop_started = time.monotonic()
-                if latest is not None and self._drives_at_rest(latest):
-                    self.phase, settle = SETTLING, 0
-                elif time.monotonic() - stop_started > ESTOP_TIMEOUT_S:
-                    self.detail += "; safe state not confirmed (no feedback)"
-                    break
-            if self.phase == SETTLING:
-                cmd, enable = (0.0, 0.0), False
-                settle += 1
-                if (
-                    settle >= SETTLE_TICKS
-                    and latest is not None
-                    and all(s == DRIVE_OFF for s in latest.drive_status)
-                ):
-                    self.phase = SAFE
-            self._check_limits(latest, cmd, omega_ref, dt)
-            if self.phase == ESTOP:  # the e-stop frame first: the drives brake, then torque off
-                cmd, enable = (0.0, 0.0), False
-                self.backend.send_estop()
-            step = self.backend.resolution[R_COMMAND]  # record the command as it is sent
-            cmd = (quantise(float(cmd[0]), step), quantise(float(cmd[1]), step))
-            self.backend.send_command(k, cmd, enable)
-            if k % HEARTBEAT_TICKS == 0:
-                self.backend.heartbeat(STATE_CODE[self.phase])
-            self._prev_cmd = (float(cmd[0]), float(cmd[1]))
-            block.append(self._row(k, latest, omega_ref, cmd, running and self.phase == RUNNING))
-            if len(block) >= BLOCK_TICKS:
-                recorder.put(np.array(block))
-                block.clear()
+            elif result is not None:
+                safe = result.safe
+                if result.ring_lost:
+                    self.detail += f"; {result.ring_lost} rows lost (row ring full)"
+            self.backend.close()
+            if can_log is not None:
+                can_log.close()
+            ours.close()
+            ring.close()
+            ring.unlink()
+            if frames is not None:
+                frames.close()
+                frames.unlink()
+        self.loop_pid = None
+        return safe, failure
+
+    def _supervise(
+        self, proc: Any, conn: Connection, ring: RowRing, recorder: Recorder, t0: float
+    ) -> tuple[LoopResult | None, str | None]:
+        started = time.monotonic()
+        ready = False
+        lost_said = False
+        next_files = 0.0
+        while True:
+            self._drain(ring, recorder)
+            for kind, reason, detail in self._take_requests():
+                _send(conn, (kind, reason, detail))
+            now = time.monotonic()
+            if now >= next_files:
+                next_files = now + CONTROL_FILE_PERIOD_S
                 self._check_control_files()
-            compute = time.perf_counter_ns() - t_work
-            self.stats.record_tick(tick, compute, latest.rtt_ns if latest else None)
-            if self.burst.update(tick.overrun) and self.phase == RUNNING:
-                self._set(STOPPING, "fault", "loop overrun burst")
-            self.k += 1
+            if not lost_said and (lost := self.backend.bench_lost()) is not None:
+                lost_said = True
+                _send(conn, ("bench-lost", str(Reason.FAULT), lost))
+            try:
+                message = conn.recv() if conn.poll(READER_PERIOD_S) else None
+            except (EOFError, OSError):
+                message = None
+                if not proc.is_alive():
+                    return None, None
+            if message is None:
+                if not proc.is_alive():
+                    return None, None
+                if not ready and time.monotonic() - started > LOOP_START_TIMEOUT_S:
+                    raise ConnectionError("the loop's process did not start")
+                continue
+            kind = message[0]
+            if kind == "ready":
+                ready = self._ready = True
+                self.startup_s = time.perf_counter() - t0
+                log.info("loop up after %.2f s: %s", self.startup_s, message[1])
+            elif kind == "event":
+                self._on_loop_event(message[1], message[2])
+            elif kind == "error":
+                raise ConnectionError(message[1])
+            elif kind == "result":
+                result: LoopResult = message[1]
+                self.phase, self.k = result.phase, max(self.k, result.ticks)
+                if result.reason is not None and self.reason is None:
+                    self.reason = str(result.reason)
+                self.detail = result.detail
+                self.alarms = result.alarms
+                return result, message[2]
 
-    # --- pieces -----------------------------------------------------------------------
+    def _on_loop_event(self, kind: str, data: dict[str, Any]) -> None:
+        if kind == "state":
+            self.phase = Phase(data["phase"])
+            if data.get("reason") is not None and self.reason is None:
+                self.reason = data["reason"]
+            self.detail = data["detail"] if not self.detail else f"{self.detail}; {data['detail']}"
+        elif kind == "alarm":
+            self.alarms.append(data)
+        self._event(kind, data)
+
+    def _drain(self, ring: RowRing, recorder: Recorder) -> None:
+        n_file = len(RUN_FILE_COLUMNS)
+        while True:
+            rows = ring.take(BLOCK_TICKS)
+            if rows.shape[0] == 0:
+                return
+            for t in rows[:, n_file:]:
+                if math.isfinite(t[0]):
+                    rtt = None if math.isnan(t[2]) else int(t[2])
+                    self.stats.record(
+                        int(t[0]), int(t[1]), rtt, overrun=bool(t[3]), skipped=int(t[4])
+                    )
+            self.k = int(rows[-1, len(RUN_COLUMNS)]) + 1
+            recorder.put(np.ascontiguousarray(rows[:, :n_file]))
 
     def _check_control_files(self) -> None:
         """``ddtv controller stop|estop DIR`` leaves a file in the run directory."""
         if (self.out_dir / ESTOP_FILE).exists():
+            (self.out_dir / ESTOP_FILE).unlink(missing_ok=True)
             self.request_estop("e-stop", "e-stop from the command line")
         elif (self.out_dir / STOP_FILE).exists():
+            (self.out_dir / STOP_FILE).unlink(missing_ok=True)
             self.request_stop("operator", "stop from the command line")
 
-    def _latest(self) -> Readings | None:
-        latest = getattr(self.backend, "latest", None)
-        return latest() if callable(latest) else None
-
-    def _take_request(self) -> None:
-        with self._lock:
-            request, self._request = self._request, None
-        if request is None:
-            return
-        phase, reason, detail = request
-        if phase == ESTOP and self.phase != ESTOP:
-            self._set(ESTOP, reason, detail)
-        elif phase == STOPPING and self.phase == RUNNING:
-            self._set(STOPPING, reason, detail)
-
-    def _set(self, phase: str, reason: str | None, detail: str) -> None:
-        if self.phase in (SAFE, SETTLING) or (phase == ESTOP and self.phase == ESTOP):
-            if reason is not None and self.reason is None:
-                self.reason = reason  # at rest with torque off already: the safe state
-            return
-        if phase == ESTOP or self.phase == RUNNING:
-            log.warning("%s at sample %d: %s", phase, self.k, detail)
-            self.phase = phase
-            if reason is not None and self.reason is None:
-                self.reason = reason
-            self.detail = detail if not self.detail else f"{self.detail}; {detail}"
-            self._event("state", {"phase": phase, "reason": reason, "detail": detail})
+    def _fail(self, reason: Reason, detail: str) -> None:
+        log.error("%s", detail)
+        if self.reason is None:
+            self.reason = str(reason)
+        self.detail = detail if not self.detail else f"{self.detail}; {detail}"
+        self._event("state", {"phase": str(Phase.ESTOP), "reason": str(reason), "detail": detail})
 
     def _event(self, kind: str, data: dict[str, Any]) -> None:
         if self.on_event is not None:
@@ -411,125 +430,125 @@ class RunEngine:
             except Exception:
                 log.exception("event sink failed")
 
-    def _stop_command(self, r: Readings) -> tuple[tuple[float, float], bool]:
-        """Controlled stop: brake each shaft at the stop deceleration, torque-limited."""
-        a = self.bench.safety.stop_deceleration_rad_s2
-        jt = self.bench.inertia.total_kg_m2
-        b = self.bench.damping_nm_s_rad
-        limit = self.bench.dynamometer.torque_limit_nm
-        cmds = []
-        for side in (0, 1):
-            w = r.speed_rad_s[side]
-            decel = min(a, abs(w) / 0.2) * math.copysign(1.0, w)
-            t = r.torque_nm[side] + jt * decel - b * w
-            cmds.append(max(-limit, min(limit, t)))
-        at_rest = all(abs(w) < REST_RAD_S for w in r.speed_rad_s) and all(
-            abs(t) < REST_TORQUE_NM for t in r.torque_nm
+    # --- pace fast: the batch simulator -----------------------------------------------
+
+    def _run_fast(self, setup: RunSetup, recorder: Recorder, t0: float) -> bool:
+        """The cycle in batch, then a controlled stop to rest; whether it reached rest."""
+        sim = BatchSimulator(
+            self.profile,
+            self.bench,
+            self.cycle,
+            self.law,
+            initial_speed_kmh=self.initial_speed_kmh,
+            chunk_samples=FAST_BLOCK_ROWS,
+            resolution=self.backend.resolution,
         )
-        return (cmds[0], cmds[1]), at_rest
+        self.startup_s = time.perf_counter() - t0
+        n_run = len(RUN_COLUMNS)
+        omega_ref = math.nan
+        estop = False
+        while sim.running:
+            for kind, reason, detail in self._take_requests():
+                estop = estop or kind == "estop"
+                self._fail_soft(kind, Reason(reason), detail)
+            self._check_control_files()
+            if self.reason is not None:
+                break
+            raw = sim.raw_rows()
+            if raw.shape[0] == 0:
+                break
+            # as a bench reports them: the sensors' readings are the speeds and torques
+            for side in "lr":
+                raw[:, COL[f"omega_act_{side}_rad_s"]] = raw[:, COL[f"omega_meas_{side}_rad_s"]]
+                raw[:, COL[f"T_d_{side}_Nm"]] = raw[:, COL[f"T_d_meas_{side}_Nm"]]
+            rows = np.empty((raw.shape[0], len(RUN_FILE_COLUMNS)))
+            rows[:, :n_run] = raw
+            rows[:, n_run] = np.arange(self.k, self.k + raw.shape[0])
+            rows[:, n_run + 1] = RunStateCode.RUNNING
+            rows[:, n_run + 2 :] = DRIVE_RUNNING
+            omega_ref = float(raw[-1, COL["omega_ref_rad_s"]])
+            self.k += raw.shape[0]
+            recorder.put(rows)
+        if sim.unstable:
+            self._fail(Reason.FAULT, f"unstable at {self.k * self.h:.3f} s")
+        elif self.reason is None:
+            self.phase = Phase.STOPPING
+            self._event("state", {"phase": "stopping", "reason": None, "detail": "cycle complete"})
+            self.detail = "cycle complete"
+        return self._fast_stop(sim, recorder, omega_ref, estop)
 
-    @staticmethod
-    def _drives_at_rest(r: Readings) -> bool:
-        speeds = r.drive_speed_rad_s if any(r.drive_speed_rad_s) else r.speed_rad_s
-        return all(s == DRIVE_OFF for s in r.drive_status) and all(
-            abs(w) < REST_RAD_S for w in speeds
-        )
+    def _fail_soft(self, kind: str, reason: Reason, detail: str) -> None:
+        if self.reason is None:
+            self.reason = str(reason)
+            self.detail = detail
+            phase = Phase.ESTOP if kind == "estop" else Phase.STOPPING
+            self.phase = phase
+            self._event("state", {"phase": str(phase), "reason": str(reason), "detail": detail})
 
-    def _check_limits(
-        self, r: Readings | None, cmd: tuple[float, float], omega_ref: float, dt: float
-    ) -> None:
-        if r is None:
-            return
-        values = {
-            "shaft_speed_rad_s": max(abs(w) for w in r.speed_rad_s),
-            "dyno_torque_nm": max(abs(t) for t in cmd),
-            "dyno_power_w": max(abs(t * w) for t, w in zip(cmd, r.speed_rad_s, strict=True)),
-            # per nominal sample at least: a tick that comes early after a late one (jitter)
-            # must not turn an ordinary step into a huge slope
-            "command_slope_nm_s": max(abs(a - b) for a, b in zip(cmd, self._prev_cmd, strict=True))
-            / max(dt, self.h),
-        }
-        if self.phase == RUNNING:
-            values["tracking_error_rad_s"] = max(abs(w - omega_ref) for w in r.speed_rad_s)
-        violations = check_limits(self.bench.limits, values)
-        level = worst_level(violations)
-        if level is None:
-            return
-        for v in violations:
-            self._alarm(v)
-        detail = "; ".join(v.message() for v in violations if v.level == level)
-        if level == "estop":
-            self._set(ESTOP, "limit", detail)
-        elif level == "stop" and self.phase == RUNNING:
-            self._set(STOPPING, "limit", detail)
-
-    def _alarm(self, v: Violation) -> None:
-        key = (v.quantity, v.level)
-        if any((a["quantity"], a["level"]) == key for a in self.alarms[-20:]):
-            return  # one alarm per quantity and level while it lasts (the last ones)
-        alarm = {
-            "k": self.k,
-            "t_s": self.k * self.h,
-            "quantity": v.quantity,
-            "level": v.level,
-            "value": v.value,
-            "threshold": v.threshold,
-        }
-        self.alarms.append(alarm)
-        self._event("alarm", alarm)
-
-    def _row(
-        self, k: int, r: Readings | None, omega_ref: float, cmd: tuple[float, float], running: bool
-    ) -> list[float]:
-        row = [math.nan] * len(RUN_FILE_COLUMNS)
-        c = self.cycle
-        kk = min(k, c.n_samples - 1)
-        row[COL["t_s"]] = k * self.h
-        row[COL["slope_deg"]] = float(c.slope_deg[kk])
-        if c.v_target_kmh is not None and running:
-            row[COL["v_target_kmh"]] = float(c.v_target_kmh[kk])
-        row[COL["omega_ref_rad_s"]] = omega_ref
-        if r is not None:
-            for i, side in enumerate("lr"):
-                row[COL[f"omega_act_{side}_rad_s"]] = r.speed_rad_s[i]
-                row[COL[f"omega_meas_{side}_rad_s"]] = r.speed_rad_s[i]
-                row[COL[f"T_d_{side}_Nm"]] = r.torque_nm[i]
-                row[COL[f"T_d_meas_{side}_Nm"]] = r.torque_nm[i]
-                row[COL[f"T_D_{side}_Nm"]] = r.drive_torque_nm[i]
-        row[COL["T_D_cmd_l_Nm"]], row[COL["T_D_cmd_r_Nm"]] = cmd
-        n = len(RUN_COLUMNS)
-        row[n] = k
-        row[n + 1] = STATE_CODE[RUNNING] if running else STATE_CODE.get(self.phase, 0)
-        if r is not None:
-            row[n + 2], row[n + 3] = r.drive_status
-        return row
-
-    def _emergency_shutdown(self, recorder: Recorder) -> None:
-        """After an exception: e-stop frames, zero demand, torque off, until the drives
-        report rest (bounded in time); the lockstep simulator keeps stepping meanwhile."""
-        deadline = time.monotonic() + ESTOP_TIMEOUT_S
+    def _fast_stop(
+        self, sim: BatchSimulator, recorder: Recorder, omega_ref: float, estop: bool
+    ) -> bool:
+        """Brake both simulated shafts to rest (the loop's controlled stop), settle with
+        torque off, end in the safe state; rows as the loop would record them."""
+        hw = sim.hardware
+        mode = np.full(2, DEMAND_ZERO, dtype=np.int64)
+        value = np.zeros(2)
+        step = self.backend.resolution[R_COMMAND]
+        last_slope = float(self.cycle.slope_deg[-1])
+        n_run = len(RUN_COLUMNS)
+        state = RunStateCode.ESTOP if estop else RunStateCode.STOPPING
+        limit = round(self.bench.safety.stop_timeout_s / self.h)
         settle = -1
-        while time.monotonic() < deadline:
-            try:
-                self.backend.send_estop()
-                self.backend.send_demand(self.k, (DEMAND_ZERO, DEMAND_ZERO), (0.0, 0.0))
-                r = self.backend.read(self.k, 0.02 if self.pace == "fast" else 0.002)
-                self.backend.send_command(self.k, (0.0, 0.0), False)
-                latest = r if r is not None else self._latest()
-                self._block.append(self._row(self.k, latest, math.nan, (0.0, 0.0), False))
-                if settle < 0 and latest is not None and self._drives_at_rest(latest):
+        block: list[FloatArray] = []
+        k = self.k
+        safe = False
+        for _ in range(limit):
+            seen = hw.sense(k, mode, value)
+            r = Readings(
+                counter=0,
+                torque_nm=(float(seen[0]), float(seen[1])),
+                speed_rad_s=(float(seen[2]), float(seen[3])),
+            )
+            if settle < 0:
+                cmd, at_rest = stop_command(r, self.bench)
+                if at_rest:
                     settle = 0
-                if settle >= 0:
-                    settle += 1
-                    if settle >= SETTLE_TICKS:
-                        self.phase = SAFE
-                        return
-                self.k += 1
-                if self.pace != "fast":
-                    time.sleep(self.h)
-            except Exception:
-                log.exception("emergency shutdown: bus unusable")
-                return
+            if settle >= 0:
+                cmd = (0.0, 0.0)
+                settle += 1
+            cmd = (quantise(cmd[0], step), quantise(cmd[1], step))
+            done = settle >= SETTLE_TICKS
+            row = np.full(len(RUN_FILE_COLUMNS), math.nan)
+            row[COL["t_s"]] = k * self.h
+            row[COL["slope_deg"]] = last_slope
+            row[COL["omega_ref_rad_s"]] = omega_ref
+            for i, side in enumerate("lr"):
+                w, t = r.speed_rad_s[i], r.torque_nm[i]
+                row[COL[f"omega_act_{side}_rad_s"]] = row[COL[f"omega_meas_{side}_rad_s"]] = w
+                row[COL[f"T_d_{side}_Nm"]] = row[COL[f"T_d_meas_{side}_Nm"]] = t
+                row[COL[f"T_D_{side}_Nm"]] = float(hw.x[i, DYNO_TORQUE])
+            row[COL["T_D_cmd_l_Nm"]], row[COL["T_D_cmd_r_Nm"]] = cmd
+            row[n_run] = k
+            row[n_run + 1] = STATE_CODE[Phase.SAFE] if done else state
+            row[n_run + 2 :] = DRIVE_OFF if settle >= 0 else DRIVE_RUNNING
+            block.append(row)
+            hw.actuate(k, cmd[0], cmd[1])
+            k += 1
+            if len(block) >= FAST_BLOCK_ROWS or done:
+                recorder.put(np.array(block))
+                block.clear()
+            if done:
+                safe = True
+                break
+        if block:
+            recorder.put(np.array(block))
+        self.k = k
+        self.phase = Phase.SAFE if safe else self.phase
+        if not safe:
+            self.detail += "; controlled stop timed out"
+        return safe
+
+    # --- the record -------------------------------------------------------------------
 
     def _write_meta(self, status: str, outcome: Outcome | None) -> None:
         meta: dict[str, Any] = {
@@ -544,7 +563,7 @@ class RunEngine:
                 "samples": self.cycle.n_samples,
             },
             "controller": self.law,
-            "pace": self.pace,
+            "pace": str(self.pace),
             "seed": self.bench.seed,
             "backend": self.backend.capabilities(),
             "columns": list(RUN_FILE_COLUMNS),
@@ -558,6 +577,56 @@ class RunEngine:
                     "cycle_samples": outcome.cycle_samples,
                     "safe_state": outcome.safe_state,
                     "alarms": outcome.alarms,
+                    "startup_s": self.startup_s,
                 }
             )
         (self.out_dir / "meta.json").write_text(json.dumps(json_safe(meta), indent=2))
+
+
+def _send(conn: Connection, message: tuple[Any, ...]) -> None:
+    try:
+        conn.send(message)
+    except (OSError, ValueError):
+        log.warning("the loop's pipe is closed: %r not delivered", message[0])
+
+
+def _death(proc: Any) -> str:
+    code = getattr(proc, "exitcode", None)
+    if code is None:
+        return "no result"
+    return f"killed by signal {-code}" if code < 0 else f"exit status {code}"
+
+
+class _CanLogWriter:
+    """Writes the run's CAN log (``.blf``, ``.asc``, ...) from the loop's frame ring."""
+
+    def __init__(self, frames: FrameRing, path: Path) -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self.frames = frames
+        self._writer = can.Logger(str(path))
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="can-log", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while True:
+            stopping = self._stop.wait(0.05)
+            for ts, fid, data, received in self.frames.take():
+                self._writer.on_message_received(
+                    can.Message(
+                        timestamp=ts,
+                        arbitration_id=fid,
+                        is_extended_id=False,
+                        data=data,
+                        is_rx=received,
+                    )
+                )
+            if stopping:
+                return
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=30)
+        self._writer.stop()
+        if self.frames.lost:
+            log.warning("CAN log: %d frames lost (frame ring full)", self.frames.lost)

@@ -31,13 +31,14 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Literal, Protocol
+from typing import Protocol
+
+from controller.vocabulary import Pace
 
 __all__ = ["Pace", "Pacer", "Pacing", "PacingFast", "Tick", "make_pacer"]
 
 Clock = Callable[[], int]
 Sleep = Callable[[float], object]
-Pace = Literal["realtime", "fast"]
 
 DEFAULT_SPIN_S = 300e-6
 
@@ -266,15 +267,15 @@ class PacingFast:
 
 
 def make_pacer(
-    pace: Pace,
+    pace: Pace | str,
     period_s: float,
     spin_s: float = DEFAULT_SPIN_S,
     clock: Clock = time.perf_counter_ns,
     sleep: Sleep = time.sleep,
 ) -> Pacer | PacingFast:
     """The pacer for a run's pace: ``realtime`` (:class:`Pacer`) or ``fast``."""
-    if pace == "realtime":
+    if pace == Pace.REALTIME:
         return Pacer(period_s, spin_s, clock, sleep)
-    if pace == "fast":
+    if pace in (Pace.LOCKSTEP, Pace.FAST):
         return PacingFast(period_s, spin_s, clock, sleep)
-    raise ValueError(f"unknown pace {pace!r}: expected 'realtime' or 'fast'")
+    raise ValueError(f"unknown pace {pace!r}: expected one of {', '.join(Pace)}")

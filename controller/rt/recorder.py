@@ -25,7 +25,8 @@ from controller.analysis.load import LoadColumns, LoadModel
 from controller.analysis.summary import RunAnalyser
 from controller.data.bench import BenchConfig
 from controller.data.profile import VehicleProfile
-from controller.data.rundata import RUN_COLUMNS
+from controller.data.rundata import COL, RUN_COLUMNS
+from controller.vocabulary import MU_EXCLUSION_NM
 
 log = logging.getLogger("ddtv.rt")
 
@@ -57,14 +58,16 @@ class Recorder(threading.Thread):
         self._file = path.open("w", encoding="utf-8", newline="\n")
         self._file.write(",".join(RUN_FILE_COLUMNS) + "\n")
         self._file.flush()
-        self._loads = LoadColumns(load, bench.sample_time_s, 1000.0)
+        self._loads = LoadColumns(load, bench.sample_time_s, MU_EXCLUSION_NM)
         # the analysis covers the cycle's samples only, completed as the batch run is
-        self._cycle_loads = LoadColumns(load, bench.sample_time_s, 1000.0)
+        self._cycle_loads = LoadColumns(load, bench.sample_time_s, MU_EXCLUSION_NM)
         self.analyser = RunAnalyser(profile, bench)
         self.on_rows = on_rows
         self._queue: queue.Queue[FloatArray | None] = queue.Queue(QUEUE_BLOCKS)
         self.rows_written = 0
         self.cycle_rows = 0
+        self._mu_counted = 0
+        self._mu_within = 0
         self.error: BaseException | None = None
         self._last_sync = time.monotonic()
 
@@ -114,6 +117,14 @@ class Recorder(threading.Thread):
         if rows.shape[0]:
             self.analyser.add(rows[:, : len(RUN_COLUMNS)])
             self.cycle_rows += rows.shape[0]
+            mu = rows[:, COL["mu_pct"]]
+            included = mu[np.isfinite(mu)]
+            self._mu_counted += included.size
+            self._mu_within += int(np.count_nonzero(np.abs(included) <= 2.0))
+
+    def running_within_2pct(self) -> float | None:
+        """Fraction of the cycle's samples so far with raw |mu| <= 2 % (None before any)."""
+        return self._mu_within / self._mu_counted if self._mu_counted else None
 
     def result(self) -> dict[str, Any]:
         return self.analyser.result()

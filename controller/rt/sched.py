@@ -143,3 +143,33 @@ def restore(report: RealtimeReport) -> list[str]:
     if not messages:
         log.info("back to SCHED_OTHER, CPUs %s", _affinity())
     return messages
+
+
+MCL_CURRENT, MCL_FUTURE = 1, 2
+
+
+def lock_memory() -> list[str]:
+    """``mlockall``: keep this process's pages in RAM (no page fault in the loop).
+
+    Current and future pages where the memory-lock limit allows (root, or an unlimited
+    RLIMIT_MEMLOCK), current ones only otherwise. Returns what could not be done (logged).
+    """
+    import ctypes
+    import resource
+
+    messages: list[str] = []
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        soft, _ = resource.getrlimit(resource.RLIMIT_MEMLOCK)
+        flags = MCL_CURRENT | MCL_FUTURE
+        if soft != resource.RLIM_INFINITY and os.geteuid() != 0:
+            flags = MCL_CURRENT
+            messages.append(f"RLIMIT_MEMLOCK {soft} bytes: future pages are not locked")
+        if libc.mlockall(flags) != 0:
+            err = ctypes.get_errno()
+            messages.append(f"mlockall failed: {os.strerror(err)}")
+    except (OSError, AttributeError) as exc:
+        messages.append(f"mlockall not available: {exc}")
+    for message in messages:
+        log.warning("memory lock: %s", message)
+    return messages

@@ -21,6 +21,14 @@ import numpy.typing as npt
 
 from controller.data.bench import BenchConfig
 from controller.data.profile import VehicleProfile
+from controller.data.signals import (
+    DEMAND_SPEED,
+    DEMAND_TORQUE,
+    R_COMMAND,
+    R_SPEED,
+    R_TORQUE,
+    quantise,
+)
 from controller.jit import jit
 from controller.physics.drive import drive_torque_limit_nm, driver_step
 from controller.physics.plant import (
@@ -36,30 +44,12 @@ from controller.physics.sensors import encoder_count, encoder_speed_rad_s, torqu
 
 FloatArray = npt.NDArray[np.float64]
 
-DEMAND_ZERO, DEMAND_SPEED, DEMAND_TORQUE = 0, 1, 2
-"""Drive demand modes (the DBC's DriverDemand.DemandMode): zero, target speed (rad/s at the
-drive wheel, the driver model follows it), drive torque (N m at the wheel, replayed)."""
-
 # hardware scalars kept between samples
 H_PREV_COUNT = 0  # +side: encoder counts at the previous sample
 H_DRIVER_INT = 2  # +side: driver PI integral (N m)
 N_HW = 4
 
-# resolution of the values that cross CAN (0 = none): what the DBC's scales impose
-R_TORQUE, R_SPEED, R_COMMAND, R_DEMAND = 0, 1, 2, 3
-
 NOISE_BLOCK = 10_000
-
-
-@jit
-def quantise(value: float, step: float) -> float:
-    """``value`` as it comes out of a CAN signal with scale ``step`` (0: unchanged).
-
-    Same arithmetic as cantools: raw = round(value / scale) (half to even), value = raw scale.
-    """
-    if step <= 0.0:
-        return value
-    return float(np.rint(value / step)) * step
 
 
 @jit

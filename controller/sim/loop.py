@@ -25,17 +25,10 @@ import numpy.typing as npt
 
 from controller.control.records import Record
 from controller.control.step import controller_step
+from controller.data.signals import DEMAND_SPEED, DEMAND_TORQUE, R_COMMAND, R_DEMAND, quantise
 from controller.jit import jit
 from controller.physics.plant import DRIVE_TORQUE, DYNO_TORQUE, OMEGA
-from controller.sim.hardware import (
-    DEMAND_SPEED,
-    DEMAND_TORQUE,
-    R_COMMAND,
-    R_DEMAND,
-    hw_actuate,
-    hw_sense,
-    quantise,
-)
+from controller.sim.hardware import hw_actuate, hw_sense
 
 FloatArray = npt.NDArray[np.float64]
 

@@ -25,9 +25,10 @@ from controller.data.errors import InputError
 from controller.data.profile import VehicleProfile
 from controller.data.rundata import COL as COL
 from controller.data.rundata import RUN_COLUMNS
+from controller.data.signals import R_COMMAND, quantise
 from controller.physics.sensors import torque_noise_nm
 from controller.sim import loop as L  # noqa: N812 (short prefix for the loop constants)
-from controller.sim.hardware import R_COMMAND, build_hardware, quantise
+from controller.sim.hardware import build_hardware
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -111,6 +112,22 @@ def initial_speed_rad_s(profile: VehicleProfile, cycle: Cycle, override_kmh: flo
     return v / 3.6 / profile.drive_wheel_radius_m
 
 
+def start_state(
+    profile: VehicleProfile, load: LoadModel, cycle: Cycle, override_kmh: float | None
+) -> tuple[float, tuple[float, float]]:
+    """Where a run starts: shaft speed (rad/s) and drive torque per side (N m).
+
+    Steady at the start speed: the drive torque balances the road load (a target-speed
+    cycle, half per side), or is the replayed one (a torque cycle).
+    """
+    omega0 = initial_speed_rad_s(profile, cycle, override_kmh)
+    if cycle.drive_torque_nm is not None:
+        return omega0, (float(cycle.drive_torque_nm[0, 0]), float(cycle.drive_torque_nm[0, 1]))
+    slope0 = np.radians(cycle.slope_deg[:1])
+    road0 = float(load.road_load_nm(np.array([omega0]), slope0)[0])
+    return omega0, (0.5 * road0, 0.5 * road0)
+
+
 class BatchSimulator:
     """One run: set up from profile, bench and cycle, then :meth:`chunks` until done."""
 
@@ -140,19 +157,13 @@ class BatchSimulator:
         self.n = cycle.n_samples
         self.replay = cycle.drive_torque_nm is not None
         self.resolution = resolution
-        self._setup_plant(initial_speed_rad_s(profile, cycle, initial_speed_kmh))
+        self._setup_plant(*start_state(profile, self.load, cycle, initial_speed_kmh))
         self.k = 0
         self.status = L.STATUS_RUNNING
 
-    def _setup_plant(self, omega0: float) -> None:
+    def _setup_plant(self, omega0: float, td0: tuple[float, float]) -> None:
         b = self.bench
         slope0 = np.radians(self.cycle.slope_deg[:1])
-        road0 = float(self.load.road_load_nm(np.array([omega0]), slope0)[0])
-        # steady start: drive torque balances the road load (target) or is the replayed one
-        if self.cycle.drive_torque_nm is not None:
-            td0 = (float(self.cycle.drive_torque_nm[0, 0]), float(self.cycle.drive_torque_nm[0, 1]))
-        else:
-            td0 = (0.5 * road0, 0.5 * road0)
         self.hardware = build_hardware(
             self.profile, b, omega0, td0, motor_lag=not self.replay, resolution=self.resolution
         )
@@ -225,6 +236,22 @@ class BatchSimulator:
         elif self.k >= self.n:
             self.status = L.STATUS_DONE
         return out[:done]
+
+    def raw_rows(self) -> FloatArray:
+        """The next chunk of rows before the load columns (``T_ref``, ``T_act``, ``mu``:
+        ``analysis.load.LoadColumns`` completes them); empty once the run has ended."""
+        if self.status != L.STATUS_RUNNING:
+            return np.empty((0, len(RUN_COLUMNS)))
+        return self._full_rows(self._raw_chunk())
+
+    @property
+    def running(self) -> bool:
+        """Whether the cycle has samples left and the run is stable."""
+        return self.status == L.STATUS_RUNNING
+
+    @property
+    def unstable(self) -> bool:
+        return self.status == L.STATUS_UNSTABLE
 
     def chunks(self) -> Iterator[FloatArray]:
         """Rows of ``RUN_COLUMNS`` until the cycle ends or the run goes unstable."""

@@ -10,6 +10,7 @@ from fastapi.responses import HTMLResponse, RedirectResponse
 from pydantic import BaseModel, ConfigDict, Field
 from sqlalchemy import select
 
+from controller.vocabulary import Pace
 from server.api.deps import Admin, CtxDep, DbDep, RowId, SignedIn, Viewer, principal_from
 from server.auth import SESSION_COOKIE, find_token, hash_password, new_token, verify_password
 from server.db.models import ROLES, Token, User
@@ -103,7 +104,7 @@ def meta(_: Viewer) -> dict[str, Any]:
         "controllers": list(LAWS),
         "metrics": list(KNOWN_METRICS),
         "criteria_ops": [">=", "<=", ">", "<"],
-        "paces": ["realtime", "fast"],
+        "paces": [str(p) for p in Pace],
         "roles": list(ROLES),
     }
 

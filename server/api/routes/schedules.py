@@ -43,7 +43,7 @@ class ScheduleIn(BaseModel):
 
 class StartIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
-    pace: Annotated[str, Field(pattern="^(realtime|fast)$")] = "realtime"
+    pace: Annotated[str, Field(pattern="^(realtime|lockstep|fast)$")] = "realtime"
     bench: str | int | None = None
     groups: Annotated[
         list[Annotated[int, Field(ge=1, le=200)]] | None,

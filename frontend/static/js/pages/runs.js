@@ -152,6 +152,7 @@ function newRunForm(profiles, cycles, benches) {
   params_.control.id = "run-bench-parameters";
   const controller = select(CONTROLLERS, "speed-tracking", { name: "controller", id: "run-controller" });
   const paceReal = h("input", { type: "radio", name: "pace", value: "realtime", id: "pace-realtime", checked: true });
+  const paceLockstep = h("input", { type: "radio", name: "pace", value: "lockstep", id: "pace-lockstep" });
   const paceFast = h("input", { type: "radio", name: "pace", value: "fast", id: "pace-fast" });
   const submit = h("button", { type: "submit" }, "Start run");
   const form = h(
@@ -175,7 +176,8 @@ function newRunForm(profiles, cycles, benches) {
         "div",
         { class: "radio-row" },
         h("label", { for: "pace-realtime" }, paceReal, "realtime (500 Hz on the bench clock)"),
-        h("label", { for: "pace-fast" }, paceFast, "fast (as fast as the simulator goes)"),
+        h("label", { for: "pace-lockstep" }, paceLockstep, "lockstep (the 500 Hz loop over the bus, frame for frame, as fast as it goes)"),
+        h("label", { for: "pace-fast" }, paceFast, "fast (the batch simulator, about 100 × real time)"),
       ),
     ),
     h("p", { class: "form-error", hidden: true }),
@@ -185,7 +187,7 @@ function newRunForm(profiles, cycles, benches) {
     const body = {
       profile: profile.value,
       cycle: cycle.value,
-      pace: paceFast.checked ? "fast" : "realtime",
+      pace: paceFast.checked ? "fast" : paceLockstep.checked ? "lockstep" : "realtime",
       bench_parameters: params_.value(),
       controller: controller.value,
     };

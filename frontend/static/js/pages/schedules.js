@@ -116,6 +116,7 @@ function scheduleView(schedule, ctx, onSaved) {
 function startPanel(schedule, ctx, onStarted) {
   const bench = select([["", "any free bench"], ...ctx.benches.map((b) => [b.name, `${b.name} (${b.state}${b.connected ? "" : ", not connected"})`])], "", { name: "bench" });
   const real = h("input", { type: "radio", name: "start-pace", value: "realtime", id: "start-realtime", checked: true });
+  const lockstep = h("input", { type: "radio", name: "start-pace", value: "lockstep", id: "start-lockstep" });
   const fast = h("input", { type: "radio", name: "start-pace", value: "fast", id: "start-fast" });
   const submit = h("button", { type: "submit", "data-testid": "start-schedule" }, "Start schedule");
   const result = h("p", { role: "status" });
@@ -127,7 +128,7 @@ function startPanel(schedule, ctx, onStarted) {
   const describe = () => {
     const groups = chosen();
     const total = groups.reduce((t, g) => t + g.duration_s * g.repetitions, 0);
-    summary.textContent = `${plural(groups.length, "group")}, ${plural(groups.reduce((n, g) => n + g.repetitions, 0), "run")}, ${duration(total)} of cycle time (realtime takes that long; fast goes as quick as the simulator).`;
+    summary.textContent = `${plural(groups.length, "group")}, ${plural(groups.reduce((n, g) => n + g.repetitions, 0), "run")}, ${duration(total)} of cycle time (realtime takes that long; lockstep goes as quick as the loop and the simulated bench; fast, the batch simulator, about 100 × real time).`;
   };
   for (const p of picks) p.addEventListener("change", describe);
   describe();
@@ -147,13 +148,13 @@ function startPanel(schedule, ctx, onStarted) {
     ),
     summary,
     h("div", { class: "fields" }, field("Bench", bench, { path: "bench" })),
-    h("fieldset", { "data-path": "pace" }, h("legend", {}, "Pace"), h("div", { class: "radio-row" }, h("label", { for: "start-realtime" }, real, "realtime"), h("label", { for: "start-fast" }, fast, "fast"))),
+    h("fieldset", { "data-path": "pace" }, h("legend", {}, "Pace"), h("div", { class: "radio-row" }, h("label", { for: "start-realtime" }, real, "realtime"), h("label", { for: "start-lockstep" }, lockstep, "lockstep"), h("label", { for: "start-fast" }, fast, "fast"))),
     h("p", { class: "form-error", hidden: true }),
     h("div", { class: "actions" }, submit),
     result,
   );
   onSubmit(form, submit, async () => {
-    const body = { pace: fast.checked ? "fast" : "realtime" };
+    const body = { pace: fast.checked ? "fast" : lockstep.checked ? "lockstep" : "realtime" };
     if (bench.value) body.bench = bench.value;
     if (chosen().length !== schedule.groups.length) body.groups = picks.filter((p) => p.checked).map((p) => Number(p.value));
     const started = await post(`/api/schedules/${schedule.id}/start`, body);

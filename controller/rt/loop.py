@@ -1,0 +1,418 @@
+"""The 500 Hz control loop, as it runs in its own process (:mod:`controller.rt.loop_process`).
+
+Per tick k (``Pacer``: absolute deadlines; lockstep: no waiting, same code path):
+
+1. the drive demand of sample k goes to the vehicle's drive controller (``DriverDemand``);
+2. the sensor readings of sample k are read (``BenchBackend.read``);
+3. ``controller_step`` (the emulation core's step, the one the batch simulator runs) gives
+   the dynamometer commands, with the true elapsed time as dt;
+4. the limits are checked on what was read and commanded (:mod:`controller.rt.safety`);
+5. the commands go out (``DynoTorqueCmd``); every 5th tick a heartbeat;
+6. the row (run-file columns, then the tick's timing) goes into the shared-memory ring.
+
+Nothing else happens here: the recorder, the analysis, telemetry and the server link are
+the worker's, in another process, reading the ring. Requests (stop, e-stop) and events
+(phase changes, alarms) cross on a pipe that the loop only polls.
+
+Phases: ``running`` -> ``stopping`` (controlled stop: brake at the bench's
+``safety.stop_deceleration_rad_s2``) or ``estop`` (``BenchEStop``: every drive brakes its
+shaft with its own speed loop) -> ``settling`` (torque off at rest for 50 ms, drives
+confirming off) -> ``safe``.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+from multiprocessing.connection import Connection
+from typing import Any, ClassVar
+
+import numpy as np
+
+from controller.control.setup import controller_params, controller_start
+from controller.control.step import controller_step
+from controller.data.bench import BenchConfig
+from controller.data.cycle import Cycle
+from controller.data.profile import VehicleProfile
+from controller.data.rundata import COL, RUN_COLUMNS
+from controller.data.signals import DEMAND_SPEED, DEMAND_TORQUE, DEMAND_ZERO, R_COMMAND, quantise
+from controller.hw.interface import DRIVE_OFF, BenchBackend, Readings
+from controller.rt.limits import Violation
+from controller.rt.pacer import make_pacer
+from controller.rt.recorder import RUN_FILE_COLUMNS
+from controller.rt.ring import RowRing
+from controller.rt.safety import drives_at_rest, limit_check, stop_command
+from controller.rt.stats import OverrunBurst
+from controller.vocabulary import Pace, Phase, Reason, RunStateCode
+
+log = logging.getLogger("ddtv.rt")
+
+HEARTBEAT_TICKS = 5
+ESTOP_TIMEOUT_S = 30.0
+"""An e-stop whose drives have not confirmed rest within this has not reached the safe state."""
+SETTLE_TICKS = 25
+"""Torque off at rest for this long (50 ms), drives confirming off, before the run ends."""
+LOCKSTEP_FEEDBACK_TIMEOUT_S = 2.0
+"""Lockstep: how long a sample's sensor frames may take (the simulated bench's speed, not
+the bus's: a lockstep run has no clock to keep)."""
+LOCKSTEP_ESTOP_WAIT_S = 0.005
+"""Lockstep, in an e-stop: the sensors may be silent; wait this long for them per sample."""
+RING_STOP_FILL = 0.75
+"""Ring this full (the worker's reader is behind or dead): controlled stop, before any loss."""
+RING_CHECK_TICKS = 25
+ALARM_MEMORY = 20
+"""An alarm repeats only when none of the last 20 alarms had its quantity and level."""
+
+STATE_CODE = {
+    Phase.RUNNING: RunStateCode.RUNNING,
+    Phase.STOPPING: RunStateCode.STOPPING,
+    Phase.ESTOP: RunStateCode.ESTOP,
+    Phase.SETTLING: RunStateCode.STOPPING,
+    Phase.SAFE: RunStateCode.IDLE,
+}
+
+TIMING_COLUMNS = ("period_error_ns", "compute_ns", "can_rtt_ns", "overrun", "skipped")
+"""What the ring carries after the run-file columns: the tick's timing (LoopStats input)."""
+RING_COLUMNS = (*RUN_FILE_COLUMNS, *TIMING_COLUMNS)
+_N_RUN = len(RUN_COLUMNS)
+_N_FILE = len(RUN_FILE_COLUMNS)
+
+
+@dataclass
+class LoopResult:
+    """How the loop ended (sent to the worker at the end)."""
+
+    phase: Phase
+    reason: Reason | None
+    detail: str
+    ticks: int
+    safe: bool
+    alarms: list[dict[str, Any]] = field(default_factory=list)
+    ring_lost: int = 0
+
+
+class ControlLoop:
+    """Runs ``cycle`` on an opened ``backend``, rows into ``ring``, talk on ``conn``."""
+
+    pending_signal: ClassVar[tuple[str, str, str] | None] = None
+    """A request a signal handler left for the loop (the handler may not do more)."""
+
+    def __init__(
+        self,
+        backend: BenchBackend,
+        profile: VehicleProfile,
+        bench: BenchConfig,
+        cycle: Cycle,
+        law: str,
+        pace: Pace,
+        ring: RowRing,
+        conn: Connection | None,
+    ) -> None:
+        self.backend, self.profile, self.bench, self.cycle = backend, profile, bench, cycle
+        self.pace = pace
+        self.ring, self.conn = ring, conn
+        self.h = bench.sample_time_s
+        self.cp = controller_params(profile, bench, law)
+        self.burst = OverrunBurst(bench.safety.overrun_limit, bench.safety.overrun_window)
+        self.phase = Phase.RUNNING
+        self.reason: Reason | None = None
+        self.detail = ""
+        self.alarms: list[dict[str, Any]] = []
+        self.k = 0
+        self.bench_gone = False
+        self._prev_cmd = (0.0, 0.0)
+        self._row = np.full(len(RING_COLUMNS), math.nan)
+        slope = np.radians(cycle.slope_deg)
+        self._slope = [float(v) for v in slope]
+        R = profile.drive_wheel_radius_m
+        self._target = (
+            [float(v) / 3.6 / R for v in cycle.v_target_kmh]
+            if cycle.v_target_kmh is not None
+            else None
+        )
+        self._v_target = (
+            [float(v) for v in cycle.v_target_kmh] if cycle.v_target_kmh is not None else None
+        )
+        self._replay = (
+            [(float(a), float(b)) for a, b in cycle.drive_torque_nm]
+            if cycle.drive_torque_nm is not None
+            else None
+        )
+        self._step = backend.resolution[R_COMMAND]
+
+    # --- requests and events ----------------------------------------------------------
+
+    def _take_requests(self) -> None:
+        if ControlLoop.pending_signal is not None:
+            _, reason, detail = ControlLoop.pending_signal
+            ControlLoop.pending_signal = None
+            self._set(Phase.ESTOP, Reason(reason), detail)
+        conn = self.conn
+        if conn is None:
+            return
+        try:
+            while conn.poll():
+                kind, reason, detail = conn.recv()
+                if kind == "estop":
+                    self._set(Phase.ESTOP, Reason(reason), detail)
+                elif kind == "stop":
+                    if self.phase == Phase.RUNNING:
+                        self._set(Phase.STOPPING, Reason(reason), detail)
+                elif kind == "bench-lost":
+                    self.bench_gone = True
+                    self._set(Phase.ESTOP, Reason.FAULT, detail)
+        except (EOFError, OSError):
+            # the worker is gone: nobody records this run any more; bring the bench down
+            self.conn = None
+            self._set(Phase.ESTOP, Reason.FAULT, "the worker's process is gone")
+
+    def _event(self, kind: str, data: dict[str, Any]) -> None:
+        if self.conn is not None:
+            try:
+                self.conn.send(("event", kind, {"k": self.k, **data}))
+            except (OSError, ValueError):
+                self.conn = None
+
+    def _set(self, phase: Phase, reason: Reason | None, detail: str) -> None:
+        if self.phase in (Phase.SAFE, Phase.SETTLING) or (
+            phase == Phase.ESTOP and self.phase == Phase.ESTOP
+        ):
+            if reason is not None and self.reason is None:
+                self.reason = reason  # at rest with torque off already: the safe state
+            return
+        if phase == Phase.ESTOP or self.phase == Phase.RUNNING:
+            log.warning("%s at sample %d: %s", phase, self.k, detail)
+            self.phase = phase
+            if reason is not None and self.reason is None:
+                self.reason = reason
+            self.detail = detail if not self.detail else f"{self.detail}; {detail}"
+            self._event(
+                "state",
+                {"phase": str(phase), "reason": str(reason) if reason else None, "detail": detail},
+            )
+
+    def _alarm(self, v: Violation) -> None:
+        key = (v.quantity, v.level)
+        if any((a["quantity"], a["level"]) == key for a in self.alarms[-ALARM_MEMORY:]):
+            return  # one alarm per quantity and level while it lasts
+        alarm = {
+            "k": self.k,
+            "t_s": self.k * self.h,
+            "quantity": v.quantity,
+            "level": v.level,
+            "value": v.value,
+            "threshold": v.threshold,
+        }
+        self.alarms.append(alarm)
+        self._event("alarm", alarm)
+
+    # --- the loop ---------------------------------------------------------------------
+
+    def run(self, first: Readings) -> LoopResult:
+        cycle, backend = self.cycle, self.backend
+        n = cycle.n_samples
+        lockstep = self.pace == Pace.LOCKSTEP
+        cs = controller_start(
+            self.cp,
+            (*first.torque_nm, *first.speed_rad_s),
+            first.drive_torque_nm,
+            self._slope[0],
+        )
+        self._prev_cmd = first.drive_torque_nm
+        pacer = make_pacer(self.pace, self.h)
+        safety = self.bench.safety
+        feedback_timeout = safety.feedback_timeout_s
+        if lockstep:
+            feedback_timeout = max(feedback_timeout, LOCKSTEP_FEEDBACK_TIMEOUT_S)
+        last_fresh = time.perf_counter_ns()
+        stop_started: float | None = None
+        settle = 0
+        latest: Readings | None = first
+        pacer.start()
+        while self.phase != Phase.SAFE:
+            tick = pacer.wait()
+            t_work = time.perf_counter_ns()
+            k = self.k
+            self._take_requests()
+            if self.phase == Phase.RUNNING and k >= n:
+                self._set(Phase.STOPPING, None, "cycle complete")
+            running = self.phase == Phase.RUNNING
+            kk = min(k, n - 1)
+            if running and self._target is not None:
+                v = self._target[kk]
+                backend.send_demand(k, (DEMAND_SPEED, DEMAND_SPEED), (v, v))
+            elif running and self._replay is not None:
+                backend.send_demand(k, (DEMAND_TORQUE, DEMAND_TORQUE), self._replay[kk])
+            else:
+                backend.send_demand(k, (DEMAND_ZERO, DEMAND_ZERO), (0.0, 0.0))
+            controlling = self.phase in (Phase.RUNNING, Phase.STOPPING)
+            wait = 0.0
+            if lockstep:  # in an e-stop the sensors may be silent
+                wait = feedback_timeout if controlling else LOCKSTEP_ESTOP_WAIT_S
+            readings = backend.read(k, wait)
+            now = time.perf_counter_ns()
+            if readings is not None:
+                last_fresh = now
+                latest = readings
+            else:
+                if controlling and (now - last_fresh) / 1e9 >= feedback_timeout:
+                    self._set(
+                        Phase.ESTOP,
+                        Reason.FAULT,
+                        f"lost CAN feedback: no sensor frame for {(now - last_fresh) / 1e6:.0f} ms",
+                    )
+                latest = backend.latest()
+            omega_ref = float(cs["omega_ref_rad_s"])
+            slope_k = self._slope[kk]
+            dt = self.h if lockstep else tick.elapsed_s
+            enable = True
+            cmd: tuple[float, float]
+            if self.phase == Phase.RUNNING and latest is not None:
+                cmd = controller_step(
+                    cs,
+                    self.cp,
+                    latest.torque_nm[0],
+                    latest.torque_nm[1],
+                    latest.speed_rad_s[0],
+                    latest.speed_rad_s[1],
+                    slope_k,
+                    dt,
+                )
+            elif self.phase == Phase.STOPPING and latest is not None:
+                if stop_started is None:
+                    stop_started = time.monotonic()
+                cmd, at_rest = stop_command(latest, self.bench)
+                if at_rest:
+                    cmd, enable = (0.0, 0.0), False
+                    self.phase, settle = Phase.SETTLING, 0
+                elif time.monotonic() - stop_started > safety.stop_timeout_s:
+                    self._set(Phase.ESTOP, self.reason or Reason.FAULT, "controlled stop timed out")
+            else:
+                cmd, enable = (0.0, 0.0), False
+            if self.phase == Phase.ESTOP:
+                cmd, enable = (0.0, 0.0), False
+                if stop_started is None:
+                    stop_started = time.monotonic()
+                if self.bench_gone:
+                    # the simulated bench's process is gone: its drives are de-energised
+                    self.detail += "; the bench is gone: its drives are without power"
+                    self.phase = Phase.SAFE
+                elif latest is not None and drives_at_rest(latest):
+                    self.phase, settle = Phase.SETTLING, 0
+                elif time.monotonic() - stop_started > ESTOP_TIMEOUT_S:
+                    self.detail += "; safe state not confirmed (no feedback)"
+                    break
+            if self.phase == Phase.SETTLING:
+                cmd, enable = (0.0, 0.0), False
+                settle += 1
+                if (
+                    settle >= SETTLE_TICKS
+                    and latest is not None
+                    and all(s == DRIVE_OFF for s in latest.drive_status)
+                ):
+                    self.phase = Phase.SAFE
+            if latest is not None:
+                self._limits(latest, cmd, omega_ref, dt)
+            if self.phase == Phase.ESTOP:  # the e-stop frame first: the drives brake
+                cmd, enable = (0.0, 0.0), False
+                backend.send_estop()
+            cmd = (quantise(cmd[0], self._step), quantise(cmd[1], self._step))
+            backend.send_command(k, cmd, enable)
+            if k % HEARTBEAT_TICKS == 0:
+                backend.heartbeat(int(STATE_CODE[self.phase]))
+            self._prev_cmd = cmd
+            self._fill_row(k, latest, omega_ref, cmd, running and self.phase == Phase.RUNNING)
+            if k % RING_CHECK_TICKS == 0 and self.ring.fill() >= RING_STOP_FILL:
+                self._set(
+                    Phase.STOPPING,
+                    Reason.FAULT,
+                    "the row ring is about to overflow (the worker's reader is behind)",
+                )
+            row = self._row
+            row[_N_FILE] = tick.period_error_ns
+            row[_N_FILE + 2] = latest.rtt_ns if latest is not None and latest.rtt_ns else math.nan
+            row[_N_FILE + 3] = float(tick.overrun)
+            row[_N_FILE + 4] = tick.skipped
+            row[_N_FILE + 1] = time.perf_counter_ns() - t_work
+            self.ring.push(row)
+            if self.burst.update(tick.overrun) and self.phase == Phase.RUNNING:
+                self._set(Phase.STOPPING, Reason.FAULT, "loop overrun burst")
+            self.k += 1
+        return LoopResult(
+            phase=self.phase,
+            reason=self.reason,
+            detail=self.detail,
+            ticks=self.k,
+            safe=self.phase == Phase.SAFE,
+            alarms=self.alarms,
+            ring_lost=self.ring.lost,
+        )
+
+    def _limits(self, r: Readings, cmd: tuple[float, float], omega_ref: float, dt: float) -> None:
+        check = limit_check(
+            self.bench, r, cmd, self._prev_cmd, omega_ref, dt, self.phase == Phase.RUNNING
+        )
+        if check.level is None:
+            return
+        for v in check.violations:
+            self._alarm(v)
+        if check.level == "estop":
+            self._set(Phase.ESTOP, Reason.LIMIT, check.detail)
+        elif check.level == "stop" and self.phase == Phase.RUNNING:
+            self._set(Phase.STOPPING, Reason.LIMIT, check.detail)
+
+    def _fill_row(
+        self, k: int, r: Readings | None, omega_ref: float, cmd: tuple[float, float], running: bool
+    ) -> None:
+        row = self._row
+        row[:_N_FILE] = math.nan
+        kk = min(k, self.cycle.n_samples - 1)
+        row[COL["t_s"]] = k * self.h
+        row[COL["slope_deg"]] = self.cycle.slope_deg[kk]
+        if self._v_target is not None and running:
+            row[COL["v_target_kmh"]] = self._v_target[kk]
+        row[COL["omega_ref_rad_s"]] = omega_ref
+        if r is not None:
+            row[COL["omega_act_l_rad_s"]] = row[COL["omega_meas_l_rad_s"]] = r.speed_rad_s[0]
+            row[COL["omega_act_r_rad_s"]] = row[COL["omega_meas_r_rad_s"]] = r.speed_rad_s[1]
+            row[COL["T_d_l_Nm"]] = row[COL["T_d_meas_l_Nm"]] = r.torque_nm[0]
+            row[COL["T_d_r_Nm"]] = row[COL["T_d_meas_r_Nm"]] = r.torque_nm[1]
+            row[COL["T_D_l_Nm"]], row[COL["T_D_r_Nm"]] = r.drive_torque_nm
+            row[_N_RUN + 2], row[_N_RUN + 3] = r.drive_status
+        row[COL["T_D_cmd_l_Nm"]], row[COL["T_D_cmd_r_Nm"]] = cmd
+        row[_N_RUN] = k
+        row[_N_RUN + 1] = (
+            RunStateCode.RUNNING if running else STATE_CODE.get(self.phase, RunStateCode.IDLE)
+        )
+
+    def emergency_shutdown(self) -> None:
+        """After an exception in the loop: e-stop frames, zero demand, torque off, until the
+        drives report rest (bounded in time); lockstep keeps the simulated bench stepping."""
+        lockstep = self.pace == Pace.LOCKSTEP
+        deadline = time.monotonic() + ESTOP_TIMEOUT_S
+        settle = -1
+        while time.monotonic() < deadline:
+            try:
+                self.backend.send_estop()
+                self.backend.send_demand(self.k, (DEMAND_ZERO, DEMAND_ZERO), (0.0, 0.0))
+                r = self.backend.read(self.k, 0.02 if lockstep else 0.002)
+                self.backend.send_command(self.k, (0.0, 0.0), False)
+                latest = r if r is not None else self.backend.latest()
+                self._fill_row(self.k, latest, math.nan, (0.0, 0.0), False)
+                self._row[_N_FILE:] = math.nan
+                self.ring.push(self._row)
+                if settle < 0 and latest is not None and drives_at_rest(latest):
+                    settle = 0
+                if settle >= 0:
+                    settle += 1
+                    if settle >= SETTLE_TICKS:
+                        self.phase = Phase.SAFE
+                        return
+                self.k += 1
+                if not lockstep:
+                    time.sleep(self.h)
+            except Exception:
+                log.exception("emergency shutdown: bus unusable")
+                return

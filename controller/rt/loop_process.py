@@ -1,0 +1,135 @@
+"""The loop's process: it opens the bench, runs :class:`~controller.rt.loop.ControlLoop`
+and does nothing else.
+
+Before the first tick of a realtime run it takes what the system allows, and logs what it
+does not: the garbage collector frozen and disabled (nothing the loop allocates per tick
+needs it; a collection pass would be a pause), memory locked (``mlockall``), SCHED_FIFO 50
+on the last CPU (the simulated bench and the rest of the worker run on the others).
+
+Messages to the worker on the pipe: ``("ready", info)``, ``("event", kind, data)`` (phase
+changes and alarms, from the loop), and last ``("result", LoopResult, failure)``, where
+``failure`` is the repr of an exception in the loop (after which the loop e-stopped the
+bench) or None; ``("error", text)`` if the bench could not be opened.
+"""
+
+from __future__ import annotations
+
+import gc
+import logging
+import os
+import signal
+import time
+from dataclasses import dataclass
+from multiprocessing.connection import Connection
+from typing import Any
+
+from controller.data.bench import BenchConfig
+from controller.data.cycle import Cycle
+from controller.data.profile import VehicleProfile
+from controller.hw.interface import BenchBackend, RunSetup
+from controller.rt.loop import ControlLoop, LoopResult
+from controller.rt.ring import FrameRing, RowRing
+from controller.rt.sched import lock_memory, restore, try_realtime
+from controller.vocabulary import Pace, Phase, Reason
+
+log = logging.getLogger("ddtv.rt")
+
+LOOP_PRIORITY = 50
+"""SCHED_FIFO priority of the loop (the simulated bench has 49)."""
+GIL_SWITCH_S = 0.0005
+"""The interpreter's switch interval in the loop's process when it shares it with threads
+(the thread mode of :class:`~controller.rt.engine.RunEngine`, for tests): a thread holding
+the interpreter lock lets the loop have it within this."""
+
+
+@dataclass
+class LoopJob:
+    """Everything the loop's process needs (picklable)."""
+
+    backend: BenchBackend
+    profile: VehicleProfile
+    bench: BenchConfig
+    cycle: Cycle
+    law: str
+    pace: Pace
+    setup: RunSetup
+    ring_path: str
+    frames_path: str | None
+
+
+def run_job(job: LoopJob, conn: Connection, *, own_process: bool) -> None:
+    """Open the bench, run the loop, report on ``conn``; always close the bench."""
+    ring = RowRing.attach(job.ring_path)
+    frames = FrameRing.attach(job.frames_path) if job.frames_path else None
+    backend = job.backend
+    if frames is not None:
+        backend.frame_sink = frames.push
+    loop: ControlLoop | None = None
+    rt = None
+    try:
+        try:
+            first = backend.open(job.setup)
+            loop = ControlLoop(
+                backend, job.profile, job.bench, job.cycle, job.law, job.pace, ring, conn
+            )
+        except Exception as err:
+            log.exception("the bench could not be opened")
+            conn.send(("error", f"{type(err).__name__}: {err}"))
+            return
+        info: dict[str, Any] = {"pid": os.getpid(), "messages": []}
+        if job.pace == Pace.REALTIME and own_process:
+            gc.collect()
+            gc.freeze()
+            gc.disable()
+            info["messages"] += lock_memory()
+            cpus = sorted(os.sched_getaffinity(0))
+            rt = try_realtime(priority=LOOP_PRIORITY, cpu=cpus[-1])
+            info["messages"] += rt.messages
+            info["fifo"] = rt.fifo
+            info["cpu"] = rt.affinity
+        conn.send(("ready", info))
+        failure: str | None = None
+        try:
+            result = loop.run(first)
+        except Exception as err:  # exception in the loop: emergency stop, keep the data
+            log.exception("exception in the control loop")
+            failure = repr(err)
+            loop._set(Phase.ESTOP, Reason.FAULT, f"exception in the loop: {err!r}")
+            loop.emergency_shutdown()
+            result = LoopResult(
+                phase=loop.phase,
+                reason=loop.reason,
+                detail=loop.detail,
+                ticks=loop.k,
+                safe=loop.phase == Phase.SAFE,
+                alarms=loop.alarms,
+                ring_lost=ring.lost,
+            )
+        if rt is not None:
+            restore(rt)
+        conn.send(("result", result, failure))
+    finally:
+        if own_process:
+            gc.enable()
+        backend.close()
+        ring.close()
+        if frames is not None:
+            frames.close()
+
+
+def loop_main(job: LoopJob, conn: Connection) -> None:
+    """The loop's process (a child of the worker's fork server)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the worker's to handle
+    # SIGTERM: an e-stop request from outside, as the worker would send it
+    signal.signal(
+        signal.SIGTERM,
+        lambda _s, _f: _estop_self(conn),
+    )
+    t0 = time.perf_counter()
+    run_job(job, conn, own_process=True)
+    log.debug("loop process done after %.1f s", time.perf_counter() - t0)
+
+
+def _estop_self(conn: Connection) -> None:
+    # the request arrives like the worker's, through the loop's own reading of the pipe
+    ControlLoop.pending_signal = ("estop", str(Reason.ESTOP), "SIGTERM to the loop's process")

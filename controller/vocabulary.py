@@ -1,0 +1,69 @@
+"""The run vocabulary: one name for one thing, used by the worker, the protocol, the server
+and (through ``/api/meta``) the console.
+
+Every value is a ``StrEnum`` (or ``IntEnum`` for codes that travel on CAN and in run files),
+so it compares equal to, and serialises as, the plain string or number it always was.
+"""
+
+from __future__ import annotations
+
+from enum import IntEnum, StrEnum
+
+__all__ = ["MU_EXCLUSION_NM", "EndStatus", "Pace", "Phase", "Reason", "RunStateCode"]
+
+
+class Pace(StrEnum):
+    """How a run is paced.
+
+    ``realtime``: the 500 Hz loop on its own clock, against real or simulated hardware.
+    ``lockstep``: the loop steps with the simulated bench over the bus, frame for frame,
+    as fast as both go (the real-time code path, without the clock).
+    ``fast``: the batch simulator inside the worker (``ddtv simulate``'s compiled step and
+    plant), about a hundred times real time; simulated benches only.
+    """
+
+    REALTIME = "realtime"
+    LOCKSTEP = "lockstep"
+    FAST = "fast"
+
+
+class Phase(StrEnum):
+    """The control loop's phase (``run_state`` messages carry these, plus the end states)."""
+
+    RUNNING = "running"
+    STOPPING = "stopping"
+    ESTOP = "estop"
+    SETTLING = "settling"
+    SAFE = "safe"
+
+
+class EndStatus(StrEnum):
+    """How a run ended."""
+
+    COMPLETED = "completed"
+    ABORTED = "aborted"
+    FAILED = "failed"
+
+
+class Reason(StrEnum):
+    """Why a run stopped early."""
+
+    OPERATOR = "operator"
+    ESTOP = "e-stop"
+    LIMIT = "limit"
+    FAULT = "fault"
+    LOST_LINK = "lost link"
+
+
+class RunStateCode(IntEnum):
+    """``run_state`` in run files and ``RunState``/``BenchState`` on CAN (the DBC's table)."""
+
+    IDLE = 0
+    RUNNING = 1
+    STOPPING = 2
+    ESTOP = 3
+    FAULT = 4
+
+
+MU_EXCLUSION_NM = 1000.0
+"""Samples with |T_ref| below this (N m, whole vehicle) are left out of mu (docs/physics.md)."""
