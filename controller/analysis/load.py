@@ -1,4 +1,4 @@
-"""Reference and actual load torque, eqs. (24)-(25) with NOTES 8.
+"""Reference and actual load torque, eqs. (24)-(25), docs/physics.md §9.1-§9.2.
 
     T_ref = T_R(omega_t, theta) + J_total d(omega_t)/dt        eq. (24), at the bench speed
     T_act = T_d^l + T_d^r                                       eq. (25), torque sensors

@@ -1,4 +1,4 @@
-"""The load-emulation error mu, eq. (26), raw and zero-phase filtered (NOTES 8).
+"""The load-emulation error mu, eq. (26), raw and zero-phase filtered (docs/physics.md §9.3-§9.5).
 
     mu = (T_ref - T_act) / T_ref * 100 %                                   eq. (26)
 

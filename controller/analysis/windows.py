@@ -44,7 +44,7 @@ class WindowRow:
     actual_load_nm: float
     error_pct: float
     road_load_only_nm: float
-    """m g R (f cos theta + sin theta) at the window's mean slope (NOTES 9)."""
+    """m g R (f cos theta + sin theta) at the window's mean slope (docs/physics.md §11)."""
 
     def as_dict(self) -> dict[str, float]:
         return asdict(self)

@@ -1,4 +1,4 @@
-"""Stability of sampled IMD control (eq. 16) as a function of the emulated inertia (NOTES 7).
+"""Stability of sampled IMD control (eq. 16) against the emulated inertia (docs/physics.md §8.8).
 
 Linearised single side, B = 0, no road load: the bench inertia J_t, a dynamometer with
 first-order lag tau integrated exactly over a zero-order-hold sample h, ``delay`` whole

@@ -4,27 +4,28 @@ This is the one function the real-time worker calls every sample (2 ms) and the 
 simulator calls in its loop, so what the tests check is what runs on the bench. It is pure:
 the caller owns the state record, the clock and the I/O.
 
-Reference model, eqs. (19)-(20) with NOTES 10: for straight-line running one reference speed
-omega_r is driven by the sum of both measured drive torques,
+Reference model, eqs. (19)-(20), docs/physics.md §4.1-§4.2: for straight-line running one
+reference speed omega_r is driven by the sum of both measured drive torques,
 
     J_total d(omega_r)/dt = T_d^l + T_d^r - T_R(omega_r, theta)
 
 integrated with forward Euler, omega_r[k+1] = omega_r[k] + dt alpha_r[k]; each side gets
 J_e,side = delta_side J_total and T_R,side = delta_side T_R, so alpha_r is common to both.
 
-Speed tracking with feedforward compensation (Fig. 6 and 8; NOTES 5, realisable form)::
+Speed tracking with feedforward compensation (Fig. 6 and 8; docs/physics.md §8.2)::
 
     T_D* = T_d,meas - J_t alpha_r - B omega_r + C(z)[omega_t - omega_r]
 
 with alpha_r from the reference model itself (no numerical differentiation). The tracking
 error e = omega_t - omega_r then obeys (J_t s + B + C(s)) e = 0 for any vehicle inertia.
-``speed-tracking-paper`` drops the T_d,meas term: that is eq. (17) with
-G_comp = [C G_t / (1 + C G_t)]^-1 worked out, C(s)(omega_t - omega_r*) with
+``speed-tracking-paper`` (docs/physics.md §8.6) drops the T_d,meas term: that is eq. (17)
+with G_comp = [C G_t / (1 + C G_t)]^-1 worked out, C(s)(omega_t - omega_r*) with
 omega_r* = G_comp omega_r = omega_r + (J_t s + B) omega_r / C(s); the drive torque is then a
 disturbance that C alone must reject.
 
-Inverse mechanical dynamics, eq. (16), derivative form, with G_r^-1 = J_e,side s and
-G_t^-1 = J_t s + B and T_n assumed zero (the controller does not know it)::
+Inverse mechanical dynamics, eq. (16), derivative form (docs/physics.md §8.7), with
+G_r^-1 = J_e,side s and G_t^-1 = J_t s + B and T_n assumed zero (the controller does not
+know it)::
 
     T_D* = (J_e,side - J_t) (omega_t[k] - omega_t[k-1]) / dt - B omega_t + delta T_R(omega_t)
 

@@ -22,9 +22,9 @@ the paper's Table 1 bench)::
      "limits": {"shaft_speed_rad_s": {"warn": 60, "stop": 70, "estop": 80}, ...},
      "safety": {"stop_deceleration_rad_s2": 10, "feedback_timeout_s": 0.05, ...}}
 
-All inertias, torques and damping are referred to the drive-wheel shaft (NOTES conventions),
+All inertias, torques and damping are referred to the drive-wheel shaft (docs/physics.md §1.1),
 so J_t = J_gb + J_D + J_c = 541.65 kg m^2 for the paper's bench. Default PID gains follow
-NOTES 5: Kp = J_t * bandwidth, Ki = integral_ratio * Kp * bandwidth.
+docs/physics.md §8.4: Kp = J_t * bandwidth, Ki = integral_ratio * Kp * bandwidth.
 """
 
 from __future__ import annotations
@@ -64,7 +64,7 @@ class Dynamometer(_Strict):
 
 
 class Delays(_Strict):
-    """Whole-sample transport delays (CAN and computation), NOTES 6."""
+    """Whole-sample transport delays (CAN and computation), docs/physics.md §5.4."""
 
     command_samples: Samples = 0
     measurement_samples: Samples = 0

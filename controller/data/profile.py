@@ -1,4 +1,4 @@
-"""Vehicle profile: the emulated DDTV (Table 1, with running-gear defaults from NOTES).
+"""Vehicle profile: the emulated DDTV (Table 1; running-gear defaults: docs/physics.md §3.6).
 
 Profile JSON (public format)::
 
@@ -6,7 +6,7 @@ Profile JSON (public format)::
      "frontal_area_m2": 4.84, "drag_coefficient": 1.0, "air_density_kg_m3": 1.22,
      "rolling_resistance": 0.05, "approach_angle_deg": 28.3, "departure_angle_deg": 30.1,
      "wheel_reducer_ratio": 30,
-     "track": {"front_kg": 152.3, "upper_kg": 731.2, "rear_kg": 144.0, "lower_kg": 472.6},
+     "track": {"front_kg": 152.3, "upper_kg": 731.2, "rear_kg": 144.0, "lower_kg": 472.5},
      "roadwheels": {"count_per_side": 6, "mass_kg": 110, "outer_radius_m": 0.33,
                     "inner_radius_m": 0.22}}
 

@@ -3,7 +3,7 @@
 Every term follows from kinetic-energy conservation, 1/2 m |v_part|^2 = 1/2 J_eri omega_r^2,
 with v = omega_r R (R: drive-wheel radius).
 
-Body, eqs. (4)-(5), corrected per NOTES 2::
+Body, eqs. (4)-(5), corrected per docs/physics.md §3.2::
 
     J_body = (m - 2 m_track) R^2
 
@@ -11,9 +11,10 @@ The tracks' kinetic energy is counted in full by eqs. (6)-(10), so the body term
 them; the paper's eq. (5) ``m R^2`` counts the track mass twice. Road-wheel translation stays
 in the body mass; only their rotation is added by eq. (12).
 
-Track runs (per side), eqs. (7)-(10): an element of the front run, inclined at the approach
-angle phi_A, moves with the pull speed v along the run plus the vehicle speed v, so
-|v|^2 = 2 v^2 (1 - cos phi_A); the upper run moves at 2 v; the ground run is at rest::
+Track runs (per side), eqs. (7)-(10), docs/physics.md §3.3: an element of the front run,
+inclined at the approach angle phi_A, moves with the pull speed v along the run plus the
+vehicle speed v, so |v|^2 = 2 v^2 (1 - cos phi_A); the upper run moves at 2 v; the ground
+run is at rest::
 
     J_front = 2 m_f R^2 (1 - cos phi_A)    J_upper = 4 m_u R^2
     J_rear  = 2 m_r R^2 (1 - cos phi_D)    J_lower = 0
@@ -21,8 +22,8 @@ angle phi_A, moves with the pull speed v along the run plus the vehicle speed v,
 For a closed track whose run masses follow its geometry the sum is exactly 2 m_track R^2
 (the test suite checks this property).
 
-Road wheels (per side), eqs. (11)-(12), corrected per NOTES 4: with J_r = 1/2 m_r (r1^2 + r2^2)
-and v = omega_r R = omega_rw r1, energy conservation gives::
+Road wheels (per side), eqs. (11)-(12), corrected per docs/physics.md §3.4: with
+J_r = 1/2 m_r (r1^2 + r2^2) and v = omega_r R = omega_rw r1, energy conservation gives::
 
     J_rw = n_r 1/2 m_r (r1^2 + r2^2) (R / r1)^2
 

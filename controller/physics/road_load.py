@@ -3,7 +3,7 @@
     F_R = m g f cos(theta) sgn(v) + m g sin(theta) + 1/2 rho C_D A v |v|        (eq. 2)
     T_R = F_R R,  v = omega R
 
-Corrections to the printed equation (NOTES 1):
+Corrections to the printed equation (docs/physics.md §2.2, §2.3):
 
 * the aero term is in newtons only with ``v`` in m/s (the text says km/h; read literally the
   drag would be 3.6^2 = 12.96 times too large);

@@ -227,7 +227,7 @@ def windows_section(record: RunRecord) -> list[Flowable]:
         para(
             "Means over start <= t < end of T_ref (eq. 24) and T_act (eq. 25), both sides;"
             " error = (reference - actual) / reference. Road load only: m g R (f cos theta +"
-            " sin theta) at the window's mean slope (NOTES 9).",
+            " sin theta) at the window's mean slope (docs/physics.md §11).",
             "small",
         )
     )
