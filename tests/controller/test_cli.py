@@ -147,14 +147,15 @@ def test_eri_json_breakdown(capsys: pytest.CaptureFixture[str], name: str, total
 def hand_eri_30t(paper_literal: bool) -> float:
     """Eqs. (5)-(13) for the 30 t profile, written out by hand."""
     r2_ = R**2
-    body_mass = 30000.0 if paper_literal else 30000.0 - 2 * 1500.0  # eq. (5) vs NOTES 2
+    # eq. (5) vs docs/physics.md §3.2
+    body_mass = 30000.0 if paper_literal else 30000.0 - 2 * 1500.0
     body = body_mass * r2_
     front = 2 * 152.3 * r2_ * (1 - math.cos(math.radians(28.3)))
     upper = 4 * 731.2 * r2_
     rear = 2 * 144.0 * r2_ * (1 - math.cos(math.radians(30.1)))
     r1, r2 = 0.33, 0.22
     wheel = 0.5 * 110 * (r1**2 + r2**2)
-    factor = r2**2 / r1**2 if paper_literal else r2_ / r1**2  # eq. (12) vs NOTES 4
+    factor = r2**2 / r1**2 if paper_literal else r2_ / r1**2  # eq. (12) vs §3.4
     wheels = 6 * wheel * factor
     return body + 2 * (front + upper + rear) + 2 * wheels
 
@@ -546,7 +547,8 @@ def test_unstable_run_in_text_mode(capsys: pytest.CaptureFixture[str], tmp_path:
 def test_imd_at_4x_is_still_stable_on_the_ideal_bench(
     capsys: pytest.CaptureFixture[str], tmp_path: Path
 ) -> None:
-    # NOTES 7: with a 1 ms dynamometer lag and no delay the IMD limit is about 4.37 x J_t
+    # docs/physics.md §8.8: with a 1 ms dynamometer lag and no delay the IMD limit is about
+    # 4.37 x J_t
     profile = heavy_profile(tmp_path, 4.0)
     code, out, _ = run(
         capsys,

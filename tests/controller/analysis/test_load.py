@@ -1,4 +1,5 @@
-"""Reference load torque, eqs. (2) and (24) with NOTES 1 and 8, against hand computations."""
+"""Reference load torque, eqs. (2) and (24) (docs/physics.md §2.2, §9.1), against hand
+computations."""
 
 from __future__ import annotations
 
@@ -46,7 +47,7 @@ def test_from_profile_copies_the_30t_parameters(profile_30t: VehicleProfile) -> 
     assert lm.air_density_kg_m3 == RHO
     assert lm.gravity_m_s2 == G
     assert lm.sign_speed_m_s == V_SIGN
-    # NOTES "Defaults": J_total = 2777.25 kg m^2 for 30 t
+    # docs/physics.md §3.5: J_total = 2777.25 kg m^2 for 30 t
     assert lm.j_total_kg_m2 == pytest.approx(2777.25, abs=0.05)
 
 
@@ -133,7 +134,7 @@ def test_reference_load_single_sample(model: LoadModel) -> None:
 
 
 def test_reference_load_on_forward_euler_speed_equals_drive_torque(model: LoadModel) -> None:
-    """NOTES 8: T_ref of the reference-model speed is T_act to rounding."""
+    """docs/physics.md §9.2: T_ref of the reference-model speed is T_act to rounding."""
     rng = np.random.default_rng(7)
     n = 3000
     t = np.arange(n, dtype=np.float64) * DT

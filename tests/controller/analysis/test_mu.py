@@ -1,4 +1,5 @@
-"""Load-emulation error mu, eq. (26) with NOTES 8: hand values, exclusion, filter, stats."""
+"""Load-emulation error mu, eq. (26) (docs/physics.md §9.3-§9.5): hand values, exclusion,
+filter, stats."""
 
 from __future__ import annotations
 

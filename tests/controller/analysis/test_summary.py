@@ -21,6 +21,7 @@ FloatArray = npt.NDArray[np.float64]
 
 R_M = 0.286
 H = 0.002
+# road load only, m g R (f cos theta + sin theta), 30 t (docs/physics.md §11)
 NOTES9_NM = (10_069.6, 15_881.7, 21_616.4, 25_849.8, 30_012.4, 32_742.5)
 
 

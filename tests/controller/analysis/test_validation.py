@@ -21,7 +21,7 @@ FloatArray = npt.NDArray[np.float64]
 
 R_M = 0.286
 M_KG = 30_000.0
-J_TOTAL = 2777.25  # NOTES "Defaults", 30 t
+J_TOTAL = 2777.25  # docs/physics.md §3.5, 30 t
 H = 0.002
 
 

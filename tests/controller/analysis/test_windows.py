@@ -13,6 +13,7 @@ M_KG = 30_000.0
 R_M = 0.286
 F_ROLL = 0.05
 SLOPES_DEG = (4.0, 8.0, 12.0, 15.0, 18.0, 20.0)
+# road load only, m g R (f cos theta + sin theta), 30 t (docs/physics.md §11)
 NOTES9_NM = (10_069.6, 15_881.7, 21_616.4, 25_849.8, 30_012.4, 32_742.5)
 
 

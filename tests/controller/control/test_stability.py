@@ -1,4 +1,5 @@
-"""Stability: IMD's sampled limit (NOTES 7) and speed tracking over a wide inertia range."""
+"""Stability: IMD's sampled limit (docs/physics.md §8.8) and speed tracking over a wide
+inertia range."""
 
 from __future__ import annotations
 
@@ -35,7 +36,7 @@ def test_imd_in_the_full_simulation(
     profile_30t: VehicleProfile, paper_bench: BenchConfig, delay: int, factor: float
 ) -> None:
     """The batch model (driver, motor lag, road load, damping) agrees with the analysis:
-    stable at 0.97x the NOTES 7 limit, diverging at 1.03x, reported as unstable."""
+    stable at 0.97x the §8.8 limit, diverging at 1.03x, reported as unstable."""
     limit = imd_stability_limit(0.001, 0.002, delay)
     profile = scaled_profile(profile_30t, factor * limit * J_T)
     bench = bench_with(paper_bench, delays={"command_samples": delay})
@@ -52,8 +53,8 @@ def test_imd_in_the_full_simulation(
 def test_speed_tracking_stable_from_half_to_ten_times_the_bench_inertia(
     profile_30t: VehicleProfile, paper_bench: BenchConfig, ratio: float
 ) -> None:
-    """NOTES 5: the error dynamics do not depend on J_e,side / J_t; IMD would be unstable
-    above ~4.4 even without delay."""
+    """docs/physics.md §8.2: the error dynamics do not depend on J_e,side / J_t; IMD would be
+    unstable above ~4.4 even without delay."""
     profile = scaled_profile(profile_30t, ratio * J_T)
     for bench in (paper_bench, bench_with(paper_bench, delays={"command_samples": 2})):
         run = simulate(profile, bench, demanding_cycle(), "speed-tracking")

@@ -1,4 +1,4 @@
-"""The controller step: control laws of eqs. (16)-(17) and NOTES 5, limits, anti-windup."""
+"""The controller step: control laws of eqs. (16)-(17) (docs/physics.md §8), limits, anti-windup."""
 
 from __future__ import annotations
 
@@ -37,7 +37,7 @@ def test_speed_tracking_command_by_hand(
     kp, jt, b = 541.65 * 50, 541.65, 27.0
     assert cmd_l == pytest.approx(td_l - jt * alpha - b * 10.0 + kp * (w_l - 10.0), rel=1e-12)
     assert cmd_r == pytest.approx(td_r - jt * alpha - b * 10.0 + kp * (w_r - 10.0), rel=1e-12)
-    # forward-Euler reference model, common to both sides (NOTES 10)
+    # forward-Euler reference model, common to both sides (docs/physics.md §4.1)
     assert s["omega_ref_rad_s"] == pytest.approx(10.0 + alpha * H, rel=1e-14)
     assert s["integral_nm"][0] == pytest.approx(0.2 * kp * 50 * (w_l - 10.0) * H)
 
@@ -114,9 +114,10 @@ def closed_loop_error(
 def test_tracking_error_follows_the_hand_derived_recurrence(
     profile_30t: VehicleProfile, paper_bench: BenchConfig
 ) -> None:
-    """NOTES 5 in discrete time. Plant over one ZOH sample: omega+ = a omega + g (T_d - T_D),
-    a = exp(-B h / J_t), g = (1 - a) / B. With T_D = T_d - J_t alpha - B omega_r + Kp e + I
-    and omega_r+ = omega_r + h alpha the drive torque and the vehicle inertia cancel:
+    """docs/physics.md §8.2 in discrete time. Plant over one ZOH sample:
+    omega+ = a omega + g (T_d - T_D), a = exp(-B h / J_t), g = (1 - a) / B. With
+    T_D = T_d - J_t alpha - B omega_r + Kp e + I and omega_r+ = omega_r + h alpha the drive
+    torque and the vehicle inertia cancel:
 
         e+ = a e - g (Kp e + I) + (g J_t - h) alpha,     I+ = I + Ki h e
     """
@@ -138,6 +139,7 @@ def test_tracking_error_follows_the_hand_derived_recurrence(
 def test_opposite_feedback_sign_is_unstable(
     profile_30t: VehicleProfile, paper_bench: BenchConfig
 ) -> None:
-    # NOTES 5: C must act on (omega_t - omega_r); the opposite sign diverges for any gain
+    # docs/physics.md §8.2: C must act on (omega_t - omega_r); the opposite sign diverges for
+    # any gain
     bad, _ = closed_loop_error(profile_30t, paper_bench, -1.0)
     assert abs(bad[-1]) > 100 * abs(bad[0])

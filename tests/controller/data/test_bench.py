@@ -1,5 +1,5 @@
-"""Bench JSON: defaults are the paper's bench, derived gains follow NOTES 5, bad input is one
-precise InputError."""
+"""Bench JSON: defaults are the paper's bench, derived gains follow docs/physics.md §8.4, bad
+input is one precise InputError."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from controller.data.bench import BenchConfig, Inertia
 from controller.data.builtin import load_bench
 from controller.data.errors import InputError
 
-J_T = 491.10 + 42.60 + 7.95  # kg m^2, NOTES conventions
+J_T = 491.10 + 42.60 + 7.95  # kg m^2, at the drive-wheel shaft (docs/physics.md §1.1)
 
 
 def write(tmp_path: Path, doc: Any, name: str = "bench.json") -> Path:

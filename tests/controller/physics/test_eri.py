@@ -1,4 +1,4 @@
-"""ERI breakdown, eqs. (4)-(13) with NOTES 2-4."""
+"""ERI breakdown, eqs. (4)-(13) as in docs/physics.md §3."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ R = 0.286
 
 
 def test_notes_totals(profile_20t: VehicleProfile, profile_30t: VehicleProfile) -> None:
-    # NOTES "Defaults": J_total = 1959.29 (20 t) and 2777.25 (30 t) kg m^2
+    # docs/physics.md §3.5: J_total = 1959.29 (20 t) and 2777.25 (30 t) kg m^2
     assert eri_breakdown(profile_20t).total == pytest.approx(1959.29, abs=0.005)
     assert eri_breakdown(profile_30t).total == pytest.approx(2777.25, abs=0.005)
     # per side, delta = 0.5: 1.81x and 2.56x the bench's J_t = 541.65
@@ -66,8 +66,8 @@ def test_eq10_is_2_m_track_R2_for_any_closed_track(
     density_kg_m: float,
     radius_m: float,
 ) -> None:
-    """NOTES 3: for a closed track whose run masses follow its geometry, eq. (10) sums to
-    exactly 2 m_track R^2. Front and rear runs rise to the same height H at phi_A, phi_D;
+    """docs/physics.md §3.3: for a closed track whose run masses follow its geometry, eq. (10)
+    sums to exactly 2 m_track R^2. Front and rear runs rise to the same height H at phi_A, phi_D;
     the upper run spans the ground run plus both runs' horizontal reach."""
     phi_a, phi_d = math.radians(approach_deg), math.radians(departure_deg)
     front = height_m / math.sin(phi_a)

@@ -1,4 +1,5 @@
-"""Road load, eq. (2) with NOTES 1, against hand calculations and the paper's Table 3."""
+"""Road load, eq. (2) as in docs/physics.md §2.2, against hand calculations and the paper's
+Table 3."""
 
 from __future__ import annotations
 
@@ -34,7 +35,7 @@ def test_hand_calculation_30t_12kmh_4deg(profile_30t: VehicleProfile) -> None:
     theta = math.radians(4)
     rolling = 30_000 * 9.81 * 0.05 * math.cos(theta) * math.tanh(v / 0.1)
     grade = 30_000 * 9.81 * math.sin(theta)
-    aero = 0.5 * 1.22 * 1.0 * 4.84 * v * v  # v in m/s (NOTES 1), not km/h
+    aero = 0.5 * 1.22 * 1.0 * 4.84 * v * v  # v in m/s (docs/physics.md §2.2), not km/h
     assert torque(profile_30t, omega, 4.0) == pytest.approx(
         (rolling + grade + aero) * 0.286, rel=1e-12
     )
@@ -98,7 +99,7 @@ def test_arrays_and_scalars_agree(profile_30t: VehicleProfile) -> None:
 def test_table3_slopes_within_2pct(
     profile_30t: VehicleProfile, slope_deg: float, paper_reference_nm: float
 ) -> None:
-    # NOTES 9: Table 3's reference load is the total at both drive wheels, road load only,
-    # here at the cycle's 12 km/h.
+    # docs/physics.md §11: Table 3's reference load is the total at both drive wheels, road
+    # load only, here at the cycle's 12 km/h.
     t = torque(profile_30t, 12 / 3.6 / 0.286, slope_deg)
     assert abs(t - paper_reference_nm) / paper_reference_nm < 0.02

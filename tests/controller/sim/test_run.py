@@ -119,8 +119,9 @@ def test_fidelity_with_combined_non_idealities(cycle: str) -> None:
 
 
 def test_mu_with_the_reference_model_speed_is_zero(paper_bench: BenchConfig) -> None:
-    """NOTES 8: eq. (24) evaluated with omega_r instead of omega_t equals eq. (25) to rounding,
-    because the reference model is eq. (19) integrated with the same forward difference."""
+    """docs/physics.md §9.2: eq. (24) evaluated with omega_r instead of omega_t equals eq. (25)
+    to rounding, because the reference model is eq. (19) integrated with the same forward
+    difference."""
     profile = load_profile("30t")
     for cycle in ("straight", "slopes"):
         rows = rows_of(profile, paper_bench, cycle)
