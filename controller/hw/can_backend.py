@@ -27,6 +27,30 @@ COUNTER_MOD = 16
 SIDES = ("L", "R")
 LOG_QUEUE_FRAMES = 200_000
 
+# what a received frame is to the controller (the dispatch on its id, :func:`_receivers`)
+_TORQUE_SENSOR, _SPEED_SENSOR, _DRIVE_FEEDBACK, _BENCH_HEARTBEAT = range(4)
+
+
+def _receivers() -> dict[int, tuple[int, int, codec.Decoder]]:
+    """``{CAN id: (kind, side, decoder of the signals read)}`` of the frames the controller
+    reads; the decoders return, in order, the values :meth:`CanBackend._handle` unpacks."""
+    table: dict[int, tuple[int, int, codec.Decoder]] = {}
+    for side, name in enumerate(SIDES):
+        for kind, decoder in (
+            (_TORQUE_SENSOR, codec.decoder(f"TorqueSensor_{name}", "Torque", "Counter")),
+            (_SPEED_SENSOR, codec.decoder(f"SpeedSensor_{name}", "Speed", "Counter")),
+            (
+                _DRIVE_FEEDBACK,
+                codec.decoder(
+                    f"DriveFeedback_{name}", "ActualTorque", "ActualSpeed", "DriveStatus", "Counter"
+                ),
+            ),
+        ):
+            table[decoder.frame_id] = (kind, side, decoder)
+    heartbeat = codec.decoder("Heartbeat_Bench", "BenchState")
+    table[heartbeat.frame_id] = (_BENCH_HEARTBEAT, 0, heartbeat)
+    return table
+
 
 class CanLog:
     """Writes frames to a python-can log file from its own thread (bounded queue)."""
@@ -98,6 +122,19 @@ class CanBackend(BenchBackend):
         self._alive = codec.AliveCounter.for_signal("Heartbeat_Ctrl", "AliveCounter")
         self._estop_counter = codec.AliveCounter.for_signal("BenchEStop", "Counter")
         self.rx_errors = 0
+        # the frames sent, compiled once (values in the order given here; strict range
+        # checks: a command that does not fit raises SignalError, never a clipped frame)
+        self._tx_demand = tuple(
+            codec.encoder(f"DriverDemand_{side}", "DemandValue", "DemandMode", "Counter")
+            for side in SIDES
+        )
+        self._tx_command = tuple(
+            codec.encoder(f"DynoTorqueCmd_{side}", "TorqueCmd", "DriveEnable", "Counter")
+            for side in SIDES
+        )
+        self._tx_estop = codec.encoder("BenchEStop", "EStopActive", "Counter")
+        self._tx_heartbeat = codec.encoder("Heartbeat_Ctrl", "AliveCounter", "RunState")
+        self._rx = _receivers()
 
     # --- BenchBackend ---------------------------------------------------------------------
 
@@ -144,26 +181,22 @@ class CanBackend(BenchBackend):
         return can.Bus(**self.config)
 
     def send_demand(self, k: int, mode: tuple[int, int], value: tuple[float, float]) -> None:
-        for i, side in enumerate(SIDES):
-            self._send(
-                f"DriverDemand_{side}",
-                {"DemandValue": value[i], "DemandMode": mode[i], "Counter": k % COUNTER_MOD},
-            )
+        counter = k % COUNTER_MOD
+        for i, encoder in enumerate(self._tx_demand):
+            self._send(encoder, value[i], mode[i], counter)
 
     def send_command(self, k: int, torque_nm: tuple[float, float], enable: bool) -> None:
         counter = k % COUNTER_MOD
-        for i, side in enumerate(SIDES):
-            self._send(
-                f"DynoTorqueCmd_{side}",
-                {"TorqueCmd": torque_nm[i], "DriveEnable": int(enable), "Counter": counter},
-            )
+        drive_enable = int(enable)
+        for i, encoder in enumerate(self._tx_command):
+            self._send(encoder, torque_nm[i], drive_enable, counter)
         self._sent_ns[counter] = time.perf_counter_ns()
 
     def send_estop(self) -> None:
-        self._send("BenchEStop", {"EStopActive": 1, "Counter": self._estop_counter.next()})
+        self._send(self._tx_estop, 1, self._estop_counter.next())
 
     def heartbeat(self, run_state: int) -> None:
-        self._send("Heartbeat_Ctrl", {"AliveCounter": self._alive.next(), "RunState": run_state})
+        self._send(self._tx_heartbeat, self._alive.next(), run_state)
 
     def bench_alive(self, timeout_s: float = 0.1) -> bool:
         return time.perf_counter_ns() - self._bench_heartbeat_ns < timeout_s * 1e9
@@ -206,12 +239,13 @@ class CanBackend(BenchBackend):
 
     # --- frames ---------------------------------------------------------------------------
 
-    def _send(self, name: str, signals: dict[str, float | int]) -> None:
+    def _send(self, encoder: codec.Encoder, *values: float) -> None:
+        """Sends ``encoder``'s frame of ``values`` (in the encoder's field order)."""
         assert self.bus is not None, "backend not open"
         msg = can.Message(
-            arbitration_id=codec.frame_id(name),
+            arbitration_id=encoder.frame_id,
             is_extended_id=False,
-            data=codec.encode(name, signals),
+            data=encoder.encode(*values),
             timestamp=time.time(),
         )
         self.bus.send(msg)
@@ -234,29 +268,39 @@ class CanBackend(BenchBackend):
         return all(c == want for pair in self._sensor_counter for c in pair)
 
     def _handle(self, msg: can.Message) -> None:
+        receiver = self._rx.get(msg.arbitration_id)
+        if receiver is None:  # not read here; still an error if no valid frame of the DBC
+            try:
+                codec.decode(msg.arbitration_id, bytes(msg.data))
+            except codec.FrameError:
+                self.rx_errors += 1
+            return
+        kind, side, decoder = receiver
         try:
-            name, sig = codec.decode(msg.arbitration_id, bytes(msg.data))
-        except codec.FrameError:
+            values = decoder.decode(msg.data)
+        except codec.FrameError:  # wrong DLC or bad checksum
             self.rx_errors += 1
             return
         now = time.perf_counter_ns()
-        side = 0 if name.endswith("_L") else 1
-        if name.startswith("TorqueSensor_"):
-            self._torque[side] = float(sig["Torque"])
-            self._sensor_counter[0][side] = int(sig["Counter"])
+        if kind == _TORQUE_SENSOR:
+            torque, counter = values
+            self._torque[side] = float(torque)
+            self._sensor_counter[0][side] = int(counter)
             self._received_ns = now
-        elif name.startswith("SpeedSensor_"):
-            self._speed[side] = float(sig["Speed"])
-            self._sensor_counter[1][side] = int(sig["Counter"])
+        elif kind == _SPEED_SENSOR:
+            speed, counter = values
+            self._speed[side] = float(speed)
+            self._sensor_counter[1][side] = int(counter)
             self._received_ns = now
-        elif name.startswith("DriveFeedback_"):
-            self._drive_torque[side] = float(sig["ActualTorque"])
-            self._drive_speed[side] = float(sig["ActualSpeed"])
-            self._drive_status[side] = int(sig["DriveStatus"])
-            sent = self._sent_ns.get(int(sig["Counter"]))
+        elif kind == _DRIVE_FEEDBACK:
+            torque, speed, status, counter = values
+            self._drive_torque[side] = float(torque)
+            self._drive_speed[side] = float(speed)
+            self._drive_status[side] = int(status)
+            sent = self._sent_ns.get(int(counter))
             if sent is not None and side == 1:
                 self._rtt_ns = now - sent
-        elif name == "Heartbeat_Bench":
+        else:  # _BENCH_HEARTBEAT
             self._bench_heartbeat_ns = now
 
     def _readings(self) -> Readings:

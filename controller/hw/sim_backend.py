@@ -68,6 +68,30 @@ def _clip(value: float, limit: float) -> float:
 SIM_PRIORITY = 49
 """SCHED_FIFO priority of the simulated bench's thread in realtime pace (the loop has 50)."""
 
+# what a received frame is to the simulated bench (the dispatch on its id, :func:`_receivers`)
+_DEMAND, _COMMAND, _ESTOP = range(3)
+
+
+def _receivers() -> dict[int, tuple[int, int, codec.Decoder]]:
+    """``{CAN id: (kind, side, decoder of the signals read)}`` of the controller's frames the
+    simulated bench obeys; the decoders return, in order, what ``_handle`` unpacks."""
+    table: dict[int, tuple[int, int, codec.Decoder]] = {}
+    for side, name in enumerate(SIDES):
+        for kind, decoder in (
+            (
+                _DEMAND,
+                codec.decoder(f"DriverDemand_{name}", "DemandMode", "DemandValue", "Counter"),
+            ),
+            (
+                _COMMAND,
+                codec.decoder(f"DynoTorqueCmd_{name}", "TorqueCmd", "DriveEnable", "Counter"),
+            ),
+        ):
+            table[decoder.frame_id] = (kind, side, decoder)
+    estop = codec.decoder("BenchEStop", "EStopActive")
+    table[estop.frame_id] = (_ESTOP, 0, estop)
+    return table
+
 
 class SimBenchThread(threading.Thread):
     """The simulated bench hardware on its own CAN node."""
@@ -96,6 +120,27 @@ class SimBenchThread(threading.Thread):
         self._pending_cmd: dict[int, tuple[float, int, int]] = {}
         self._alive = codec.AliveCounter.for_signal("Heartbeat_Bench", "AliveCounter")
         self.lock = threading.Lock()
+        self._rx = _receivers()
+        # the frames sent, compiled once (values in the order given here)
+        self._tx_sensors = tuple(
+            (
+                codec.encoder(f"TorqueSensor_{side}", "Torque", "Counter", "SensorStatus"),
+                codec.encoder(f"SpeedSensor_{side}", "Speed", "Counter", "SensorStatus"),
+            )
+            for side in SIDES
+        )
+        self._tx_feedback = tuple(
+            codec.encoder(
+                f"DriveFeedback_{side}",
+                "ActualTorque",
+                "ActualSpeed",
+                "DriveStatus",
+                "FaultCode",
+                "Counter",
+            )
+            for side in SIDES
+        )
+        self._tx_heartbeat = codec.encoder("Heartbeat_Bench", "AliveCounter", "BenchState")
 
     # --- thread ---------------------------------------------------------------------------
 
@@ -144,13 +189,17 @@ class SimBenchThread(threading.Thread):
     # --- frames in ------------------------------------------------------------------------
 
     def _handle(self, msg: can.Message, clocked: bool) -> None:
+        receiver = self._rx.get(msg.arbitration_id)
+        if receiver is None:
+            return  # not a frame the drives and the vehicle drive obey
+        kind, side, decoder = receiver
         try:
-            name, sig = codec.decode(msg.arbitration_id, bytes(msg.data))
+            values = decoder.decode(msg.data)
         except codec.FrameError:
             return  # an invalid frame is no command (the watchdog keeps counting)
-        side = 0 if name.endswith("_L") else 1
-        if name.startswith("DriverDemand_"):
-            demand = (int(sig["DemandMode"]), float(sig["DemandValue"]), int(sig["Counter"]))
+        if kind == _DEMAND:
+            mode, value, counter = values
+            demand = (int(mode), float(value), int(counter))
             if clocked:
                 self.mode[side], self.value[side] = demand[0], demand[1]
             else:
@@ -161,8 +210,9 @@ class SimBenchThread(threading.Thread):
                     self._pending_demand.clear()
                     with self.lock:
                         self._sense()
-        elif name.startswith("DynoTorqueCmd_"):
-            cmd = (float(sig["TorqueCmd"]), int(sig["DriveEnable"]), int(sig["Counter"]))
+        elif kind == _COMMAND:
+            torque, enable, counter = values
+            cmd = (float(torque), int(enable), int(counter))
             if clocked:
                 self._take_command(side, cmd)
                 self.last_valid_cmd = self.j
@@ -175,7 +225,7 @@ class SimBenchThread(threading.Thread):
                     self.last_valid_cmd = self.j
                     with self.lock:
                         self._actuate()
-        elif name == "BenchEStop" and int(sig["EStopActive"]):
+        elif int(values[0]):  # _ESTOP: EStopActive
             self.estop = True
 
     def _take_command(self, side: int, cmd: tuple[float, int, int]) -> None:
@@ -229,18 +279,19 @@ class SimBenchThread(threading.Thread):
             self._send_sensors(self.j % COUNTER_MOD)
         if self.j % 5 == 0:
             state = RUN_STATE["estop"] if self.estop else RUN_STATE["running"]
-            self._send("Heartbeat_Bench", {"AliveCounter": self._alive.next(), "BenchState": state})
+            self._send(self._tx_heartbeat, self._alive.next(), state)
         if self.pace != "fast":
             self.j += 1
 
     # --- frames out -----------------------------------------------------------------------
 
-    def _send(self, name: str, signals: dict[str, float | int]) -> None:
+    def _send(self, encoder: codec.Encoder, *values: float) -> None:
+        """Sends ``encoder``'s frame of ``values`` (in the encoder's field order)."""
         self.bus.send(
             can.Message(
-                arbitration_id=codec.frame_id(name),
+                arbitration_id=encoder.frame_id,
                 is_extended_id=False,
-                data=codec.encode(name, signals),
+                data=encoder.encode(*values),
                 timestamp=time.time(),
             )
         )
@@ -251,34 +302,27 @@ class SimBenchThread(threading.Thread):
             if self.j > 0 or counter != COUNTER_MOD - 1
             else self.hardware.meas_ring[0]
         )
-        for i, side in enumerate(SIDES):
+        for i, (torque_sensor, speed_sensor) in enumerate(self._tx_sensors):
             torque = float(seen[i])
             speed = float(seen[2 + i])
             self._send(
-                f"TorqueSensor_{side}",
-                {
-                    "Torque": _clip(torque, 100_000.0),
-                    "Counter": counter,
-                    "SensorStatus": 1 if abs(torque) > 50_000.0 else 0,
-                },
+                torque_sensor,
+                _clip(torque, 100_000.0),
+                counter,
+                1 if abs(torque) > 50_000.0 else 0,
             )
-            self._send(
-                f"SpeedSensor_{side}",
-                {"Speed": _clip(speed, 2147.0), "Counter": counter, "SensorStatus": 0},
-            )
+            self._send(speed_sensor, _clip(speed, 2147.0), counter, 0)
 
     def _send_feedback(self) -> None:
         x = self.hardware.x
-        for i, side in enumerate(SIDES):
+        for i, feedback in enumerate(self._tx_feedback):
             self._send(
-                f"DriveFeedback_{side}",
-                {
-                    "ActualTorque": _clip(quantise(float(x[i, DYNO_TORQUE]), 0.01), 83_000.0),
-                    "ActualSpeed": _clip(float(x[i, OMEGA]), 838.0),
-                    "DriveStatus": self.status[i],
-                    "FaultCode": 0,
-                    "Counter": self.cmd_counter,
-                },
+                feedback,
+                _clip(quantise(float(x[i, DYNO_TORQUE]), 0.01), 83_000.0),  # ActualTorque
+                _clip(float(x[i, OMEGA]), 838.0),  # ActualSpeed
+                self.status[i],  # DriveStatus
+                0,  # FaultCode
+                self.cmd_counter,  # Counter
             )
 
 
