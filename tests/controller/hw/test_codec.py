@@ -7,6 +7,7 @@ negative raw value is its two's complement in the signal's width.
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import subprocess
@@ -15,6 +16,8 @@ from importlib import resources
 
 import cantools
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from controller.hw import codec
 from controller.hw.codec import (
@@ -613,3 +616,387 @@ def test_cantools_dump_command_line() -> None:
     assert "Cycle time:     10 ms" in out
     for name in MESSAGE_TABLE:
         assert f"Name:           {name}" in out
+
+
+# --- the compiled path against cantools -------------------------------------------------
+#
+# The compiled encoders/decoders must give cantools' bytes and values exactly, for every
+# message and across each signal's whole range: the reference here is cantools itself
+# (``message.encode(..., scaling=True, strict=True)`` / ``message.decode``) with the CRC
+# computed independently (``_crc8_bitwise``).
+
+FAST_SETTINGS = settings(max_examples=100, deadline=None, derandomize=True)
+
+
+def _db_message(name: str) -> cantools.database.can.Message:
+    return load_database().get_message_by_name(name)
+
+
+def _fields(name: str) -> list[cantools.database.can.Signal]:
+    return [s for s in _db_message(name).signals if s.name != "Checksum"]
+
+
+def _unscaled(signal: cantools.database.can.Signal) -> bool:
+    return signal.scale == 1 and signal.offset == 0
+
+
+def _raw_bounds(signal: cantools.database.can.Signal) -> tuple[int, int]:
+    """The raw values within the DBC range (the bench's ranges lie on the raw grid)."""
+    assert signal.minimum is not None and signal.maximum is not None
+    lo = round((signal.minimum - signal.offset) / signal.scale)
+    hi = round((signal.maximum - signal.offset) / signal.scale)
+    return lo, hi
+
+
+def _physical(signal: cantools.database.can.Signal, raw: int) -> float | int:
+    return raw if _unscaled(signal) else raw * signal.scale + signal.offset
+
+
+def _reference_bytes(name: str, values: dict[str, float | int]) -> bytes:
+    """cantools' strict, scaled encoding, with the CRC worked out bit by bit."""
+    message = _db_message(name)
+    checksummed = name in WITH_CHECKSUM
+    data = bytearray(
+        message.encode(
+            {**values, "Checksum": 0} if checksummed else values,
+            scaling=True,
+            padding=False,
+            strict=True,
+        )
+    )
+    if checksummed:
+        data[7] = _crc8_bitwise(bytes(data[:7]))
+    return bytes(data)
+
+
+def _reference_values(name: str, data: bytes) -> dict[str, object]:
+    decoded = _db_message(name).decode(data, decode_choices=False, scaling=True)
+    assert isinstance(decoded, dict)
+    return dict(decoded)
+
+
+def _physical_strategy(signal: cantools.database.can.Signal) -> st.SearchStrategy[float | int]:
+    """Raw integers over the signal's whole range (extremes included) as physical values;
+    for a scaled signal also half-steps between counts and any float within the range."""
+    lo, hi = _raw_bounds(signal)
+    raws = st.one_of(st.sampled_from([lo, hi, 0 if lo <= 0 <= hi else lo]), st.integers(lo, hi))
+    exact = raws.map(lambda raw: _physical(signal, raw))
+    if _unscaled(signal):
+        return exact
+    scale, offset = signal.scale, signal.offset
+    assert signal.minimum is not None and signal.maximum is not None
+    low, high = signal.minimum, signal.maximum
+    steps = st.tuples(
+        st.integers(lo, hi), st.sampled_from([0.5, -0.5, 0.4999999, 0.5000001, -0.4999999])
+    ).map(lambda rf: (rf[0] + rf[1]) * scale + offset)
+    anywhere = st.floats(min_value=low, max_value=high, allow_nan=False, allow_infinity=False)
+    return st.one_of(exact, steps.filter(lambda v: low <= v <= high), anywhere)
+
+
+@pytest.mark.parametrize("name", list(MESSAGE_TABLE))
+@FAST_SETTINGS
+@given(data=st.data())
+def test_compiled_encoder_equals_cantools(name: str, data: st.DataObject) -> None:
+    fields = _fields(name)
+    values = {s.name: data.draw(_physical_strategy(s), label=s.name) for s in fields}
+    expected = _reference_bytes(name, values)
+    compiled = codec.encoder(name)
+    assert compiled.fields == tuple(s.name for s in fields)
+    assert compiled.encode(*values.values()) == expected
+    assert encode(name, values) == expected
+    backwards = codec.encoder(name, *reversed(compiled.fields))
+    assert backwards.encode(*reversed(values.values())) == expected
+
+
+@pytest.mark.parametrize("name", list(MESSAGE_TABLE))
+@FAST_SETTINGS
+@given(data=st.data())
+def test_compiled_decoder_equals_cantools(name: str, data: st.DataObject) -> None:
+    ident, dlc, _ = MESSAGE_TABLE[name]
+    payload = bytearray(data.draw(st.binary(min_size=dlc, max_size=dlc), label="payload"))
+    if name in WITH_CHECKSUM:
+        payload[7] = _crc8_bitwise(bytes(payload[:7]))
+    expected = _reference_values(name, bytes(payload))
+    got_name, values = decode(ident, bytes(payload))
+    assert got_name == name
+    assert values == expected
+    assert [type(v) for v in values.values()] == [type(v) for v in expected.values()]
+    fields = tuple(s.name for s in _fields(name))
+    for compiled in (codec.decoder(name), codec.decoder_for(ident)):
+        got = compiled.decode(payload)  # a bytearray, as python-can's Message.data
+        assert got == tuple(expected[f] for f in fields)
+        assert [type(v) for v in got] == [type(expected[f]) for f in fields]
+    backwards = codec.decoder(name, *reversed(fields))
+    assert backwards.decode(bytes(payload)) == tuple(expected[f] for f in reversed(fields))
+
+
+@pytest.mark.parametrize("name", list(MESSAGE_TABLE))
+def test_compiled_extremes_and_counters_equal_cantools(name: str) -> None:
+    """Every combination of each signal's least and greatest raw value, and each counter
+    through its whole cycle, against cantools."""
+    fields = _fields(name)
+    compiled = codec.encoder(name)
+    for ends in itertools.product(*(_raw_bounds(s) for s in fields)):
+        values = {s.name: _physical(s, raw) for s, raw in zip(fields, ends, strict=True)}
+        expected = _reference_bytes(name, values)
+        assert compiled.encode(*values.values()) == expected, values
+        assert codec.decoder(name).decode(expected) == tuple(
+            _reference_values(name, expected)[s.name] for s in fields
+        )
+    base = {s.name: _physical(s, _raw_bounds(s)[0]) for s in fields}
+    for s in fields:
+        if "Counter" in s.name:
+            for value in range(1 << s.length):
+                values = {**base, s.name: value}
+                assert compiled.encode(*values.values()) == _reference_bytes(name, values)
+
+
+@pytest.mark.parametrize(
+    ("name", "signal"),
+    [
+        ("DynoTorqueCmd_L", "TorqueCmd"),
+        ("DriveFeedback_R", "ActualSpeed"),
+        ("SpeedSensor_L", "Speed"),
+        ("DriverDemand_R", "DemandValue"),
+        ("Heartbeat_Ctrl", "RunState"),
+    ],
+)
+def test_compiled_range_edges_equal_cantools(name: str, signal: str) -> None:
+    """cantools accepts up to 1e-6 counts beyond the DBC range; so does the compiled path,
+    with the same bytes; one step further both refuse. (An unscaled signal takes integers
+    only: there the step beyond is one count.)"""
+    fields = _fields(name)
+    base = {s.name: _physical(s, _raw_bounds(s)[0]) for s in fields}
+    sig = _db_message(name).get_signal_by_name(signal)
+    assert sig.minimum is not None and sig.maximum is not None
+    tolerance = abs(sig.scale) * 1e-6
+    inside = [sig.minimum, sig.maximum]
+    outside = [sig.maximum + 1, sig.minimum - 1]
+    if not _unscaled(sig):
+        inside += [sig.maximum + 0.5 * tolerance, sig.minimum - 0.5 * tolerance]
+        outside = [
+            math.nextafter(sig.maximum + tolerance, math.inf),
+            math.nextafter(sig.minimum - tolerance, -math.inf),
+            sig.maximum + 2 * tolerance,
+        ]
+    for value in inside:
+        values = {**base, signal: value}
+        assert encode(name, values) == _reference_bytes(name, values)
+    for value in outside:
+        values = {**base, signal: value}
+        with pytest.raises(cantools.database.EncodeError):
+            _reference_bytes(name, values)
+        with pytest.raises(SignalError, match=f"{name}.{signal}: .* outside the DBC range"):
+            codec.encoder(name).encode(*values.values())
+
+
+def test_compiled_rounding_is_half_to_even_as_cantools() -> None:
+    # 0.005 N m / 0.01 = 0.5 counts -> 0; 0.015 / 0.01 = 1.5 -> 2; 0.025 / 0.01 = 2.5 -> 2
+    # (as Python's round: cantools' scaling=True conversion is round((value - offset) / scale)).
+    compiled = codec.encoder("DynoTorqueCmd_L", "TorqueCmd", "DriveEnable", "Counter")
+    for value in (0.005, 0.015, 0.025, -0.005, -0.015, 1234.565, -1234.565):
+        data = compiled.encode(value, 1, 0)
+        assert int.from_bytes(data[:4], "little", signed=True) == round(value / 0.01)
+        assert data == _reference_bytes(
+            "DynoTorqueCmd_L", {"TorqueCmd": value, "DriveEnable": 1, "Counter": 0}
+        )
+
+
+# --- the compiled API -------------------------------------------------------------------
+
+
+def test_layouts_are_the_dbc() -> None:
+    for message in load_database().messages:
+        layout = codec.layout(message.name)
+        assert (layout.name, layout.frame_id, layout.length) == (
+            message.name,
+            message.frame_id,
+            message.length,
+        )
+        assert layout.has_checksum == (message.name in WITH_CHECKSUM)
+        for compiled, signal in zip(layout.signals, message.signals, strict=True):
+            assert compiled.name == signal.name
+            assert (compiled.start, compiled.length, compiled.byte_order) == (
+                signal.start,
+                signal.length,
+                signal.byte_order,
+            )
+            assert (compiled.is_signed, compiled.is_float) == (signal.is_signed, signal.is_float)
+            assert (compiled.scale, compiled.offset) == (signal.scale, signal.offset)
+            assert (compiled.minimum, compiled.maximum) == (signal.minimum, signal.maximum)
+            assert compiled.is_checksum == (signal.name == "Checksum")
+            assert compiled.unit == (signal.unit or "")
+    with pytest.raises(SignalError, match="unknown CAN message"):
+        codec.layout("Nope")
+
+
+def test_encoder_and_decoder_api() -> None:
+    cmd = codec.encoder("DynoTorqueCmd_L", "TorqueCmd", "DriveEnable", "Counter")
+    assert cmd is codec.encoder("DynoTorqueCmd_L", "TorqueCmd", "DriveEnable", "Counter")
+    assert (cmd.message, cmd.frame_id, cmd.length) == ("DynoTorqueCmd_L", 0x100, 8)
+    assert cmd.encode(1234.56, 1, 7) == bytes.fromhex("40 E2 01 00 01 07 00 9C")
+    assert cmd.encode(1234.56, True, 7) == bytes.fromhex("40 E2 01 00 01 07 00 9C")
+    assert cmd.encode(1234.56, 1.0, 7.0) == bytes.fromhex("40 E2 01 00 01 07 00 9C")
+    swapped = codec.encoder("DynoTorqueCmd_L", "Counter", "TorqueCmd", "DriveEnable")
+    assert swapped.encode(7, 1234.56, 1) == bytes.fromhex("40 E2 01 00 01 07 00 9C")
+    assert "DynoTorqueCmd_L" in repr(cmd) and "TorqueCmd" in repr(cmd)
+
+    sensor = codec.decoder("TorqueSensor_R", "Counter", "Torque")
+    assert (sensor.message, sensor.frame_id, sensor.length) == ("TorqueSensor_R", 0x121, 5)
+    counter, torque = sensor.decode(bytes.fromhex("C0 B4 B3 FF 2A"))
+    assert counter == 10
+    assert torque == pytest.approx(-50000.0, abs=1e-9)
+    assert type(counter) is int and type(torque) is float
+    assert codec.decoder_for(0x121, "Counter", "Torque") is sensor
+    assert codec.decoder("BenchEStop", "Checksum").decode(CASES[0][3]) == (0x14,)
+    assert "TorqueSensor_R" in repr(sensor)
+
+
+@pytest.mark.parametrize(
+    ("fields", "match"),
+    [
+        (("TorqueCmd", "DriveEnable"), "missing signal.* Counter"),
+        (("TorqueCmd", "DriveEnable", "Counter", "Typo"), "unknown signal.* Typo"),
+        (("TorqueCmd", "DriveEnable", "Counter", "Checksum"), "unknown signal.* Checksum"),
+        (("TorqueCmd", "DriveEnable", "Counter", "Counter"), "twice"),
+    ],
+)
+def test_encoder_fields_are_checked(fields: tuple[str, ...], match: str) -> None:
+    with pytest.raises(SignalError, match=match):
+        codec.encoder("DynoTorqueCmd_L", *fields)
+
+
+def test_decoder_fields_and_ids_are_checked() -> None:
+    with pytest.raises(SignalError, match="unknown signal 'Typo'"):
+        codec.decoder("TorqueSensor_L", "Torque", "Typo")
+    with pytest.raises(SignalError, match="twice"):
+        codec.decoder("TorqueSensor_L", "Torque", "Torque")
+    with pytest.raises(SignalError, match="unknown CAN message"):
+        codec.decoder("Nope")
+    with pytest.raises(SignalError, match="unknown CAN message"):
+        codec.encoder("Nope")
+    for ident in (0x102, 0x800, -1):
+        with pytest.raises(FrameError, match="unknown CAN id"):
+            codec.decoder_for(ident)
+
+
+def test_decoder_rejects_dlc_and_checksum() -> None:
+    cmd = codec.decoder("DynoTorqueCmd_L")
+    good = bytes.fromhex("40 E2 01 00 01 07 00 9C")
+    with pytest.raises(FrameError, match=r"DynoTorqueCmd_L \(0x100\): DLC 7, expected 8"):
+        cmd.decode(good[:7])
+    with pytest.raises(FrameError, match=r"DynoTorqueCmd_L \(0x100\): bad checksum 0x9D"):
+        cmd.decode(good[:7] + b"\x9d")
+    with pytest.raises(FrameError, match="DLC 6, expected 5"):
+        codec.decoder("SpeedSensor_L").decode(bytes(6))
+
+
+# name, signals, the error's text: every case of the contract names its message and field
+NAMED_ERRORS: list[tuple[str, dict[str, object], str]] = [
+    ("DynoTorqueCmd_L", {"TorqueCmd": 40000.01, "DriveEnable": 1, "Counter": 0},
+     r"DynoTorqueCmd_L\.TorqueCmd: 40000\.01 Nm outside the DBC range -40000\.\.40000 Nm"),
+    ("DynoTorqueCmd_R", {"TorqueCmd": -1e9, "DriveEnable": 1, "Counter": 0},
+     r"DynoTorqueCmd_R\.TorqueCmd: .* outside the DBC range"),
+    ("DynoTorqueCmd_L", {"TorqueCmd": math.nan, "DriveEnable": 1, "Counter": 0},
+     r"DynoTorqueCmd_L\.TorqueCmd: not finite: nan"),
+    ("DynoTorqueCmd_L", {"TorqueCmd": -math.inf, "DriveEnable": 1, "Counter": 0},
+     r"DynoTorqueCmd_L\.TorqueCmd: not finite: -inf"),
+    ("DynoTorqueCmd_L", {"TorqueCmd": "1.0", "DriveEnable": 1, "Counter": 0},
+     r"DynoTorqueCmd_L\.TorqueCmd: not a number: '1\.0'"),
+    ("DynoTorqueCmd_L", {"TorqueCmd": None, "DriveEnable": 1, "Counter": 0},
+     r"DynoTorqueCmd_L\.TorqueCmd: not a number: None"),
+    ("DynoTorqueCmd_L", {"TorqueCmd": 0.0, "DriveEnable": 1, "Counter": 1.5},
+     r"DynoTorqueCmd_L\.Counter: must be an integer, got 1\.5"),
+    ("DynoTorqueCmd_L", {"TorqueCmd": 0.0, "DriveEnable": 2, "Counter": 0},
+     r"DynoTorqueCmd_L\.DriveEnable: 2 outside the DBC range 0\.\.1"),
+    ("Heartbeat_Ctrl", {"AliveCounter": 256, "RunState": 0},
+     r"Heartbeat_Ctrl\.AliveCounter: 256 outside"),
+    ("DriveFeedback_L", {**_feedback(), "FaultCode": -1},
+     r"DriveFeedback_L\.FaultCode: -1 outside"),
+    ("DriverDemand_L", {"DemandValue": 0.0, "DemandMode": 3, "Counter": 0},
+     r"DriverDemand_L\.DemandMode: 3 outside"),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(("name", "signals", "match"), NAMED_ERRORS)
+def test_errors_name_the_field(name: str, signals: dict[str, object], match: str) -> None:
+    with pytest.raises(SignalError, match=match):
+        encode(name, signals)  # type: ignore[arg-type]
+    with pytest.raises(SignalError, match=match):
+        codec.encoder(name, *signals).encode(*signals.values())  # type: ignore[arg-type]
+
+
+def test_errors_of_the_dict_form_name_the_field() -> None:
+    cmd = {"TorqueCmd": 0.0, "DriveEnable": 1, "Counter": 0}
+    with pytest.raises(SignalError, match="DynoTorqueCmd_L: missing signal Counter"):
+        encode("DynoTorqueCmd_L", {"TorqueCmd": 0.0, "DriveEnable": 1})
+    with pytest.raises(SignalError, match=r"DynoTorqueCmd_L: unknown signal.* Typo"):
+        encode("DynoTorqueCmd_L", {**cmd, "Typo": 1})
+    crc = _crc8_bitwise(encode("DynoTorqueCmd_L", cmd)[:7])
+    assert crc == 0x85
+    with pytest.raises(SignalError, match=f"DynoTorqueCmd_L: Checksum 0 given, computed {crc}"):
+        encode("DynoTorqueCmd_L", {**cmd, "Checksum": 0})
+    assert encode("DynoTorqueCmd_L", {**cmd, "Checksum": crc})[7] == crc
+    with pytest.raises(SignalError, match=r"DriveFeedback_L: unknown signal.* Checksum"):
+        encode("DriveFeedback_L", {**_feedback(), "Checksum": 0})
+    with pytest.raises(SignalError, match="unknown CAN message 'Nope'"):
+        encode("Nope", {})
+    with pytest.raises(SignalError, match=r"2 values for 3 fields \(TorqueCmd, DriveEnable"):
+        codec.encoder("DynoTorqueCmd_L").encode(0.0, 1)
+
+
+def test_decode_errors_name_the_message() -> None:
+    with pytest.raises(FrameError, match=r"unknown CAN id 0x800 \(not a standard id\)"):
+        decode(0x800, bytes(8))
+    with pytest.raises(FrameError, match="unknown CAN id 0x102"):
+        decode(0x102, bytes(8))
+    with pytest.raises(FrameError, match=r"TorqueSensor_L \(0x120\): DLC 4, expected 5"):
+        decode(0x120, bytes(4))
+    with pytest.raises(FrameError, match=r"Heartbeat_Ctrl \(0x050\): bad checksum 0x00"):
+        decode(0x050, bytes(8))
+
+
+# --- what the compiled path refuses -----------------------------------------------------
+
+
+def _one_message_db(signals: str, extra: str = "") -> cantools.database.can.Database:
+    db = cantools.database.load_string(
+        f'VERSION ""\nNS_ :\nBS_:\nBU_: A\nBO_ 1 M: 8 A\n{signals}\n{extra}',
+        database_format="dbc",
+    )
+    assert isinstance(db, cantools.database.can.Database)
+    return db
+
+
+@pytest.mark.parametrize(
+    ("signals", "extra", "match"),
+    [
+        (' SG_ S : 7|8@0+ (1,0) [0|255] "" A', "", "M.S: big-endian"),
+        (' SG_ F : 0|32@1- (1,0) [-1|1] "" A', "SIG_VALTYPE_ 1 F : 1;", "M.F: float"),
+        (
+            ' SG_ Mux M : 0|8@1+ (1,0) [0|3] "" A\n SG_ S m0 : 8|8@1+ (1,0) [0|255] "" A',
+            "",
+            "multiplexed",
+        ),
+        (' SG_ S : 0|8@1+ (2,0) [0|500] "" A', "", "M.S: integer scale/offset"),
+        (' SG_ S : 0|8@1+ (1,-40) [-40|215] "" A', "", "M.S: integer scale/offset"),
+        (' SG_ S : 0|8@1+ (1,0) [0|0] "" A', "", "M.S: needs a minimum and a maximum"),
+        (' SG_ S : 0|8@1+ (1,0) [0|256] "" A', "", "M.S: DBC range .* does not fit 8 unsigned"),
+        (' SG_ S : 0|8@1- (0.5,0) [-64|64] "" A', "", "does not fit 8 signed"),
+        (' SG_ S : 0|8@1+ (1,0) [0|5] "" A', 'VAL_ 1 S 0 "a" 9 "b" ;', "value table entry 9"),
+    ],
+)
+def test_compile_refuses_what_it_cannot_mirror(signals: str, extra: str, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        codec.compile_layouts(_one_message_db(signals, extra))
+
+
+def test_compile_accepts_an_offset_and_a_fitting_range() -> None:
+    db = _one_message_db(' SG_ T : 4|12@1- (0.25,-10.5) [-522.5|500] "degC" A')
+    (layout,) = codec.compile_layouts(db).values()
+    (signal,) = layout.signals
+    assert (signal.start, signal.length, signal.is_signed) == (4, 12, True)
+    assert (signal.scale, signal.offset, signal.unit) == (0.25, -10.5, "degC")
+    assert signal.raw_range == (-2048, 2047)
+    assert signal.to_raw(1.0) == round((1.0 + 10.5) / 0.25)
+    assert signal.to_physical(-2048) == -2048 * 0.25 - 10.5
