@@ -133,12 +133,14 @@ def main() -> None:
 
 if __name__ == "__main__":
     main()
-    from bench import rt_loop, rt_pacer
+    from bench import can_codec, rt_loop, rt_pacer
 
     print()
     rt_pacer.main(10.0)
     print()
     rt_loop.main(60.0)
+    print()
+    can_codec.main()
     from bench import console, reports, server
 
     print()
