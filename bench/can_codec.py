@@ -49,7 +49,7 @@ def sample_values(layout: codec.MessageLayout) -> dict[str, float | int]:
 
 
 def measure(name: str) -> dict[str, float]:
-    layout = codec.layout(name)
+    layout = codec.message_layout(name)
     message = codec.load_database().get_message_by_name(name)
     values = sample_values(layout)
     positional = tuple(values.values())

@@ -73,8 +73,8 @@ __all__ = [
     "encoder",
     "frame_bits",
     "frame_id",
-    "layout",
     "load_database",
+    "message_layout",
     "signal_scale",
 ]
 
@@ -399,7 +399,7 @@ def compile_layouts(db: Database) -> dict[str, MessageLayout]:
     return layouts
 
 
-def layout(name: str) -> MessageLayout:
+def message_layout(name: str) -> MessageLayout:
     """The compiled layout of message ``name`` (:class:`SignalError` if there is none)."""
     return _layout(name)
 

@@ -807,7 +807,7 @@ def test_compiled_rounding_is_half_to_even_as_cantools() -> None:
 
 def test_layouts_are_the_dbc() -> None:
     for message in load_database().messages:
-        layout = codec.layout(message.name)
+        layout = codec.message_layout(message.name)
         assert (layout.name, layout.frame_id, layout.length) == (
             message.name,
             message.frame_id,
@@ -827,7 +827,7 @@ def test_layouts_are_the_dbc() -> None:
             assert compiled.is_checksum == (signal.name == "Checksum")
             assert compiled.unit == (signal.unit or "")
     with pytest.raises(SignalError, match="unknown CAN message"):
-        codec.layout("Nope")
+        codec.message_layout("Nope")
 
 
 def test_encoder_and_decoder_api() -> None:
