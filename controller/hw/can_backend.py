@@ -12,6 +12,8 @@ import logging
 import queue
 import threading
 import time
+from dataclasses import dataclass
+from functools import cache
 from pathlib import Path
 from typing import Any
 
@@ -36,6 +38,59 @@ LOG_QUEUE_FRAMES = 200_000
 REST_RAD_S = 0.05
 """Below this (rad/s) a shaft counts as at rest for the survivor's stop path."""
 SAFE_STATE_PERIOD_S = 0.002
+
+# what a received frame is to the controller (the dispatch on its id, :func:`_receivers`)
+_TORQUE_SENSOR, _SPEED_SENSOR, _DRIVE_FEEDBACK, _BENCH_HEARTBEAT = range(4)
+
+
+@cache
+def _receivers() -> dict[int, tuple[int, int, codec.Decoder]]:
+    """``{CAN id: (kind, side, decoder of the signals read)}`` of the frames the controller
+    reads; the decoders return, in order, the values :meth:`CanBackend._handle` unpacks."""
+    table: dict[int, tuple[int, int, codec.Decoder]] = {}
+    for side, name in enumerate(SIDES):
+        for kind, decoder in (
+            (_TORQUE_SENSOR, codec.decoder(f"TorqueSensor_{name}", "Torque", "Counter")),
+            (_SPEED_SENSOR, codec.decoder(f"SpeedSensor_{name}", "Speed", "Counter")),
+            (
+                _DRIVE_FEEDBACK,
+                codec.decoder(
+                    f"DriveFeedback_{name}", "ActualTorque", "ActualSpeed", "DriveStatus", "Counter"
+                ),
+            ),
+        ):
+            table[decoder.frame_id] = (kind, side, decoder)
+    heartbeat = codec.decoder("Heartbeat_Bench", "BenchState")
+    table[heartbeat.frame_id] = (_BENCH_HEARTBEAT, 0, heartbeat)
+    return table
+
+
+@dataclass(frozen=True)
+class _Transmit:
+    """The controller's frames, compiled once per process (values in the order given;
+    strict range checks: a command that does not fit raises SignalError, never a clipped
+    frame)."""
+
+    demand: tuple[codec.Encoder, ...]
+    command: tuple[codec.Encoder, ...]
+    estop: codec.Encoder
+    heartbeat: codec.Encoder
+
+
+@cache
+def _transmit() -> _Transmit:
+    return _Transmit(
+        demand=tuple(
+            codec.encoder(f"DriverDemand_{side}", "DemandValue", "DemandMode", "Counter")
+            for side in SIDES
+        ),
+        command=tuple(
+            codec.encoder(f"DynoTorqueCmd_{side}", "TorqueCmd", "DriveEnable", "Counter")
+            for side in SIDES
+        ),
+        estop=codec.encoder("BenchEStop", "EStopActive", "Counter"),
+        heartbeat=codec.encoder("Heartbeat_Ctrl", "AliveCounter", "RunState"),
+    )
 
 
 def send_frames(bus: can.BusABC, msgs: list[can.Message]) -> None:
@@ -166,34 +221,22 @@ class CanBackend(BenchBackend):
         return can.Bus(**self.config)
 
     def send_demand(self, k: int, mode: tuple[int, int], value: tuple[float, float]) -> None:
-        self._send(
-            *(
-                (
-                    f"DriverDemand_{side}",
-                    {"DemandValue": value[i], "DemandMode": mode[i], "Counter": k % COUNTER_MOD},
-                )
-                for i, side in enumerate(SIDES)
-            )
-        )
+        counter = k % COUNTER_MOD
+        left, right = _transmit().demand
+        self._send((left, (value[0], mode[0], counter)), (right, (value[1], mode[1], counter)))
 
     def send_command(self, k: int, torque_nm: tuple[float, float], enable: bool) -> None:
         counter = k % COUNTER_MOD
-        self._send(
-            *(
-                (
-                    f"DynoTorqueCmd_{side}",
-                    {"TorqueCmd": torque_nm[i], "DriveEnable": int(enable), "Counter": counter},
-                )
-                for i, side in enumerate(SIDES)
-            )
-        )
+        on = int(enable)
+        left, right = _transmit().command
+        self._send((left, (torque_nm[0], on, counter)), (right, (torque_nm[1], on, counter)))
         self._sent_ns[counter] = time.perf_counter_ns()
 
     def send_estop(self) -> None:
-        self._send(("BenchEStop", {"EStopActive": 1, "Counter": self._estop_counter.next()}))
+        self._send((_transmit().estop, (1, self._estop_counter.next())))
 
     def heartbeat(self, run_state: int) -> None:
-        self._send(("Heartbeat_Ctrl", {"AliveCounter": self._alive.next(), "RunState": run_state}))
+        self._send((_transmit().heartbeat, (self._alive.next(), run_state)))
 
     def bring_to_safe_state(self, timeout_s: float) -> bool:
         """On a bus of its own: e-stop, zero demand and torque off every 2 ms until both
@@ -289,18 +332,19 @@ class CanBackend(BenchBackend):
 
     # --- frames ---------------------------------------------------------------------------
 
-    def _send(self, *frames: tuple[str, dict[str, float | int]]) -> None:
-        """Encode and send ``frames`` (message name, signals), in one go where the bus can."""
+    def _send(self, *frames: tuple[codec.Encoder, tuple[float, ...]]) -> None:
+        """Encode and send ``frames`` (encoder, values in its field order), in one go where
+        the bus can."""
         assert self.bus is not None, "backend not open"
         now = time.time()
         msgs = [
             can.Message(
-                arbitration_id=codec.frame_id(name),
+                arbitration_id=encoder.frame_id,
                 is_extended_id=False,
-                data=codec.encode(name, signals),
+                data=encoder.encode(*values),
                 timestamp=now,
             )
-            for name, signals in frames
+            for encoder, values in frames
         ]
         send_frames(self.bus, msgs)
         for msg in msgs:
@@ -328,29 +372,39 @@ class CanBackend(BenchBackend):
         return all(c == want for pair in self._sensor_counter for c in pair)
 
     def _handle(self, msg: can.Message) -> None:
+        receiver = _receivers().get(msg.arbitration_id)
+        if receiver is None:  # not read here; still an error if no valid frame of the DBC
+            try:
+                codec.decode(msg.arbitration_id, bytes(msg.data))
+            except codec.FrameError:
+                self.rx_errors += 1
+            return
+        kind, side, decoder = receiver
         try:
-            name, sig = codec.decode(msg.arbitration_id, bytes(msg.data))
-        except codec.FrameError:
+            values = decoder.decode(msg.data)
+        except codec.FrameError:  # wrong DLC or bad checksum
             self.rx_errors += 1
             return
         now = time.perf_counter_ns()
-        side = 0 if name.endswith("_L") else 1
-        if name.startswith("TorqueSensor_"):
-            self._torque[side] = float(sig["Torque"])
-            self._sensor_counter[0][side] = int(sig["Counter"])
+        if kind == _TORQUE_SENSOR:
+            torque, counter = values
+            self._torque[side] = float(torque)
+            self._sensor_counter[0][side] = int(counter)
             self._received_ns = now
-        elif name.startswith("SpeedSensor_"):
-            self._speed[side] = float(sig["Speed"])
-            self._sensor_counter[1][side] = int(sig["Counter"])
+        elif kind == _SPEED_SENSOR:
+            speed, counter = values
+            self._speed[side] = float(speed)
+            self._sensor_counter[1][side] = int(counter)
             self._received_ns = now
-        elif name.startswith("DriveFeedback_"):
-            self._drive_torque[side] = float(sig["ActualTorque"])
-            self._drive_speed[side] = float(sig["ActualSpeed"])
-            self._drive_status[side] = int(sig["DriveStatus"])
-            sent = self._sent_ns.get(int(sig["Counter"]))
+        elif kind == _DRIVE_FEEDBACK:
+            torque, speed, status, counter = values
+            self._drive_torque[side] = float(torque)
+            self._drive_speed[side] = float(speed)
+            self._drive_status[side] = int(status)
+            sent = self._sent_ns.get(int(counter))
             if sent is not None and side == 1:
                 self._rtt_ns = now - sent
-        elif name == "Heartbeat_Bench":
+        else:  # _BENCH_HEARTBEAT
             self._bench_heartbeat_ns = now
 
     def _readings(self) -> Readings:

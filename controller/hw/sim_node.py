@@ -29,6 +29,7 @@ import os
 import signal
 import time
 from dataclasses import dataclass, field
+from functools import cache
 from multiprocessing.connection import Connection
 from typing import Any
 
@@ -119,6 +120,66 @@ class NodeSnapshot:
     sample: int
     priority: tuple[int, int]
     """(scheduling policy, real-time priority) of the node's process."""
+
+
+# what a received frame is to the simulated bench (the dispatch on its id, :func:`_receivers`)
+_DEMAND, _COMMAND, _ESTOP = range(3)
+
+
+@cache
+def _receivers() -> dict[int, tuple[int, int, codec.Decoder]]:
+    """``{CAN id: (kind, side, decoder of the signals read)}`` of the controller's frames the
+    simulated bench obeys; the decoders return, in order, what ``_handle`` unpacks."""
+    table: dict[int, tuple[int, int, codec.Decoder]] = {}
+    for side, name in enumerate(SIDES):
+        for kind, decoder in (
+            (
+                _DEMAND,
+                codec.decoder(f"DriverDemand_{name}", "DemandMode", "DemandValue", "Counter"),
+            ),
+            (
+                _COMMAND,
+                codec.decoder(f"DynoTorqueCmd_{name}", "TorqueCmd", "DriveEnable", "Counter"),
+            ),
+        ):
+            table[decoder.frame_id] = (kind, side, decoder)
+    estop = codec.decoder("BenchEStop", "EStopActive")
+    table[estop.frame_id] = (_ESTOP, 0, estop)
+    return table
+
+
+@dataclass(frozen=True)
+class _Transmit:
+    """The simulated bench's frames, compiled once (values in the order given)."""
+
+    sensors: tuple[tuple[codec.Encoder, codec.Encoder], ...]
+    feedback: tuple[codec.Encoder, ...]
+    heartbeat: codec.Encoder
+
+
+@cache
+def _transmit() -> _Transmit:
+    return _Transmit(
+        sensors=tuple(
+            (
+                codec.encoder(f"TorqueSensor_{side}", "Torque", "Counter", "SensorStatus"),
+                codec.encoder(f"SpeedSensor_{side}", "Speed", "Counter", "SensorStatus"),
+            )
+            for side in SIDES
+        ),
+        feedback=tuple(
+            codec.encoder(
+                f"DriveFeedback_{side}",
+                "ActualTorque",
+                "ActualSpeed",
+                "DriveStatus",
+                "FaultCode",
+                "Counter",
+            )
+            for side in SIDES
+        ),
+        heartbeat=codec.encoder("Heartbeat_Bench", "AliveCounter", "BenchState"),
+    )
 
 
 def _clip(value: float, limit: float) -> float:
@@ -256,13 +317,17 @@ class SimBench:
     # --- frames in ------------------------------------------------------------------------
 
     def _handle(self, msg: can.Message, clocked: bool) -> None:
+        receiver = _receivers().get(msg.arbitration_id)
+        if receiver is None:
+            return  # not a frame the drives and the vehicle drive obey
+        kind, side, decoder = receiver
         try:
-            name, sig = codec.decode(msg.arbitration_id, bytes(msg.data))
+            values = decoder.decode(msg.data)
         except codec.FrameError:
             return  # an invalid frame is no command (the watchdog keeps counting)
-        side = 0 if name.endswith("_L") else 1
-        if name.startswith("DriverDemand_"):
-            demand = (int(sig["DemandMode"]), float(sig["DemandValue"]), int(sig["Counter"]))
+        if kind == _DEMAND:
+            mode, value, counter = values
+            demand = (int(mode), float(value), int(counter))
             if clocked:
                 self.mode[side], self.value[side] = demand[0], demand[1]
             else:
@@ -272,8 +337,9 @@ class SimBench:
                         self.mode[s], self.value[s] = m, v
                     self._pending_demand.clear()
                     self._sense()
-        elif name.startswith("DynoTorqueCmd_"):
-            cmd = (float(sig["TorqueCmd"]), int(sig["DriveEnable"]), int(sig["Counter"]))
+        elif kind == _COMMAND:
+            torque, enable, counter = values
+            cmd = (float(torque), int(enable), int(counter))
             if clocked:
                 self._take_command(side, cmd)
                 self.last_valid_cmd = self.j
@@ -285,7 +351,7 @@ class SimBench:
                     self._pending_cmd.clear()
                     self.last_valid_cmd = self.j
                     self._actuate()
-        elif name == "BenchEStop" and int(sig["EStopActive"]):
+        elif int(values[0]):  # _ESTOP: EStopActive
             self.estop = True
 
     def _take_command(self, side: int, cmd: tuple[float, int, int]) -> None:
@@ -340,20 +406,21 @@ class SimBench:
             self._send_sensors(self.j % COUNTER_MOD)
         if self.j % 5 == 0:
             state = RUN_STATE["estop"] if self.estop else RUN_STATE["running"]
-            self._send("Heartbeat_Bench", {"AliveCounter": self._alive.next(), "BenchState": state})
+            self._send(_transmit().heartbeat, self._alive.next(), state)
         self._flush()
         if self.pace != Pace.LOCKSTEP:
             self.j += 1
 
     # --- frames out -----------------------------------------------------------------------
 
-    def _send(self, name: str, signals: dict[str, float | int]) -> None:
-        """Queue a frame; :meth:`_flush` sends what a sample produced, in one go."""
+    def _send(self, encoder: codec.Encoder, *values: float) -> None:
+        """Queue ``encoder``'s frame of ``values`` (in its field order); :meth:`_flush` sends
+        what a sample produced, in one go."""
         self._out.append(
             can.Message(
-                arbitration_id=codec.frame_id(name),
+                arbitration_id=encoder.frame_id,
                 is_extended_id=False,
-                data=codec.encode(name, signals),
+                data=encoder.encode(*values),
                 timestamp=time.time(),
             )
         )
@@ -369,34 +436,27 @@ class SimBench:
             if self.j > 0 or counter != COUNTER_MOD - 1
             else self.hardware.meas_ring[0]
         )
-        for i, side in enumerate(SIDES):
+        for i, (torque_sensor, speed_sensor) in enumerate(_transmit().sensors):
             torque = float(seen[i])
             speed = float(seen[2 + i])
             self._send(
-                f"TorqueSensor_{side}",
-                {
-                    "Torque": _clip(torque, 100_000.0),
-                    "Counter": counter,
-                    "SensorStatus": 1 if abs(torque) > TORQUE_SENSOR_RANGE_NM else 0,
-                },
+                torque_sensor,
+                _clip(torque, 100_000.0),
+                counter,
+                1 if abs(torque) > TORQUE_SENSOR_RANGE_NM else 0,
             )
-            self._send(
-                f"SpeedSensor_{side}",
-                {"Speed": _clip(speed, 2147.0), "Counter": counter, "SensorStatus": 0},
-            )
+            self._send(speed_sensor, _clip(speed, 2147.0), counter, 0)
 
     def _send_feedback(self) -> None:
         x = self.hardware.x
-        for i, side in enumerate(SIDES):
+        for i, feedback in enumerate(_transmit().feedback):
             self._send(
-                f"DriveFeedback_{side}",
-                {
-                    "ActualTorque": _clip(quantise(float(x[i, DYNO_TORQUE]), 0.01), 83_000.0),
-                    "ActualSpeed": _clip(float(x[i, OMEGA]), 838.0),
-                    "DriveStatus": self.status[i],
-                    "FaultCode": 0,
-                    "Counter": self.cmd_counter,
-                },
+                feedback,
+                _clip(quantise(float(x[i, DYNO_TORQUE]), 0.01), 83_000.0),  # ActualTorque
+                _clip(float(x[i, OMEGA]), 838.0),  # ActualSpeed
+                self.status[i],  # DriveStatus
+                0,  # FaultCode
+                self.cmd_counter,  # Counter
             )
 
 
