@@ -60,6 +60,7 @@ from controller.data.errors import InputError, from_validation_error
 from controller.data.profile import VehicleProfile
 from controller.hw.interface import BenchBackend, open_backend
 from controller.jsonsafe import json_safe
+from controller.procs import start_fork_server
 from controller.protocol import (
     REASONS,
     Ack,
@@ -82,7 +83,6 @@ from controller.protocol import (
     encode,
     rows_to_json,
 )
-from controller.procs import start_fork_server
 from controller.rt.engine import Outcome, RunEngine
 from controller.rt.recorder import RUN_FILE_COLUMNS
 

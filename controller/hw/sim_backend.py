@@ -71,6 +71,8 @@ class SimBackend(CanBackend):
         self._node: Any = None  # multiprocessing Process, in the process that started it
         self._control: Connection | None = None
         self._prepared = False
+        self.final_state: NodeSnapshot | None = None
+        """The simulated hardware as its process left it (after :meth:`close`)."""
         self._owner = False  # this copy made the bus directory (and removes it)
 
     def __getstate__(self) -> dict[str, Any]:
@@ -157,6 +159,8 @@ class SimBackend(CanBackend):
         if control is not None:
             with contextlib.suppress(OSError, EOFError):
                 control.send("stop")
+                if control.poll(NODE_STOP_TIMEOUT_S):
+                    self.final_state = control.recv()
         node.join(NODE_STOP_TIMEOUT_S)
         if node.is_alive():
             node.terminate()

@@ -285,6 +285,7 @@ class SimBench:
                     if request == "snapshot":
                         self.control.send(self.snapshot())
                     elif request == "stop":
+                        self.control.send(self.snapshot())  # how it was left
                         self.running = False
             except (EOFError, OSError):
                 self.control = None  # the owner is gone

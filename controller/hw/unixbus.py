@@ -22,9 +22,11 @@ received one by one, in order. A node announces itself to the others when it joi
 byte ``J``) and when it leaves (``L``), so a new node receives frames from its first moment
 on.
 
-Sending never blocks: a node whose socket buffer is full (a stalled or stopped process)
-loses the frame, counted in :attr:`UnixBus.tx_dropped`, as a CAN node that is not reading
-misses it; a node that has gone away is dropped from the peer list.
+Sending never blocks: a node whose receive queue is full (a stalled or stopped process)
+loses the frame, counted in the sender's :attr:`UnixBus.tx_dropped`, as a CAN controller
+whose receive FIFO is full loses new frames; a node that has gone away is dropped from the
+peer list. The queue holds ``net.unix.max_dgram_qlen`` datagrams (10 by default on Linux),
+so a node that stops reading for a while first reads what was queued when it stopped.
 """
 
 from __future__ import annotations

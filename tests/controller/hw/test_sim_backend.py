@@ -1,4 +1,4 @@
-"""The simulated bench's thread is scheduled like the hardware it stands in for."""
+"""The simulated bench's process is scheduled like the hardware it stands in for."""
 
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ from controller.data.profile import VehicleProfile
 from controller.hw.interface import RunSetup
 from controller.hw.sim_backend import SIM_PRIORITY, SimBackend
 from controller.rt.sched import try_realtime
+from controller.vocabulary import Pace
 
 LINUX_SCHED = hasattr(os, "sched_getscheduler") and hasattr(os, "sched_setscheduler")
 
@@ -35,23 +36,25 @@ def fifo_allowed() -> bool:
 
 
 @pytest.mark.skipif(not LINUX_SCHED, reason="Linux scheduling calls")
-@pytest.mark.parametrize("pace", ["realtime", "fast"])
+@pytest.mark.parametrize("pace", ["realtime", "lockstep"])
 def test_the_simulated_bench_runs_fifo_below_the_loop_in_realtime_pace(
     pace: str, profile_30t: VehicleProfile, paper_bench: BenchConfig
 ) -> None:
     if pace == "realtime" and not fifo_allowed():
         pytest.skip("SCHED_FIFO is not permitted to this process")
-    backend = SimBackend(pace=pace)
-    backend.open(RunSetup(profile_30t, paper_bench, 5.0, (1000.0, 1000.0), False, pace))
+    backend = SimBackend(pace=Pace(pace))
+    backend.open(RunSetup(profile_30t, paper_bench, 5.0, (1000.0, 1000.0), False, Pace(pace)))
     try:
-        thread = backend.thread
-        assert thread is not None and thread.native_id is not None
-        got = policy_of(thread.native_id)
+        pid = backend.node_pid  # the simulated bench is a process of its own
+        assert pid is not None and pid != os.getpid()
+        got = policy_of(pid)
+        snapshot = backend.snapshot()
+        assert snapshot is not None and snapshot.priority == got  # as the node reads it
     finally:
         backend.close()
     if pace == "realtime":
         # one step below the control loop's SCHED_FIFO 50: the loop always comes first
         assert got == (os.SCHED_FIFO, SIM_PRIORITY) and SIM_PRIORITY == 49
-    else:  # lockstep: no clock to keep, an ordinary thread
+    else:  # lockstep: no clock to keep, an ordinary process
         assert got == (os.SCHED_OTHER, 0)
     assert os.sched_getscheduler(0) == os.SCHED_OTHER  # the caller's thread is untouched

@@ -1,4 +1,4 @@
-"""A run over the virtual CAN bus: same numbers as the batch simulator, and its records."""
+"""A run over the bus (and in batch): same numbers as the batch simulator, and its records."""
 
 from __future__ import annotations
 
@@ -18,18 +18,23 @@ from controller.hw.sim_backend import SimBackend
 from controller.rt.engine import RunEngine
 from controller.rt.recorder import RUN_FILE_COLUMNS
 from controller.sim import simulate
+from controller.vocabulary import Pace
 from tests.controller.rt.conftest import part_of
 
 
+@pytest.mark.parametrize("pace", [Pace.LOCKSTEP, Pace.FAST])
 @pytest.mark.parametrize("bench_name", ["paper", "combined"])
-def test_fast_run_over_the_bus_equals_the_batch_simulation(tmp_path: Path, bench_name: str) -> None:
-    """Same code, same numbers: the worker's run over python-can's virtual bus with the
-    simulated bench gives the batch run's mu summary (the batch run modelling the CAN
-    signals' resolution), sample for sample."""
+def test_lockstep_and_fast_runs_equal_the_batch_simulation(
+    tmp_path: Path, bench_name: str, pace: Pace
+) -> None:
+    """Same code, same numbers: the worker's run over the bus (lockstep, the loop's process
+    and the simulated bench's process exchanging CAN frames) and its batch run (fast) both
+    give the batch simulation's mu summary (the batch modelling the CAN signals'
+    resolution), sample for sample; so lockstep and fast give the same summary."""
     profile, bench = load_profile("30t"), load_bench(bench_name)
     cycle = part_of("slopes", 16.0)  # includes the 4 -> 8 deg step at 15 s
-    backend = SimBackend(pace="fast")
-    outcome = RunEngine(backend, profile, bench, cycle, tmp_path, pace="fast").run()
+    backend = SimBackend(pace=pace)
+    outcome = RunEngine(backend, profile, bench, cycle, tmp_path, pace=pace).run()
     batch = summarise(simulate(profile, bench, cycle, resolution=backend.resolution))
     assert outcome.status == "completed" and outcome.safe_state
     assert outcome.cycle_samples == cycle.n_samples
@@ -46,12 +51,12 @@ def test_run_directory_holds_the_record(
 ) -> None:
     cycle = part_of("straight", 4.0)
     outcome = RunEngine(
-        SimBackend(pace="fast", log_path=tmp_path / "can.blf"),
+        SimBackend(pace=Pace.LOCKSTEP, log_path=tmp_path / "can.blf"),
         profile_30t,
         paper_bench,
         cycle,
         tmp_path,
-        pace="fast",
+        pace=Pace.LOCKSTEP,
     ).run()
     rows = np.genfromtxt(tmp_path / "run.csv", delimiter=",", names=True)
     assert list(rows.dtype.names or ()) == list(RUN_FILE_COLUMNS)
@@ -83,21 +88,3 @@ def test_run_directory_holds_the_record(
         "DriveFeedback_R",
         "Heartbeat_Ctrl",
     } <= names
-
-
-def test_command_slope_is_measured_per_nominal_sample_at_least(tmp_path: Path) -> None:
-    """A tick that comes 0.1 ms after the previous one (after an overrun) does not make an
-    ordinary 2 kNm step a 2e7 N m/s slope; a 20 kNm step (1e7 N m/s per 2 ms) still is."""
-    from controller.hw.interface import Readings
-
-    bench = load_bench("combined")
-    engine = RunEngine(
-        SimBackend(pace="fast"), load_profile("30t"), bench, part_of("straight", 1.0), tmp_path
-    )
-    readings = Readings(counter=0, torque_nm=(1000.0, 1000.0), speed_rad_s=(10.0, 10.0))
-    engine._prev_cmd = (0.0, 0.0)
-    engine._check_limits(readings, (2000.0, 2000.0), 10.0, dt=1e-4)
-    assert engine.phase == "running"
-    engine._check_limits(readings, (20000.0, 2000.0), 10.0, dt=1e-4)
-    assert engine.phase == "estop"
-    assert engine.reason == "limit"

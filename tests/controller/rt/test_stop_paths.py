@@ -22,12 +22,12 @@ from controller.control.step import controller_step as real_step
 from controller.data.bench import BenchConfig
 from controller.data.builtin import load_bench
 from controller.data.profile import VehicleProfile
+from controller.data.signals import DEMAND_ZERO
 from controller.hw.interface import DRIVE_OFF, DRIVE_WATCHDOG
 from controller.hw.sim_backend import Faults, SimBackend
-from controller.physics.plant import DYNO_TORQUE, OMEGA
-from controller.rt import engine as engine_module
+from controller.rt import loop as loop_module
 from controller.rt.engine import Outcome, RunEngine
-from controller.sim.hardware import DEMAND_ZERO
+from controller.vocabulary import Pace
 from tests.controller.rt.conftest import part_of
 from tests.helpers import bench_with
 
@@ -35,14 +35,13 @@ DDTV = Path(sys.executable).with_name("ddtv")
 
 
 def assert_safe(backend: SimBackend, outcome: Outcome, out_dir: Path) -> np.ndarray:
-    hw = backend.hardware
+    hw = backend.final_state  # the simulated bench's own state, as its process ended
     assert outcome.safe_state
-    assert np.all(np.abs(hw.x[:, OMEGA]) < 0.06), hw.x[:, OMEGA]
-    assert np.all(np.abs(hw.x[:, DYNO_TORQUE]) < 1.0), hw.x[:, DYNO_TORQUE]
-    thread = backend.thread
-    assert thread is not None
-    assert all(m == DEMAND_ZERO for m in thread.mode)
-    assert all(s == DRIVE_OFF for s in thread.status)
+    assert hw is not None
+    assert np.all(np.abs(hw.omega_rad_s) < 0.06), hw.omega_rad_s
+    assert np.all(np.abs(hw.dyno_torque_nm) < 1.0), hw.dyno_torque_nm
+    assert all(m == DEMAND_ZERO for m in hw.mode)
+    assert all(s == DRIVE_OFF for s in hw.status)
     rows = np.genfromtxt(out_dir / "run.csv", delimiter=",", names=True)
     assert rows.shape[0] == outcome.samples  # every sample up to the end is on disk
     meta = json.loads((out_dir / "meta.json").read_text())
@@ -58,7 +57,8 @@ def run(
     faults: Faults | None = None,
     at_row: int | None = None,
     action: str = "",
-    pace: str = "fast",
+    pace: str = "lockstep",
+    loop_in: str = "process",
 ) -> tuple[SimBackend, Outcome, RunEngine]:
     backend = SimBackend(pace=pace, faults=faults)
     holder: dict[str, Any] = {}
@@ -69,7 +69,14 @@ def run(
             getattr(holder["engine"], action)()
 
     engine = RunEngine(
-        backend, profile, bench, part_of("straight", seconds), tmp_path, pace=pace, on_rows=on_rows
+        backend,
+        profile,
+        bench,
+        part_of("straight", seconds),
+        tmp_path,
+        pace=pace,
+        on_rows=on_rows,
+        loop_in=loop_in,
     )
     holder["engine"] = engine
     return backend, engine.run(), engine
@@ -112,7 +119,7 @@ def test_estop_from_the_server_or_api(
 def test_estop_from_the_command_line(
     tmp_path: Path, profile_30t: VehicleProfile, paper_bench: BenchConfig
 ) -> None:
-    backend = SimBackend(pace="fast")
+    backend = SimBackend(pace="lockstep")
 
     def on_rows(rows: np.ndarray) -> None:
         # early, on a long cycle: the command's process may take seconds to start on a
@@ -132,7 +139,7 @@ def test_estop_from_the_command_line(
         paper_bench,
         part_of("straight", 40.0),
         tmp_path,
-        pace="fast",
+        pace="lockstep",
         on_rows=on_rows,
     ).run()
     assert outcome.label == "aborted (e-stop)"
@@ -233,8 +240,9 @@ def test_exception_in_the_loop(
             raise RuntimeError("injected fault")
         return real_step(*args)
 
-    monkeypatch.setattr(engine_module, "controller_step", failing_step)
-    backend, outcome, _ = run(tmp_path, profile_30t, paper_bench, seconds=6.0)
+    # the loop in a thread of this process, so the injected step is the one it calls
+    monkeypatch.setattr(loop_module, "controller_step", failing_step)
+    backend, outcome, _ = run(tmp_path, profile_30t, paper_bench, seconds=6.0, loop_in="thread")
     assert outcome.label == "aborted (fault)"
     assert "injected fault" in outcome.detail
     rows = assert_safe(backend, outcome, tmp_path)
@@ -255,12 +263,14 @@ def test_loop_overrun_burst(
             time.sleep(0.003)  # longer than the 2 ms period
         return real_step(*args)
 
-    monkeypatch.setattr(engine_module, "controller_step", slow_step)
+    monkeypatch.setattr(loop_module, "controller_step", slow_step)
     bench = bench_with(
         paper_bench,
         safety={**paper_bench.safety.model_dump(), "overrun_limit": 20, "overrun_window": 100},
     )
-    backend, outcome, _ = run(tmp_path, profile_30t, bench, seconds=6.0, pace="realtime")
+    backend, outcome, _ = run(
+        tmp_path, profile_30t, bench, seconds=6.0, pace="realtime", loop_in="thread"
+    )
     assert outcome.label == "aborted (fault)"
     assert "overrun" in outcome.detail
     assert_safe(backend, outcome, tmp_path)
@@ -274,8 +284,8 @@ def test_simulated_drive_watchdog_turns_torque_off(
     """Like a real drive: no valid command within its timeout means torque off."""
     from controller.hw.interface import RunSetup
 
-    backend = SimBackend(pace="realtime", watchdog_s=0.05)
-    setup = RunSetup(profile_30t, paper_bench, 10.0, (3000.0, 3000.0), False, "realtime")
+    backend = SimBackend(pace=Pace.REALTIME, watchdog_s=0.05)
+    setup = RunSetup(profile_30t, paper_bench, 10.0, (3000.0, 3000.0), False, Pace.REALTIME)
     backend.open(setup)
     try:
         for k in range(100):  # 0.2 s of valid commands: the drive follows them
@@ -283,11 +293,15 @@ def test_simulated_drive_watchdog_turns_torque_off(
             time.sleep(0.002)
         r = backend.read(0, 0.1)
         assert r is not None and all(s != DRIVE_WATCHDOG for s in r.drive_status)
-        assert backend.hardware.x[0, DYNO_TORQUE] == pytest.approx(2000.0, abs=50)
+        hw = backend.snapshot()
+        assert hw is not None and hw.dyno_torque_nm[0] == pytest.approx(2000.0, abs=50)
         time.sleep(0.3)  # silence: the watchdog trips
+        backend.latest()  # what waited in the receive queue while nobody read (10 frames)
+        time.sleep(0.02)
         r = backend.latest()
         assert r is not None and all(s == DRIVE_WATCHDOG for s in r.drive_status)
-        assert abs(backend.hardware.x[0, DYNO_TORQUE]) < 1.0
+        hw = backend.snapshot()
+        assert hw is not None and abs(hw.dyno_torque_nm[0]) < 1.0
     finally:
         backend.close()
 

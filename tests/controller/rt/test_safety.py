@@ -1,0 +1,63 @@
+"""The loop's safety actions, without a bus: limits, the controlled stop, the safe state."""
+
+from __future__ import annotations
+
+import pytest
+
+from controller.data.builtin import load_bench
+from controller.hw.interface import DRIVE_OFF, DRIVE_RUNNING, Readings
+from controller.rt.safety import drives_at_rest, limit_check, stop_command
+
+READINGS = Readings(counter=0, torque_nm=(1000.0, 1000.0), speed_rad_s=(10.0, 10.0))
+
+
+def test_command_slope_is_measured_per_nominal_sample_at_least() -> None:
+    """A tick that comes 0.1 ms after the previous one (after an overrun) does not make an
+    ordinary 2 kNm step a 2e7 N m/s slope; a 20 kNm step (1e7 N m/s per 2 ms) still is."""
+    bench = load_bench("combined")
+    ordinary = limit_check(bench, READINGS, (2000.0, 2000.0), (0.0, 0.0), 10.0, 1e-4, True)
+    assert ordinary.level is None
+    step = limit_check(bench, READINGS, (20000.0, 2000.0), (0.0, 0.0), 10.0, 1e-4, True)
+    assert step.level == "estop"
+    assert "command_slope_nm_s" in step.detail
+    # 20 kN m over the nominal 2 ms: 1e7 N m/s, beyond the 5e6 e-stop threshold
+    (slope,) = [v for v in step.violations if v.quantity == "command_slope_nm_s"]
+    assert slope.value == pytest.approx(20000.0 / 0.002)
+
+
+def test_tracking_error_counts_only_while_running() -> None:
+    bench = load_bench("paper")
+    far = Readings(counter=0, torque_nm=(1000.0, 1000.0), speed_rad_s=(10.0, 10.0))
+    running = limit_check(bench, far, (1000.0, 1000.0), (1000.0, 1000.0), 4.0, 0.002, True)
+    assert running.level == "estop"  # 6 rad/s beyond the 5 rad/s e-stop threshold
+    stopping = limit_check(bench, far, (1000.0, 1000.0), (1000.0, 1000.0), 4.0, 0.002, False)
+    assert stopping.level is None
+
+
+def test_controlled_stop_brakes_at_the_stop_deceleration() -> None:
+    """T_D* = T_d + J_t a - B omega, with a = 10 rad/s^2 (the bench's stop deceleration)."""
+    bench = load_bench("paper")
+    (left, right), at_rest = stop_command(READINGS, bench)
+    jt, b = bench.inertia.total_kg_m2, bench.damping_nm_s_rad
+    expected = 1000.0 + jt * 10.0 - b * 10.0
+    assert left == pytest.approx(expected) and right == pytest.approx(expected)
+    assert not at_rest
+    # near rest the deceleration tapers off: |omega| / 0.2 s
+    slow = Readings(counter=0, torque_nm=(0.0, 0.0), speed_rad_s=(0.5, -0.5))
+    (left, right), _ = stop_command(slow, bench)
+    assert left == pytest.approx(jt * 2.5 - b * 0.5)
+    assert right == pytest.approx(-(jt * 2.5 - b * 0.5))
+    still = Readings(counter=0, torque_nm=(10.0, 10.0), speed_rad_s=(0.01, 0.0))
+    assert stop_command(still, bench)[1]
+
+
+def test_safe_state_needs_both_drives_off_at_rest() -> None:
+    off = (DRIVE_OFF, DRIVE_OFF)
+    rest = Readings(0, (0.0, 0.0), (0.0, 0.0), drive_speed_rad_s=(0.01, 0.0), drive_status=off)
+    assert drives_at_rest(rest)
+    one_on = Readings(
+        0, (0.0, 0.0), (0.0, 0.0), drive_speed_rad_s=(0.0, 0.0), drive_status=(0, DRIVE_RUNNING)
+    )
+    assert not drives_at_rest(one_on)
+    turning = Readings(0, (0.0, 0.0), (0.0, 0.0), drive_speed_rad_s=(1.0, 0.0), drive_status=off)
+    assert not drives_at_rest(turning)
