@@ -231,7 +231,7 @@ class Start(_Message):
     bench: dict[str, Any]
     cycle: CycleSpec
     controller: str = "speed-tracking"
-    pace: Pace = Pace.REALTIME
+    pace: Annotated[Pace, Field(strict=False)] = Pace.REALTIME
     initial_speed_kmh: Annotated[float, Field(ge=-150, le=150, allow_inf_nan=False)] | None = None
 
     @field_validator("controller")

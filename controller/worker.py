@@ -816,6 +816,10 @@ class Worker:
         elif outcome.status == "aborted":
             state = "aborted"
         reason = _reason(outcome.reason)
+        # the run's final loop statistics (a fast run may end before the first periodic one)
+        run.events.append(
+            LoopStatsMsg(run_id=run.run_id, stats=json_safe(outcome.summary["loop_stats"]))
+        )
         run.events.append(
             RunState(
                 run_id=run.run_id,

@@ -1,5 +1,5 @@
 """The controller worker against a small websocket server of the test's own (127.0.0.1,
-port 0): hello, runs started by the server on the simulated bench at fast pace, telemetry
+port 0): hello, runs started by the server on the simulated bench at lockstep pace, telemetry
 delivered exactly once across dropped connections, stop paths, bounded memory."""
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ from controller.data.builtin import load_bench, load_cycle, load_profile
 from controller.hw.interface import BenchBackend
 from controller.hw.sim_backend import SimBackend
 from controller.rt.recorder import RUN_FILE_COLUMNS
+from controller.vocabulary import Pace
 from controller.worker import (
     LINK_WATCH_S,
     Outbox,
@@ -58,7 +59,8 @@ def slopes_csv(seconds: float = 3.0) -> str:
 
 def start_msg(run_id: str, limits: dict[str, Any] | None = None, **safety: Any) -> p.Start:
     """Start ``run_id``: 30t on the paper bench (with changed ``safety`` and ``limits``),
-    3 s of slopes as CSV text, fast pace."""
+    3 s of slopes as CSV text, lockstep (the loop's process and the simulated bench's
+    process over the bus, frame for frame)."""
     bench = load_bench("paper").model_dump()
     bench["safety"].update(safety)
     bench["limits"].update(limits or {})
@@ -68,7 +70,7 @@ def start_msg(run_id: str, limits: dict[str, Any] | None = None, **safety: Any) 
         bench=bench,
         cycle=p.CycleSpec(csv=slopes_csv(), name="slopes[:3s]"),
         controller="speed-tracking",
-        pace="fast",
+        pace=Pace.LOCKSTEP,
     )
 
 
