@@ -20,7 +20,7 @@ import importlib
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 from controller.data.bench import BenchConfig
 from controller.data.errors import InputError
@@ -47,8 +47,7 @@ FrameSink = Callable[[float, int, bytes | bytearray, bool], None]
 it sends and receives, for the run's CAN log."""
 
 
-@dataclass(frozen=True)
-class Readings:
+class Readings(NamedTuple):
     """One sample of what the bench reports, per side (index 0 left, 1 right).
 
     ``torque_nm``/``speed_rad_s``: torque and speed sensors; ``drive_*``: the drives' own

@@ -440,7 +440,6 @@ class RunEngine:
             self.cycle,
             self.law,
             initial_speed_kmh=self.initial_speed_kmh,
-            chunk_samples=FAST_BLOCK_ROWS,
             resolution=self.backend.resolution,
         )
         self.startup_s = time.perf_counter() - t0
@@ -467,8 +466,10 @@ class RunEngine:
             rows[:, n_run + 1] = RunStateCode.RUNNING
             rows[:, n_run + 2 :] = DRIVE_RUNNING
             omega_ref = float(raw[-1, COL["omega_ref_rad_s"]])
-            self.k += raw.shape[0]
-            recorder.put(rows)
+            for start in range(0, rows.shape[0], FAST_BLOCK_ROWS):  # one batch a second
+                block = rows[start : start + FAST_BLOCK_ROWS]
+                self.k += block.shape[0]
+                recorder.put(block)
         if sim.unstable:
             self._fail(Reason.FAULT, f"unstable at {self.k * self.h:.3f} s")
         elif self.reason is None:

@@ -43,7 +43,7 @@ from controller.rt.limits import Violation
 from controller.rt.pacer import make_pacer
 from controller.rt.recorder import RUN_FILE_COLUMNS
 from controller.rt.ring import RowRing
-from controller.rt.safety import drives_at_rest, limit_check, stop_command
+from controller.rt.safety import LimitChecker, drives_at_rest, stop_command
 from controller.rt.stats import OverrunBurst
 from controller.vocabulary import Pace, Phase, Reason, RunStateCode
 
@@ -141,6 +141,7 @@ class ControlLoop:
             else None
         )
         self._step = backend.resolution[R_COMMAND]
+        self._limit_checker = LimitChecker(bench)
 
     # --- requests and events ----------------------------------------------------------
 
@@ -351,10 +352,10 @@ class ControlLoop:
         )
 
     def _limits(self, r: Readings, cmd: tuple[float, float], omega_ref: float, dt: float) -> None:
-        check = limit_check(
-            self.bench, r, cmd, self._prev_cmd, omega_ref, dt, self.phase == Phase.RUNNING
+        check = self._limit_checker.check(
+            r, cmd, self._prev_cmd, omega_ref, dt, self.phase == Phase.RUNNING
         )
-        if check.level is None:
+        if check is None:
             return
         for v in check.violations:
             self._alarm(v)

@@ -58,6 +58,71 @@ class LimitCheck:
     detail: str
 
 
+class LimitChecker:
+    """The bench's limits, read once, checked per tick (most ticks break none: they cost a
+    handful of comparisons; :class:`LimitCheck` objects are made only when one is crossed).
+
+    The command slope is taken per nominal sample at least: a tick that comes early after a
+    late one (jitter) must not turn an ordinary step into a huge slope.
+    """
+
+    def __init__(self, bench: BenchConfig) -> None:
+        self.bench = bench
+        self.h = bench.sample_time_s
+        limits = bench.limits
+        lowest = {}
+        for quantity in type(limits).model_fields:
+            threshold = getattr(limits, quantity)
+            levels = [getattr(threshold, level) for level in ("warn", "stop", "estop")]
+            given = [v for v in levels if v is not None]
+            lowest[quantity] = min(given) if given else math.inf
+        self._speed = lowest["shaft_speed_rad_s"]
+        self._torque = lowest["dyno_torque_nm"]
+        self._power = lowest["dyno_power_w"]
+        self._slope = lowest["command_slope_nm_s"]
+        self._tracking = lowest["tracking_error_rad_s"]
+
+    def check(
+        self,
+        r: Readings,
+        cmd: tuple[float, float],
+        prev_cmd: tuple[float, float],
+        omega_ref_rad_s: float,
+        dt_s: float,
+        running: bool,
+    ) -> LimitCheck | None:
+        """None when no threshold is crossed, else what the limits say."""
+        wl, wr = r.speed_rad_s
+        cl, cr = cmd
+        speed = max(abs(wl), abs(wr))
+        torque = max(abs(cl), abs(cr))
+        power = max(abs(cl * wl), abs(cr * wr))
+        slope = max(abs(cl - prev_cmd[0]), abs(cr - prev_cmd[1])) / max(dt_s, self.h)
+        tracking = max(abs(wl - omega_ref_rad_s), abs(wr - omega_ref_rad_s)) if running else 0.0
+        if (
+            speed <= self._speed
+            and torque <= self._torque
+            and power <= self._power
+            and slope <= self._slope
+            and tracking <= self._tracking
+        ):
+            return None
+        values = {
+            "shaft_speed_rad_s": speed,
+            "dyno_torque_nm": torque,
+            "dyno_power_w": power,
+            "command_slope_nm_s": slope,
+        }
+        if running:
+            values["tracking_error_rad_s"] = tracking
+        violations = check_limits(self.bench.limits, values)
+        level = worst_level(violations)
+        if level is None:
+            return None
+        detail = "; ".join(v.message() for v in violations if v.level == level)
+        return LimitCheck(violations, level, detail)
+
+
 def limit_check(
     bench: BenchConfig,
     r: Readings,
@@ -67,22 +132,6 @@ def limit_check(
     dt_s: float,
     running: bool,
 ) -> LimitCheck:
-    """Every limited quantity of one tick against the bench's limits.
-
-    The command slope is taken per nominal sample at least: a tick that comes early after a
-    late one (jitter) must not turn an ordinary step into a huge slope.
-    """
-    h = bench.sample_time_s
-    values = {
-        "shaft_speed_rad_s": max(abs(w) for w in r.speed_rad_s),
-        "dyno_torque_nm": max(abs(t) for t in cmd),
-        "dyno_power_w": max(abs(t * w) for t, w in zip(cmd, r.speed_rad_s, strict=True)),
-        "command_slope_nm_s": max(abs(a - b) for a, b in zip(cmd, prev_cmd, strict=True))
-        / max(dt_s, h),
-    }
-    if running:
-        values["tracking_error_rad_s"] = max(abs(w - omega_ref_rad_s) for w in r.speed_rad_s)
-    violations = check_limits(bench.limits, values)
-    level = worst_level(violations)
-    detail = "; ".join(v.message() for v in violations if v.level == level) if level else ""
-    return LimitCheck(violations, level, detail)
+    """Every limited quantity of one tick against the bench's limits (:class:`LimitChecker`)."""
+    found = LimitChecker(bench).check(r, cmd, prev_cmd, omega_ref_rad_s, dt_s, running)
+    return found if found is not None else LimitCheck([], None, "")
