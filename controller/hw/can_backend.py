@@ -93,14 +93,54 @@ def _transmit() -> _Transmit:
     )
 
 
-def send_frames(bus: can.BusABC, msgs: list[can.Message]) -> None:
-    """Send ``msgs`` in order: in one datagram on a bus that batches (``ddtv_unix``)."""
-    batch = getattr(bus, "send_batch", None)
-    if batch is not None and len(msgs) > 1:
-        batch(msgs)
-    else:
-        for msg in msgs:
-            bus.send(msg)
+Frame = tuple[float, int, bytes]
+"""A received frame: (timestamp s, arbitration id, with bit 31 set for an extended id; data)."""
+EXTENDED_BIT = 1 << 31
+
+
+class FramePort:
+    """Frames in and out of a python-can bus, in batches, without ``Message`` objects where
+    the bus offers that (``ddtv_unix``: one datagram a batch); any other bus frame by frame.
+    """
+
+    def __init__(self, bus: can.BusABC) -> None:
+        self.bus = bus
+        self._send_raw = getattr(bus, "send_raw", None)
+        self._recv_raw = getattr(bus, "recv_raw", None)
+
+    def send(self, frames: list[tuple[int, bytes]], timestamp_s: float) -> None:
+        """Standard-id data frames ``(id, data)``, in order."""
+        if self._send_raw is not None:
+            self._send_raw(frames, timestamp_s)
+            return
+        for fid, data in frames:
+            self.bus.send(
+                can.Message(
+                    arbitration_id=fid, is_extended_id=False, data=data, timestamp=timestamp_s
+                )
+            )
+
+    def recv(self, timeout_s: float) -> list[Frame]:
+        """What has arrived (waiting up to ``timeout_s`` for the first), oldest first."""
+        if self._recv_raw is not None:
+            frames: list[Frame] = self._recv_raw(timeout_s)
+            return frames
+        msg = self.bus.recv(timeout_s)
+        if msg is None:
+            return []
+        fid = msg.arbitration_id | (EXTENDED_BIT if msg.is_extended_id else 0)
+        return [(msg.timestamp, fid, bytes(msg.data))]
+
+
+def frame_message(timestamp_s: float, fid: int, data: bytes, received: bool) -> can.Message:
+    """A python-can ``Message`` of a frame (for the log writers)."""
+    return can.Message(
+        timestamp=timestamp_s,
+        arbitration_id=fid & 0x1FFFFFFF,
+        is_extended_id=bool(fid & EXTENDED_BIT),
+        data=data,
+        is_rx=received,
+    )
 
 
 class CanLog:
@@ -160,6 +200,7 @@ class CanBackend(BenchBackend):
             raise ValueError(f"pace {self.pace!r}: this bench runs at {', '.join(self.paces)}")
         self.log_path = log_path
         self.bus: can.BusABC | None = None
+        self._port: FramePort | None = None
         self.can_log: CanLog | None = None
         self._torque = [0.0, 0.0]
         self._speed = [0.0, 0.0]
@@ -218,7 +259,9 @@ class CanBackend(BenchBackend):
         return first
 
     def _make_bus(self) -> can.BusABC:
-        return can.Bus(**self.config)
+        bus = can.Bus(**self.config)
+        self._port = FramePort(bus)
+        return bus
 
     def send_demand(self, k: int, mode: tuple[int, int], value: tuple[float, float]) -> None:
         counter = k % COUNTER_MOD
@@ -230,6 +273,32 @@ class CanBackend(BenchBackend):
         on = int(enable)
         left, right = _transmit().command
         self._send((left, (torque_nm[0], on, counter)), (right, (torque_nm[1], on, counter)))
+        self._sent_ns[counter] = time.perf_counter_ns()
+
+    def send_tick(
+        self,
+        k: int,
+        torque_nm: tuple[float, float],
+        enable: bool,
+        next_mode: tuple[int, int],
+        next_value: tuple[float, float],
+        run_state: int | None,
+        estop: bool,
+    ) -> None:
+        tx = _transmit()
+        counter = k % COUNTER_MOD
+        on = int(enable)
+        after = (k + 1) % COUNTER_MOD
+        frames: list[tuple[codec.Encoder, tuple[float, ...]]] = []
+        if estop:
+            frames.append((tx.estop, (1, self._estop_counter.next())))
+        frames.append((tx.command[0], (torque_nm[0], on, counter)))
+        frames.append((tx.command[1], (torque_nm[1], on, counter)))
+        frames.append((tx.demand[0], (next_value[0], next_mode[0], after)))
+        frames.append((tx.demand[1], (next_value[1], next_mode[1], after)))
+        if run_state is not None:
+            frames.append((tx.heartbeat, (self._alive.next(), run_state)))
+        self._send(*frames)
         self._sent_ns[counter] = time.perf_counter_ns()
 
     def send_estop(self) -> None:
@@ -303,9 +372,10 @@ class CanBackend(BenchBackend):
                 break
             remaining = (deadline - time.perf_counter_ns()) / 1e9
             block = want is not None or self._received_ns <= self._last_returned_ns
-            msg = self._recv(max(0.0, remaining) if block else 0.0)
-            if msg is not None:
-                self._handle(msg)
+            frames = self._recv(max(0.0, remaining) if block else 0.0)
+            if frames:
+                for _, fid, data in frames:
+                    self._handle(fid, data)
                 continue
             if want is None and self._complete(None):
                 break
@@ -316,8 +386,9 @@ class CanBackend(BenchBackend):
 
     def latest(self) -> Readings | None:
         if self.bus is not None:
-            while (msg := self._recv(0.0)) is not None:
-                self._handle(msg)
+            while frames := self._recv(0.0):
+                for _, fid, data in frames:
+                    self._handle(fid, data)
         if min(self._sensor_counter[0] + self._sensor_counter[1]) < 0:
             return None
         return self._readings()
@@ -326,6 +397,7 @@ class CanBackend(BenchBackend):
         if self.bus is not None:
             self.bus.shutdown()
             self.bus = None
+            self._port = None
         if self.can_log is not None:
             self.can_log.close()
             self.can_log = None
@@ -335,33 +407,27 @@ class CanBackend(BenchBackend):
     def _send(self, *frames: tuple[codec.Encoder, tuple[float, ...]]) -> None:
         """Encode and send ``frames`` (encoder, values in its field order), in one go where
         the bus can."""
-        assert self.bus is not None, "backend not open"
+        assert self._port is not None, "backend not open"
         now = time.time()
-        msgs = [
-            can.Message(
-                arbitration_id=encoder.frame_id,
-                is_extended_id=False,
-                data=encoder.encode(*values),
-                timestamp=now,
-            )
-            for encoder, values in frames
-        ]
-        send_frames(self.bus, msgs)
-        for msg in msgs:
-            if self.frame_sink is not None:
-                self.frame_sink(msg.timestamp, msg.arbitration_id, msg.data, False)
-            elif self.can_log is not None:
-                self.can_log.put(msg)
+        payloads = [(encoder.frame_id, encoder.encode(*values)) for encoder, values in frames]
+        self._port.send(payloads, now)
+        if self.frame_sink is not None:
+            self.frame_sink(now, payloads, False)
+        elif self.can_log is not None:
+            for fid, data in payloads:
+                self.can_log.put(frame_message(now, fid, data, False))
 
-    def _recv(self, timeout_s: float) -> can.Message | None:
-        assert self.bus is not None, "backend not open"
-        msg: can.Message | None = self.bus.recv(timeout_s)
-        if msg is not None:
-            if self.frame_sink is not None:
-                self.frame_sink(msg.timestamp, msg.arbitration_id, msg.data, True)
-            elif self.can_log is not None:
-                self.can_log.put(msg)
-        return msg
+    def _recv(self, timeout_s: float) -> list[Frame]:
+        assert self._port is not None, "backend not open"
+        frames = self._port.recv(timeout_s)
+        if not frames:
+            return frames
+        if self.frame_sink is not None:
+            self.frame_sink(frames[0][0], [(fid, data) for _, fid, data in frames], True)
+        elif self.can_log is not None:
+            for ts, fid, data in frames:
+                self.can_log.put(frame_message(ts, fid, data, True))
+        return frames
 
     def _complete(self, want: int | None) -> bool:
         if want is None:
@@ -371,17 +437,17 @@ class CanBackend(BenchBackend):
             )
         return all(c == want for pair in self._sensor_counter for c in pair)
 
-    def _handle(self, msg: can.Message) -> None:
-        receiver = _receivers().get(msg.arbitration_id)
+    def _handle(self, fid: int, data: bytes) -> None:
+        receiver = _receivers().get(fid)
         if receiver is None:  # not read here; still an error if no valid frame of the DBC
             try:
-                codec.decode(msg.arbitration_id, bytes(msg.data))
+                codec.decode(fid, data)
             except codec.FrameError:
                 self.rx_errors += 1
             return
         kind, side, decoder = receiver
         try:
-            values = decoder.decode(msg.data)
+            values = decoder.decode(data)
         except codec.FrameError:  # wrong DLC or bad checksum
             self.rx_errors += 1
             return

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import importlib
 from abc import ABC, abstractmethod
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
@@ -42,9 +42,9 @@ COUNTER_MOD = 16
 """Frame counters run modulo 16 (the DBC's 4-bit ``Counter`` signals)."""
 SIDES = ("L", "R")
 """Message name suffixes of the two sides (index 0 left, 1 right)."""
-FrameSink = Callable[[float, int, bytes | bytearray, bool], None]
-"""``sink(timestamp_s, arbitration_id, data, received)``: where a backend reports every frame
-it sends and receives, for the run's CAN log."""
+FrameSink = Callable[[float, Sequence[tuple[int, bytes]], bool], None]
+"""``sink(timestamp_s, [(arbitration_id, data), ...], received)``: where a backend reports the
+frames it sends and receives, a batch at a time, for the run's CAN log."""
 
 
 class Readings(NamedTuple):
@@ -136,6 +136,26 @@ class BenchBackend(ABC):
     @abstractmethod
     def heartbeat(self, run_state: int) -> None:
         """``Heartbeat_Ctrl`` with the next alive counter."""
+
+    def send_tick(
+        self,
+        k: int,
+        torque_nm: tuple[float, float],
+        enable: bool,
+        next_mode: tuple[int, int],
+        next_value: tuple[float, float],
+        run_state: int | None,
+        estop: bool,
+    ) -> None:
+        """What the loop sends at the end of tick k, in this order: ``BenchEStop`` (when
+        ``estop``), the commands of sample k, the drive demand of sample k + 1, a heartbeat
+        (when ``run_state`` is given). A backend may send them in one go."""
+        if estop:
+            self.send_estop()
+        self.send_command(k, torque_nm, enable)
+        self.send_demand(k + 1, next_mode, next_value)
+        if run_state is not None:
+            self.heartbeat(run_state)
 
     @abstractmethod
     def latest(self) -> Readings | None:

@@ -40,7 +40,7 @@ from controller.data.bench import BenchConfig
 from controller.data.profile import VehicleProfile
 from controller.data.signals import DEMAND_ZERO, quantise
 from controller.hw import codec
-from controller.hw.can_backend import send_frames
+from controller.hw.can_backend import FramePort
 from controller.hw.interface import (
     COUNTER_MOD,
     DRIVE_OFF,
@@ -220,7 +220,8 @@ class SimBench:
         self._pending_demand: dict[int, tuple[int, float, int]] = {}
         self._pending_cmd: dict[int, tuple[float, int, int]] = {}
         self._alive = codec.AliveCounter.for_signal("Heartbeat_Bench", "AliveCounter")
-        self._out: list[can.Message] = []
+        self._out: list[tuple[int, bytes]] = []
+        self.port = FramePort(bus)
         self._priority = (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)
 
     # --- the node's life ------------------------------------------------------------------
@@ -238,10 +239,11 @@ class SimBench:
         # the bench holds its initial state (repeating its readings) until the controller
         # speaks: the run's clock starts with the controller's first frame
         while self.running and not self.heard:
-            msg = self.bus.recv(HELLO_REPEAT_S)
-            if msg is not None:
+            frames = self.port.recv(HELLO_REPEAT_S)
+            if frames:
                 self.heard = True
-                self._handle(msg, clocked=True)
+                for _, fid, data in frames:
+                    self._handle(fid, data, clocked=True)
             else:
                 self._send_feedback()
                 self._send_sensors(COUNTER_MOD - 1)
@@ -252,8 +254,9 @@ class SimBench:
         ticks = 0
         while self.running:
             pacer.wait()
-            while (msg := self.bus.recv(0.0)) is not None:
-                self._handle(msg, clocked=True)
+            while frames := self.port.recv(0.0):
+                for _, fid, data in frames:
+                    self._handle(fid, data, clocked=True)
             if self.j > 0:
                 self._actuate()
             self._sense()
@@ -264,10 +267,11 @@ class SimBench:
     def _run_lockstep(self) -> None:
         last_hello = time.monotonic()
         while self.running:
-            msg = self.bus.recv(0.05 if self.heard else HELLO_REPEAT_S)
-            if msg is not None:
+            frames = self.port.recv(0.05 if self.heard else HELLO_REPEAT_S)
+            if frames:
                 self.heard = True
-                self._handle(msg, clocked=False)
+                for _, fid, data in frames:
+                    self._handle(fid, data, clocked=False)
             else:
                 if not self.heard and time.monotonic() - last_hello >= HELLO_REPEAT_S:
                     self._send_feedback()
@@ -317,13 +321,13 @@ class SimBench:
 
     # --- frames in ------------------------------------------------------------------------
 
-    def _handle(self, msg: can.Message, clocked: bool) -> None:
-        receiver = _receivers().get(msg.arbitration_id)
+    def _handle(self, fid: int, data: bytes, clocked: bool) -> None:
+        receiver = _receivers().get(fid)
         if receiver is None:
             return  # not a frame the drives and the vehicle drive obey
         kind, side, decoder = receiver
         try:
-            values = decoder.decode(msg.data)
+            values = decoder.decode(data)
         except codec.FrameError:
             return  # an invalid frame is no command (the watchdog keeps counting)
         if kind == _DEMAND:
@@ -417,18 +421,11 @@ class SimBench:
     def _send(self, encoder: codec.Encoder, *values: float) -> None:
         """Queue ``encoder``'s frame of ``values`` (in its field order); :meth:`_flush` sends
         what a sample produced, in one go."""
-        self._out.append(
-            can.Message(
-                arbitration_id=encoder.frame_id,
-                is_extended_id=False,
-                data=encoder.encode(*values),
-                timestamp=time.time(),
-            )
-        )
+        self._out.append((encoder.frame_id, encoder.encode(*values)))
 
     def _flush(self) -> None:
         if self._out:
-            send_frames(self.bus, self._out)
+            self.port.send(self._out, time.time())
             self._out = []
 
     def _send_sensors(self, counter: int) -> None:

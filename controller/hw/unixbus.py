@@ -15,7 +15,9 @@ system call each way and keeps every frame's boundary, and a directory of socket
 with any number of nodes (the worker, the simulated bench, a logger).
 
 Wire format of one frame (22 bytes, little endian): timestamp (float64, s), arbitration id
-(uint32), flags (uint8: 1 extended id, 2 remote, 4 error frame), DLC (uint8), 8 data bytes.
+(uint32), flags (uint8: 1 extended id), DLC (uint8), 8 data bytes. Classic data frames
+only (the bench uses nothing else). :meth:`UnixBus.send_raw` and :meth:`UnixBus.recv_raw`
+carry the same frames without python-can's ``Message`` objects (the 500 Hz loop's path).
 A datagram may carry several frames back to back (:meth:`UnixBus.send_batch`: the frames a
 node sends in one sample cost one system call and one wake-up of each receiver); they are
 received one by one, in order. A node announces itself to the others when it joins (one
@@ -55,8 +57,11 @@ INTERFACE = "ddtv_unix"
 _FRAME = struct.Struct("<dIBB8s")
 _JOIN, _LEAVE = b"J", b"L"
 _EXTENDED, _REMOTE, _ERROR = 1, 2, 4
+_EXTENDED_BIT = 1 << 31
 _SOCKET_BUFFER_BYTES = 1 << 20
 """Receive buffer per node: about 47,000 frames, 3.6 s of the bench's traffic."""
+RawFrame = tuple[float, int, bytes]
+"""A standard-id data frame as :meth:`UnixBus.recv_raw` gives it: (timestamp s, id, data)."""
 _MAX_DATAGRAM = 64 * _FRAME.size
 """The most frames one datagram carries."""
 _RESCAN_S = 0.5
@@ -95,7 +100,7 @@ class UnixBus(can.BusABC):
             ) from err
         self._sock.setblocking(False)
         self._own: list[can.Message] = []
-        self._pending: deque[can.Message] = deque()
+        self._pending: deque[RawFrame] = deque()
         self._peers: set[str] = set()
         self._scanned = 0.0
         self._scan()
@@ -149,13 +154,11 @@ class UnixBus(can.BusABC):
         frames = []
         for msg in msgs:
             data = bytes(msg.data)
-            if msg.is_fd or len(data) > 8:
-                raise can.CanOperationError(f"{INTERFACE}: classic CAN frames only (8 bytes)")
-            flags = (
-                (_EXTENDED if msg.is_extended_id else 0)
-                | (_REMOTE if msg.is_remote_frame else 0)
-                | (_ERROR if msg.is_error_frame else 0)
-            )
+            if msg.is_fd or len(data) > 8 or msg.is_remote_frame or msg.is_error_frame:
+                raise can.CanOperationError(
+                    f"{INTERFACE}: classic CAN data frames only (8 bytes at most)"
+                )
+            flags = _EXTENDED if msg.is_extended_id else 0
             frames.append(
                 _FRAME.pack(
                     msg.timestamp or time.time(),
@@ -171,7 +174,6 @@ class UnixBus(can.BusABC):
                         timestamp=msg.timestamp,
                         arbitration_id=msg.arbitration_id,
                         is_extended_id=msg.is_extended_id,
-                        is_remote_frame=msg.is_remote_frame,
                         dlc=msg.dlc,
                         data=data,
                         is_rx=False,
@@ -187,8 +189,45 @@ class UnixBus(can.BusABC):
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
         if self._own:
             return self._own.pop(0), False
-        if self._pending:
-            return self._pending.popleft(), False
+        if not self._pending and not self._fill(timeout):
+            return None, False
+        ts, arbitration_id, data = self._pending.popleft()
+        msg = can.Message(
+            timestamp=ts,
+            arbitration_id=arbitration_id & 0x1FFFFFFF,
+            is_extended_id=bool(arbitration_id & _EXTENDED_BIT),
+            dlc=len(data),
+            data=data,
+            channel=self.channel_info,
+            check=False,
+        )
+        return msg, False
+
+    # --- the raw frame path: the same frames without python-can's Message objects --------
+
+    def send_raw(self, frames: Sequence[tuple[int, bytes]], timestamp_s: float) -> None:
+        """Send standard-id data frames ``(id, data)`` in one datagram (as :meth:`send_batch`)."""
+        datagram = b"".join(
+            _FRAME.pack(timestamp_s, fid, 0, len(data), data) for fid, data in frames
+        )
+        if not self._peers or time.monotonic() - self._scanned > _RESCAN_S:
+            self._scan()
+        for peer in list(self._peers):
+            self._sendto(datagram, peer)
+
+    def recv_raw(self, timeout: float | None) -> list[RawFrame]:
+        """Every frame that has arrived (waiting up to ``timeout`` s for the first), oldest
+        first, as ``(timestamp s, id, data)``; extended ids carry bit 31 (``1 << 31``)."""
+        if not self._pending and not self._fill(timeout):
+            return []
+        while self._fill(0.0):
+            pass
+        frames = list(self._pending)
+        self._pending.clear()
+        return frames
+
+    def _fill(self, timeout: float | None) -> bool:
+        """Read one datagram into the pending frames; False when none came in time."""
         deadline = None if timeout is None else time.monotonic() + timeout
         while True:
             try:
@@ -196,29 +235,20 @@ class UnixBus(can.BusABC):
             except BlockingIOError:
                 remaining = None if deadline is None else deadline - time.monotonic()
                 if remaining is not None and remaining <= 0:
-                    return None, False
+                    return False
                 ready, _, _ = select.select([self._sock], [], [], remaining)
                 if not ready:
-                    return None, False
+                    return False
                 continue
             except OSError as err:
                 raise can.CanOperationError(f"{INTERFACE}: receive: {err}") from err
             if data and len(data) % _FRAME.size == 0:
                 for ts, arbitration_id, flags, dlc, payload in _FRAME.iter_unpack(data):
-                    self._pending.append(
-                        can.Message(
-                            timestamp=ts,
-                            arbitration_id=arbitration_id,
-                            is_extended_id=bool(flags & _EXTENDED),
-                            is_remote_frame=bool(flags & _REMOTE),
-                            is_error_frame=bool(flags & _ERROR),
-                            dlc=dlc,
-                            data=payload[:dlc],
-                            channel=self.channel_info,
-                            check=False,
-                        )
-                    )
-                return self._pending.popleft(), False
+                    if flags & (_REMOTE | _ERROR):
+                        continue  # the bench has neither; a raw reader wants data frames
+                    fid = arbitration_id | (_EXTENDED_BIT if flags & _EXTENDED else 0)
+                    self._pending.append((ts, fid, payload[:dlc]))
+                return True
             self._control(data)
 
     def _control(self, data: bytes) -> None:

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import logging
 import math
+import select
 import time
 from dataclasses import dataclass, field
 from multiprocessing.connection import Connection
@@ -36,7 +37,7 @@ from controller.control.step import controller_step
 from controller.data.bench import BenchConfig
 from controller.data.cycle import Cycle
 from controller.data.profile import VehicleProfile
-from controller.data.rundata import COL, RUN_COLUMNS
+from controller.data.rundata import RUN_COLUMNS
 from controller.data.signals import DEMAND_SPEED, DEMAND_TORQUE, DEMAND_ZERO, R_COMMAND, quantise
 from controller.hw.interface import DRIVE_OFF, BenchBackend, Readings
 from controller.rt.limits import Violation
@@ -126,6 +127,7 @@ class ControlLoop:
         self._row = np.full(len(RING_COLUMNS), math.nan)
         slope = np.radians(cycle.slope_deg)
         self._slope = [float(v) for v in slope]
+        self._slope_deg = [float(v) for v in cycle.slope_deg]
         R = profile.drive_wheel_radius_m
         self._target = (
             [float(v) / 3.6 / R for v in cycle.v_target_kmh]
@@ -142,6 +144,9 @@ class ControlLoop:
         )
         self._step = backend.resolution[R_COMMAND]
         self._limit_checker = LimitChecker(bench)
+        self._poller = select.poll()
+        if conn is not None:
+            self._poller.register(conn.fileno(), select.POLLIN | select.POLLHUP)
 
     # --- requests and events ----------------------------------------------------------
 
@@ -151,8 +156,8 @@ class ControlLoop:
             ControlLoop.pending_signal = None
             self._set(Phase.ESTOP, Reason(reason), detail)
         conn = self.conn
-        if conn is None:
-            return
+        if conn is None or not self._poller.poll(0):
+            return  # one poll(2) a tick (Connection.poll builds a selector each call)
         try:
             while conn.poll():
                 kind, reason, detail = conn.recv()
@@ -231,6 +236,7 @@ class ControlLoop:
         stop_started: float | None = None
         settle = 0
         latest: Readings | None = first
+        backend.send_demand(0, *self._demand(0, True))
         pacer.start()
         while self.phase != Phase.SAFE:
             tick = pacer.wait()
@@ -241,13 +247,6 @@ class ControlLoop:
                 self._set(Phase.STOPPING, None, "cycle complete")
             running = self.phase == Phase.RUNNING
             kk = min(k, n - 1)
-            if running and self._target is not None:
-                v = self._target[kk]
-                backend.send_demand(k, (DEMAND_SPEED, DEMAND_SPEED), (v, v))
-            elif running and self._replay is not None:
-                backend.send_demand(k, (DEMAND_TORQUE, DEMAND_TORQUE), self._replay[kk])
-            else:
-                backend.send_demand(k, (DEMAND_ZERO, DEMAND_ZERO), (0.0, 0.0))
             controlling = self.phase in (Phase.RUNNING, Phase.STOPPING)
             wait = 0.0
             if lockstep:  # in an e-stop the sensors may be silent
@@ -316,13 +315,22 @@ class ControlLoop:
                     self.phase = Phase.SAFE
             if latest is not None:
                 self._limits(latest, cmd, omega_ref, dt)
-            if self.phase == Phase.ESTOP:  # the e-stop frame first: the drives brake
+            estop = self.phase == Phase.ESTOP
+            if estop:  # the e-stop frame first: the drives brake
                 cmd, enable = (0.0, 0.0), False
-                backend.send_estop()
             cmd = (quantise(cmd[0], self._step), quantise(cmd[1], self._step))
-            backend.send_command(k, cmd, enable)
-            if k % HEARTBEAT_TICKS == 0:
-                backend.heartbeat(int(STATE_CODE[self.phase]))
+            # one batch: the commands of k and the demand of k + 1 (what the vehicle's drive
+            # applies at its next sample), the heartbeat every 5th tick
+            mode, value = self._demand(k + 1, self.phase == Phase.RUNNING)
+            backend.send_tick(
+                k,
+                cmd,
+                enable,
+                mode,
+                value,
+                int(STATE_CODE[self.phase]) if k % HEARTBEAT_TICKS == 0 else None,
+                estop,
+            )
             self._prev_cmd = cmd
             self._fill_row(k, latest, omega_ref, cmd, running and self.phase == Phase.RUNNING)
             if k % RING_CHECK_TICKS == 0 and self.ring.fill() >= RING_STOP_FILL:
@@ -351,6 +359,17 @@ class ControlLoop:
             ring_lost=self.ring.lost,
         )
 
+    def _demand(self, k: int, running: bool) -> tuple[tuple[int, int], tuple[float, float]]:
+        """The vehicle drive's demand of sample k: the cycle's while running, else zero."""
+        n = self.cycle.n_samples
+        if running and k < n:
+            if self._target is not None:
+                v = self._target[k]
+                return (DEMAND_SPEED, DEMAND_SPEED), (v, v)
+            if self._replay is not None:
+                return (DEMAND_TORQUE, DEMAND_TORQUE), self._replay[k]
+        return (DEMAND_ZERO, DEMAND_ZERO), (0.0, 0.0)
+
     def _limits(self, r: Readings, cmd: tuple[float, float], omega_ref: float, dt: float) -> None:
         check = self._limit_checker.check(
             r, cmd, self._prev_cmd, omega_ref, dt, self.phase == Phase.RUNNING
@@ -367,25 +386,44 @@ class ControlLoop:
     def _fill_row(
         self, k: int, r: Readings | None, omega_ref: float, cmd: tuple[float, float], running: bool
     ) -> None:
-        row = self._row
-        row[:_N_FILE] = math.nan
+        """The run-file columns of tick k (``RUN_FILE_COLUMNS`` order, one list, one copy)."""
         kk = min(k, self.cycle.n_samples - 1)
-        row[COL["t_s"]] = k * self.h
-        row[COL["slope_deg"]] = self.cycle.slope_deg[kk]
-        if self._v_target is not None and running:
-            row[COL["v_target_kmh"]] = self._v_target[kk]
-        row[COL["omega_ref_rad_s"]] = omega_ref
+        nan = math.nan
+        v_target = self._v_target[kk] if self._v_target is not None and running else nan
+        state = RunStateCode.RUNNING if running else STATE_CODE.get(self.phase, RunStateCode.IDLE)
+        sl: float
+        sr: float
         if r is not None:
-            row[COL["omega_act_l_rad_s"]] = row[COL["omega_meas_l_rad_s"]] = r.speed_rad_s[0]
-            row[COL["omega_act_r_rad_s"]] = row[COL["omega_meas_r_rad_s"]] = r.speed_rad_s[1]
-            row[COL["T_d_l_Nm"]] = row[COL["T_d_meas_l_Nm"]] = r.torque_nm[0]
-            row[COL["T_d_r_Nm"]] = row[COL["T_d_meas_r_Nm"]] = r.torque_nm[1]
-            row[COL["T_D_l_Nm"]], row[COL["T_D_r_Nm"]] = r.drive_torque_nm
-            row[_N_RUN + 2], row[_N_RUN + 3] = r.drive_status
-        row[COL["T_D_cmd_l_Nm"]], row[COL["T_D_cmd_r_Nm"]] = cmd
-        row[_N_RUN] = k
-        row[_N_RUN + 1] = (
-            RunStateCode.RUNNING if running else STATE_CODE.get(self.phase, RunStateCode.IDLE)
+            (tl, tr), (wl, wr) = r.torque_nm, r.speed_rad_s
+            (dl, dr), (sl, sr) = r.drive_torque_nm, r.drive_status
+        else:
+            tl = tr = wl = wr = dl = dr = sl = sr = nan
+        # t, slope, v_target, omega_ref, omega_act l r, omega_meas l r, T_d l r, T_d_meas l r,
+        # T_D_cmd l r, T_D l r, T_ref_total, T_act_total, mu (the recorder's), k, state, status
+        self._row[:_N_FILE] = (
+            k * self.h,
+            self._slope_deg[kk],
+            v_target,
+            omega_ref,
+            wl,
+            wr,
+            wl,
+            wr,
+            tl,
+            tr,
+            tl,
+            tr,
+            cmd[0],
+            cmd[1],
+            dl,
+            dr,
+            nan,
+            nan,
+            nan,
+            k,
+            int(state),
+            sl,
+            sr,
         )
 
     def emergency_shutdown(self) -> None:

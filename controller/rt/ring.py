@@ -24,6 +24,7 @@ import os
 import secrets
 import struct
 import tempfile
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -176,19 +177,20 @@ class FrameRing:
     def attach(cls, path: Path | str) -> FrameRing:
         return cls(Path(path), create=False)
 
-    def push(
-        self, timestamp_s: float, arbitration_id: int, data: bytes | bytearray, received: bool
-    ) -> None:
-        """One frame (the writer: the loop's process)."""
+    def push(self, timestamp_s: float, frames: Sequence[tuple[int, bytes]], received: bool) -> None:
+        """A batch of frames ``(id, data)`` sent or received at ``timestamp_s`` (the writer:
+        the loop's process; one header read and write a batch)."""
         w, r, lost = _FRAME_HEADER.unpack_from(self._map, 0)
-        if w - r >= self.capacity:
-            struct.pack_into("<q", self._map, 16, lost + 1)
-            return
-        offset = _FRAME_HEADER.size + (w % self.capacity) * _FRAME_RECORD.size
-        _FRAME_RECORD.pack_into(
-            self._map, offset, timestamp_s, arbitration_id, len(data), received, bytes(data)
-        )
-        struct.pack_into("<q", self._map, 0, w + 1)
+        room = max(self.capacity - (w - r), 0)
+        if room < len(frames):
+            struct.pack_into("<q", self._map, 16, lost + len(frames) - room)
+            frames = frames[:room]
+        size, capacity, pack = _FRAME_RECORD.size, self.capacity, _FRAME_RECORD.pack_into
+        for fid, data in frames:
+            offset = _FRAME_HEADER.size + (w % capacity) * size
+            pack(self._map, offset, timestamp_s, fid, len(data), received, bytes(data))
+            w += 1
+        struct.pack_into("<q", self._map, 0, w)
 
     @property
     def lost(self) -> int:

@@ -77,14 +77,13 @@ def test_bad_sizes_are_refused() -> None:
 def test_frames_keep_id_data_direction_and_time() -> None:
     ring = FrameRing.create(capacity=4)
     try:
-        ring.push(1.5, 0x100, bytearray(b"\x01\x02\x03"), False)
-        ring.push(2.5, 0x7FF, b"12345678", True)
+        ring.push(1.5, [(0x100, b"\x01\x02\x03")], False)
+        ring.push(2.5, [(0x7FF, b"12345678")], True)
         assert ring.take() == [
             (1.5, 0x100, b"\x01\x02\x03", False),
             (2.5, 0x7FF, b"12345678", True),
         ]
-        for i in range(6):
-            ring.push(float(i), i, b"", True)
+        ring.push(0.0, [(i, b"") for i in range(6)], True)
         assert ring.lost == 2
         assert [f[1] for f in ring.take()] == [0, 1, 2, 3]
     finally:
