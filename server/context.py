@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from datetime import timedelta
 
@@ -13,8 +14,9 @@ from sqlalchemy.orm import Session, sessionmaker
 from server.auth import ensure_first_admin
 from server.db.base import make_engine, make_sessionmaker, transaction
 from server.db.migrate import upgrade
-from server.hub import Hub
-from server.local_bench import LocalBench
+from server.hub import Hub, HubStore
+from server.local_bench import LocalBench, ensure_bench
+from server.runs import compute_validation
 from server.seed import seed
 from server.settings import Settings
 
@@ -22,12 +24,22 @@ log = logging.getLogger("ddtv.server")
 
 
 class AppContext:
-    def __init__(self, settings: Settings) -> None:
+    """The server's parts, composed: each gets what it needs, none gets the context.
+
+    ``store``: how the hub's database access is made from the session factory (a test may
+    give a :class:`HubStore` of its own, a slow one, say).
+    """
+
+    def __init__(
+        self,
+        settings: Settings,
+        store: Callable[[sessionmaker[Session]], HubStore] = HubStore,
+    ) -> None:
         self.settings = settings
         settings.data_dir.mkdir(parents=True, exist_ok=True)
         self.engine: Engine = make_engine(settings.sqlalchemy_url)
         self.sessions: sessionmaker[Session] = make_sessionmaker(self.engine)
-        self.hub = Hub(self)
+        self.hub = Hub(settings, store(self.sessions), after_run=self.after_run)
         self.local_bench: LocalBench | None = None
         self.signin_secret: str | None = None
         self._analysis = ThreadPoolExecutor(max_workers=1, thread_name_prefix="ddtv-analysis")
@@ -49,13 +61,16 @@ class AppContext:
         return f"{self.settings.base_url}/signin?token={self.signin_secret}"
 
     async def startup(self) -> None:
-        from server.local_bench import ensure_bench
-
         for name, secret in self.settings.bench_tokens.items():
-            await asyncio.to_thread(ensure_bench, self, name, False, secret)
+            await asyncio.to_thread(ensure_bench, self.sessions, name, False, secret)
         await self.hub.start()
         if self.settings.local_bench:
-            self.local_bench = LocalBench(self)
+            self.local_bench = LocalBench(
+                self.sessions,
+                self.settings.local_bench,
+                data_dir=self.settings.data_dir,
+                port=self.settings.port,
+            )
             await self.local_bench.start()
 
     async def shutdown(self) -> None:
@@ -72,8 +87,6 @@ class AppContext:
 
     def after_run(self, run_id: int) -> None:
         """Compute the run's model validation (Section 6.2) in the background."""
-        from server.runs import compute_validation
-
         fut = self._analysis.submit(compute_validation, self.sessions, run_id)
         self._pending.add(fut)
         fut.add_done_callback(self._pending.discard)

@@ -16,16 +16,14 @@ import logging
 import os
 import signal
 import sys
-from typing import TYPE_CHECKING
+from pathlib import Path
 
 from sqlalchemy import select, update
+from sqlalchemy.orm import Session, sessionmaker
 
 from server.auth import new_token, token_digest
 from server.db.base import transaction
 from server.db.models import Bench, Token
-
-if TYPE_CHECKING:
-    from server.context import AppContext
 
 log = logging.getLogger("ddtv.local-bench")
 RESTART_S = 2.0
@@ -33,11 +31,11 @@ STOP_TIMEOUT_S = 20.0
 
 
 def ensure_bench(
-    ctx: AppContext, name: str, local: bool = True, secret: str | None = None
+    sessions: sessionmaker[Session], name: str, local: bool = True, secret: str | None = None
 ) -> tuple[int, str]:
     """The bench ``name`` (created if new) and a new token for it (``secret`` if given);
     the bench's older tokens are revoked for a local bench or a given secret."""
-    with transaction(ctx.sessions) as db:
+    with transaction(sessions) as db:
         bench = db.scalars(select(Bench).where(Bench.name == name)).first()
         if bench is None:
             bench = Bench(name=name, local=local, description="simulated bench run by the server")
@@ -57,10 +55,16 @@ def ensure_bench(
 
 
 class LocalBench:
-    def __init__(self, ctx: AppContext) -> None:
-        self.ctx = ctx
-        assert ctx.settings.local_bench
-        self.name = ctx.settings.local_bench
+    """The worker process of the bench ``name``, its run files under ``data_dir``, talking
+    to this server on ``port``; the bench and its token are made in ``sessions``."""
+
+    def __init__(
+        self, sessions: sessionmaker[Session], name: str, *, data_dir: Path, port: int
+    ) -> None:
+        self.sessions = sessions
+        self.name = name
+        self.data_dir = data_dir
+        self.port = port
         self.process: asyncio.subprocess.Process | None = None
         self.starts = 0
         self._task: asyncio.Task[None] | None = None
@@ -68,7 +72,7 @@ class LocalBench:
 
     @property
     def runs_dir(self) -> str:
-        return str((self.ctx.settings.data_dir / "benches" / self.name / "runs").resolve())
+        return str((self.data_dir / "benches" / self.name / "runs").resolve())
 
     def command(self, port: int) -> list[str]:
         return [
@@ -87,15 +91,15 @@ class LocalBench:
         ]
 
     async def start(self) -> None:
-        self._bench_id, self._token = await asyncio.to_thread(ensure_bench, self.ctx, self.name)
+        self._bench_id, self._token = await asyncio.to_thread(
+            ensure_bench, self.sessions, self.name
+        )
         self._task = asyncio.create_task(self._keep_running(), name="ddtv-local-bench")
 
     async def _keep_running(self) -> None:
         while not self._stopping:
             env = {**os.environ, "DDTV_TOKEN": self._token}
-            self.process = await asyncio.create_subprocess_exec(
-                *self.command(self.ctx.settings.port), env=env
-            )
+            self.process = await asyncio.create_subprocess_exec(*self.command(self.port), env=env)
             self.starts += 1
             log.info("local bench %s: worker started (pid %d)", self.name, self.process.pid)
             code = await self.process.wait()

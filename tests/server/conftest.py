@@ -149,11 +149,11 @@ class Local:
 
 
 class LiveServer(Local):
-    """uvicorn serving the app in a thread, on a free port."""
+    """uvicorn serving the app (of ``ctx``, if given) in a thread, on a free port."""
 
-    def __init__(self, settings: Settings) -> None:
+    def __init__(self, settings: Settings, ctx: AppContext | None = None) -> None:
         self.port = settings.port
-        self.app = create_app(settings)
+        self.app = create_app(settings, ctx)
         self.ctx: AppContext = self.app.state.ctx
         config = uvicorn.Config(
             self.app,
@@ -181,7 +181,7 @@ class LiveServer(Local):
         return {"Authorization": f"Bearer {self.tokens[role]}"}
 
     def bench_token(self, name: str) -> str:
-        return ensure_bench(self.ctx, name, local=False)[1]
+        return ensure_bench(self.ctx.sessions, name, local=False)[1]
 
     def stop(self) -> None:
         self.http.close()

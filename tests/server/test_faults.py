@@ -34,8 +34,10 @@ from controller.cli import main as cli_main
 from controller.data.rundata import COL, RUN_COLUMNS
 from controller.rt.engine import SETTLE_TICKS
 from controller.rt.recorder import RUN_FILE_COLUMNS
+from server.context import AppContext
 from server.db.base import make_engine, make_sessionmaker
 from server.db.runstore import read_rows
+from server.hub import HubStore
 from server.settings import Settings
 from tests.server.conftest import (
     LiveServer,
@@ -528,25 +530,24 @@ def test_estop_by_a_viewer_takes_the_torque_off_at_once(
 # --- a slow database -------------------------------------------------------------------
 
 
-def test_slow_database_stores_every_batch_once(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
+class SlowStore(HubStore):
+    """A database that takes 0.3 s to store a chunk."""
+
+    def store_chunk(self, **chunk: Any) -> None:
+        time.sleep(0.3)
+        super().store_chunk(**chunk)
+
+
+def test_slow_database_stores_every_batch_once(tmp_path: Path) -> None:
     """Storing a chunk takes 0.3 s while batches keep arriving (the supervisor's timed
     flush: ``chunk_rows`` is out of reach). None may be taken for a gap and dropped."""
     settings = Settings(
         data_dir=tmp_path / "data", port=free_port(), chunk_rows=100_000, chunk_flush_s=0.5
     )
-    live = LiveServer(settings).start()
+    live = LiveServer(settings, AppContext(settings, store=SlowStore)).start()
     worker = WorkerThread(live.ws_url, live.bench_token("sim-1"), "sim-1", tmp_path / "runs")
     try:
         hub = live.ctx.hub
-        store = hub._store
-
-        def slow_store(*args: Any) -> None:
-            time.sleep(0.3)
-            store(*args)
-
-        monkeypatch.setattr(hub, "_store", slow_store)
         worker.start()
         wait_for(lambda: hub.links, "the worker to connect")
 

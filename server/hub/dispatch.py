@@ -1,0 +1,66 @@
+"""Commands down to the benches: each idle bench's next queued run (``start``), and the
+operator's ``stop`` and ``estop``."""
+
+from __future__ import annotations
+
+import asyncio
+from collections.abc import Mapping
+
+from controller.protocol import EStop, Stop
+from server.hub.bench_link import BenchLink
+from server.hub.ingest import Ingest, Ingests
+from server.hub.storage import HubStore
+
+
+class Dispatcher:
+    """Starts queued runs on the connected benches ``links`` (bench id -> link) as they
+    become idle; the started runs join ``ingests``."""
+
+    def __init__(self, store: HubStore, links: Mapping[int, BenchLink], ingests: Ingests) -> None:
+        self.store = store
+        self.links = links
+        self.ingests = ingests
+        self.starting: dict[int, str] = {}
+        """bench id -> wire id of a run sent ``start`` and not yet confirmed."""
+        self._lock = asyncio.Lock()
+
+    def confirmed(self, bench_id: int, wire_id: str) -> None:
+        """The bench answered for ``wire_id`` (its state, data or end): no longer starting."""
+        if self.starting.get(bench_id) == wire_id:
+            del self.starting[bench_id]
+
+    async def dispatch(self) -> None:
+        """Send the oldest queued run of every idle connected bench its ``start``."""
+        async with self._lock:
+            for bench_id, link in list(self.links.items()):
+                if (
+                    link.closed
+                    or bench_id in self.starting
+                    or self.ingests.active(bench_id) is not None
+                ):
+                    continue
+                if link.active_wire is not None:
+                    continue  # the worker still runs something the server may not know
+                start = await asyncio.to_thread(self.store.next_start, bench_id=bench_id)
+                if start is None:
+                    continue
+                msg, run = start
+                self.ingests.add(Ingest.of(run))
+                self.starting[bench_id] = msg.run_id
+                if not await link.send(msg):
+                    self.starting.pop(bench_id, None)
+
+    async def stop_run(self, wire_id: str, bench_id: int | None, detail: str) -> bool:
+        """Ask the run's bench for a controlled stop; False when it cannot be reached."""
+        link = self.links.get(bench_id) if bench_id is not None else None
+        if link is None:
+            return False
+        return await link.send(Stop(run_id=wire_id, reason="operator", detail=detail))
+
+    async def estop_all(self, detail: str) -> list[str]:
+        """E-stop every connected bench (whatever it runs); names of the benches told."""
+        told = []
+        for link in list(self.links.values()):
+            if await link.send(EStop(run_id=None, reason="e-stop", detail=detail)):
+                told.append(link.name)
+        return told
