@@ -1,0 +1,201 @@
+"""The hub on its own: a worker's sessions over a socket the test plays, on real SQLite.
+
+The socket is the test's (:class:`Socket`: what the hub reads, what it sends); the hub,
+its store and the database are the real ones."""
+
+from __future__ import annotations
+
+import asyncio
+from collections.abc import Awaitable, Callable
+
+from fastapi import WebSocketDisconnect
+
+from controller import __version__
+from controller.protocol import (
+    Ack,
+    Hello,
+    Message,
+    RunEnd,
+    RunState,
+    ServerMessage,
+    Start,
+    decode_from_server,
+    encode,
+)
+from server.db.models import Run
+from server.db.runstore import read_rows
+from server.hub import Hub
+from server.settings import Settings
+from tests.server.hub.conftest import BATCH_ROWS, COLUMNS, BenchDb, batch
+
+N = BATCH_ROWS
+
+
+class Socket:
+    """A worker's end of the websocket: messages for the hub, and what it sent back."""
+
+    def __init__(self) -> None:
+        self.incoming: asyncio.Queue[str | None] = asyncio.Queue()
+        self.sent: list[ServerMessage] = []
+        self.closed: tuple[int, str | None] | None = None
+
+    async def receive_text(self) -> str:
+        text = await self.incoming.get()
+        if text is None:
+            raise WebSocketDisconnect(1006)
+        return text
+
+    async def send_text(self, data: str) -> None:
+        self.sent.append(decode_from_server(data))
+
+    async def close(self, code: int = 1000, reason: str | None = None) -> None:
+        self.closed = (code, reason)
+        self.incoming.put_nowait(None)
+
+    def put(self, *msgs: Message) -> None:
+        for msg in msgs:
+            self.incoming.put_nowait(encode(msg))
+
+    def drop(self) -> None:
+        """The connection is gone."""
+        self.incoming.put_nowait(None)
+
+    def acks(self) -> list[tuple[int, bool]]:
+        return [(m.seq, m.ended) for m in self.sent if isinstance(m, Ack)]
+
+
+async def until(cond: Callable[[], object], what: str) -> None:
+    for _ in range(500):
+        if cond():
+            return
+        await asyncio.sleep(0.01)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+def hello(active: str | None = None) -> Hello:
+    return Hello(bench="b-1", software_version="worker-1", active_run_id=active)
+
+
+def run_hub(settings: Settings, db: BenchDb, body: Callable[[Hub], Awaitable[None]]) -> list[int]:
+    """Run ``body`` with a started hub on ``db``; the runs it handed on as ended."""
+    ended: list[int] = []
+
+    async def main() -> None:
+        hub = Hub(settings, db.store, after_run=ended.append)
+        await hub.start()
+        try:
+            await body(hub)
+        finally:
+            await hub.stop()
+
+    asyncio.run(main())
+    return ended
+
+
+def state_of(db: BenchDb, run_id: int) -> str | None:
+    with db.sessions() as s:
+        run = s.get(Run, run_id)
+        return run.state if run is not None else None
+
+
+def pending_rows(hub: Hub, bench_id: int) -> int:
+    run = hub.active_run(bench_id)
+    return run.pending_rows if run is not None else -1
+
+
+def test_a_run_through_a_reconnect_stores_every_batch_once(
+    sqlite_settings: Settings, sqlite_db: BenchDb
+) -> None:
+    settings = sqlite_settings.model_copy(update={"chunk_rows": 2 * N})
+    run_id, wire = sqlite_db.queue_run()
+
+    async def body(hub: Hub) -> None:
+        first = Socket()
+        session = asyncio.create_task(hub.serve_bench(first, sqlite_db.bench_id, "b-1"))
+        first.put(hello())
+        await until(lambda: first.sent, "the start")
+        start = first.sent[0]
+        assert isinstance(start, Start) and start.run_id == wire
+        assert hub.starting == {sqlite_db.bench_id: wire}
+        assert hub.bench_state(sqlite_db.bench_id) == "idle"
+        first.put(RunState(run_id=wire, state="running"), batch(wire, 0), batch(wire, 1))
+        await until(lambda: first.acks(), "the first ack")
+        assert first.acks() == [(1, False)]  # chunk_rows reached: stored, acknowledged
+        assert hub.starting == {} and hub.phase(wire) == "running"
+        assert hub.bench_state(sqlite_db.bench_id) == "running"
+        first.put(batch(wire, 2))
+        await until(lambda: pending_rows(hub, sqlite_db.bench_id) == N, "batch 2")
+        first.drop()
+        await session
+        assert not hub.connected(sqlite_db.bench_id)
+        # the disconnect stored batch 2 (its ack had nowhere to go)
+
+        second = Socket()
+        session = asyncio.create_task(hub.serve_bench(second, sqlite_db.bench_id, "b-1"))
+        # the worker never saw the ack of 1: it resends 0.. and goes on
+        second.put(hello(active=wire), *(batch(wire, seq) for seq in range(5)))
+        second.put(
+            RunEnd(run_id=wire, status="completed", samples=5 * N, safe_state=True, batches=5)
+        )
+        await until(lambda: (4, True) in second.acks(), "the end's ack")
+        # 0..2 are repeats; 3 and 4 make a chunk; the end flushes (nothing new) and is stored
+        assert second.acks() == [(2, False)] * 3 + [(4, False)] * 2 + [(4, True)]
+        assert hub.phase(wire) is None and hub.bench_state(sqlite_db.bench_id) == "idle"
+        second.drop()
+        await session
+
+    assert run_hub(settings, sqlite_db, body) == [run_id]
+    rows = read_rows(sqlite_db.sessions, run_id, len(COLUMNS))
+    assert [int(k) for k in rows[:, 0]] == list(range(5 * N))
+    with sqlite_db.sessions() as s:
+        run = s.get(Run, run_id)
+        assert run is not None
+        assert (run.state, run.samples, run.stored_seq, run.end_received) == (
+            "completed",
+            5 * N,
+            4,
+            True,
+        )
+        assert run.worker_software_version == "worker-1"
+        assert run.server_software_version == __version__
+
+
+def test_a_hello_of_another_protocol_is_refused(
+    sqlite_settings: Settings, sqlite_db: BenchDb
+) -> None:
+    async def body(hub: Hub) -> None:
+        ws = Socket()
+        ws.put(hello().model_copy(update={"protocol_version": 0}))
+        await hub.serve_bench(ws, sqlite_db.bench_id, "b-1")
+        assert ws.closed is not None and ws.closed[0] == 1002
+        assert not hub.connected(sqlite_db.bench_id)
+
+    run_hub(sqlite_settings, sqlite_db, body)
+
+
+def test_a_bench_away_too_long_loses_its_run(sqlite_settings: Settings, sqlite_db: BenchDb) -> None:
+    settings = sqlite_settings.model_copy(update={"lost_link_s": 0.3, "chunk_flush_s": 0.1})
+    run_id, wire = sqlite_db.queue_run()
+
+    async def body(hub: Hub) -> None:
+        ws = Socket()
+        session = asyncio.create_task(hub.serve_bench(ws, sqlite_db.bench_id, "b-1"))
+        ws.put(hello())
+        await until(lambda: ws.sent, "the start")
+        ws.put(RunState(run_id=wire, state="running"), batch(wire, 0))
+        await until(lambda: ws.acks(), "the timed flush's ack")  # chunk_rows is not reached
+        assert ws.acks() == [(0, False)]
+        ws.drop()
+        await session
+        await until(lambda: state_of(sqlite_db, run_id) == "aborted", "the lost link")
+
+    assert run_hub(settings, sqlite_db, body) == [run_id]
+    with sqlite_db.sessions() as s:
+        run = s.get(Run, run_id)
+        assert run is not None
+        assert (run.state, run.reason, run.samples, run.end_received) == (
+            "aborted",
+            "lost link",
+            N,
+            False,
+        )
