@@ -3,6 +3,10 @@
 The recorded drive torques of both sides drive the bench model (reference model, controller,
 plant) as the test object; the simulated bench speeds are compared with the recorded ones
 per side: RMSE, max |error| and NRMSE (RMSE divided by the recorded speed's range).
+
+:func:`validate_model` takes the recordings as arrays; the server's
+``server.reports.validation.validate_run`` reads them from a stored run's chunks. Both
+replay with :func:`replay`.
 """
 
 from __future__ import annotations
@@ -14,12 +18,13 @@ import numpy as np
 import numpy.typing as npt
 
 from controller.data.bench import BenchConfig
-from controller.data.cycle import validate_cycle
+from controller.data.cycle import Cycle, validate_cycle
 from controller.data.profile import VehicleProfile
 from controller.data.rundata import COL
 from controller.sim.run import simulate
 
 FloatArray = npt.NDArray[np.float64]
+_SPEED_COLUMNS = [COL["omega_act_l_rad_s"], COL["omega_act_r_rad_s"]]
 
 
 @dataclass(frozen=True)
@@ -79,18 +84,45 @@ def validate_model(
         },
         bench.sample_rate_hz,
     )
-    v0_kmh = float(np.mean(omega_recorded_rad_s[0])) * profile.drive_wheel_radius_m * 3.6
-    chunks: list[FloatArray] = []
-    run = simulate(profile, bench, cycle, law, initial_speed_kmh=v0_kmh, sink=chunks.append)
-    rows = np.vstack(chunks)
-    sim = rows[:, [COL["omega_act_l_rad_s"], COL["omega_act_r_rad_s"]]]
-    rec = np.asarray(omega_recorded_rad_s[: sim.shape[0]], dtype=np.float64)
+    return replay(profile, bench, cycle, np.asarray(omega_recorded_rad_s, dtype=np.float64), law)
+
+
+def replay(
+    profile: VehicleProfile,
+    bench: BenchConfig,
+    cycle: Cycle,
+    omega_recorded_rad_s: FloatArray,
+    law: str = "speed-tracking",
+) -> ModelValidation:
+    """The replay itself: ``cycle`` (a replay: its drive torques ``T_d_l_Nm``,
+    ``T_d_r_Nm``) on the bench model, its speeds compared with ``omega_recorded_rad_s``
+    (n, 2).
+
+    The model starts from the recorded speed of the first sample. It streams: only the two
+    simulated speeds are kept, filled in place (not every column of every sample), so a 1 h
+    run costs two arrays of its length. An unstable replay stops early: the samples it made
+    are compared.
+    """
     R = profile.drive_wheel_radius_m
+    v0_kmh = float(np.mean(omega_recorded_rad_s[0])) * R * 3.6
+    n = cycle.n_samples
+    t_sim, speeds = np.empty(n), np.empty((n, 2))
+    filled = 0
+
+    def keep(rows: FloatArray) -> None:
+        nonlocal filled
+        m = rows.shape[0]
+        t_sim[filled : filled + m] = rows[:, COL["t_s"]]
+        speeds[filled : filled + m] = rows[:, _SPEED_COLUMNS]
+        filled += m
+
+    run = simulate(profile, bench, cycle, law, initial_speed_kmh=v0_kmh, sink=keep, keep_rows=False)
+    sim, rec = speeds[:filled], omega_recorded_rad_s[:filled]
     return ModelValidation(
         status=run.status,
         left=speed_fit(sim[:, 0], rec[:, 0], R),
         right=speed_fit(sim[:, 1], rec[:, 1], R),
-        t_s=rows[:, COL["t_s"]],
+        t_s=t_sim[:filled],
         simulated_rad_s=sim,
         recorded_rad_s=rec,
     )

@@ -7,12 +7,12 @@ the simulated bench speeds are compared per side with the run's *measured* ones
 NRMSE (RMSE over the measured speed's range). A small error says the model, and so every
 batch result made with it, describes this bench; the paper's Figs. 14-15.
 
-This is :func:`controller.analysis.validation.validate_model`'s computation, step for step
-(the tests check the results are identical), arranged for a long stored run: the six input
-columns are read chunk by chunk, and the replay keeps only the two simulated speeds, filled
-in place, not every column of every simulated sample. For 1 h (1.8 M samples) this peaks
-at about 0.45 GB RSS, imports included (``python -m bench.reports``); ``validate_model`` on
-the same arrays peaked at 1.2 GB here (it keeps every column of the replay twice over).
+This is :func:`controller.analysis.validation.validate_model`'s computation (the tests
+check the results are identical) with the same streaming replay
+(:func:`controller.analysis.validation.replay`), arranged for a long stored run: the six
+input columns are read chunk by chunk, and the replay keeps only the two simulated speeds.
+For 1 h (1.8 M samples) this peaked at about 0.45 GB RSS, imports included
+(``python -m bench.reports``).
 """
 
 from __future__ import annotations
@@ -21,14 +21,12 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from controller.analysis.validation import ModelValidation, speed_fit
+from controller.analysis.validation import ModelValidation, replay
 from controller.data.bench import BenchConfig
 from controller.data.cycle import validate_cycle
 from controller.data.profile import VehicleProfile
-from controller.data.rundata import COL
-from controller.sim.run import simulate
 from server.reports.columns import read_columns
-from server.reports.record import ChunkSource, FloatArray
+from server.reports.record import ChunkSource
 
 INPUT_COLUMNS = (
     "t_s",
@@ -38,7 +36,6 @@ INPUT_COLUMNS = (
     "omega_meas_l_rad_s",
     "omega_meas_r_rad_s",
 )
-_SPEED_COLUMNS = [COL["omega_act_l_rad_s"], COL["omega_act_r_rad_s"]]
 RUNNING_CODE = 1
 """``run_state`` while the run emulates the road (the worker's run file; 2 stopping, 3 e-stop)."""
 
@@ -102,29 +99,4 @@ def validate_run(
         bench.sample_rate_hz,
     )
     recorded = np.column_stack([data.pop("omega_meas_l_rad_s"), data.pop("omega_meas_r_rad_s")])
-    R = profile.drive_wheel_radius_m
-    # the start speed the model begins from, as validate_model picks it
-    v0_kmh = float(np.mean(recorded[0])) * R * 3.6
-    # filled in place: a list of chunks joined at the end would hold the speeds twice
-    n = cycle.n_samples
-    t_sim, speeds = np.empty(n), np.empty((n, 2))
-    filled = 0
-
-    def keep(rows: FloatArray) -> None:
-        nonlocal filled
-        m = rows.shape[0]
-        t_sim[filled : filled + m] = rows[:, COL["t_s"]]
-        speeds[filled : filled + m] = rows[:, _SPEED_COLUMNS]
-        filled += m
-
-    run = simulate(profile, bench, cycle, law, initial_speed_kmh=v0_kmh, sink=keep, keep_rows=False)
-    # an unstable replay stops early: compare the samples it made
-    sim, rec = speeds[:filled], recorded[:filled]
-    return ModelValidation(
-        status=run.status,
-        left=speed_fit(sim[:, 0], rec[:, 0], R),
-        right=speed_fit(sim[:, 1], rec[:, 1], R),
-        t_s=t_sim[:filled],
-        simulated_rad_s=sim,
-        recorded_rad_s=rec,
-    )
+    return replay(profile, bench, cycle, recorded, law)
