@@ -2,9 +2,10 @@
 
 :func:`run_csv` writes the public run-data format of ``ddtv simulate --out`` (README, "File
 formats"): the header line ``",".join(RUN_COLUMNS)``, then one line per sample, 9 significant
-digits (``%.9g``), ``nan`` for an undefined value. It is a generator of byte blocks, one per
-chunk of the run, so an HTTP response can stream a 1 h run (1.8 M rows, about 350 MB) in the
-memory of one chunk.
+digits (``%.9g``), ``nan`` for an undefined value: the lines of
+:func:`controller.io.csv_out.format_rows`, as ``ddtv simulate --out`` writes them. It is a
+generator of byte blocks, one per chunk of the run, so an HTTP response can stream a 1 h run
+(1.8 M rows, about 350 MB) in the memory of one chunk.
 """
 
 from __future__ import annotations
@@ -16,10 +17,9 @@ from collections.abc import Iterator
 from typing import Any
 
 from controller.data.rundata import RUN_COLUMNS
+from controller.io.csv_out import NUMBER_FORMAT, format_header, format_rows
 from server.reports.columns import iter_columns
-from server.reports.record import CampaignRecord, FloatArray, RunRecord
-
-NUMBER_FORMAT = "%.9g"
+from server.reports.record import CampaignRecord, RunRecord
 
 CAMPAIGN_COLUMNS: tuple[str, ...] = (
     "run_id",
@@ -84,22 +84,6 @@ _META_KEYS: dict[str, str] = {
 }
 
 
-def format_rows(block: FloatArray) -> bytes:
-    """CSV lines of a float block (n, m), byte for byte what ``numpy.savetxt(fmt="%.9g",
-    delimiter=",")`` writes (``nan``, ``inf``, ``-0``).
-
-    One ``%`` over the whole block's Python floats: the formatting itself (correctly rounded
-    to 9 digits) is the cost, about 0.2 us a value; a vectorised numpy formatter tried here
-    was no faster, because it needs many passes over a (values x 17 bytes) buffer.
-    """
-    n_rows, n_cols = block.shape
-    if n_rows == 0:
-        return b""
-    line = ",".join([NUMBER_FORMAT] * n_cols) + "\n"
-    text: str = (line * n_rows) % tuple(block.ravel().tolist())
-    return text.encode("ascii")
-
-
 def run_csv(record: RunRecord) -> Iterator[bytes]:
     """The run's samples as the ``ddtv simulate --out`` CSV, one byte block per chunk.
 
@@ -107,7 +91,7 @@ def run_csv(record: RunRecord) -> Iterator[bytes]:
     chunk (picked by name from ``record.columns``; the worker's extra columns are left out).
     A run without samples yields the header only.
     """
-    yield (",".join(RUN_COLUMNS) + "\n").encode("ascii")
+    yield format_header(RUN_COLUMNS)
     for block in iter_columns(record.chunks, record.columns, RUN_COLUMNS):
         yield format_rows(block)
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from controller.data.rundata import RUN_COLUMNS
-from server.reports.csv import CAMPAIGN_COLUMNS, campaign_csv, format_rows, run_csv
+from server.reports.csv import CAMPAIGN_COLUMNS, campaign_csv, run_csv
 from server.reports.record import CampaignRecord, FloatArray, RunRecord
 from tests.server.reports.builders import chunk_source
 
@@ -59,16 +59,6 @@ def test_columns_picked_by_name_not_position(combined_run: tuple[RunRecord, Floa
         chunks=chunk_source(data[:, order], 700),
     )
     assert b"".join(run_csv(shuffled)) == b"".join(run_csv(record))
-
-
-def test_format_rows_is_savetxt_byte_for_byte() -> None:
-    rng = np.random.default_rng(0)
-    block = rng.standard_normal((300, 6)) * 10.0 ** rng.integers(-12, 12, (300, 6))
-    block[::7, 2] = np.nan
-    block[3] = [0.0, -0.0, np.inf, -np.inf, 1e-5, 123456789.5]
-    buf = io.BytesIO()
-    np.savetxt(buf, block, fmt="%.9g", delimiter=",")
-    assert format_rows(block) == buf.getvalue()
 
 
 def test_run_without_samples_is_the_header(failed_run: RunRecord) -> None:
