@@ -76,6 +76,21 @@ def hello(active: str | None = None) -> Hello:
     return Hello(bench="b-1", software_version="worker-1", active_run_id=active)
 
 
+def connect(hub: Hub, db: BenchDb) -> tuple[Socket, asyncio.Task[None]]:
+    """A worker's new session with the hub (its hello still to send)."""
+    ws = Socket()
+    return ws, asyncio.create_task(hub.serve_bench(ws, db.bench_id, "b-1"))
+
+
+async def started(ws: Socket) -> Start:
+    """Say hello with no run going on: the start the hub answers with."""
+    ws.put(hello())
+    await until(lambda: ws.sent, "the start")
+    start = ws.sent[0]
+    assert isinstance(start, Start)
+    return start
+
+
 def run_hub(settings: Settings, db: BenchDb, body: Callable[[Hub], Awaitable[None]]) -> list[int]:
     """Run ``body`` with a started hub on ``db``; the runs it handed on as ended."""
     ended: list[int] = []
@@ -110,12 +125,8 @@ def test_a_run_through_a_reconnect_stores_every_batch_once(
     run_id, wire = sqlite_db.queue_run()
 
     async def body(hub: Hub) -> None:
-        first = Socket()
-        session = asyncio.create_task(hub.serve_bench(first, sqlite_db.bench_id, "b-1"))
-        first.put(hello())
-        await until(lambda: first.sent, "the start")
-        start = first.sent[0]
-        assert isinstance(start, Start) and start.run_id == wire
+        first, session = connect(hub, sqlite_db)
+        assert (await started(first)).run_id == wire
         assert hub.starting == {sqlite_db.bench_id: wire}
         assert hub.bench_state(sqlite_db.bench_id) == "idle"
         first.put(RunState(run_id=wire, state="running"), batch(wire, 0), batch(wire, 1))
@@ -130,8 +141,7 @@ def test_a_run_through_a_reconnect_stores_every_batch_once(
         assert not hub.connected(sqlite_db.bench_id)
         # the disconnect stored batch 2 (its ack had nowhere to go)
 
-        second = Socket()
-        session = asyncio.create_task(hub.serve_bench(second, sqlite_db.bench_id, "b-1"))
+        second, session = connect(hub, sqlite_db)
         # the worker never saw the ack of 1: it resends 0.. and goes on
         second.put(hello(active=wire), *(batch(wire, seq) for seq in range(5)))
         second.put(
@@ -178,10 +188,8 @@ def test_a_bench_away_too_long_loses_its_run(sqlite_settings: Settings, sqlite_d
     run_id, wire = sqlite_db.queue_run()
 
     async def body(hub: Hub) -> None:
-        ws = Socket()
-        session = asyncio.create_task(hub.serve_bench(ws, sqlite_db.bench_id, "b-1"))
-        ws.put(hello())
-        await until(lambda: ws.sent, "the start")
+        ws, session = connect(hub, sqlite_db)
+        assert (await started(ws)).run_id == wire
         ws.put(RunState(run_id=wire, state="running"), batch(wire, 0))
         await until(lambda: ws.acks(), "the timed flush's ack")  # chunk_rows is not reached
         assert ws.acks() == [(0, False)]
