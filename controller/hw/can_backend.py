@@ -183,7 +183,7 @@ class CanBackend(BenchBackend):
         channel: str | None = None,
         bitrate: int = DEFAULT_BITRATE,
         config_file: str | None = None,
-        pace: Pace = Pace.REALTIME,
+        pace: Pace | str = Pace.REALTIME,
         log_path: Path | None = None,
     ) -> None:
         self.config: dict[str, Any] = dict(

@@ -58,7 +58,7 @@ class SimBackend(CanBackend):
     def __init__(
         self,
         *,
-        pace: Pace = Pace.REALTIME,
+        pace: Pace | str = Pace.REALTIME,
         log_path: Path | None = None,
         watchdog_s: float | None = None,
         faults: Faults | None = None,

@@ -13,6 +13,7 @@ import pytest
 from controller import protocol as p
 from controller.data.builtin import load_bench, load_profile
 from controller.rt.recorder import RUN_FILE_COLUMNS
+from controller.vocabulary import Pace
 
 COLUMNS = list(RUN_FILE_COLUMNS)
 
@@ -64,7 +65,7 @@ def _examples() -> list[p.Message]:
             bench=bench,
             cycle=p.CycleSpec(builtin="slopes"),
             controller="imd",
-            pace="fast",
+            pace=Pace.FAST,
             initial_speed_kmh=12.0,
         ),
         p.Start(

@@ -275,7 +275,7 @@ def test_make_pacer() -> None:
     assert isinstance(make_pacer("realtime", PERIOD_S), Pacer)
     assert isinstance(make_pacer("fast", PERIOD_S), PacingFast)
     with pytest.raises(ValueError, match="pace"):
-        make_pacer("slow", PERIOD_S)  # type: ignore[arg-type]
+        make_pacer("slow", PERIOD_S)
 
 
 def test_real_clock_average_period_is_2_ms() -> None:
