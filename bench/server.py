@@ -51,16 +51,8 @@ SEEDED_RUNS = 200
 TEN_MINUTES_ROWS = 300_000
 CHUNK_ROWS = 1000
 H = 0.002
-BENCH_PARAMETERS = {
-    "base": "combined",
-    "safety": {"feedback_timeout_s": 2.0, "overrun_limit": 400},
-    "limits": {"command_slope_nm_s": {"estop": 50_000_000.0}},
-}
-"""The combined bench, with safety settings that let a realtime run finish on a busy 2-core
-machine (the default 50 ms feedback timeout e-stops a run when the simulated bench's thread
-is starved, 50 overruns in 500 ticks stop it, and after a starvation the command can step
-past the 5 MN m/s slope limit). The loop's timing is measured as it is; only the verdicts
-on it are relaxed."""
+BENCH_PARAMETERS = {"base": "combined"}
+"""The combined bench with its default safety settings."""
 
 
 def cycle_csv(seconds: float) -> bytes:

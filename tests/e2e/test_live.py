@@ -12,26 +12,11 @@ from playwright.sync_api import Page, WebSocketRoute, expect
 from tests.e2e.conftest import Console, shoot, trace_points, window_samples
 from tests.server.conftest import wait_for
 
-# The worker runs as a thread of the test process, next to uvicorn and Playwright, on a
-# small shared machine. Under that load a realtime loop misses ticks, and the combined
-# bench's safety does its job: the 50 ms feedback timeout (a fault e-stop) or the command
-# slope limit (a limit e-stop) ends the run within its first second. These runs are about
-# the console, so the bench gets watchdogs and those two limits loose enough to keep going
-# until the test stops it; a late loop can still raise a tracking error warning, which the
-# page shows.
-TOLERANT = {
-    "base": "combined",
-    "safety": {
-        "feedback_timeout_s": 1.0,
-        "drive_watchdog_s": 1.0,
-        "overrun_limit": 450,
-        "overrun_window": 500,
-    },
-    "limits": {
-        "tracking_error_rad_s": {"warn": 0.5, "stop": 20.0, "estop": 50.0},
-        "command_slope_nm_s": {"warn": None, "stop": None, "estop": 1e12},
-    },
-}
+# The combined bench with its default safety settings: the loop and the simulated bench
+# have processes of their own, so the console, uvicorn and Playwright beside them do not
+# make the loop miss its deadlines. A tracking error warning, which the page shows, stays
+# possible.
+DEFAULT_BENCH = {"base": "combined"}
 LIMIT_STATUS = re.compile(r"^(All limits OK|Limit warn raised)$")
 FIG11 = ("speed reference", "actual left", "actual right", "load reference", "actual load", "μ")
 
@@ -55,7 +40,7 @@ def start_campaign(console: Console, name: str, cycle: str) -> dict[str, Any]:
         "name": "realtime group",
         "profile": "20t",
         "cycle": cycle,
-        "bench_parameters": TOLERANT,
+        "bench_parameters": DEFAULT_BENCH,
         "criteria": [{"metric": "mu.filtered.within_5pct", "op": ">=", "threshold": 0.9}],
     }
     r = call("POST", "/api/schedules", json={"name": name, "groups": [group]})
@@ -74,7 +59,7 @@ def test_live_run_plots_grow_and_the_estop_button_ends_it(console: Console) -> N
     form.get_by_label("Profile").select_option("20t")
     form.get_by_label("Cycle").select_option("e2e-live-20s")
     form.get_by_label("Bench parameters", exact=True).select_option("custom")
-    form.get_by_role("textbox", name="Bench parameters as JSON").fill(json.dumps(TOLERANT))
+    form.get_by_role("textbox", name="Bench parameters as JSON").fill(json.dumps(DEFAULT_BENCH))
     expect(form.get_by_label("realtime")).to_be_checked()
     form.get_by_role("button", name="Start run").click()
     expect(page).to_have_url(re.compile(r"/runs/\d+$"))
@@ -194,7 +179,7 @@ def test_a_lost_history_is_filled_from_stored_data_and_stop_ends_the_run(
     r = call(
         "POST",
         "/api/runs",
-        json={"profile": "20t", "cycle": "e2e-backfill-30s", "bench_parameters": TOLERANT},
+        json={"profile": "20t", "cycle": "e2e-backfill-30s", "bench_parameters": DEFAULT_BENCH},
     )
     assert r.status_code == 201, r.text
     run_id = r.json()["id"]

@@ -58,21 +58,10 @@ RUNNING_CODE, ESTOP_CODE = 1, 3
 
 
 def bench_parameters(**safety: object) -> dict[str, Any]:
-    """The combined bench with safety settings that let a realtime run of the simulated
-    bench ride out a busy machine (2 cores, other test processes): these tests are about
-    the server link and the stop paths, not about lost CAN feedback (the simulated bench's
-    thread starved for 50 ms), bursts of loop overruns, or the command slope (after such a
-    starvation the command can step by 16 kN m in one sample: 8 MN m/s, over the 5 MN m/s
-    e-stop limit, seen at sample 82 of a run here)."""
-    return {
-        "base": "combined",
-        "safety": {"feedback_timeout_s": 2.0, "overrun_limit": 400, **safety},
-        "limits": {
-            "command_slope_nm_s": {"estop": 50_000_000.0},
-            # a starved tick at the start can put the shafts 2 rad/s off (seen at sample 22)
-            "tracking_error_rad_s": {"warn": 1.0, "stop": 20.0, "estop": 50.0},
-        },
-    }
+    """The combined bench with its default safety settings, and ``safety`` (the server-link
+    policy of a test) on top: the loop has a process of its own and the simulated bench
+    another, so a realtime run keeps its deadlines beside the test's server."""
+    return {"base": "combined", "safety": dict(safety)} if safety else {"base": "combined"}
 
 
 # --- processes ------------------------------------------------------------------------

@@ -149,13 +149,8 @@ def test_estop_from_the_command_line(
 
 def test_estop_from_a_signal(tmp_path: Path) -> None:
     """A standalone real-time run: SIGINT e-stops it; exit status 4; the record says why."""
-    # about the signal path: a busy machine's overrun burst or starved feedback (seen as
-    # "aborted (fault)" in a fresh clone's first run) must not end the run before it
-    patient = bench_with(
-        load_bench("paper"), safety={"overrun_limit": 450, "feedback_timeout_s": 1.0}
-    )
     params = tmp_path.parent / f"{tmp_path.name}-bench.json"
-    params.write_text(patient.model_dump_json())
+    params.write_text(load_bench("paper").model_dump_json())  # its default safety settings
     proc = subprocess.Popen(
         [
             str(DDTV),
@@ -317,13 +312,10 @@ def test_run_file_is_flushed_while_running(
             sizes.append((tmp_path / "run.csv").read_text().count("\n") - 1)
 
     backend = SimBackend(pace="realtime")
-    # about the record, not the loop: a burst of overruns on a busy machine (seen at sample
-    # 414 of a fresh clone's first run) must not stop the run before the file can grow
-    patient = bench_with(paper_bench, safety={"overrun_limit": 450, "feedback_timeout_s": 1.0})
     RunEngine(
         backend,
         profile_30t,
-        patient,
+        paper_bench,
         part_of("straight", 3.0),
         tmp_path,
         pace="realtime",
