@@ -93,5 +93,11 @@ def test_sigkill_of_the_simulated_bench_process(
     assert rows.shape[0] == outcome.samples >= at + 1
     np.testing.assert_array_equal(rows["k"], np.arange(rows.shape[0]))
     assert np.isfinite(rows["omega_meas_l_rad_s"][:at]).all()
-    assert (rows["run_state"][:at] == 1).all()
-    assert (rows["run_state"][at + 1 :] != 1).all()  # no emulation after the bench is gone
+    state = rows["run_state"]
+    assert (state[:at] == 1).all()
+    # the emulation stopped within a feedback timeout of the kill (``at`` is what the
+    # recorder had seen when the kill went out; the loop was a block or two further), then
+    # the e-stop until the end
+    last_running = int(np.flatnonzero(state == 1)[-1])
+    assert last_running - at < 250
+    assert (state[last_running + 1 :] != 1).all() and state[-1] == 0
