@@ -88,3 +88,25 @@ def test_run_directory_holds_the_record(
         "DriveFeedback_R",
         "Heartbeat_Ctrl",
     } <= names
+
+
+def test_realtime_emulates_as_well_as_fast(tmp_path: Path) -> None:
+    """How close realtime comes: the same 10 s of Table 2's slopes (combined bench, default
+    safety) at 500 Hz on the clock and in batch. Realtime's dt is the true tick time and its
+    readings are whatever the sensors last sent, so it is not sample for sample the batch;
+    measured here its filtered mu within +-2 % is 100 % with RMS 0.2 % (fast: 100 %, 0.1 %).
+    The bound leaves room for a busy machine's late ticks, not for a worse emulation."""
+    profile, bench = load_profile("30t"), load_bench("combined")
+    cycle = part_of("slopes", 10.0)
+    rt = RunEngine(
+        SimBackend(pace=Pace.REALTIME), profile, bench, cycle, tmp_path / "rt", pace=Pace.REALTIME
+    ).run()
+    fast = RunEngine(
+        SimBackend(pace=Pace.FAST), profile, bench, cycle, tmp_path / "fast", pace=Pace.FAST
+    ).run()
+    assert rt.label == fast.label == "completed"
+    ours, batch = rt.summary["mu"]["filtered"], fast.summary["mu"]["filtered"]
+    assert ours["n_included"] == batch["n_included"] == cycle.n_samples
+    assert ours["within_2pct"] >= 0.995 and batch["within_2pct"] >= 0.999
+    assert ours["rms_pct"] <= 0.5
+    assert abs(ours["mean_pct"] - batch["mean_pct"]) < 0.1
