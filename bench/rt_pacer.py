@@ -2,7 +2,7 @@
 
 Four variants of ``seconds`` each: the machine idle and with a second process loading one
 core (``python -c "while True: pass"``, killed afterwards), each without and with SCHED_FIFO
-(:func:`controller.rt.sched.try_realtime`: priority 50, pinned to the last CPU). The loop
+(:func:`controller.clock.sched.try_realtime`: priority 50, pinned to the last CPU). The loop
 body is a small numpy computation calibrated to about 50 us. Per variant: p50 / p99 / p99.9
 / max period error (how late each tick woke), overruns and skipped deadlines, the body's
 compute time, and the CPU the loop process used (``os.times``, user + system, in % of one
@@ -23,8 +23,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controller.rt.pacer import Pacer
-from controller.rt.sched import restore, try_realtime
+from controller.clock.pacer import Pacer
+from controller.clock.sched import restore, try_realtime
 from controller.rt.stats import LoopStats
 
 PERIOD_S = 0.002

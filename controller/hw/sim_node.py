@@ -36,6 +36,8 @@ from typing import Any
 import can
 import numpy as np
 
+from controller.clock.pacer import Pacer
+from controller.clock.sched import try_realtime
 from controller.data.bench import BenchConfig
 from controller.data.profile import VehicleProfile
 from controller.data.signals import DEMAND_ZERO, quantise
@@ -51,8 +53,6 @@ from controller.hw.interface import (
 )
 from controller.hw.unixbus import INTERFACE
 from controller.physics.plant import DYNO_TORQUE, OMEGA
-from controller.rt.pacer import Pacer
-from controller.rt.sched import try_realtime
 from controller.sim.hardware import build_hardware
 from controller.vocabulary import Pace
 

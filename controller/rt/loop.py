@@ -32,6 +32,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from controller.clock.pacer import make_pacer
 from controller.control.setup import controller_params, controller_start
 from controller.control.step import controller_step
 from controller.data.bench import BenchConfig
@@ -41,7 +42,6 @@ from controller.data.rundata import RUN_COLUMNS
 from controller.data.signals import DEMAND_SPEED, DEMAND_TORQUE, DEMAND_ZERO, R_COMMAND, quantise
 from controller.hw.interface import DRIVE_OFF, BenchBackend, Readings
 from controller.rt.limits import Violation
-from controller.rt.pacer import make_pacer
 from controller.rt.recorder import RUN_FILE_COLUMNS
 from controller.rt.ring import RowRing
 from controller.rt.safety import LimitChecker, drives_at_rest, stop_command

@@ -23,13 +23,13 @@ from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from typing import Any
 
+from controller.clock.sched import lock_memory, restore, try_realtime
 from controller.data.bench import BenchConfig
 from controller.data.cycle import Cycle
 from controller.data.profile import VehicleProfile
 from controller.hw.interface import BenchBackend, RunSetup
 from controller.rt.loop import ControlLoop, LoopResult
 from controller.rt.ring import FrameRing, RowRing
-from controller.rt.sched import lock_memory, restore, try_realtime
 from controller.vocabulary import Pace, Phase, Reason
 
 log = logging.getLogger("ddtv.rt")

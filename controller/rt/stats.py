@@ -31,7 +31,7 @@ from typing import Literal
 import numpy as np
 import numpy.typing as npt
 
-from controller.rt.pacer import Tick
+from controller.clock.pacer import Tick
 
 __all__ = ["KINDS", "Histogram", "Kind", "LoopStats", "OverrunBurst"]
 

@@ -6,11 +6,11 @@ import os
 
 import pytest
 
+from controller.clock.sched import try_realtime
 from controller.data.bench import BenchConfig
 from controller.data.profile import VehicleProfile
 from controller.hw.interface import RunSetup
 from controller.hw.sim_backend import SIM_PRIORITY, SimBackend
-from controller.rt.sched import try_realtime
 from controller.vocabulary import Pace
 
 LINUX_SCHED = hasattr(os, "sched_getscheduler") and hasattr(os, "sched_setscheduler")

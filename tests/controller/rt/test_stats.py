@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from controller.rt.pacer import Tick
+from controller.clock.pacer import Tick
 from controller.rt.stats import KINDS, SNAPSHOT_KEYS, Histogram, LoopStats, OverrunBurst
 
 QS = [0.0, 1.0, 10.0, 25.0, 50.0, 75.0, 90.0, 99.0, 99.9, 100.0]

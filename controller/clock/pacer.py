@@ -9,7 +9,7 @@ Waiting is hybrid. ``time.sleep`` alone wakes up late whenever the machine is bu
 2-core bench PC: p99 about 20 ms under load), and spinning alone burns a whole core. So
 :meth:`Pacer.wait` sleeps until ``spin_ns`` (default 300 us) before the deadline, rereading
 the clock after every sleep, and spins on the clock for the rest (p50 0, p99 about 1.6 ms
-under load; with SCHED_FIFO, see :mod:`controller.rt.sched`, p99 about 260 us).
+under load; with SCHED_FIFO, see :mod:`controller.clock.sched`, p99 about 260 us).
 
 Overruns. ``start()`` is the grid origin (tick 0); ``wait()`` returns ticks 1, 2, ... in
 order. When the previous cycle ended after the next deadline, the tick is an *overrun*: it

@@ -8,7 +8,7 @@ from collections.abc import Iterator
 
 import pytest
 
-from controller.rt.sched import RealtimeReport, restore, try_realtime
+from controller.clock.sched import RealtimeReport, restore, try_realtime
 
 LINUX_SCHED = hasattr(os, "sched_setscheduler") and hasattr(os, "sched_getaffinity")
 

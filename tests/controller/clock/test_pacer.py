@@ -12,7 +12,7 @@ import time
 import numpy as np
 import pytest
 
-from controller.rt.pacer import Pacer, PacingFast, Tick, make_pacer
+from controller.clock.pacer import Pacer, PacingFast, Tick, make_pacer
 
 PERIOD_NS = 2_000_000
 PERIOD_S = 0.002
