@@ -35,10 +35,10 @@ with conditional-integration anti-windup. Signs: T_D is positive when it brakes.
 
 from __future__ import annotations
 
-from controller.control.pid import clamp, filtered_derivative, integrate_unless_winding_up
 from controller.control.records import LAW_IMD, LAW_SPEED_TRACKING, Record
 from controller.jit import jit
 from controller.physics.road_load import road_load_torque_nm
+from controller.pid import clamp, filtered_derivative, integrate_unless_winding_up
 
 
 @jit

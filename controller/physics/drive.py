@@ -10,8 +10,8 @@ speed sensor) with conditional-integration anti-windup, as in the shared referen
 
 from __future__ import annotations
 
-from controller.control.pid import clamp, integrate_unless_winding_up
 from controller.jit import jit
+from controller.pid import clamp, integrate_unless_winding_up
 
 
 @jit

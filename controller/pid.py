@@ -1,4 +1,8 @@
-"""Discrete PID terms with conditional-integration anti-windup."""
+"""Discrete PID terms with conditional-integration anti-windup.
+
+Shared by the dynamometer controller (``controller.control.step``) and the driver model of
+the simulated test object (``controller.physics.drive``).
+"""
 
 from __future__ import annotations
 
