@@ -92,7 +92,7 @@ def make_block(workdir: Path) -> None:
 
 def load_record(workdir: Path) -> Any:
     """The 1 h RunRecord: the saved block repeated, t_s and k shifted, chunk by chunk."""
-    from controller.rt.recorder import RUN_FILE_COLUMNS
+    from controller.data.rundata import RUN_FILE_COLUMNS
     from server.reports.record import FloatArray, RunRecord
 
     block = np.load(workdir / "block.npy")

@@ -58,6 +58,7 @@ from controller.data.builtin import cycle_names, load_cycle
 from controller.data.cycle import Cycle, parse_cycle_csv
 from controller.data.errors import InputError, from_validation_error
 from controller.data.profile import VehicleProfile
+from controller.data.rundata import RUN_FILE_COLUMNS
 from controller.hw.interface import BenchBackend, open_backend
 from controller.jsonsafe import json_safe
 from controller.procs import start_fork_server
@@ -84,7 +85,6 @@ from controller.protocol import (
     rows_to_json,
 )
 from controller.rt.engine import Outcome, RunEngine
-from controller.rt.recorder import RUN_FILE_COLUMNS
 
 log = logging.getLogger("ddtv.worker")
 

@@ -15,6 +15,7 @@ from controller import __version__
 from controller.control.records import LAWS
 from controller.data.bench import BenchConfig
 from controller.data.profile import VehicleProfile
+from controller.data.rundata import RUN_FILE_COLUMNS
 from server.criteria import Criterion, evaluate
 from server.db.models import (
     Bench,
@@ -280,8 +281,6 @@ def reproduction(run: Run) -> dict[str, Any]:
 
 
 def run_record(sessions: sessionmaker[Session], db: Session, run: Run) -> RunRecord:
-    from controller.rt.recorder import RUN_FILE_COLUMNS
-
     alarms = [
         e.data
         for e in db.scalars(

@@ -40,3 +40,9 @@ RUN_COLUMNS = (
 )
 COL = {name: i for i, name in enumerate(RUN_COLUMNS)}
 """Column index by name."""
+
+EXTRA_COLUMNS = ("k", "run_state", "drive_status_l", "drive_status_r")
+"""Columns after ``RUN_COLUMNS`` in a worker's run file: sample index, run state (the
+heartbeat's value table: 1 running, 2 stopping, 3 e-stop), drives' status."""
+RUN_FILE_COLUMNS = RUN_COLUMNS + EXTRA_COLUMNS
+"""Columns of a worker's ``run.csv``, of its telemetry and of a run stored by the server."""

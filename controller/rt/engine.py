@@ -50,7 +50,7 @@ from controller.control.records import LAWS
 from controller.data.bench import BenchConfig
 from controller.data.cycle import Cycle
 from controller.data.profile import VehicleProfile
-from controller.data.rundata import COL, RUN_COLUMNS
+from controller.data.rundata import COL, RUN_COLUMNS, RUN_FILE_COLUMNS
 from controller.data.signals import DEMAND_ZERO, R_COMMAND, quantise
 from controller.hw.interface import DRIVE_OFF, DRIVE_RUNNING, BenchBackend, Readings, RunSetup
 from controller.jsonsafe import json_safe
@@ -63,7 +63,7 @@ from controller.rt.loop import (
     LoopResult,
 )
 from controller.rt.loop_process import LoopJob, loop_main, run_job
-from controller.rt.recorder import RUN_FILE_COLUMNS, Recorder
+from controller.rt.recorder import Recorder
 from controller.rt.ring import FrameRing, RowRing
 from controller.rt.safety import stop_command
 from controller.rt.stats import LoopStats

@@ -38,11 +38,10 @@ from controller.control.step import controller_step
 from controller.data.bench import BenchConfig
 from controller.data.cycle import Cycle
 from controller.data.profile import VehicleProfile
-from controller.data.rundata import RUN_COLUMNS
+from controller.data.rundata import RUN_COLUMNS, RUN_FILE_COLUMNS
 from controller.data.signals import DEMAND_SPEED, DEMAND_TORQUE, DEMAND_ZERO, R_COMMAND, quantise
 from controller.hw.interface import DRIVE_OFF, BenchBackend, Readings
 from controller.rt.limits import Violation
-from controller.rt.recorder import RUN_FILE_COLUMNS
 from controller.rt.ring import RowRing
 from controller.rt.safety import LimitChecker, drives_at_rest, stop_command
 from controller.rt.stats import OverrunBurst

@@ -26,16 +26,13 @@ from controller.analysis.summary import RunAnalyser
 from controller.data.bench import BenchConfig
 from controller.data.profile import VehicleProfile
 from controller.data.rundata import COL, RUN_COLUMNS
+from controller.data.rundata import RUN_FILE_COLUMNS as RUN_FILE_COLUMNS  # re-exported
 from controller.vocabulary import MU_EXCLUSION_NM
 
 log = logging.getLogger("ddtv.rt")
 
 FloatArray = npt.NDArray[np.float64]
 
-EXTRA_COLUMNS = ("k", "run_state", "drive_status_l", "drive_status_r")
-"""Columns after ``RUN_COLUMNS`` in a worker's run file: sample index, run state (the
-heartbeat's value table: 1 running, 2 stopping, 3 e-stop), drives' status."""
-RUN_FILE_COLUMNS = RUN_COLUMNS + EXTRA_COLUMNS
 STATE_COL = len(RUN_COLUMNS) + 1
 FLUSH_S = 1.0
 QUEUE_BLOCKS = 1200  # 60 s of 50 ms blocks

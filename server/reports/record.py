@@ -51,7 +51,7 @@ class RunRecord:
     that failed before it started). ``validation``: the Section 6.2 replay of this run
     (``server.reports.validation.validate_run(...).as_dict()``) or None.
     ``columns``: names of the columns ``chunks`` yields (the worker's run-file columns,
-    ``controller.rt.recorder.RUN_FILE_COLUMNS``).
+    ``controller.data.rundata.RUN_FILE_COLUMNS``).
     """
 
     meta: dict[str, Any]

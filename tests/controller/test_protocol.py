@@ -12,7 +12,7 @@ import pytest
 
 from controller import protocol as p
 from controller.data.builtin import load_bench, load_profile
-from controller.rt.recorder import RUN_FILE_COLUMNS
+from controller.data.rundata import RUN_FILE_COLUMNS
 from controller.vocabulary import Pace
 
 COLUMNS = list(RUN_FILE_COLUMNS)

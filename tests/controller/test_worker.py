@@ -23,9 +23,9 @@ from websockets.http11 import Request, Response
 
 from controller import protocol as p
 from controller.data.builtin import load_bench, load_cycle, load_profile
+from controller.data.rundata import RUN_FILE_COLUMNS
 from controller.hw.interface import BenchBackend
 from controller.hw.sim_backend import SimBackend
-from controller.rt.recorder import RUN_FILE_COLUMNS
 from controller.vocabulary import Pace
 from controller.worker import (
     LINK_WATCH_S,

@@ -31,9 +31,8 @@ import numpy.typing as npt
 import pytest
 
 from controller.cli import main as cli_main
-from controller.data.rundata import COL, RUN_COLUMNS
+from controller.data.rundata import COL, RUN_COLUMNS, RUN_FILE_COLUMNS
 from controller.rt.loop import SETTLE_TICKS
-from controller.rt.recorder import RUN_FILE_COLUMNS
 from server.context import AppContext
 from server.db.base import make_engine, make_sessionmaker
 from server.db.runstore import read_rows

@@ -13,10 +13,10 @@ from controller.analysis.summary import summarise
 from controller.data.bench import BenchConfig
 from controller.data.builtin import load_bench, load_profile
 from controller.data.profile import VehicleProfile
+from controller.data.rundata import RUN_FILE_COLUMNS
 from controller.hw import codec
 from controller.hw.sim_backend import SimBackend
 from controller.rt.engine import RunEngine
-from controller.rt.recorder import RUN_FILE_COLUMNS
 from controller.sim import simulate
 from controller.vocabulary import Pace
 from tests.controller.rt.conftest import part_of

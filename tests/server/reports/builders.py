@@ -11,9 +11,9 @@ from controller.analysis.summary import summarise
 from controller.data.bench import BenchConfig
 from controller.data.cycle import Cycle
 from controller.data.profile import VehicleProfile
+from controller.data.rundata import RUN_FILE_COLUMNS
 from controller.data.synthetic import Segment, build_cycle
 from controller.jsonsafe import json_safe
-from controller.rt.recorder import RUN_FILE_COLUMNS
 from controller.sim.run import simulate
 from server.reports.record import CriterionResult, FloatArray, RunRecord
 

@@ -10,7 +10,7 @@ import pytest
 from controller.data.bench import BenchConfig
 from controller.data.builtin import load_bench, load_profile
 from controller.data.profile import VehicleProfile
-from controller.rt.recorder import RUN_FILE_COLUMNS
+from controller.data.rundata import RUN_FILE_COLUMNS
 from server.reports.record import CriterionResult, FloatArray, RunRecord
 from tests.server.reports.builders import meta_for, short_cycle, simulated_record
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controller.rt.recorder import RUN_FILE_COLUMNS
+from controller.data.rundata import RUN_FILE_COLUMNS
 from server.reports.columns import column_indices, read_columns, unit_of
 from tests.server.reports.builders import chunk_source
 
