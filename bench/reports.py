@@ -152,7 +152,7 @@ def _validation(record: Any, workdir: Path) -> str:
 
 
 def _pdf(record: Any, workdir: Path) -> str:
-    from controller.analysis.validation import ModelValidation, SpeedFit
+    from controller.sim.validation import ModelValidation, SpeedFit
     from server.reports.pdf import write_run_pdf
 
     saved = np.load(workdir / "validation.npz")

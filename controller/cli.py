@@ -266,8 +266,8 @@ def cmd_controller(args: argparse.Namespace) -> int:
 
 
 def cmd_validate_model(args: argparse.Namespace) -> int:
-    from controller.analysis.validation import validate_model
     from controller.data.recorded import load_recorded
+    from controller.sim.validation import validate_model
 
     profile = load_profile(args.profile)
     bench = load_bench(args.bench)

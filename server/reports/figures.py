@@ -23,7 +23,7 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from controller.analysis.validation import ModelValidation
+from controller.sim.validation import ModelValidation
 from server.reports.decimate import MinMaxBuckets
 from server.reports.series import KMH_PER_M_S, XY, RunSeries
 

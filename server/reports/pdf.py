@@ -18,7 +18,7 @@ from typing import Any
 
 from reportlab.platypus import Flowable, PageBreak  # type: ignore[import-untyped]
 
-from controller.analysis.validation import ModelValidation
+from controller.sim.validation import ModelValidation
 from server.reports import figures
 from server.reports.csv import summary_value
 from server.reports.pdf_kit import (

@@ -11,7 +11,7 @@ from typing import Any
 
 from reportlab.platypus import Flowable  # type: ignore[import-untyped]
 
-from controller.analysis.validation import ModelValidation
+from controller.sim.validation import ModelValidation
 from server.reports import figures
 from server.reports.pdf_kit import (
     figure,

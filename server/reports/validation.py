@@ -7,9 +7,9 @@ the simulated bench speeds are compared per side with the run's *measured* ones
 NRMSE (RMSE over the measured speed's range). A small error says the model, and so every
 batch result made with it, describes this bench; the paper's Figs. 14-15.
 
-This is :func:`controller.analysis.validation.validate_model`'s computation (the tests
+This is :func:`controller.sim.validation.validate_model`'s computation (the tests
 check the results are identical) with the same streaming replay
-(:func:`controller.analysis.validation.replay`), arranged for a long stored run: the six
+(:func:`controller.sim.validation.replay`), arranged for a long stored run: the six
 input columns are read chunk by chunk, and the replay keeps only the two simulated speeds.
 For 1 h (1.8 M samples) this peaked at about 0.45 GB RSS, imports included
 (``python -m bench.reports``).
@@ -21,10 +21,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from controller.analysis.validation import ModelValidation, replay
 from controller.data.bench import BenchConfig
 from controller.data.cycle import validate_cycle
 from controller.data.profile import VehicleProfile
+from controller.sim.validation import ModelValidation, replay
 from server.reports.columns import read_columns
 from server.reports.record import ChunkSource
 

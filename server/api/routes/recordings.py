@@ -13,11 +13,11 @@ from fastapi import APIRouter, File, Form, UploadFile
 from fastapi.responses import FileResponse
 from sqlalchemy import select
 
-from controller.analysis.validation import ModelValidation, validate_model
 from controller.data.bench import BenchConfig
 from controller.data.errors import InputError
 from controller.data.profile import VehicleProfile
 from controller.data.recorded import Recording, parse_recorded, recording_from_columns
+from controller.sim.validation import ModelValidation, validate_model
 from server.api.deps import CtxDep, DbDep, Operator, RowId, Viewer
 from server.api.routes.reports import validation_curves, written_file
 from server.db.models import Profile, ProfileVersion

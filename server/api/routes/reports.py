@@ -13,9 +13,9 @@ from fastapi import APIRouter, HTTPException, Query
 from fastapi.responses import FileResponse, StreamingResponse
 from starlette.background import BackgroundTask
 
-from controller.analysis.validation import ModelValidation
 from controller.data.bench import BenchConfig
 from controller.data.profile import VehicleProfile
+from controller.sim.validation import ModelValidation
 from server.api.deps import CtxDep, DbDep, RowId, Viewer
 from server.api.routes.runs import get_run
 from server.context import AppContext

@@ -9,9 +9,9 @@ from pathlib import Path
 import pypdf
 import pytest
 
-from controller.analysis.validation import ModelValidation
 from controller.data.bench import BenchConfig
 from controller.data.profile import VehicleProfile
+from controller.sim.validation import ModelValidation
 from server.reports.pdf import write_campaign_pdf, write_run_pdf
 from server.reports.record import CampaignRecord, FloatArray, RunRecord
 from server.reports.validation import validate_run

@@ -7,10 +7,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-from controller.analysis.validation import validate_model
 from controller.data.bench import BenchConfig
 from controller.data.profile import VehicleProfile
 from controller.data.rundata import COL
+from controller.sim.validation import validate_model
 from server.reports.record import FloatArray, RunRecord
 from server.reports.validation import validate_run
 from tests.server.reports.builders import chunk_source

@@ -9,13 +9,13 @@ import numpy as np
 import numpy.typing as npt
 import pytest
 
-from controller.analysis.validation import ModelValidation, speed_fit, validate_model
 from controller.data.bench import BenchConfig
 from controller.data.builtin import load_bench, load_cycle, load_profile
 from controller.data.cycle import validate_cycle
 from controller.data.errors import InputError
 from controller.data.profile import VehicleProfile
 from controller.sim.run import COL, simulate
+from controller.sim.validation import ModelValidation, speed_fit, validate_model
 
 FloatArray = npt.NDArray[np.float64]
 
