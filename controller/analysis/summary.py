@@ -8,7 +8,7 @@ be produced while the run goes.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -30,9 +30,6 @@ from controller.data.cycle import Cycle
 from controller.data.profile import VehicleProfile
 from controller.data.rundata import COL
 from controller.physics.eri import eri_breakdown
-
-if TYPE_CHECKING:
-    from controller.sim.run import SimRun
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -120,6 +117,32 @@ class RunAnalyser:
         }
 
 
+class FinishedRun(Protocol):
+    """What :func:`summarise` reads of a finished run: a ``controller.sim.run.SimRun`` (the
+    analysis does not import the simulator: the simulator uses the analysis)."""
+
+    @property
+    def profile(self) -> VehicleProfile: ...
+    @property
+    def bench(self) -> BenchConfig: ...
+    @property
+    def cycle(self) -> Cycle: ...
+    @property
+    def law(self) -> str: ...
+    @property
+    def status(self) -> str: ...
+    @property
+    def n_samples(self) -> int: ...
+    @property
+    def unstable_at_s(self) -> float | None: ...
+    @property
+    def settings(self) -> AnalysisSettings: ...
+    @property
+    def analysis(self) -> dict[str, Any] | None: ...
+    @property
+    def rows(self) -> FloatArray | None: ...
+
+
 def run_header_fields(
     profile: VehicleProfile, bench: BenchConfig, cycle: Cycle, law: str, n_samples: int, status: str
 ) -> dict[str, Any]:
@@ -140,7 +163,7 @@ def run_header_fields(
     }
 
 
-def run_header(run: SimRun) -> dict[str, Any]:
+def run_header(run: FinishedRun) -> dict[str, Any]:
     """What was run, how it ended, and what reproduces it."""
     return {
         **run_header_fields(run.profile, run.bench, run.cycle, run.law, run.n_samples, run.status),
@@ -149,7 +172,7 @@ def run_header(run: SimRun) -> dict[str, Any]:
 
 
 def summarise(
-    run: SimRun,
+    run: FinishedRun,
     windows: Windows | None = None,
     exclusion_nm: float = EXCLUSION_NM,
 ) -> dict[str, Any]:
