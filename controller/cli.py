@@ -7,19 +7,16 @@ Exit status: 0 success; 2 bad input (one line on stderr naming the file, field a
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, TextIO
-
-import numpy as np
+from typing import Any
 
 from controller import __version__
 from controller.control.records import LAWS
 from controller.data.builtin import load_bench, load_cycle, load_profile
 from controller.data.errors import InputError
-from controller.jsonsafe import json_safe
+from controller.io.cli_out import dump_json, print_summary
 from controller.physics.eri import eri_breakdown
 
 EXIT_OK, EXIT_INPUT, EXIT_UNSTABLE = 0, 2, 3
@@ -28,17 +25,6 @@ EXIT_OK, EXIT_INPUT, EXIT_UNSTABLE = 0, 2, 3
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # type: ignore[override]
         raise InputError("command line", self.prog, message)
-
-
-def _json_default(value: object) -> object:
-    if isinstance(value, np.generic):
-        return value.item()
-    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
-
-
-def dump_json(doc: Any, out: TextIO) -> None:
-    json.dump(json_safe(doc), out, indent=2, default=_json_default, allow_nan=False)
-    out.write("\n")
 
 
 def _parse_windows(text: str) -> list[tuple[float, float]]:
@@ -118,37 +104,6 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     else:
         print_summary(summary, sys.stdout)
     return EXIT_UNSTABLE if run.status == "unstable" else EXIT_OK
-
-
-def print_summary(s: dict[str, Any], out: TextIO) -> None:
-    """A human-readable summary of one run."""
-    head = f"{s['profile']} on {s['bench']}, cycle {s['cycle']}, {s['controller']}"
-    out.write(f"{head}: {s['status']}")
-    if s["status"] == "unstable":
-        out.write(f" at t = {s['unstable_at_s']:.3f} s")
-    out.write(f" ({s['duration_s']:.1f} s, {s['n_samples']} samples)\n")
-    mu = s["mu"]
-    for kind in ("raw", "filtered"):
-        m = mu[kind]
-        out.write(
-            f"  mu {kind:<8} within +-2 %: {100 * m['within_2pct']:7.3f} %   "
-            f"+-5 %: {100 * m['within_5pct']:7.3f} %   mean {m['mean_pct']:+.4f} %   "
-            f"RMS {m['rms_pct']:.4f} %   max |mu| {m['max_abs_pct']:.3f} %\n"
-        )
-    out.write(
-        f"  ({mu['filter']}; samples with |T_ref| < {mu['exclusion_nm']:g} N m excluded: "
-        f"{mu['raw']['n_excluded']})\n"
-    )
-    for side, t in s["tracking"].items():
-        out.write(
-            f"  tracking {side:<5} RMS {t['rms_kmh']:.6f} km/h   max {t['max_abs_kmh']:.5f} "
-            f"km/h   lag {t['lag_ms']:.2f} ms\n"
-        )
-    e = s["energy_kwh"]
-    out.write(
-        f"  energy   drive {e['drive_l_kwh']:.4f} / {e['drive_r_kwh']:.4f} kWh, regenerated "
-        f"{e['regen_l_kwh']:.4f} / {e['regen_r_kwh']:.4f} kWh (left / right)\n"
-    )
 
 
 def build_parser() -> argparse.ArgumentParser:

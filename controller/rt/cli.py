@@ -24,6 +24,7 @@ from rich.progress import BarColumn, Progress, TextColumn
 from controller.data.builtin import load_bench, load_cycle, load_profile
 from controller.data.errors import InputError
 from controller.hw.interface import BACKENDS, open_backend
+from controller.io.cli_out import dump_json, print_summary
 from controller.rt.engine import ESTOP_FILE, STOP_FILE, Outcome, RunEngine
 from controller.vocabulary import Pace
 
@@ -91,8 +92,6 @@ def add_run_arguments(sub: Any) -> None:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from controller.cli import dump_json, print_summary
-
     profile = load_profile(args.profile)
     bench = load_bench(args.bench_params)
     cycle = load_cycle(args.cycle, bench.sample_rate_hz)
