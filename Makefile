@@ -32,11 +32,12 @@ serve: install
 test: install browser
 	$(BIN)/python -m pytest
 
-## lint: format check, lint and types.
+## lint: format check, lint, types, and the import layers (pyproject.toml, [tool.importlinter]).
 lint: install
 	$(BIN)/ruff format --check .
 	$(BIN)/ruff check .
 	$(BIN)/mypy
+	$(BIN)/lint-imports
 
 ## check: what CI runs: lint, then the tests.
 check: lint test
@@ -46,4 +47,4 @@ bench: install
 	$(BIN)/python -m bench.run
 
 clean:
-	rm -rf $(VENV) .mypy_cache .ruff_cache .pytest_cache
+	rm -rf $(VENV) .mypy_cache .ruff_cache .pytest_cache .import_linter_cache .grimp_cache
