@@ -92,7 +92,7 @@ def make_block(workdir: Path) -> None:
 
 def load_record(workdir: Path) -> Any:
     """The 1 h RunRecord: the saved block repeated, t_s and k shifted, chunk by chunk."""
-    from controller.rt.recorder import RUN_FILE_COLUMNS
+    from controller.data.rundata import RUN_FILE_COLUMNS
     from server.reports.record import FloatArray, RunRecord
 
     block = np.load(workdir / "block.npy")
@@ -152,7 +152,7 @@ def _validation(record: Any, workdir: Path) -> str:
 
 
 def _pdf(record: Any, workdir: Path) -> str:
-    from controller.analysis.validation import ModelValidation, SpeedFit
+    from controller.sim.validation import ModelValidation, SpeedFit
     from server.reports.pdf import write_run_pdf
 
     saved = np.load(workdir / "validation.npz")
