@@ -27,9 +27,11 @@ stepping with the simulated bench over the bus, frame for frame.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import math
+import signal
 import threading
 import time
 from collections.abc import Callable
@@ -599,21 +601,44 @@ def _death(proc: Any) -> str:
 
 
 class _CanLogWriter:
-    """Writes the run's CAN log (``.blf``, ``.asc``, ...) from the loop's frame ring."""
+    """Writes the run's CAN log (``.blf``, ``.asc``, ...) from the loop's frame ring, in a
+    process of its own (a few thousand frames a second through python-can's writers is a
+    quarter of a core here; in the worker's interpreter it would hold up the telemetry)."""
 
     def __init__(self, frames: FrameRing, path: Path) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
         self.frames = frames
-        self._writer = can.Logger(str(path))
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="can-log", daemon=True)
-        self._thread.start()
+        ctx = process_context()
+        self._conn, theirs = ctx.Pipe()
+        self._proc = ctx.Process(
+            target=write_can_log, args=(str(frames.path), str(path), theirs), name="ddtv-can-log"
+        )
+        self._proc.daemon = True
+        self._proc.start()
+        theirs.close()
 
-    def _run(self) -> None:
+    def close(self) -> None:
+        with contextlib.suppress(OSError):
+            self._conn.send("finish")
+        self._proc.join(timeout=60)
+        if self._proc.is_alive():
+            self._proc.terminate()
+        self._conn.close()
+        if self.frames.lost:
+            log.warning("CAN log: %d frames lost (frame ring full)", self.frames.lost)
+
+
+def write_can_log(frames_path: str, log_path: str, conn: Connection) -> None:
+    """The CAN log writer's process: frames from the ring into the log file, until told to
+    finish (then what is left, and the file closed)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    frames = FrameRing.attach(frames_path)
+    writer = can.Logger(log_path)
+    try:
         while True:
-            stopping = self._stop.wait(0.05)
-            for ts, fid, data, received in self.frames.take():
-                self._writer.on_message_received(
+            finishing = conn.poll(0.05)
+            for ts, fid, data, received in frames.take():
+                writer.on_message_received(
                     can.Message(
                         timestamp=ts,
                         arbitration_id=fid,
@@ -622,12 +647,8 @@ class _CanLogWriter:
                         is_rx=received,
                     )
                 )
-            if stopping:
+            if finishing:
                 return
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join(timeout=30)
-        self._writer.stop()
-        if self.frames.lost:
-            log.warning("CAN log: %d frames lost (frame ring full)", self.frames.lost)
+    finally:
+        writer.stop()
+        frames.close()

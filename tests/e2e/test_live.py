@@ -52,12 +52,12 @@ def start_campaign(console: Console, name: str, cycle: str) -> dict[str, Any]:
 
 
 def test_live_run_plots_grow_and_the_estop_button_ends_it(console: Console) -> None:
-    console.upload_cycle("e2e-live-20s", 20.0)
+    console.upload_cycle("e2e-live-60s", 60.0)
     page, _ = console.page("operator")
     page.goto("/runs")
     form = page.locator("#new-run")
     form.get_by_label("Profile").select_option("20t")
-    form.get_by_label("Cycle").select_option("e2e-live-20s")
+    form.get_by_label("Cycle").select_option("e2e-live-60s")
     form.get_by_label("Bench parameters", exact=True).select_option("custom")
     form.get_by_role("textbox", name="Bench parameters as JSON").fill(json.dumps(DEFAULT_BENCH))
     expect(form.get_by_label("realtime")).to_be_checked()
@@ -78,7 +78,7 @@ def test_live_run_plots_grow_and_the_estop_button_ends_it(console: Console) -> N
     expect(page.locator(".limits tbody tr")).to_have_count(5)
     expect(page.get_by_test_id("loop-stats")).to_be_visible()
     expect(page.get_by_test_id("slope-now")).to_have_text("4.0°")
-    expect(page.get_by_test_id("run-clock")).to_contain_text("/ 20.0 s")
+    expect(page.get_by_test_id("run-clock")).to_contain_text("/ 60.0 s")
     estop = page.get_by_role("button", name="E-STOP")
     expect(estop).to_be_visible()
     expect(estop).to_contain_text("Ctrl+Shift+X")
@@ -93,7 +93,7 @@ def test_live_run_plots_grow_and_the_estop_button_ends_it(console: Console) -> N
     shoot(dash, "dashboard")
     # a run queued behind it: the (non-emergency) Stop takes it off the queue
     r = console.api()(
-        "POST", "/api/runs", json={"profile": "30t", "cycle": "e2e-live-20s", "pace": "fast"}
+        "POST", "/api/runs", json={"profile": "30t", "cycle": "e2e-live-60s", "pace": "fast"}
     )
     assert r.status_code == 201, r.text
     queued = r.json()["id"]
@@ -174,12 +174,12 @@ def test_a_lost_history_is_filled_from_stored_data_and_stop_ends_the_run(
     """A server that restarts during a run keeps no history of it (the 60 s a subscriber
     gets first live in memory): the page fills its window from the stored rows. Then the
     operator's (non-emergency) Stop ends the running run."""
-    console.upload_cycle("e2e-backfill-30s", 30.0)
+    console.upload_cycle("e2e-backfill-60s", 60.0)
     call = console.api()
     r = call(
         "POST",
         "/api/runs",
-        json={"profile": "20t", "cycle": "e2e-backfill-30s", "bench_parameters": DEFAULT_BENCH},
+        json={"profile": "20t", "cycle": "e2e-backfill-60s", "bench_parameters": DEFAULT_BENCH},
     )
     assert r.status_code == 201, r.text
     run_id = r.json()["id"]
