@@ -309,7 +309,7 @@ class RunEngine:
         finally:
             if proc is not None:
                 proc.join(timeout=10)
-            self._drain(ring, recorder)
+            self._drain(ring, recorder, final=True)
             if result is None and self._ready:
                 # the loop's process died: the survivors bring the bench to its safe state
                 how = _death(proc)
@@ -394,12 +394,12 @@ class RunEngine:
             self.alarms.append(data)
         self._event(kind, data)
 
-    def _drain(self, ring: RowRing, recorder: Recorder) -> None:
+    def _drain(self, ring: RowRing, recorder: Recorder, *, final: bool = False) -> None:
+        """Hand the ring's rows to the recorder in blocks of ``BLOCK_TICKS`` (a telemetry
+        batch each: 20 a second); at the end, what is left too."""
         n_file = len(RUN_FILE_COLUMNS)
-        while True:
+        while ring.available >= BLOCK_TICKS or (final and ring.available):
             rows = ring.take(BLOCK_TICKS)
-            if rows.shape[0] == 0:
-                return
             for t in rows[:, n_file:]:
                 if math.isfinite(t[0]):
                     rtt = None if math.isnan(t[2]) else int(t[2])

@@ -104,6 +104,11 @@ class RowRing:
         return int(self._header[_W])
 
     @property
+    def available(self) -> int:
+        """Rows written and not yet taken."""
+        return int(self._header[_W] - self._header[_R])
+
+    @property
     def lost(self) -> int:
         """Rows the writer could not put in because the ring was full."""
         return int(self._header[_LOST])

@@ -3,8 +3,11 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+import asyncio
+import threading
+from collections.abc import Coroutine, Iterator
 from dataclasses import dataclass
+from typing import Any, TypeVar
 
 import pytest
 from sqlalchemy.orm import Session, sessionmaker
@@ -17,6 +20,8 @@ from server.local_bench import ensure_bench
 from server.runs import RunCreate, create_run
 from server.seed import seed
 from server.settings import Settings
+
+T = TypeVar("T")
 
 COLUMNS = ["k", "x"]
 BATCH_ROWS = 5
@@ -74,3 +79,23 @@ def batch(
         columns=columns or COLUMNS,
         rows=[[float(k), k / 10] for k in range(first, first + n)],
     )
+
+
+def run_async(coro: Coroutine[Any, Any, T]) -> T:
+    """``asyncio.run(coro)`` in a thread of its own: the browser tests' Playwright keeps an
+    event loop marked running in the main thread for the rest of the session."""
+    result: list[T] = []
+    failure: list[BaseException] = []
+
+    def target() -> None:
+        try:
+            result.append(asyncio.run(coro))
+        except BaseException as err:
+            failure.append(err)
+
+    thread = threading.Thread(target=target, name="hub-test-loop")
+    thread.start()
+    thread.join()
+    if failure:
+        raise failure[0]
+    return result[0]

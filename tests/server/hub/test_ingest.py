@@ -13,7 +13,7 @@ from controller.protocol import Ack
 from server.db.runstore import read_rows
 from server.hub import HubStore
 from server.hub.ingest import Ingest, Ingests, Verdict
-from tests.server.hub.conftest import BATCH_ROWS, COLUMNS, BenchDb, batch
+from tests.server.hub.conftest import BATCH_ROWS, COLUMNS, BenchDb, batch, run_async
 
 N = BATCH_ROWS
 
@@ -55,7 +55,7 @@ def test_in_order_batches_are_acknowledged_once_stored(sqlite_db: BenchDb) -> No
         # a flush with nothing new acknowledges what is stored again
         assert await ingest.flush(sqlite_db.store) == ack
 
-    asyncio.run(main())
+    run_async(main())
 
 
 def test_nothing_stored_is_not_acknowledged(sqlite_db: BenchDb) -> None:
@@ -63,7 +63,7 @@ def test_nothing_stored_is_not_acknowledged(sqlite_db: BenchDb) -> None:
         ingest = await started(sqlite_db)
         assert await ingest.flush(sqlite_db.store) is None
 
-    asyncio.run(main())
+    run_async(main())
 
 
 def test_duplicates_are_answered_with_what_is_stored_and_dropped(sqlite_db: BenchDb) -> None:
@@ -82,7 +82,7 @@ def test_duplicates_are_answered_with_what_is_stored_and_dropped(sqlite_db: Benc
         assert (await ingest.flush(sqlite_db.store)) == Ack(run_id=ingest.wire_id, seq=2)
         assert stored_k(sqlite_db, ingest) == list(range(3 * N))
 
-    asyncio.run(main())
+    run_async(main())
 
 
 def test_a_gap_is_dropped_until_the_missing_batch_comes(sqlite_db: BenchDb) -> None:
@@ -95,7 +95,7 @@ def test_a_gap_is_dropped_until_the_missing_batch_comes(sqlite_db: BenchDb) -> N
         await ingest.flush(sqlite_db.store)
         assert stored_k(sqlite_db, ingest) == list(range(5 * N))
 
-    asyncio.run(main())
+    run_async(main())
 
 
 def test_out_of_order_batches_are_taken_in_order(sqlite_db: BenchDb) -> None:
@@ -114,7 +114,7 @@ def test_out_of_order_batches_are_taken_in_order(sqlite_db: BenchDb) -> None:
         await ingest.flush(sqlite_db.store)
         assert stored_k(sqlite_db, ingest) == list(range(5 * N))
 
-    asyncio.run(main())
+    run_async(main())
 
 
 def test_other_columns_are_dropped_and_a_shifted_start_is_taken(sqlite_db: BenchDb) -> None:
@@ -129,7 +129,7 @@ def test_other_columns_are_dropped_and_a_shifted_start_is_taken(sqlite_db: Bench
         ingest.take(shifted)
         assert ingest.next_k == 2 * N
 
-    asyncio.run(main())
+    run_async(main())
 
 
 def test_resend_after_a_reconnect_stores_each_seq_once(sqlite_db: BenchDb) -> None:
@@ -146,7 +146,7 @@ def test_resend_after_a_reconnect_stores_each_seq_once(sqlite_db: BenchDb) -> No
         assert (await ingest.flush(sqlite_db.store)) == Ack(run_id=ingest.wire_id, seq=5)
         assert stored_k(sqlite_db, ingest) == list(range(6 * N))
 
-    asyncio.run(main())
+    run_async(main())
 
 
 def test_resend_after_a_server_restart_goes_on_from_the_database(sqlite_db: BenchDb) -> None:
@@ -173,7 +173,7 @@ def test_resend_after_a_server_restart_goes_on_from_the_database(sqlite_db: Benc
         assert stored_k(sqlite_db, ingest) == list(range(5 * N))
         assert await restarted.find("no-such-run") is None
 
-    asyncio.run(main())
+    run_async(main())
 
 
 class GatedStore(HubStore):
@@ -205,7 +205,7 @@ def test_batches_being_stored_are_repeats_and_new_ones_wait(sqlite_db: BenchDb) 
         assert (await ingest.flush(store)) == Ack(run_id=ingest.wire_id, seq=3)
         assert stored_k(sqlite_db, ingest) == list(range(4 * N))
 
-    asyncio.run(main())
+    run_async(main())
 
 
 class FailingOnceStore(HubStore):
@@ -234,7 +234,7 @@ def test_a_failed_store_keeps_the_batches_for_the_next_flush(
         assert (await ingest.flush(store)) == Ack(run_id=ingest.wire_id, seq=2)
         assert stored_k(sqlite_db, ingest) == list(range(3 * N))
 
-    asyncio.run(main())
+    run_async(main())
 
 
 def test_the_runs_under_way(sqlite_db: BenchDb) -> None:
@@ -256,7 +256,7 @@ def test_the_runs_under_way(sqlite_db: BenchDb) -> None:
         assert [i.wire_id for i in ingests] == [queued.wire_id]
         assert ingests.active(sqlite_db.bench_id) is None
 
-    asyncio.run(main())
+    run_async(main())
 
 
 def test_a_run_lost_by_link_is_taken_up_as_such(sqlite_db: BenchDb) -> None:
@@ -279,4 +279,4 @@ def test_a_run_lost_by_link_is_taken_up_as_such(sqlite_db: BenchDb) -> None:
         assert (await ingest.flush(sqlite_db.store)) == Ack(run_id=wire, seq=0)
         assert stored_k(sqlite_db, ingest) == list(range(N))
 
-    asyncio.run(main())
+    run_async(main())

@@ -26,7 +26,7 @@ from server.db.models import Run
 from server.db.runstore import read_rows
 from server.hub import Hub
 from server.settings import Settings
-from tests.server.hub.conftest import BATCH_ROWS, COLUMNS, BenchDb, batch
+from tests.server.hub.conftest import BATCH_ROWS, COLUMNS, BenchDb, batch, run_async
 
 N = BATCH_ROWS
 
@@ -103,7 +103,7 @@ def run_hub(settings: Settings, db: BenchDb, body: Callable[[Hub], Awaitable[Non
         finally:
             await hub.stop()
 
-    asyncio.run(main())
+    run_async(main())
     return ended
 
 
