@@ -180,9 +180,10 @@ function startLive(ui, run, radiusM, { onEnd, onState }) {
   // filled in from the stored data of the run.
   let backfilling = false;
   const backfill = async () => {
-    if (backfilling || !run.stored_rows) return;
-    const hz = run.reproduction?.bench_parameters?.sample_rate_hz ?? 500;
-    const newest = Number.isNaN(figures.latest("t_s")) ? run.stored_rows / hz : figures.latest("t_s");
+    // the run as the page first loaded it: its stored_rows are not kept up to date here, so
+    // the newest live sample says how far the run is (no live sample yet: nothing to fill)
+    if (backfilling || Number.isNaN(figures.latest("t_s"))) return;
+    const newest = figures.latest("t_s");
     const from = Math.max(0, newest - figures.windowS);
     const first = Number.isNaN(figures.first()) ? newest : figures.first();
     if (first - from < 1) return; // the window is (nearly) all there
