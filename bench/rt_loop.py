@@ -3,8 +3,8 @@
 Runs ``ddtv controller run --bench sim --pace realtime`` on a 60 s cycle (the first 60 s of
 ``straight``), once on an idle machine and once while another process keeps one core busy,
 and prints the loop statistics the run stored (``loop_stats.json``) and the CPU it used.
-The simulated bench's hardware thread shares the process (python-can's virtual bus does not
-cross processes), so the figures include its load.
+The loop runs in a process of its own and the simulated bench in another (they exchange
+the bench's CAN frames over the ``ddtv_unix`` bus), as under the server.
 """
 
 from __future__ import annotations

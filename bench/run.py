@@ -141,8 +141,10 @@ if __name__ == "__main__":
     rt_loop.main(60.0)
     print()
     can_codec.main()
-    from bench import console, reports, server
+    from bench import console, realtime, reports, server
 
+    print()
+    realtime.main()
     print()
     reports.main()
     print()
