@@ -12,11 +12,24 @@ from playwright.sync_api import Page, WebSocketRoute, expect
 from tests.e2e.conftest import Console, shoot, trace_points, window_samples
 from tests.server.conftest import wait_for
 
-# The combined bench with its default safety settings: the loop and the simulated bench
-# have processes of their own, so the console, uvicorn and Playwright beside them do not
-# make the loop miss its deadlines. A tracking error warning, which the page shows, stays
-# possible.
-DEFAULT_BENCH = {"base": "combined"}
+# These runs are about the console. The test machine is a 2-core virtual machine whose host
+# deschedules it now and then (the bare pacer shows bursts of late ticks), and a realtime
+# run under the default safety settings stops itself on them; so the bench rides such
+# bursts out (see tests/server/test_faults.py, bench_parameters). A late loop can still
+# raise a tracking error warning, which the page shows.
+RIDE_OUT_STALLS = {
+    "base": "combined",
+    "safety": {
+        "feedback_timeout_s": 1.0,
+        "drive_watchdog_s": 1.0,
+        "overrun_limit": 450,
+        "overrun_window": 500,
+    },
+    "limits": {
+        "tracking_error_rad_s": {"warn": 0.5, "stop": 20.0, "estop": 50.0},
+        "command_slope_nm_s": {"warn": None, "stop": None, "estop": 1e12},
+    },
+}
 LIMIT_STATUS = re.compile(r"^(All limits OK|Limit warn raised)$")
 FIG11 = ("speed reference", "actual left", "actual right", "load reference", "actual load", "μ")
 
@@ -40,7 +53,7 @@ def start_campaign(console: Console, name: str, cycle: str) -> dict[str, Any]:
         "name": "realtime group",
         "profile": "20t",
         "cycle": cycle,
-        "bench_parameters": DEFAULT_BENCH,
+        "bench_parameters": RIDE_OUT_STALLS,
         "criteria": [{"metric": "mu.filtered.within_5pct", "op": ">=", "threshold": 0.9}],
     }
     r = call("POST", "/api/schedules", json={"name": name, "groups": [group]})
@@ -52,14 +65,14 @@ def start_campaign(console: Console, name: str, cycle: str) -> dict[str, Any]:
 
 
 def test_live_run_plots_grow_and_the_estop_button_ends_it(console: Console) -> None:
-    console.upload_cycle("e2e-live-60s", 60.0)
+    console.upload_cycle("e2e-live-120s", 120.0)
     page, _ = console.page("operator")
     page.goto("/runs")
     form = page.locator("#new-run")
     form.get_by_label("Profile").select_option("20t")
-    form.get_by_label("Cycle").select_option("e2e-live-60s")
+    form.get_by_label("Cycle").select_option("e2e-live-120s")
     form.get_by_label("Bench parameters", exact=True).select_option("custom")
-    form.get_by_role("textbox", name="Bench parameters as JSON").fill(json.dumps(DEFAULT_BENCH))
+    form.get_by_role("textbox", name="Bench parameters as JSON").fill(json.dumps(RIDE_OUT_STALLS))
     expect(form.get_by_label("realtime")).to_be_checked()
     form.get_by_role("button", name="Start run").click()
     expect(page).to_have_url(re.compile(r"/runs/\d+$"))
@@ -78,7 +91,7 @@ def test_live_run_plots_grow_and_the_estop_button_ends_it(console: Console) -> N
     expect(page.locator(".limits tbody tr")).to_have_count(5)
     expect(page.get_by_test_id("loop-stats")).to_be_visible()
     expect(page.get_by_test_id("slope-now")).to_have_text("4.0°")
-    expect(page.get_by_test_id("run-clock")).to_contain_text("/ 60.0 s")
+    expect(page.get_by_test_id("run-clock")).to_contain_text("/ 120.0 s")
     estop = page.get_by_role("button", name="E-STOP")
     expect(estop).to_be_visible()
     expect(estop).to_contain_text("Ctrl+Shift+X")
@@ -93,7 +106,7 @@ def test_live_run_plots_grow_and_the_estop_button_ends_it(console: Console) -> N
     shoot(dash, "dashboard")
     # a run queued behind it: the (non-emergency) Stop takes it off the queue
     r = console.api()(
-        "POST", "/api/runs", json={"profile": "30t", "cycle": "e2e-live-60s", "pace": "fast"}
+        "POST", "/api/runs", json={"profile": "30t", "cycle": "e2e-live-120s", "pace": "fast"}
     )
     assert r.status_code == 201, r.text
     queued = r.json()["id"]
@@ -179,7 +192,7 @@ def test_a_lost_history_is_filled_from_stored_data_and_stop_ends_the_run(
     r = call(
         "POST",
         "/api/runs",
-        json={"profile": "20t", "cycle": "e2e-backfill-60s", "bench_parameters": DEFAULT_BENCH},
+        json={"profile": "20t", "cycle": "e2e-backfill-60s", "bench_parameters": RIDE_OUT_STALLS},
     )
     assert r.status_code == 201, r.text
     run_id = r.json()["id"]
