@@ -65,12 +65,12 @@ def start_campaign(console: Console, name: str, cycle: str) -> dict[str, Any]:
 
 
 def test_live_run_plots_grow_and_the_estop_button_ends_it(console: Console) -> None:
-    console.upload_cycle("e2e-live-120s", 120.0)
+    console.upload_cycle("e2e-live-90s", 90.0)
     page, _ = console.page("operator")
     page.goto("/runs")
     form = page.locator("#new-run")
     form.get_by_label("Profile").select_option("20t")
-    form.get_by_label("Cycle").select_option("e2e-live-120s")
+    form.get_by_label("Cycle").select_option("e2e-live-90s")
     form.get_by_label("Bench parameters", exact=True).select_option("custom")
     form.get_by_role("textbox", name="Bench parameters as JSON").fill(json.dumps(RIDE_OUT_STALLS))
     expect(form.get_by_label("realtime")).to_be_checked()
@@ -91,7 +91,7 @@ def test_live_run_plots_grow_and_the_estop_button_ends_it(console: Console) -> N
     expect(page.locator(".limits tbody tr")).to_have_count(5)
     expect(page.get_by_test_id("loop-stats")).to_be_visible()
     expect(page.get_by_test_id("slope-now")).to_have_text("4.0°")
-    expect(page.get_by_test_id("run-clock")).to_contain_text("/ 120.0 s")
+    expect(page.get_by_test_id("run-clock")).to_contain_text("/ 90.0 s")
     estop = page.get_by_role("button", name="E-STOP")
     expect(estop).to_be_visible()
     expect(estop).to_contain_text("Ctrl+Shift+X")
@@ -106,7 +106,7 @@ def test_live_run_plots_grow_and_the_estop_button_ends_it(console: Console) -> N
     shoot(dash, "dashboard")
     # a run queued behind it: the (non-emergency) Stop takes it off the queue
     r = console.api()(
-        "POST", "/api/runs", json={"profile": "30t", "cycle": "e2e-live-120s", "pace": "fast"}
+        "POST", "/api/runs", json={"profile": "30t", "cycle": "e2e-live-90s", "pace": "fast"}
     )
     assert r.status_code == 201, r.text
     queued = r.json()["id"]
