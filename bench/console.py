@@ -26,10 +26,14 @@ import os
 import statistics
 import tempfile
 import time
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import httpx
+
+if TYPE_CHECKING:
+    from playwright.sync_api import Page
 
 from bench.server import (
     Server,
@@ -102,8 +106,10 @@ class Cpu:
         }
 
 
-def watched_run(server: Server, http: httpx.Client, cycle: str) -> dict[str, Any]:
-    """A realtime run with its live page open: redraw figures and the finished run."""
+@contextlib.contextmanager
+def console_page(server: Server, password: str) -> Iterator[Page]:
+    """Chromium (headless, 1280x800) signed in as ``bench`` with ``password``, on the run
+    list: the app and plotly.js are loaded before a run starts."""
     from playwright.sync_api import sync_playwright
 
     with sync_playwright() as pw:
@@ -112,30 +118,36 @@ def watched_run(server: Server, http: httpx.Client, cycle: str) -> dict[str, Any
         )
         try:
             ctx = browser.new_context(viewport={"width": 1280, "height": 800}, base_url=server.url)
-            ctx.request.post("/api/auth/login", data={"username": "bench", "password": PASSWORD})
+            ctx.request.post("/api/auth/login", data={"username": "bench", "password": password})
             page = ctx.new_page()
-            page.goto("/runs")  # loads the app (and plotly.js) before the run starts
+            page.goto("/runs")
             page.wait_for_selector("main h1")
-            run = start_run(http, cycle)
-            t_start = time.monotonic()
-            page.goto(f"/runs/{run['id']}")
-            strip = page.locator(".strip")
-            samples: list[tuple[float, int, float, int]] = []
-            cpu0 = None
-            while time.monotonic() - t_start < RUN_SECONDS - 2:
-                now = time.monotonic()
-                if now - t_start >= SETTLE_S:
-                    draws = int(strip.get_attribute("data-draws") or 0)
-                    ms = float(strip.get_attribute("data-draw-ms") or 0)
-                    points = int(strip.get_attribute("data-points") or 0)
-                    samples.append((now, draws, ms, points))
-                    if cpu0 is None:
-                        cpu0 = (now, chromium_cpu())
-                time.sleep(0.5)
-            cpu1 = (time.monotonic(), chromium_cpu())
-            done = wait_end(http, run["id"])
+            yield page
         finally:
             browser.close()
+
+
+def watched_run(server: Server, http: httpx.Client, cycle: str) -> dict[str, Any]:
+    """A realtime run with its live page open: redraw figures and the finished run."""
+    with console_page(server, PASSWORD) as page:
+        run = start_run(http, cycle)
+        t_start = time.monotonic()
+        page.goto(f"/runs/{run['id']}")
+        strip = page.locator(".strip")
+        samples: list[tuple[float, int, float, int]] = []
+        cpu0 = None
+        while time.monotonic() - t_start < RUN_SECONDS - 2:
+            now = time.monotonic()
+            if now - t_start >= SETTLE_S:
+                draws = int(strip.get_attribute("data-draws") or 0)
+                ms = float(strip.get_attribute("data-draw-ms") or 0)
+                points = int(strip.get_attribute("data-points") or 0)
+                samples.append((now, draws, ms, points))
+                if cpu0 is None:
+                    cpu0 = (now, chromium_cpu())
+            time.sleep(0.5)
+        cpu1 = (time.monotonic(), chromium_cpu())
+        done = wait_end(http, run["id"])
     (t0, d0, _, _), (t1, d1, _, _) = samples[0], samples[-1]
     browser_cpu = 100 * (cpu1[1] - cpu0[1]) / (cpu1[0] - cpu0[0]) if cpu0 else float("nan")
     return {

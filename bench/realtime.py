@@ -33,7 +33,7 @@ from typing import Any
 
 import httpx
 
-from bench.console import CHROMIUM
+from bench.console import CHROMIUM, console_page
 from bench.server import Server, api_token, bearer, loop_figures, upload_cycle, wait_end
 
 RUN_SECONDS = 30.0
@@ -59,23 +59,10 @@ def full(http: httpx.Client, run_id: int) -> dict[str, Any]:
 
 def watched(server: Server, http: httpx.Client, cycle: str) -> dict[str, Any]:
     """A realtime run with its live page open in Chromium for the whole run."""
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as pw:
-        browser = pw.chromium.launch(
-            executable_path=CHROMIUM, args=["--no-sandbox", "--disable-gpu"], headless=True
-        )
-        try:
-            ctx = browser.new_context(viewport={"width": 1280, "height": 800}, base_url=server.url)
-            ctx.request.post("/api/auth/login", data={"username": "bench", "password": PASSWORD})
-            page = ctx.new_page()
-            page.goto("/runs")
-            page.wait_for_selector("main h1")
-            run = start(http, cycle)
-            page.goto(f"/runs/{run['id']}")
-            return wait_end(http, run["id"])
-        finally:
-            browser.close()
+    with console_page(server, PASSWORD) as page:
+        run = start(http, cycle)
+        page.goto(f"/runs/{run['id']}")
+        return wait_end(http, run["id"])
 
 
 def describe(label: str, run: dict[str, Any]) -> dict[str, Any]:

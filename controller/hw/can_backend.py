@@ -210,7 +210,6 @@ class CanBackend(BenchBackend):
         self._drive_status = [0, 0]
         self._received_ns = 0
         self._last_returned_ns = 0
-        self._bench_heartbeat_ns = 0
         self._sent_ns: dict[int, int] = {}
         self._rtt_ns: int | None = None
         self._alive = codec.AliveCounter.for_signal("Heartbeat_Ctrl", "AliveCounter")
@@ -470,8 +469,8 @@ class CanBackend(BenchBackend):
             sent = self._sent_ns.get(int(counter))
             if sent is not None and side == 1:
                 self._rtt_ns = now - sent
-        else:  # _BENCH_HEARTBEAT
-            self._bench_heartbeat_ns = now
+        # _BENCH_HEARTBEAT: checked (a bad one counts in rx_errors); the loop's own feedback
+        # timeout watches the bench, so nothing more is kept of it
 
     def _readings(self) -> Readings:
         c = self._sensor_counter[0][0]

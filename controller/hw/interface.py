@@ -20,6 +20,7 @@ import importlib
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, NamedTuple
 
 from controller.data.bench import BenchConfig
@@ -86,6 +87,8 @@ class BenchBackend(ABC):
     """The paces this bench runs at (``fast`` only where the bench is simulated)."""
     frame_sink: FrameSink | None = None
     """Set in the loop's process: every frame sent and received goes there (the CAN log)."""
+    log_path: Path | None = None
+    """Where the run's CAN log goes (``.blf``, ``.asc``; None: no log)."""
 
     # --- in the worker's process ----------------------------------------------------------
 
@@ -137,6 +140,7 @@ class BenchBackend(ABC):
     def heartbeat(self, run_state: int) -> None:
         """``Heartbeat_Ctrl`` with the next alive counter."""
 
+    @abstractmethod
     def send_tick(
         self,
         k: int,
@@ -147,15 +151,9 @@ class BenchBackend(ABC):
         run_state: int | None,
         estop: bool,
     ) -> None:
-        """What the loop sends at the end of tick k, in this order: ``BenchEStop`` (when
-        ``estop``), the commands of sample k, the drive demand of sample k + 1, a heartbeat
-        (when ``run_state`` is given). A backend may send them in one go."""
-        if estop:
-            self.send_estop()
-        self.send_command(k, torque_nm, enable)
-        self.send_demand(k + 1, next_mode, next_value)
-        if run_state is not None:
-            self.heartbeat(run_state)
+        """What the loop sends at the end of tick k, in this order and in one go where the
+        bus allows: ``BenchEStop`` (when ``estop``), the commands of sample k, the drive
+        demand of sample k + 1, a heartbeat (when ``run_state`` is given)."""
 
     @abstractmethod
     def latest(self) -> Readings | None:

@@ -100,12 +100,7 @@ class SimBackend(CanBackend):
         ours, theirs = ctx.Pipe()
         config = NodeConfig(
             channel=str(self.directory),
-            profile=setup.profile,
-            bench=setup.bench,
-            initial_speed_rad_s=setup.initial_speed_rad_s,
-            initial_drive_torque_nm=setup.initial_drive_torque_nm,
-            replay=setup.replay,
-            pace=Pace(setup.pace),
+            setup=setup,
             watchdog_s=(
                 self.watchdog_s
                 if self.watchdog_s is not None

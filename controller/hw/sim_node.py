@@ -38,8 +38,6 @@ import numpy as np
 
 from controller.clock.pacer import Pacer
 from controller.clock.sched import try_realtime
-from controller.data.bench import BenchConfig
-from controller.data.profile import VehicleProfile
 from controller.data.signals import DEMAND_ZERO, quantise
 from controller.hw import codec
 from controller.hw.can_backend import FramePort
@@ -50,6 +48,7 @@ from controller.hw.interface import (
     DRIVE_WATCHDOG,
     RUN_STATE,
     SIDES,
+    RunSetup,
 )
 from controller.hw.unixbus import INTERFACE
 from controller.physics.plant import DYNO_TORQUE, OMEGA
@@ -91,12 +90,8 @@ class NodeConfig:
     """Everything the simulated bench's process needs (picklable)."""
 
     channel: str
-    profile: VehicleProfile
-    bench: BenchConfig
-    initial_speed_rad_s: float
-    initial_drive_torque_nm: tuple[float, float]
-    replay: bool
-    pace: Pace
+    setup: RunSetup
+    """The run: profile, bench, initial state, replay or not, pace."""
     watchdog_s: float
     resolution: tuple[float, float, float, float]
     faults: Faults = field(default_factory=Faults)
@@ -190,18 +185,19 @@ class SimBench:
     """The simulated bench hardware on its own CAN node."""
 
     def __init__(self, config: NodeConfig, bus: can.BusABC, control: Connection | None) -> None:
+        setup = config.setup
         hardware = build_hardware(
-            config.profile,
-            config.bench,
-            config.initial_speed_rad_s,
-            config.initial_drive_torque_nm,
-            motor_lag=not config.replay,
+            setup.profile,
+            setup.bench,
+            setup.initial_speed_rad_s,
+            setup.initial_drive_torque_nm,
+            motor_lag=not setup.replay,
             resolution=config.resolution,
         )
         self.bus = bus
         self.control = control
         self.hardware = hardware
-        self.pace = config.pace
+        self.pace = Pace(setup.pace)
         self.owner_pid = config.owner_pid
         self.watchdog_samples = max(1, round(config.watchdog_s / hardware.h))
         self.faults = config.faults
@@ -482,7 +478,7 @@ def node_main(config: NodeConfig, control: Connection) -> None:
     bus = can.Bus(interface=INTERFACE, channel=config.channel)
     try:
         bench = SimBench(config, bus, control)
-        if config.pace == Pace.REALTIME:
+        if config.setup.pace == Pace.REALTIME:
             # drives and sensors answer by themselves: SCHED_FIFO one step below the loop,
             # on a CPU that is not the loop's (where there are two or more)
             cpus = sorted(os.sched_getaffinity(0))

@@ -63,6 +63,7 @@ from controller.rt.loop import (
     SETTLE_TICKS,
     STATE_CODE,
     LoopResult,
+    run_file_row,
 )
 from controller.rt.loop_process import LoopJob, loop_main, run_job
 from controller.rt.recorder import Recorder
@@ -267,9 +268,9 @@ class RunEngine:
         """Run the loop's process and read its rows; (safe state reached, failure)."""
         capacity = round(RING_SECONDS / self.h)
         ring = RowRing.create(capacity, len(RING_COLUMNS))
-        log_path = getattr(self.backend, "log_path", None)
+        log_path = self.backend.log_path
         frames = FrameRing.create(FRAME_RING_FRAMES) if log_path is not None else None
-        can_log = _CanLogWriter(frames, Path(log_path)) if frames and log_path else None
+        can_log = _CanLogWriter(frames, log_path) if frames and log_path else None
         ctx = process_context()
         ours, theirs = ctx.Pipe()
         job = LoopJob(
@@ -386,11 +387,11 @@ class RunEngine:
 
     def _on_loop_event(self, kind: str, data: dict[str, Any]) -> None:
         if kind == "state":
-            self.phase = Phase(data["phase"])
-            if data.get("reason") is not None and self.reason is None:
-                self.reason = data["reason"]
-            self.detail = data["detail"] if not self.detail else f"{self.detail}; {data['detail']}"
-        elif kind == "alarm":
+            reason = data.get("reason")
+            phase, detail = Phase(data["phase"]), data["detail"]
+            self._enter(phase, Reason(reason) if reason else None, detail, data.get("k"))
+            return
+        if kind == "alarm":
             self.alarms.append(data)
         self._event(kind, data)
 
@@ -418,12 +419,22 @@ class RunEngine:
             (self.out_dir / STOP_FILE).unlink(missing_ok=True)
             self.request_stop("operator", "stop from the command line")
 
-    def _fail(self, reason: Reason, detail: str) -> None:
-        log.error("%s", detail)
-        if self.reason is None:
+    def _enter(
+        self, phase: Phase, reason: Reason | None, detail: str, k: int | None = None
+    ) -> None:
+        """The run's phase as this process knows it (the first reason stays), told to the
+        event sink (the worker's ``run_state`` messages) as of sample ``k`` (default: the
+        rows read so far)."""
+        self.phase = phase
+        if reason is not None and self.reason is None:
             self.reason = str(reason)
         self.detail = detail if not self.detail else f"{self.detail}; {detail}"
-        self._event("state", {"phase": str(Phase.ESTOP), "reason": str(reason), "detail": detail})
+        data = {"phase": str(phase), "reason": str(reason) if reason else None, "detail": detail}
+        self._event("state", data if k is None else {**data, "k": k})
+
+    def _fail(self, reason: Reason, detail: str) -> None:
+        log.error("%s", detail)
+        self._enter(Phase.ESTOP, reason, detail)
 
     def _event(self, kind: str, data: dict[str, Any]) -> None:
         if self.on_event is not None:
@@ -451,7 +462,9 @@ class RunEngine:
         while sim.running:
             for kind, reason, detail in self._take_requests():
                 estop = estop or kind == "estop"
-                self._fail_soft(kind, Reason(reason), detail)
+                if self.reason is None:  # the first request decides
+                    phase = Phase.ESTOP if kind == "estop" else Phase.STOPPING
+                    self._enter(phase, Reason(reason), detail)
             self._check_control_files()
             if self.reason is not None:
                 break
@@ -475,18 +488,8 @@ class RunEngine:
         if sim.unstable:
             self._fail(Reason.FAULT, f"unstable at {self.k * self.h:.3f} s")
         elif self.reason is None:
-            self.phase = Phase.STOPPING
-            self._event("state", {"phase": "stopping", "reason": None, "detail": "cycle complete"})
-            self.detail = "cycle complete"
+            self._enter(Phase.STOPPING, None, "cycle complete")
         return self._fast_stop(sim, recorder, omega_ref, estop)
-
-    def _fail_soft(self, kind: str, reason: Reason, detail: str) -> None:
-        if self.reason is None:
-            self.reason = str(reason)
-            self.detail = detail
-            phase = Phase.ESTOP if kind == "estop" else Phase.STOPPING
-            self.phase = phase
-            self._event("state", {"phase": str(phase), "reason": str(reason), "detail": detail})
 
     def _fast_stop(
         self, sim: BatchSimulator, recorder: Recorder, omega_ref: float, estop: bool
@@ -498,11 +501,10 @@ class RunEngine:
         value = np.zeros(2)
         step = self.backend.resolution[R_COMMAND]
         last_slope = float(self.cycle.slope_deg[-1])
-        n_run = len(RUN_COLUMNS)
         state = RunStateCode.ESTOP if estop else RunStateCode.STOPPING
         limit = round(self.bench.safety.stop_timeout_s / self.h)
         settle = -1
-        block: list[FloatArray] = []
+        block: list[tuple[float, ...]] = []
         k = self.k
         safe = False
         for _ in range(limit):
@@ -521,20 +523,17 @@ class RunEngine:
                 settle += 1
             cmd = (quantise(cmd[0], step), quantise(cmd[1], step))
             done = settle >= SETTLE_TICKS
-            row = np.full(len(RUN_FILE_COLUMNS), math.nan)
-            row[COL["t_s"]] = k * self.h
-            row[COL["slope_deg"]] = last_slope
-            row[COL["omega_ref_rad_s"]] = omega_ref
-            for i, side in enumerate("lr"):
-                w, t = r.speed_rad_s[i], r.torque_nm[i]
-                row[COL[f"omega_act_{side}_rad_s"]] = row[COL[f"omega_meas_{side}_rad_s"]] = w
-                row[COL[f"T_d_{side}_Nm"]] = row[COL[f"T_d_meas_{side}_Nm"]] = t
-                row[COL[f"T_D_{side}_Nm"]] = float(hw.x[i, DYNO_TORQUE])
-            row[COL["T_D_cmd_l_Nm"]], row[COL["T_D_cmd_r_Nm"]] = cmd
-            row[n_run] = k
-            row[n_run + 1] = STATE_CODE[Phase.SAFE] if done else state
-            row[n_run + 2 :] = DRIVE_OFF if settle >= 0 else DRIVE_RUNNING
-            block.append(row)
+            off = settle >= 0
+            reported = r._replace(
+                drive_torque_nm=(float(hw.x[0, DYNO_TORQUE]), float(hw.x[1, DYNO_TORQUE])),
+                drive_status=(DRIVE_OFF, DRIVE_OFF) if off else (DRIVE_RUNNING, DRIVE_RUNNING),
+            )
+            row_state = STATE_CODE[Phase.SAFE] if done else state
+            block.append(
+                run_file_row(
+                    k, k * self.h, last_slope, math.nan, omega_ref, reported, cmd, row_state
+                )
+            )
             hw.actuate(k, cmd[0], cmd[1])
             k += 1
             if len(block) >= FAST_BLOCK_ROWS or done:
@@ -546,8 +545,9 @@ class RunEngine:
         if block:
             recorder.put(np.array(block))
         self.k = k
-        self.phase = Phase.SAFE if safe else self.phase
-        if not safe:
+        if safe:
+            self.phase = Phase.SAFE
+        else:
             self.detail += "; controlled stop timed out"
         return safe
 

@@ -80,6 +80,56 @@ _N_RUN = len(RUN_COLUMNS)
 _N_FILE = len(RUN_FILE_COLUMNS)
 
 
+def run_file_row(
+    k: int,
+    t_s: float,
+    slope_deg: float,
+    v_target_kmh: float,
+    omega_ref_rad_s: float,
+    r: Readings | None,
+    cmd_nm: tuple[float, float],
+    state: int,
+) -> tuple[float, ...]:
+    """Sample k as the run file records it (``RUN_FILE_COLUMNS``; the load columns ``T_ref``,
+    ``T_act`` and ``mu`` are the recorder's): on a bench the speed and torque columns hold
+    the sensors' readings, ``T_D`` the drives' reported torque."""
+    nan = math.nan
+    sl: float
+    sr: float
+    if r is not None:
+        (tl, tr), (wl, wr) = r.torque_nm, r.speed_rad_s
+        (dl, dr), (sl, sr) = r.drive_torque_nm, r.drive_status
+    else:
+        tl = tr = wl = wr = dl = dr = sl = sr = nan
+    # t, slope, v_target, omega_ref, omega_act l r, omega_meas l r, T_d l r, T_d_meas l r,
+    # T_D_cmd l r, T_D l r, T_ref_total, T_act_total, mu, k, state, drive status l r
+    return (
+        t_s,
+        slope_deg,
+        v_target_kmh,
+        omega_ref_rad_s,
+        wl,
+        wr,
+        wl,
+        wr,
+        tl,
+        tr,
+        tl,
+        tr,
+        cmd_nm[0],
+        cmd_nm[1],
+        dl,
+        dr,
+        nan,
+        nan,
+        nan,
+        k,
+        int(state),
+        sl,
+        sr,
+    )
+
+
 @dataclass
 class LoopResult:
     """How the loop ended (sent to the worker at the end)."""
@@ -348,6 +398,10 @@ class ControlLoop:
             if self.burst.update(tick.overrun) and self.phase == Phase.RUNNING:
                 self._set(Phase.STOPPING, Reason.FAULT, "loop overrun burst")
             self.k += 1
+        return self.result()
+
+    def result(self) -> LoopResult:
+        """How the loop stands (at its end: how it ended)."""
         return LoopResult(
             phase=self.phase,
             reason=self.reason,
@@ -357,6 +411,12 @@ class ControlLoop:
             alarms=self.alarms,
             ring_lost=self.ring.lost,
         )
+
+    def abort(self, err: Exception) -> LoopResult:
+        """After an exception in the loop: the emergency stop, keeping the data."""
+        self._set(Phase.ESTOP, Reason.FAULT, f"exception in the loop: {err!r}")
+        self.emergency_shutdown()
+        return self.result()
 
     def _demand(self, k: int, running: bool) -> tuple[tuple[int, int], tuple[float, float]]:
         """The vehicle drive's demand of sample k: the cycle's while running, else zero."""
@@ -373,7 +433,7 @@ class ControlLoop:
         check = self._limit_checker.check(
             r, cmd, self._prev_cmd, omega_ref, dt, self.phase == Phase.RUNNING
         )
-        if check is None:
+        if check.level is None:
             return
         for v in check.violations:
             self._alarm(v)
@@ -385,44 +445,11 @@ class ControlLoop:
     def _fill_row(
         self, k: int, r: Readings | None, omega_ref: float, cmd: tuple[float, float], running: bool
     ) -> None:
-        """The run-file columns of tick k (``RUN_FILE_COLUMNS`` order, one list, one copy)."""
         kk = min(k, self.cycle.n_samples - 1)
-        nan = math.nan
-        v_target = self._v_target[kk] if self._v_target is not None and running else nan
+        v_target = self._v_target[kk] if self._v_target is not None and running else math.nan
         state = RunStateCode.RUNNING if running else STATE_CODE.get(self.phase, RunStateCode.IDLE)
-        sl: float
-        sr: float
-        if r is not None:
-            (tl, tr), (wl, wr) = r.torque_nm, r.speed_rad_s
-            (dl, dr), (sl, sr) = r.drive_torque_nm, r.drive_status
-        else:
-            tl = tr = wl = wr = dl = dr = sl = sr = nan
-        # t, slope, v_target, omega_ref, omega_act l r, omega_meas l r, T_d l r, T_d_meas l r,
-        # T_D_cmd l r, T_D l r, T_ref_total, T_act_total, mu (the recorder's), k, state, status
-        self._row[:_N_FILE] = (
-            k * self.h,
-            self._slope_deg[kk],
-            v_target,
-            omega_ref,
-            wl,
-            wr,
-            wl,
-            wr,
-            tl,
-            tr,
-            tl,
-            tr,
-            cmd[0],
-            cmd[1],
-            dl,
-            dr,
-            nan,
-            nan,
-            nan,
-            k,
-            int(state),
-            sl,
-            sr,
+        self._row[:_N_FILE] = run_file_row(
+            k, k * self.h, self._slope_deg[kk], v_target, omega_ref, r, cmd, state
         )
 
     def emergency_shutdown(self) -> None:

@@ -28,9 +28,9 @@ from controller.data.bench import BenchConfig
 from controller.data.cycle import Cycle
 from controller.data.profile import VehicleProfile
 from controller.hw.interface import BenchBackend, RunSetup
-from controller.rt.loop import ControlLoop, LoopResult
+from controller.rt.loop import ControlLoop
 from controller.rt.ring import FrameRing, RowRing
-from controller.vocabulary import Pace, Phase, Reason
+from controller.vocabulary import Pace, Reason
 
 log = logging.getLogger("ddtv.rt")
 
@@ -94,17 +94,7 @@ def run_job(job: LoopJob, conn: Connection, *, own_process: bool) -> None:
         except Exception as err:  # exception in the loop: emergency stop, keep the data
             log.exception("exception in the control loop")
             failure = repr(err)
-            loop._set(Phase.ESTOP, Reason.FAULT, f"exception in the loop: {err!r}")
-            loop.emergency_shutdown()
-            result = LoopResult(
-                phase=loop.phase,
-                reason=loop.reason,
-                detail=loop.detail,
-                ticks=loop.k,
-                safe=loop.phase == Phase.SAFE,
-                alarms=loop.alarms,
-                ring_lost=ring.lost,
-            )
+            result = loop.abort(err)
         if rt is not None:
             restore(rt)
         conn.send(("result", result, failure))

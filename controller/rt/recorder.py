@@ -10,7 +10,6 @@ the loop and the recorder is bounded; the loop never waits on the disk or the ne
 from __future__ import annotations
 
 import logging
-import os
 import queue
 import threading
 import time
@@ -25,8 +24,8 @@ from controller.analysis.load import LoadColumns, LoadModel
 from controller.analysis.summary import RunAnalyser
 from controller.data.bench import BenchConfig
 from controller.data.profile import VehicleProfile
-from controller.data.rundata import COL, RUN_COLUMNS
-from controller.data.rundata import RUN_FILE_COLUMNS as RUN_FILE_COLUMNS  # re-exported
+from controller.data.rundata import COL, RUN_COLUMNS, RUN_FILE_COLUMNS
+from controller.io.csv_out import RowWriter
 from controller.vocabulary import MU_EXCLUSION_NM
 
 log = logging.getLogger("ddtv.rt")
@@ -52,9 +51,7 @@ class Recorder(threading.Thread):
         super().__init__(name="recorder", daemon=True)
         path.parent.mkdir(parents=True, exist_ok=True)
         self.path = path
-        self._file = path.open("w", encoding="utf-8", newline="\n")
-        self._file.write(",".join(RUN_FILE_COLUMNS) + "\n")
-        self._file.flush()
+        self._file = RowWriter(path, RUN_FILE_COLUMNS)
         self._loads = LoadColumns(load, bench.sample_time_s, MU_EXCLUSION_NM)
         # the analysis covers the cycle's samples only, completed as the batch run is
         self._cycle_loads = LoadColumns(load, bench.sample_time_s, MU_EXCLUSION_NM)
@@ -88,21 +85,20 @@ class Recorder(threading.Thread):
             log.exception("recorder failed")
             self.error = err
         finally:
-            self._file.flush()
-            os.fsync(self._file.fileno())
+            self._file.sync()
             self._file.close()
 
     def _write(self, rows: FloatArray) -> None:
         if rows.shape[0] == 0:
             return
-        np.savetxt(self._file, rows, fmt="%.9g", delimiter=",")
+        self._file.write(rows)
         self.rows_written += rows.shape[0]
         # out of the process before anyone is told of them: rows the server may store (and
         # acknowledge) must survive a crash of this process; fsync (power loss) once a second
         self._file.flush()
         now = time.monotonic()
         if now - self._last_sync >= FLUSH_S:
-            os.fsync(self._file.fileno())
+            self._file.sync()
             self._last_sync = now
         if self.on_rows is not None:
             try:

@@ -41,24 +41,51 @@ def _shm_dir() -> Path:
     return shm if shm.is_dir() and os.access(shm, os.W_OK) else Path(tempfile.gettempdir())
 
 
-class RowRing:
+def _map_file(path: Path, size: int | None) -> mmap.mmap:
+    """Map ``path``: a new file of ``size`` bytes (only this user may open it), or with
+    ``size`` None the one another process made."""
+    if size is not None:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_EXCL, 0o600)
+        os.ftruncate(fd, size)
+    else:
+        fd = os.open(path, os.O_RDWR)
+    try:
+        return mmap.mmap(fd, os.fstat(fd).st_size)
+    finally:
+        os.close(fd)
+
+
+def _new_path(kind: str) -> Path:
+    """A fresh file name in shared memory (``/dev/shm``, else the temporary directory)."""
+    return _shm_dir() / f"ddtv-{kind}-{os.getpid()}-{secrets.token_hex(6)}"
+
+
+class _SharedFile:
+    """A file in shared memory, mapped; the creator removes it at the end of the run."""
+
+    path: Path
+    _map: mmap.mmap
+
+    def close(self) -> None:
+        """Unmap (views into the map must be gone first)."""
+        with contextlib.suppress(BufferError):
+            self._map.close()
+
+    def unlink(self) -> None:
+        """Remove the file (the creator, at the end of the run)."""
+        with contextlib.suppress(FileNotFoundError):
+            self.path.unlink()
+
+
+class RowRing(_SharedFile):
     """``capacity`` rows of ``columns`` float64 values in a file mapped into memory."""
 
     def __init__(self, path: Path, *, create: bool, capacity: int = 0, columns: int = 0) -> None:
         self.path = path
-        if create:
-            if capacity < 2 or columns < 1:
-                raise ValueError("a ring needs a capacity of 2 rows or more and 1 column or more")
-            size = 8 * (_HEADER_WORDS + capacity * columns)
-            fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_EXCL, 0o600)
-            os.ftruncate(fd, size)
-        else:
-            fd = os.open(path, os.O_RDWR)
-            size = os.fstat(fd).st_size
-        try:
-            self._map = mmap.mmap(fd, size)
-        finally:
-            os.close(fd)
+        if create and (capacity < 2 or columns < 1):
+            raise ValueError("a ring needs a capacity of 2 rows or more and 1 column or more")
+        self._map = _map_file(path, 8 * (_HEADER_WORDS + capacity * columns) if create else None)
+        size = len(self._map)
         words = np.frombuffer(self._map, dtype=np.int64, count=_HEADER_WORDS)
         self._header = words
         if create:
@@ -73,8 +100,7 @@ class RowRing:
     @classmethod
     def create(cls, capacity: int, columns: int) -> RowRing:
         """A new ring in shared memory (``/dev/shm``, else the temporary directory)."""
-        path = _shm_dir() / f"ddtv-ring-{os.getpid()}-{secrets.token_hex(6)}"
-        return cls(path, create=True, capacity=capacity, columns=columns)
+        return cls(_new_path("ring"), create=True, capacity=capacity, columns=columns)
 
     @classmethod
     def attach(cls, path: Path | str) -> RowRing:
@@ -132,22 +158,15 @@ class RowRing:
     # --- lifetime -------------------------------------------------------------------------
 
     def close(self) -> None:
-        """Unmap (the numpy views into the map must be gone first)."""
-        del self._rows, self._header
-        with contextlib.suppress(BufferError):
-            self._map.close()
-
-    def unlink(self) -> None:
-        """Remove the file (the creator, at the end of the run)."""
-        with contextlib.suppress(FileNotFoundError):
-            self.path.unlink()
+        del self._rows, self._header  # the numpy views into the map
+        super().close()
 
 
 _FRAME_RECORD = struct.Struct("<dIBB8s2x")  # timestamp s, id, dlc, received, data: 24 bytes
 _FRAME_HEADER = struct.Struct("<qqq")  # written, read, lost
 
 
-class FrameRing:
+class FrameRing(_SharedFile):
     """A shared-memory ring of CAN frames (24-byte records), for the run's CAN log.
 
     The loop's process :meth:`push`-es every frame it sends and receives (one ``pack_into``,
@@ -158,25 +177,13 @@ class FrameRing:
 
     def __init__(self, path: Path, *, create: bool, capacity: int = 0) -> None:
         self.path = path
-        if create:
-            size = _FRAME_HEADER.size + capacity * _FRAME_RECORD.size
-            fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_EXCL, 0o600)
-            os.ftruncate(fd, size)
-        else:
-            fd = os.open(path, os.O_RDWR)
-            size = os.fstat(fd).st_size
-        try:
-            self._map = mmap.mmap(fd, size)
-        finally:
-            os.close(fd)
-        self.capacity = (size - _FRAME_HEADER.size) // _FRAME_RECORD.size
-        self._written = 0
-        self._read = 0
+        size = _FRAME_HEADER.size + capacity * _FRAME_RECORD.size
+        self._map = _map_file(path, size if create else None)
+        self.capacity = (len(self._map) - _FRAME_HEADER.size) // _FRAME_RECORD.size
 
     @classmethod
     def create(cls, capacity: int) -> FrameRing:
-        path = _shm_dir() / f"ddtv-frames-{os.getpid()}-{secrets.token_hex(6)}"
-        return cls(path, create=True, capacity=capacity)
+        return cls(_new_path("frames"), create=True, capacity=capacity)
 
     @classmethod
     def attach(cls, path: Path | str) -> FrameRing:
@@ -211,11 +218,3 @@ class FrameRing:
             out.append((ts, fid, data[:dlc], bool(rx)))
         struct.pack_into("<q", self._map, 8, w)
         return out
-
-    def close(self) -> None:
-        with contextlib.suppress(BufferError):
-            self._map.close()
-
-    def unlink(self) -> None:
-        with contextlib.suppress(FileNotFoundError):
-            self.path.unlink()

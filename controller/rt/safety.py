@@ -53,9 +53,13 @@ def drives_at_rest(r: Readings) -> bool:
 class LimitCheck:
     """What the limits say about one tick: the violations, and the reaction to them."""
 
-    violations: list[Violation]
+    violations: tuple[Violation, ...]
     level: str | None
     detail: str
+
+
+WITHIN_LIMITS = LimitCheck((), None, "")
+"""A tick that crosses no threshold (one object for all of them)."""
 
 
 class LimitChecker:
@@ -90,8 +94,8 @@ class LimitChecker:
         omega_ref_rad_s: float,
         dt_s: float,
         running: bool,
-    ) -> LimitCheck | None:
-        """None when no threshold is crossed, else what the limits say."""
+    ) -> LimitCheck:
+        """What the limits say (:data:`WITHIN_LIMITS` when no threshold is crossed)."""
         wl, wr = r.speed_rad_s
         cl, cr = cmd
         speed = max(abs(wl), abs(wr))
@@ -106,7 +110,7 @@ class LimitChecker:
             and slope <= self._slope
             and tracking <= self._tracking
         ):
-            return None
+            return WITHIN_LIMITS
         values = {
             "shaft_speed_rad_s": speed,
             "dyno_torque_nm": torque,
@@ -118,20 +122,6 @@ class LimitChecker:
         violations = check_limits(self.bench.limits, values)
         level = worst_level(violations)
         if level is None:
-            return None
+            return WITHIN_LIMITS
         detail = "; ".join(v.message() for v in violations if v.level == level)
-        return LimitCheck(violations, level, detail)
-
-
-def limit_check(
-    bench: BenchConfig,
-    r: Readings,
-    cmd: tuple[float, float],
-    prev_cmd: tuple[float, float],
-    omega_ref_rad_s: float,
-    dt_s: float,
-    running: bool,
-) -> LimitCheck:
-    """Every limited quantity of one tick against the bench's limits (:class:`LimitChecker`)."""
-    found = LimitChecker(bench).check(r, cmd, prev_cmd, omega_ref_rad_s, dt_s, running)
-    return found if found is not None else LimitCheck([], None, "")
+        return LimitCheck(tuple(violations), level, detail)
