@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from controller.analysis.mu import MuStats, mu_filtered_pct, mu_stats
 from controller.analysis.summary import summarise
 from controller.data.bench import BenchConfig
 from controller.data.builtin import load_bench, load_cycle, load_profile
@@ -15,9 +16,11 @@ from controller.data.profile import VehicleProfile
 from controller.data.synthetic import demanding_cycle
 from controller.sim import simulate
 from controller.sim.run import COL, SIM_COLUMNS
+from controller.vocabulary import MU_EXCLUSION_NM
 
 REPLAY_MAX_RAD_S = 5e-4
 REPLAY_RMS_RAD_S = 2.5e-4
+REFERENCE_RATE_HZ = 50.0  # the reference outputs keep every 10th 500 Hz sample
 
 
 def rows_of(
@@ -105,6 +108,61 @@ def test_fidelity_steps_stops_and_downhill(mass: str, paper_bench: BenchConfig) 
     assert s["mu"]["filtered"]["within_2pct"] >= 0.985
     assert s["tracking"]["left"]["rms_kmh"] < 0.005
     assert s["energy_kwh"]["regen_l_kwh"] > 0  # downhill and braking regenerate
+
+
+# The reference's own figures (tests/data/reference/README.md): share of mu samples within
+# +-2 %, 5 Hz low-pass, at 500 Hz, for the combined scenario on cycles a and b, 30 t.
+REFERENCE_COMBINED_FILTERED_WITHIN_2PCT = {"a": 0.999, "b": 1.000}
+REFERENCE_FIGURE_ROUNDING = 0.001  # the README gives them to 0.1 %
+
+
+@pytest.mark.parametrize(("letter", "cycle"), [("a", "straight"), ("b", "slopes")])
+def test_combined_bench_statistics_match_the_reference(
+    reference_dir: Path, letter: str, cycle: str
+) -> None:
+    """The ``combined`` bench is the reference's ``combined`` scenario (sensor noise 50 N m,
+    2 samples of command delay, 200 N m + 10 N m s/rad unmodelled friction, bench inertia 5 %
+    above the controller's). Its noise is random, so the comparison is of statistics, both
+    sides taken the same way: every 10th sample (the reference's 50 Hz), the same 5 Hz
+    zero-phase low-pass and exclusion threshold.
+
+    Tolerances: bench speed within 0.01 rad/s (0.01 km/h; the noise moves it by a few
+    mrad/s through the driver and the loop); filtered mu share within +-2 % within 2 points
+    of the reference's, its RMS within 5 % and its mean within 0.05 %; the raw RMS within
+    15 % (ours is 7-10 % lower); and at 500 Hz the filtered share no worse than the
+    README's figure."""
+    ref = np.genfromtxt(
+        reference_dir / f"ref_out_{letter}_30t_combined.csv", delimiter=",", names=True
+    )
+    chunks: list[np.ndarray] = []
+    run = simulate(
+        load_profile("30t"), load_bench("combined"), load_cycle(cycle), sink=chunks.append
+    )
+    rows = np.vstack(chunks)[::10]
+    assert len(rows) == len(ref)
+    speed_error = rows[:, COL["omega_act_l_rad_s"]] - ref["omega_t_rad_s"]
+    assert np.max(np.abs(speed_error)) < 0.01
+
+    def filtered(t_ref: np.ndarray, t_act: np.ndarray) -> MuStats:
+        return mu_stats(mu_filtered_pct(t_ref, t_act, REFERENCE_RATE_HZ))
+
+    ours = filtered(rows[:, COL["T_ref_total_Nm"]], rows[:, COL["T_act_total_Nm"]])
+    theirs = filtered(ref["T_ref_total_Nm"], ref["T_act_total_Nm"])
+    assert abs(ours.within_2pct - theirs.within_2pct) <= 0.02
+    assert ours.rms_pct == pytest.approx(theirs.rms_pct, rel=0.05)
+    assert abs(ours.mean_pct - theirs.mean_pct) <= 0.05
+
+    def raw_rms(t_ref: np.ndarray, mu: np.ndarray) -> float:
+        included = np.abs(t_ref) >= MU_EXCLUSION_NM
+        return float(np.sqrt(np.mean(mu[included] ** 2)))
+
+    ours_raw = raw_rms(rows[:, COL["T_ref_total_Nm"]], rows[:, COL["mu_pct"]])
+    theirs_raw = raw_rms(ref["T_ref_total_Nm"], ref["mu_pct"])
+    assert ours_raw == pytest.approx(theirs_raw, rel=0.15)
+
+    s = summarise(run)
+    figure = REFERENCE_COMBINED_FILTERED_WITHIN_2PCT[letter]
+    assert s["mu"]["filtered"]["within_2pct"] >= figure - REFERENCE_FIGURE_ROUNDING
 
 
 @pytest.mark.parametrize("cycle", ["straight", "slopes"])
