@@ -18,6 +18,7 @@ from controller.data.builtin import load_bench, load_cycle, load_profile
 from controller.data.errors import InputError
 from controller.io.cli_out import dump_json, print_summary
 from controller.physics.eri import eri_breakdown
+from controller.physics.steering import steering_breakdown
 
 EXIT_OK, EXIT_INPUT, EXIT_UNSTABLE = 0, 2, 3
 
@@ -41,9 +42,11 @@ def _parse_windows(text: str) -> list[tuple[float, float]]:
 
 
 def cmd_eri(args: argparse.Namespace) -> int:
-    breakdown = eri_breakdown(load_profile(args.profile), paper_literal=args.paper_literal)
+    profile = load_profile(args.profile)
+    breakdown = eri_breakdown(profile, paper_literal=args.paper_literal)
+    steering = steering_breakdown(profile, paper_literal=args.paper_literal)
     if args.json:
-        dump_json(breakdown.as_dict(), sys.stdout)
+        dump_json(breakdown.as_dict() | steering, sys.stdout)
         return EXIT_OK
     rows = [
         (
@@ -65,6 +68,12 @@ def cmd_eri(args: argparse.Namespace) -> int:
         ("per side (delta = 0.5)", breakdown.side, "eq. (20)"),
     ]
     print(f"ERI of {args.profile} at the drive wheels (kg m^2)")
+    if steering:  # docs/physics.md §16.1
+        rows += [
+            ("yaw inertia I_z", steering["yaw_inertia"], "vehicle, about the vertical axis"),
+            ("steering J_ll = J_rr", steering["steering_own"], "m_b R^2/4 + I_z R^2/B^2 + J_s"),
+            ("steering J_lr", steering["steering_cross"], "m_b R^2/4 - I_z R^2/B^2"),
+        ]
     for name, value, note in rows:
         print(f"  {name:<24} {value:>10.2f}   {note}")
     return EXIT_OK

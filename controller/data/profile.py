@@ -8,9 +8,14 @@ Profile JSON (public format)::
      "wheel_reducer_ratio": 30,
      "track": {"front_kg": 152.3, "upper_kg": 731.2, "rear_kg": 144.0, "lower_kg": 472.5},
      "roadwheels": {"count_per_side": 6, "mass_kg": 110, "outer_radius_m": 0.33,
-                    "inner_radius_m": 0.22}}
+                    "inner_radius_m": 0.22},
+     "steering": {"track_contact_length_m": 3.6, "tread_m": 2.55,
+                  "lateral_resistance_max": 0.7, "yaw_inertia_kg_m2": null}}
 
 ``mass_kg`` is the whole vehicle including both tracks; track masses are per side.
+``steering`` is optional (docs/physics.md §16): without it the vehicle drives straight exactly
+as before; ``yaw_inertia_kg_m2: null`` takes the default of
+``controller.physics.steering.default_yaw_inertia_kg_m2``.
 """
 
 from __future__ import annotations
@@ -56,6 +61,19 @@ class RoadWheels(_Strict):
         return self
 
 
+class Steering(_Strict):
+    """Skid-steering parameters (docs/physics.md §16; STEERING.md's symbols L, B, mu_max, I_z)."""
+
+    track_contact_length_m: Positive
+    """L: length of each track on the ground (m)."""
+    tread_m: Positive
+    """B: distance between the two tracks' centre lines (m)."""
+    lateral_resistance_max: Annotated[float, Field(gt=0, le=1.5, allow_inf_nan=False)]
+    """mu_max: Nikitin's lateral resistance coefficient at a turning radius of B / 2."""
+    yaw_inertia_kg_m2: Positive | None = None
+    """I_z: yaw moment of inertia of the vehicle (kg m^2); None: the documented default."""
+
+
 class VehicleProfile(_Strict):
     """Parameters of the emulated vehicle (Table 1). Units in the field names."""
 
@@ -71,6 +89,7 @@ class VehicleProfile(_Strict):
     wheel_reducer_ratio: Positive
     track: TrackMasses
     roadwheels: RoadWheels
+    steering: Steering | None = None
 
     @field_validator("approach_angle_deg", "departure_angle_deg")
     @classmethod

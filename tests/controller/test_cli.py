@@ -38,6 +38,8 @@ ERI_KEYS = {
     "total",
     "side",
 }
+STEERING_ERI_KEYS = {"yaw_inertia", "steering_own", "steering_cross"}
+"""Added where the profile has a ``steering`` section (the built-ins have)."""
 REQUIRED_SIM_COLUMNS = (
     "t_s",
     "slope_deg",
@@ -129,7 +131,7 @@ def test_eri_json_breakdown(capsys: pytest.CaptureFixture[str], name: str, total
     code, out, err = run(capsys, "eri", name, "--json")
     assert (code, err) == (0, "")
     doc = strict_json(out)
-    assert set(doc) == ERI_KEYS
+    assert set(doc) == ERI_KEYS | STEERING_ERI_KEYS
     assert doc["total"] == pytest.approx(total, abs=0.01)
     assert doc["side"] == pytest.approx(doc["total"] / 2)
     assert doc["track_lower"] == 0.0
@@ -142,6 +144,12 @@ def test_eri_json_breakdown(capsys: pytest.CaptureFixture[str], name: str, total
     # corrected body: the tracks are not counted twice
     mass = {"30t": 30000, "20t": 20000}[name]
     assert doc["body"] == pytest.approx((mass - 2 * 1500) * R**2)
+    # steering (docs/physics.md §16.1): I_z = m ((1.6 L)^2 + B^2) / 12, L 3.6 m, B 2.55 m
+    assert doc["yaw_inertia"] == pytest.approx(mass * ((1.6 * 3.6) ** 2 + 2.55**2) / 12)
+    assert doc["steering_own"] + doc["steering_cross"] == pytest.approx(doc["side"])
+    assert doc["steering_own"] - doc["steering_cross"] == pytest.approx(
+        2 * doc["yaw_inertia"] * R**2 / 2.55**2 + doc["track_side"] + doc["roadwheels_side"]
+    )
 
 
 def hand_eri_30t(paper_literal: bool) -> float:
@@ -167,7 +175,7 @@ def test_eri_paper_literal_is_larger_and_follows_the_printed_equations(
     code, out_lit, _ = run(capsys, "eri", "30t", "--json", "--paper-literal")
     assert code == 0
     corrected, literal = strict_json(out), strict_json(out_lit)
-    assert set(literal) == ERI_KEYS
+    assert set(literal) == ERI_KEYS | STEERING_ERI_KEYS
     assert corrected["total"] == pytest.approx(hand_eri_30t(paper_literal=False), abs=1e-9)
     assert literal["total"] == pytest.approx(hand_eri_30t(paper_literal=True), abs=1e-9)
     assert literal["total"] == pytest.approx(2990.80, abs=0.01)

@@ -193,6 +193,12 @@ def test_bad_profile_is_422_naming_the_field_and_changes_nothing(api: Api) -> No
     assert "between 0 and 90" in first["msg"]
     r = api.put("/api/profiles/20t", json=profile_doc("20t", mass_kg=100))  # < both tracks
     assert r.status_code == 422
+    steering = dict(profile_doc()["steering"], lateral_resistance_max=1.6)
+    r = api.post("/api/profiles", json=profile_doc("bad", steering=steering))
+    assert r.status_code == 422
+    first = r.json()["detail"][0]
+    assert first["loc"] == ["body", "steering", "lateral_resistance_max"]
+    assert "less than or equal to 1.5" in first["msg"]
     assert api.get("/api/profiles").json() == before
 
 
@@ -223,6 +229,11 @@ def test_eri_endpoint_computes_without_saving(api: Api) -> None:
     count = len(api.get("/api/profiles").json())
     r = api.post("/api/eri", role="viewer", json=profile_doc("preview"))
     assert r.json()["total"] == pytest.approx(eri_breakdown(load_profile("20t")).total)
+    # the 2 x 2 steering inertia adds up to the straight-line ERI per side (physics.md §16.1)
+    assert r.json()["steering_own"] + r.json()["steering_cross"] == pytest.approx(r.json()["side"])
+    straight = api.post("/api/eri", role="viewer", json=profile_doc("straight", steering=None))
+    assert "steering_own" not in straight.json()
+    assert straight.json()["total"] == pytest.approx(r.json()["total"])
     assert len(api.get("/api/profiles").json()) == count
 
 

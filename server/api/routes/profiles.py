@@ -9,6 +9,7 @@ from sqlalchemy import select
 
 from controller.data.profile import VehicleProfile
 from controller.physics.eri import eri_breakdown
+from controller.physics.steering import steering_breakdown
 from server.api.deps import DbDep, Operator, Viewer
 from server.db.models import Profile, ProfileVersion, ScheduleGroup, utcnow
 from server.db.runstore import iso
@@ -57,8 +58,9 @@ def create_profile(body: VehicleProfile, _: Operator, db: DbDep) -> dict[str, An
 
 @router.post("/eri")
 def eri(body: VehicleProfile, _: Viewer) -> dict[str, float]:
-    """The ERI breakdown of a profile without saving it (kg m^2, eqs. 4-13)."""
-    return eri_breakdown(body).as_dict()
+    """The ERI breakdown of a profile without saving it (kg m^2, eqs. 4-13), and with a
+    ``steering`` section the 2 x 2 steering inertia (docs/physics.md §16.1)."""
+    return eri_breakdown(body).as_dict() | steering_breakdown(body)
 
 
 @router.get("/profiles/{ref}")

@@ -76,6 +76,37 @@ def test_20t_differs_from_30t_only_in_name_and_mass() -> None:
     assert diff == {"name", "mass_kg"}
 
 
+def test_builtin_profiles_steer_as_steering_md_worked_example() -> None:
+    for name in ("20t", "30t"):
+        st = load_profile(name).steering
+        assert st is not None
+        assert (st.track_contact_length_m, st.tread_m, st.lateral_resistance_max) == (
+            3.6,
+            2.55,
+            0.7,
+        )
+        assert st.yaw_inertia_kg_m2 is None  # the documented default
+
+
+def test_steering_is_optional_and_its_limits_are_accepted(tmp_path: Path) -> None:
+    assert load_profile(str(write(tmp_path, edited({"steering": ...})))).steering is None
+    p = load_profile(
+        str(
+            write(
+                tmp_path,
+                edited({"steering.lateral_resistance_max": 1.5, "steering.yaw_inertia_kg_m2": 7e4}),
+            )
+        )
+    )
+    assert p.steering is not None
+    assert p.steering.lateral_resistance_max == 1.5 and p.steering.yaw_inertia_kg_m2 == 7e4
+
+
+def test_steering_without_a_tread_is_named(tmp_path: Path) -> None:
+    err = reject(write(tmp_path, edited({"steering.tread_m": ...})))
+    assert err.field == "steering.tread_m"
+
+
 def test_track_total_is_the_sum_of_the_four_runs() -> None:
     t = TrackMasses(front_kg=1.0, upper_kg=2.0, rear_kg=3.5, lower_kg=4.25)
     assert t.total_kg == 10.75
@@ -173,6 +204,12 @@ def test_negative_masses_are_rejected(tmp_path: Path, field: str, value: float, 
         ("roadwheels.count_per_side", 2.5, "valid integer"),
         ("roadwheels.outer_radius_m", 0, "greater than 0"),
         ("mass_kg", "heavy", "valid number"),
+        ("steering.track_contact_length_m", 0, "greater than 0"),
+        ("steering.tread_m", -2.55, "greater than 0"),
+        ("steering.lateral_resistance_max", 0, "greater than 0"),
+        ("steering.lateral_resistance_max", 1.6, "less than or equal to 1.5"),
+        ("steering.yaw_inertia_kg_m2", 0, "greater than 0"),
+        ("steering.yaw_inertia_kg_m2", -5e4, "greater than 0"),
     ],
 )
 def test_other_value_rules(tmp_path: Path, field: str, value: Any, rule: str) -> None:
