@@ -91,15 +91,19 @@ from pydantic import (
     model_validator,
 )
 
+from controller import vocabulary
 from controller.control.records import LAWS
 from controller.data.errors import first_problem
 from controller.vocabulary import Pace
 
 PROTOCOL_VERSION = 1
 
-REASONS = ("operator", "e-stop", "limit", "fault", "lost link")
+REASONS = tuple(vocabulary.Reason)
 """Why a run stopped early (the engine's ``ABORT_REASONS``)."""
 
+# Reason, RunStateName and EndStatus spell the vocabulary's values as strings, which the worker
+# builds its messages from; mypy takes no enum member for a string literal, so a member goes
+# in as its ``.value``. tests/controller/test_protocol.py checks they are the vocabulary's.
 Reason = Literal["operator", "e-stop", "limit", "fault", "lost link"]
 RunStateName = Literal["queued", "running", "stopping", "estop", "completed", "aborted", "failed"]
 EndStatus = Literal["completed", "aborted", "failed"]
@@ -245,14 +249,14 @@ class Start(_Message):
 class Stop(_Message):
     type: Literal["stop"] = "stop"
     run_id: RunId
-    reason: Reason = "operator"
+    reason: Reason = vocabulary.Reason.OPERATOR.value
     detail: str = "operator stop"
 
 
 class EStop(_Message):
     type: Literal["estop"] = "estop"
     run_id: RunId | None = None
-    reason: Reason = "e-stop"
+    reason: Reason = vocabulary.Reason.ESTOP.value
     detail: str = "emergency stop"
 
 

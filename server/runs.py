@@ -16,8 +16,10 @@ from controller.control.records import LAWS
 from controller.data.bench import BenchConfig
 from controller.data.profile import VehicleProfile
 from controller.data.rundata import RUN_FILE_COLUMNS
+from controller.vocabulary import EndStatus, Pace
 from server.criteria import Criterion, evaluate
 from server.db.models import (
+    ACTIVE_STATES,
     Bench,
     Campaign,
     Cycle,
@@ -33,6 +35,7 @@ from server.reports.record import CampaignRecord, RunRecord
 from server.resolve import bench_config, by_ref
 
 log = logging.getLogger("ddtv.runs")
+PACE_PATTERN = f"^({'|'.join(Pace)})$"
 
 
 class RunCreate(BaseModel):
@@ -42,7 +45,7 @@ class RunCreate(BaseModel):
 
     profile: str | int = Field(description="profile name or id")
     cycle: str | int = Field(description="cycle name or id")
-    pace: str = Field("realtime", pattern="^(realtime|lockstep|fast)$")
+    pace: str = Field(Pace.REALTIME, pattern=PACE_PATTERN)
     bench: str | int | None = Field(
         None, description="bench name or id (default: the only or an idle one)"
     )
@@ -73,7 +76,7 @@ def pick_bench(db: Session, ref: str | int | None, connected: set[int]) -> Bench
     queued = dict(
         db.execute(
             select(Run.bench_id, func.count())
-            .where(Run.state.in_(("queued", "running")))
+            .where(Run.state.in_(ACTIVE_STATES))
             .group_by(Run.bench_id)
         ).all()
     )
@@ -211,10 +214,11 @@ def start_schedule(
 def run_public(run: Run, phase: str | None = None, full: bool = True) -> dict[str, Any]:
     """The run as the API shows it."""
     version = run.profile_version
-    results = evaluate(run.criteria, run.summary) if run.state == "completed" else []
+    completed = run.state == EndStatus.COMPLETED
+    results = evaluate(run.criteria, run.summary) if completed else []
     verdict = None
-    if run.criteria and run.state in ("completed", "aborted", "failed"):
-        verdict = run.state == "completed" and all(r.passed for r in results)
+    if run.criteria and run.state in tuple(EndStatus):
+        verdict = completed and all(r.passed for r in results)
     doc: dict[str, Any] = {
         "id": run.id,
         "wire_id": run.wire_id,

@@ -23,11 +23,13 @@ from sqlalchemy import (
 from sqlalchemy.engine import Dialect
 from sqlalchemy.orm import Mapped, mapped_column, relationship
 
+from controller.vocabulary import EndStatus, Phase
 from server.db.base import Base
 
 ROLES = ("viewer", "operator", "admin")
-RUN_STATES = ("queued", "running", "completed", "aborted", "failed")
-ACTIVE_STATES = ("queued", "running")
+RUN_STATES = ("queued", Phase.RUNNING, *EndStatus)
+"""A run's ``state``: queued (the server's), running, then how it ended."""
+ACTIVE_STATES = ("queued", Phase.RUNNING)
 TOKEN_KINDS = ("api", "bench", "session", "signin")
 
 

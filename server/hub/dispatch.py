@@ -7,6 +7,7 @@ import asyncio
 from collections.abc import Mapping
 
 from controller.protocol import EStop, Stop
+from controller.vocabulary import Reason
 from server.hub.bench_link import BenchLink
 from server.hub.ingest import Ingest, Ingests
 from server.hub.storage import HubStore
@@ -55,12 +56,12 @@ class Dispatcher:
         link = self.links.get(bench_id) if bench_id is not None else None
         if link is None:
             return False
-        return await link.send(Stop(run_id=wire_id, reason="operator", detail=detail))
+        return await link.send(Stop(run_id=wire_id, reason=Reason.OPERATOR.value, detail=detail))
 
     async def estop_all(self, detail: str) -> list[str]:
         """E-stop every connected bench (whatever it runs); names of the benches told."""
         told = []
         for link in list(self.links.values()):
-            if await link.send(EStop(run_id=None, reason="e-stop", detail=detail)):
+            if await link.send(EStop(run_id=None, reason=Reason.ESTOP.value, detail=detail)):
                 told.append(link.name)
         return told

@@ -28,6 +28,7 @@ import numpy as np
 import numpy.typing as npt
 
 from controller.protocol import Ack, Telemetry, rows_to_array
+from controller.vocabulary import Reason
 from server.hub.storage import HubStore, StoredRun
 
 log = logging.getLogger("ddtv.hub")
@@ -81,7 +82,7 @@ class Ingest:
             columns=run.columns,
             phase=run.state,
             ended=run.end_received,
-            lost_link=run.reason == "lost link" and not run.end_received,
+            lost_link=run.reason == Reason.LOST_LINK and not run.end_received,
         )
 
     @property

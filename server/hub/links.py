@@ -34,6 +34,7 @@ from controller.protocol import (
     Telemetry,
     decode_from_worker,
 )
+from controller.vocabulary import EndStatus, Phase, Reason
 from server.fanout import Fanout
 from server.hub.bench_link import BenchLink, BenchSocket
 from server.hub.dispatch import Dispatcher
@@ -252,9 +253,14 @@ class Hub:
         if ingest.phase == "queued":
             # data before (or without) the run_state: the start's answer was lost with a
             # server restart; the run is evidently running
-            ingest.phase = "running"
+            ingest.phase = Phase.RUNNING
             self.dispatcher.confirmed(link.bench_id, msg.run_id)
-            doc = {"type": "run_state", "run_id": msg.run_id, "state": "running", "k": msg.first_k}
+            doc = {
+                "type": "run_state",
+                "run_id": msg.run_id,
+                "state": Phase.RUNNING,
+                "k": msg.first_k,
+            }
             await self._db(
                 self.store.mark_running,
                 run_id=ingest.run_id,
@@ -285,7 +291,7 @@ class Hub:
         ingest.last_message = time.monotonic()
         doc = msg.model_dump()
         self.dispatcher.confirmed(link.bench_id, msg.run_id)
-        if msg.state == "failed" and not ingest.ended:
+        if msg.state == EndStatus.FAILED.value and not ingest.ended:
             # refused at start ("bench busy", a bad start): no run_end follows
             ingest.ended = True
             if link.active_wire == msg.run_id:
@@ -293,7 +299,7 @@ class Hub:
             await self._db(
                 self.store.finish,
                 run_id=ingest.run_id,
-                status="failed",
+                status=EndStatus.FAILED,
                 reason=msg.reason,
                 detail=msg.detail or "refused by the bench",
                 samples=0,
@@ -306,14 +312,14 @@ class Hub:
                 {
                     "type": "run_state",
                     "run_id": ingest.run_id,
-                    "state": "failed",
+                    "state": EndStatus.FAILED,
                     "reason": msg.reason,
                     "detail": msg.detail,
                 },
             )
             await self.dispatch()
             return
-        if msg.state in ("running", "stopping", "estop"):
+        if msg.state in (Phase.RUNNING, Phase.STOPPING, Phase.ESTOP):
             ingest.phase = msg.state
             await self._db(
                 self.store.mark_running,
@@ -419,8 +425,8 @@ class Hub:
         await self._db(
             self.store.finish,
             run_id=ingest.run_id,
-            status="aborted",
-            reason="lost link",
+            status=EndStatus.ABORTED,
+            reason=Reason.LOST_LINK,
             detail=detail,
             samples=ingest.stored_rows,
             from_worker=False,
@@ -432,8 +438,8 @@ class Hub:
             {
                 "type": "run_end",
                 "run_id": ingest.run_id,
-                "status": "aborted",
-                "reason": "lost link",
+                "status": EndStatus.ABORTED,
+                "reason": Reason.LOST_LINK,
                 "detail": detail,
                 "samples": ingest.stored_rows,
             },

@@ -18,6 +18,7 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from controller import __version__
 from controller.protocol import CycleSpec, Start
+from controller.vocabulary import Pace, Phase
 from server.db.base import transaction
 from server.db.models import Bench, Run, utcnow
 from server.db.runstore import add_event, store_chunk
@@ -68,7 +69,9 @@ class HubStore:
         """Runs the database says are running (after a server start: they wait for their
         bench to come back)."""
         with transaction(self.sessions) as db:
-            return [StoredRun.of(r) for r in db.scalars(select(Run).where(Run.state == "running"))]
+            return [
+                StoredRun.of(r) for r in db.scalars(select(Run).where(Run.state == Phase.RUNNING))
+            ]
 
     def find_run(self, *, wire_id: str) -> StoredRun | None:
         with self.sessions() as db:
@@ -99,7 +102,7 @@ class HubStore:
                 bench=run.bench_parameters,
                 cycle=spec,
                 controller=run.controller,
-                pace=run.pace,  # type: ignore[arg-type]
+                pace=Pace(run.pace),
                 initial_speed_kmh=run.initial_speed_kmh,
             )
             run.server_software_version = __version__
@@ -128,7 +131,7 @@ class HubStore:
             if run is None:
                 return
             if run.state == "queued":
-                run.state = "running"
+                run.state = Phase.RUNNING
             if run.started_at is None:
                 run.started_at = utcnow()
             run.worker_software_version = worker_version

@@ -19,6 +19,7 @@ from typing import Any
 from reportlab.platypus import Flowable, PageBreak  # type: ignore[import-untyped]
 
 from controller.sim.validation import ModelValidation
+from controller.vocabulary import EndStatus
 from server.reports import figures
 from server.reports.csv import summary_value
 from server.reports.pdf_kit import (
@@ -78,7 +79,7 @@ def write_campaign_pdf(campaign: CampaignRecord, path: Path) -> None:
 def _cover(campaign: CampaignRecord) -> list[Flowable]:
     m = campaign.meta
     runs = campaign.runs
-    completed = sum(1 for r in runs if r.meta.get("state") == "completed")
+    completed = sum(1 for r in runs if r.meta.get("state") == EndStatus.COMPLETED)
     passed = sum(1 for r in runs if run_verdict(r) is True)
     caption = f"{len(runs)} runs: {completed} completed, {passed} passed all criteria"
     facts = [

@@ -12,6 +12,7 @@ from typing import Any
 from reportlab.platypus import Flowable  # type: ignore[import-untyped]
 
 from controller.sim.validation import ModelValidation
+from controller.vocabulary import EndStatus
 from server.reports import figures
 from server.reports.pdf_kit import (
     figure,
@@ -39,7 +40,7 @@ from server.reports.series import RunSeries
 
 def run_verdict(record: RunRecord) -> bool | None:
     """False unless the run completed; then its criteria's verdict (None without criteria)."""
-    if record.meta.get("state") != "completed":
+    if record.meta.get("state") != EndStatus.COMPLETED:
         return False
     return record.passed
 

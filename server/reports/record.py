@@ -14,6 +14,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from controller.vocabulary import EndStatus
+
 FloatArray = npt.NDArray[np.float64]
 ChunkSource = Callable[[], Iterator[FloatArray]]
 """Called once per pass: yields the run's rows in sample order, in blocks of shape
@@ -84,7 +86,7 @@ class CampaignRecord:
     def passed(self) -> bool | None:
         verdicts = [r.passed for r in self.runs]
         if any(v is False for v in verdicts) or any(
-            r.meta.get("state") != "completed" for r in self.runs
+            r.meta.get("state") != EndStatus.COMPLETED for r in self.runs
         ):
             return False
         if all(v is None for v in verdicts):

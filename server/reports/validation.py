@@ -25,6 +25,7 @@ from controller.data.bench import BenchConfig
 from controller.data.cycle import validate_cycle
 from controller.data.profile import VehicleProfile
 from controller.sim.validation import ModelValidation, replay
+from controller.vocabulary import RunStateCode
 from server.reports.columns import read_columns
 from server.reports.record import ChunkSource
 
@@ -36,8 +37,6 @@ INPUT_COLUMNS = (
     "omega_meas_l_rad_s",
     "omega_meas_r_rad_s",
 )
-RUNNING_CODE = 1
-"""``run_state`` while the run emulates the road (the worker's run file; 2 stopping, 3 e-stop)."""
 
 
 def validate_run(
@@ -79,7 +78,7 @@ def validate_run(
         # the emulation part only: once the run stops, the bench ramps its dynamometers to
         # the safe state, which the emulation model does not describe
         state = data.pop("run_state")
-        other = np.flatnonzero(state != RUNNING_CODE)
+        other = np.flatnonzero(state != RunStateCode.RUNNING)
         keep_n = int(other[0]) if other.size else state.shape[0]
         data = {name: values[:keep_n] for name, values in data.items()}
     n = data["t_s"].shape[0]

@@ -6,6 +6,7 @@ from __future__ import annotations
 import io
 import json
 import math
+from typing import get_args
 
 import numpy as np
 import pytest
@@ -13,7 +14,7 @@ import pytest
 from controller import protocol as p
 from controller.data.builtin import load_bench, load_profile
 from controller.data.rundata import RUN_FILE_COLUMNS
-from controller.vocabulary import Pace
+from controller.vocabulary import EndStatus, Pace, Phase, Reason
 
 COLUMNS = list(RUN_FILE_COLUMNS)
 
@@ -118,6 +119,13 @@ def test_defaults_and_version() -> None:
         run_id="r", profile={}, bench={}, cycle=p.CycleSpec(builtin="straight")
     ).pace == ("realtime")
     assert set(p.REASONS) == {"operator", "e-stop", "limit", "fault", "lost link"}
+
+
+def test_the_message_fields_spell_the_vocabulary() -> None:
+    assert get_args(p.Reason) == tuple(Reason) == p.REASONS
+    assert get_args(p.EndStatus) == tuple(EndStatus)
+    phases = (Phase.RUNNING, Phase.STOPPING, Phase.ESTOP)
+    assert get_args(p.RunStateName) == ("queued", *phases, *EndStatus)
 
 
 def test_engine_reasons_are_the_protocol_reasons() -> None:

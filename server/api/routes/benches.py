@@ -8,10 +8,11 @@ from fastapi import APIRouter
 from pydantic import BaseModel, ConfigDict, Field
 from sqlalchemy import select, update
 
+from controller.vocabulary import EndStatus, Reason
 from server.api.deps import Admin, CtxDep, DbDep, Viewer
 from server.auth import new_token
 from server.context import AppContext
-from server.db.models import Bench, Run, Token
+from server.db.models import ACTIVE_STATES, Bench, Run, Token
 from server.db.runstore import iso
 from server.errors import conflict
 from server.resolve import by_ref, name_free
@@ -34,11 +35,11 @@ def bench_public(ctx: AppContext, db: DbDep, bench: Bench) -> dict[str, Any]:
     if state == "idle":
         last = db.scalars(
             select(Run)
-            .where(Run.bench_id == bench.id, Run.state.in_(("completed", "aborted", "failed")))
+            .where(Run.bench_id == bench.id, Run.state.in_(tuple(EndStatus)))
             .order_by(Run.ended_at.desc())
             .limit(1)
         ).first()
-        if last is not None and last.reason == "fault":
+        if last is not None and last.reason == Reason.FAULT:
             state = "fault"
     queued = db.scalars(
         select(Run.id).where(Run.bench_id == bench.id, Run.state == "queued").order_by(Run.id)
@@ -97,7 +98,7 @@ def delete_bench(ref: str, _: Admin, ctx: CtxDep, db: DbDep) -> None:
     if ctx.hub.connected(bench.id):
         raise conflict("the bench is connected: stop its worker first")
     if db.scalars(
-        select(Run.id).where(Run.bench_id == bench.id, Run.state.in_(("queued", "running")))
+        select(Run.id).where(Run.bench_id == bench.id, Run.state.in_(ACTIVE_STATES))
     ).first():
         raise conflict("the bench has queued or running runs")
     db.delete(bench)

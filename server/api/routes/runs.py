@@ -11,9 +11,11 @@ from fastapi import APIRouter, HTTPException, Query
 from sqlalchemy import select
 from sqlalchemy.orm import selectinload
 
+from controller.vocabulary import EndStatus, Phase, Reason
 from server.api.deps import MAX_ID, CtxDep, DbDep, Operator, RowId, SignedIn, Viewer
 from server.db.models import (
     ACTIVE_STATES,
+    RUN_STATES,
     Campaign,
     Profile,
     ProfileVersion,
@@ -56,9 +58,7 @@ def list_runs(
     _: Viewer,
     ctx: CtxDep,
     db: DbDep,
-    state: Annotated[
-        str | None, Query(pattern="^(queued|running|completed|aborted|failed)$")
-    ] = None,
+    state: Annotated[str | None, Query(pattern=f"^({'|'.join(RUN_STATES)})$")] = None,
     profile: str | None = None,
     schedule: str | None = None,
     bench: Annotated[int | None, Query(ge=1, le=MAX_ID)] = None,
@@ -116,8 +116,8 @@ async def stop_run(run_id: RowId, who: Operator, ctx: CtxDep, db: DbDep) -> dict
     sent = await ctx.hub.stop_run(run.id, run.wire_id, run.bench_id, detail)
     if run.state == "queued" and ctx.hub.starting.get(run.bench_id or -1) != run.wire_id:
         run.state, run.reason, run.detail, run.ended_at = (
-            "aborted",
-            "operator",
+            EndStatus.ABORTED,
+            Reason.OPERATOR,
             f"{detail} before it started",
             utcnow(),
         )
@@ -135,14 +135,14 @@ async def estop(who: SignedIn, ctx: CtxDep, db: DbDep) -> dict[str, Any]:
     bench is e-stopped and every queued run is cancelled (reason e-stop)."""
     detail = f"e-stop by {who.name}"
     told = await ctx.hub.estop_all(detail)
-    running = db.scalars(select(Run).where(Run.state == "running")).all()
+    running = db.scalars(select(Run).where(Run.state == Phase.RUNNING)).all()
     cancelled = []
     for run in db.scalars(select(Run).where(Run.state == "queued")):
         if ctx.hub.starting.get(run.bench_id or -1) == run.wire_id:
             continue  # its start is on the way: the bench's e-stop ends it
         run.state, run.reason, run.detail, run.ended_at = (
-            "aborted",
-            "e-stop",
+            EndStatus.ABORTED,
+            Reason.ESTOP,
             f"{detail} before it started",
             utcnow(),
         )

@@ -9,13 +9,29 @@ from fastapi.responses import FileResponse, StreamingResponse
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 from sqlalchemy import select
 
+from controller.vocabulary import EndStatus, Pace, Phase
 from server.api.deps import MAX_ID, CtxDep, DbDep, Operator, RowId, Viewer
 from server.criteria import Criterion
-from server.db.models import Campaign, Cycle, Profile, Run, Schedule, ScheduleGroup, utcnow
+from server.db.models import (
+    ACTIVE_STATES,
+    Campaign,
+    Cycle,
+    Profile,
+    Run,
+    Schedule,
+    ScheduleGroup,
+    utcnow,
+)
 from server.db.runstore import iso
 from server.errors import conflict, not_found
 from server.resolve import bench_config, by_ref, name_free
-from server.runs import campaign_record, check_controller, run_public, start_schedule
+from server.runs import (
+    PACE_PATTERN,
+    campaign_record,
+    check_controller,
+    run_public,
+    start_schedule,
+)
 
 router = APIRouter(prefix="/api", tags=["schedules"])
 CampaignQuery = Annotated[
@@ -43,7 +59,7 @@ class ScheduleIn(BaseModel):
 
 class StartIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
-    pace: Annotated[str, Field(pattern="^(realtime|lockstep|fast)$")] = "realtime"
+    pace: Annotated[str, Field(pattern=PACE_PATTERN)] = Pace.REALTIME
     bench: str | int | None = None
     groups: Annotated[
         list[Annotated[int, Field(ge=1, le=200)]] | None,
@@ -155,7 +171,7 @@ def delete_schedule(ref: str, _: Operator, db: DbDep) -> None:
     active = db.scalars(
         select(Run.id)
         .join(Campaign, Run.campaign_id == Campaign.id)
-        .where(Campaign.schedule_id == schedule.id, Run.state.in_(("queued", "running")))
+        .where(Campaign.schedule_id == schedule.id, Run.state.in_(ACTIVE_STATES))
     ).first()
     if active is not None:
         raise conflict("the schedule has queued or running runs")
@@ -179,8 +195,8 @@ async def start(ref: str, body: StartIn, who: Operator, ctx: CtxDep, db: DbDep) 
 def campaign_public(ctx: CtxDep, db: DbDep, c: Campaign) -> dict[str, Any]:
     runs = db.scalars(select(Run).where(Run.campaign_id == c.id).order_by(Run.id)).all()
     total = sum(r.cycle.duration_s for r in runs)
-    done_s = sum(r.cycle.duration_s for r in runs if r.state in ("completed", "aborted", "failed"))
-    running = [r for r in runs if r.state == "running"]
+    done_s = sum(r.cycle.duration_s for r in runs if r.state in tuple(EndStatus))
+    running = [r for r in runs if r.state == Phase.RUNNING]
     if running:
         done_s += min(running[0].cycle.duration_s, running[0].stored_rows / 500.0)
     ended = [r for r in runs if r.ended_at is not None]
@@ -191,7 +207,7 @@ def campaign_public(ctx: CtxDep, db: DbDep, c: Campaign) -> dict[str, Any]:
         "pace": c.pace,
         "created_at": iso(c.created_at),
         "created_by": c.created_by,
-        "state": "running" if any(r.state in ("queued", "running") for r in runs) else "finished",
+        "state": "running" if any(r.state in ACTIVE_STATES for r in runs) else "finished",
         "progress": done_s / total if total > 0 else 1.0,
         "cycle_time_total_s": total,
         "cycle_time_done_s": done_s,
