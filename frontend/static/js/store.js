@@ -19,6 +19,17 @@ export const store = {
   pollTimer: null,
 };
 
+let metaAnswer = null;
+
+/** ``GET /api/meta`` (the paces and the other choices the server offers), asked once. */
+export function meta() {
+  metaAnswer ??= get("/api/meta").catch((err) => {
+    metaAnswer = null; // asked again next time
+    throw err;
+  });
+  return metaAnswer;
+}
+
 export function can(role) {
   const s = store.session;
   return Boolean(s) && ROLES.indexOf(s.role) >= ROLES.indexOf(role);

@@ -56,7 +56,7 @@ export async function render(main) {
     runs.forEach((run, i) => {
       const s = series[i];
       const ix = Object.fromEntries(s.columns.map((c, j) => [c, j]));
-      const kmh = (run.reproduction?.profile?.drive_wheel_radius_m ?? 0.286) * 3.6;
+      const kmh = run.reproduction.profile.drive_wheel_radius_m * 3.6;
       const col = (c, k = 1) => s.rows.map((r) => (r[ix[c]] === null ? null : r[ix[c]] * k));
       const t = col("t_s");
       const color = PALETTE[i % PALETTE.length];

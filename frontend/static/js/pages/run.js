@@ -26,7 +26,8 @@ const FIG_COLUMNS = SERIES.join(",");
 export async function render(main, [idText]) {
   const id = Number(idText);
   let run = await get(`/api/runs/${id}`);
-  const radiusM = run.reproduction?.profile?.drive_wheel_radius_m ?? 0.286;
+  // a run always comes with its profile, and a profile always has its wheel radius
+  const radiusM = run.reproduction.profile.drive_wheel_radius_m;
   const ui = skeleton(run);
   main.append(ui.root);
   let live = null;

@@ -6,16 +6,22 @@ import { field, h, mount, stateBadge, verdictBadge, when } from "../dom.js";
 import { benchParameters, CONTROLLERS, nameOptions, select } from "../controls.js";
 import { clearErrors, onSubmit, showErrors } from "../errors.js";
 import { navigate, params, setParams } from "../router.js";
-import { can } from "../store.js";
+import { can, meta } from "../store.js";
 
 const STATES = ["", "queued", "running", "completed", "aborted", "failed"];
+const PACE_NOTES = {
+  realtime: "500 Hz on the bench clock",
+  lockstep: "the 500 Hz loop over the bus, frame for frame, as fast as it goes",
+  fast: "the batch simulator, about 100 × real time",
+};
 
 export async function render(main) {
-  const [profiles, schedules, cycles, benches] = await Promise.all([
+  const [profiles, schedules, cycles, benches, { paces }] = await Promise.all([
     get("/api/profiles"),
     get("/api/schedules"),
     get("/api/cycles"),
     get("/api/benches"),
+    meta(),
   ]);
   const p = params();
   const filters = {
@@ -88,7 +94,7 @@ export async function render(main) {
     h("div", { class: "page-head" }, h("h1", {}, "Runs"), h("div", { class: "actions" }, compareButton)),
     filterForm,
     h("section", { class: "card" }, h("h2", {}, "History"), listEl),
-    can("operator") ? newRunForm(profiles, cycles, benches) : null,
+    can("operator") ? newRunForm(profiles, cycles, benches, paces) : null,
   );
   await load();
   if (location.hash === "#new-run") document.getElementById("new-run")?.scrollIntoView();
@@ -144,16 +150,15 @@ function renderList(el, runs, selected, compareButton) {
   );
 }
 
-function newRunForm(profiles, cycles, benches) {
+function newRunForm(profiles, cycles, benches, paces) {
   const profile = select(nameOptions(profiles), "20t", { name: "profile", id: "run-profile" });
   const cycle = select(cycles.map((c) => [c.name, `${c.name} (${c.duration_s} s)`]), "straight", { name: "cycle", id: "run-cycle" });
   const bench = select([["", "any free bench"], ...benches.map((b) => [b.name, `${b.name} (${b.state})`])], "", { name: "bench", id: "run-bench" });
   const params_ = benchParameters("combined");
   params_.control.id = "run-bench-parameters";
   const controller = select(CONTROLLERS, "speed-tracking", { name: "controller", id: "run-controller" });
-  const paceReal = h("input", { type: "radio", name: "pace", value: "realtime", id: "pace-realtime", checked: true });
-  const paceLockstep = h("input", { type: "radio", name: "pace", value: "lockstep", id: "pace-lockstep" });
-  const paceFast = h("input", { type: "radio", name: "pace", value: "fast", id: "pace-fast" });
+  // the first pace, realtime, is the server's default
+  const paceRadios = paces.map((pace, i) => h("input", { type: "radio", name: "pace", value: pace, id: `pace-${pace}`, checked: i === 0 }));
   const submit = h("button", { type: "submit" }, "Start run");
   const form = h(
     "form",
@@ -175,9 +180,7 @@ function newRunForm(profiles, cycles, benches) {
       h(
         "div",
         { class: "radio-row" },
-        h("label", { for: "pace-realtime" }, paceReal, "realtime (500 Hz on the bench clock)"),
-        h("label", { for: "pace-lockstep" }, paceLockstep, "lockstep (the 500 Hz loop over the bus, frame for frame, as fast as it goes)"),
-        h("label", { for: "pace-fast" }, paceFast, "fast (the batch simulator, about 100 × real time)"),
+        paceRadios.map((radio) => h("label", { for: radio.id }, radio, PACE_NOTES[radio.value] ? `${radio.value} (${PACE_NOTES[radio.value]})` : radio.value)),
       ),
     ),
     h("p", { class: "form-error", hidden: true }),
@@ -187,7 +190,7 @@ function newRunForm(profiles, cycles, benches) {
     const body = {
       profile: profile.value,
       cycle: cycle.value,
-      pace: paceFast.checked ? "fast" : paceLockstep.checked ? "lockstep" : "realtime",
+      pace: paceRadios.find((radio) => radio.checked).value,
       bench_parameters: params_.value(),
       controller: controller.value,
     };

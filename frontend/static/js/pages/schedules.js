@@ -6,17 +6,17 @@ import { duration, field, h, mount, toast } from "../dom.js";
 import { benchParameters, CONTROLLERS, METRICS, nameOptions, OPS, select } from "../controls.js";
 import { onSubmit, showErrors } from "../errors.js";
 import { params, setParams } from "../router.js";
-import { can } from "../store.js";
+import { can, meta } from "../store.js";
 import { campaignCard } from "./dashboard.js";
 
 const POLL_MS = 2000;
 
 export async function render(main) {
-  const [profiles, cycles, benches] = await Promise.all([get("/api/profiles"), get("/api/cycles"), get("/api/benches")]);
+  const [profiles, cycles, benches, { paces }] = await Promise.all([get("/api/profiles"), get("/api/cycles"), get("/api/benches"), meta()]);
   let schedules = await get("/api/schedules");
   const listEl = h("div", { class: "table-wrap" });
   const editorEl = h("div", {});
-  const ctx = { profiles, cycles, benches };
+  const ctx = { profiles, cycles, benches, paces };
   let current = null;
 
   const open = (schedule) => {
@@ -115,9 +115,8 @@ function scheduleView(schedule, ctx, onSaved) {
 
 function startPanel(schedule, ctx, onStarted) {
   const bench = select([["", "any free bench"], ...ctx.benches.map((b) => [b.name, `${b.name} (${b.state}${b.connected ? "" : ", not connected"})`])], "", { name: "bench" });
-  const real = h("input", { type: "radio", name: "start-pace", value: "realtime", id: "start-realtime", checked: true });
-  const lockstep = h("input", { type: "radio", name: "start-pace", value: "lockstep", id: "start-lockstep" });
-  const fast = h("input", { type: "radio", name: "start-pace", value: "fast", id: "start-fast" });
+  // the first pace, realtime, is the server's default
+  const paceRadios = ctx.paces.map((pace, i) => h("input", { type: "radio", name: "start-pace", value: pace, id: `start-${pace}`, checked: i === 0 }));
   const submit = h("button", { type: "submit", "data-testid": "start-schedule" }, "Start schedule");
   const result = h("p", { role: "status" });
   const picks = schedule.groups.map((g, i) =>
@@ -148,13 +147,13 @@ function startPanel(schedule, ctx, onStarted) {
     ),
     summary,
     h("div", { class: "fields" }, field("Bench", bench, { path: "bench" })),
-    h("fieldset", { "data-path": "pace" }, h("legend", {}, "Pace"), h("div", { class: "radio-row" }, h("label", { for: "start-realtime" }, real, "realtime"), h("label", { for: "start-lockstep" }, lockstep, "lockstep"), h("label", { for: "start-fast" }, fast, "fast"))),
+    h("fieldset", { "data-path": "pace" }, h("legend", {}, "Pace"), h("div", { class: "radio-row" }, paceRadios.map((radio) => h("label", { for: radio.id }, radio, radio.value)))),
     h("p", { class: "form-error", hidden: true }),
     h("div", { class: "actions" }, submit),
     result,
   );
   onSubmit(form, submit, async () => {
-    const body = { pace: fast.checked ? "fast" : lockstep.checked ? "lockstep" : "realtime" };
+    const body = { pace: paceRadios.find((radio) => radio.checked).value };
     if (bench.value) body.bench = bench.value;
     if (chosen().length !== schedule.groups.length) body.groups = picks.filter((p) => p.checked).map((p) => Number(p.value));
     const started = await post(`/api/schedules/${schedule.id}/start`, body);
