@@ -176,6 +176,7 @@ def test_run_keeps_the_profile_version_it_used(api: Api) -> None:
     got = api.get(f"/api/runs/{run['id']}").json()
     assert got["profile_version"] == 1
     assert got["reproduction"]["profile"]["mass_kg"] == 25000
+    assert got["reproduction"]["profile"]["drive_wheel_radius_m"] > 0  # the console's km/h
 
 
 def test_bad_profile_is_422_naming_the_field_and_changes_nothing(api: Api) -> None:
