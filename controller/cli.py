@@ -215,9 +215,9 @@ def cmd_controller(args: argparse.Namespace) -> int:
         return rt_cli.cmd_run(args)
     if args.action in ("stop", "estop"):
         return rt_cli.cmd_stop_file(args)
-    from controller import worker
+    from controller.worker.cli import run_controller
 
-    return int(worker.run_controller(args))
+    return int(run_controller(args))
 
 
 def cmd_validate_model(args: argparse.Namespace) -> int:

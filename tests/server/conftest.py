@@ -27,7 +27,7 @@ from sqlalchemy import create_engine, text
 from controller.data.builtin import load_cycle
 from controller.hw.interface import BenchBackend
 from controller.hw.sim_backend import SimBackend
-from controller.worker import Worker
+from controller.worker.session import Worker
 from server.auth import new_token
 from server.context import AppContext
 from server.db.base import transaction
