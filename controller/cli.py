@@ -169,7 +169,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_backend_arguments(ctl)
     ctl.add_argument("--server", help="campaign server websocket URL")
-    ctl.add_argument("--token", help="the bench's access token")
+    ctl.add_argument("--token", help="the bench's access token (default: $DDTV_TOKEN)")
     ctl.add_argument("--runs-dir", default="runs", help="where run directories are written")
     ctl.add_argument("--name", default=None, help="this bench's name for the server")
     actions = ctl.add_subparsers(dest="action", parser_class=_Parser)

@@ -11,8 +11,6 @@ import logging
 import os
 import signal
 import socket
-import sys
-from collections.abc import Sequence
 from pathlib import Path
 
 from websockets.exceptions import InvalidURI
@@ -20,7 +18,7 @@ from websockets.uri import parse_uri
 
 from controller.data.errors import InputError
 from controller.hw.interface import BenchBackend, open_backend
-from controller.rt.cli import add_backend_arguments, backend_options
+from controller.rt.cli import backend_options
 from controller.vocabulary import Pace
 from controller.worker.session import Worker
 from controller.worker.start import BackendFactory
@@ -29,17 +27,6 @@ log = logging.getLogger("ddtv.worker")
 
 EXIT_OK, EXIT_INPUT = 0, 2
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
-
-
-def add_controller_arguments(parser: argparse.ArgumentParser) -> None:
-    """The options of ``ddtv controller`` (serving a server)."""
-    add_backend_arguments(parser)
-    parser.add_argument("--server", help="campaign server websocket URL (ws:// or wss://)")
-    parser.add_argument("--token", help="the bench's access token (default: $DDTV_TOKEN)")
-    parser.add_argument("--runs-dir", default="runs", help="where run directories are written")
-    parser.add_argument(
-        "--name", default=None, help="this bench's name for the server (default: host name)"
-    )
 
 
 def _open_backend(args: argparse.Namespace, pace: str, log_path: Path | None) -> BenchBackend:
@@ -84,15 +71,3 @@ async def serve_until_signal(
     finally:
         for sig in STOP_SIGNALS:
             loop.remove_signal_handler(sig)
-
-
-def main_controller(argv: Sequence[str] | None = None) -> int:
-    """``ddtv controller`` on its own (exit 2 with one line on stderr for bad input)."""
-    parser = argparse.ArgumentParser(prog="ddtv controller")
-    add_controller_arguments(parser)
-    args = parser.parse_args(argv)
-    try:
-        return run_controller(args)
-    except InputError as err:
-        print(f"ddtv: error: {err}", file=sys.stderr)
-        return EXIT_INPUT

@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import argparse
 import asyncio
 import contextlib
 import os
@@ -14,8 +13,9 @@ import pytest
 from websockets.asyncio.server import serve
 
 from controller import protocol as p
+from controller.cli import build_parser
 from controller.data.errors import InputError
-from controller.worker.cli import add_controller_arguments, run_controller, serve_until_signal
+from controller.worker.cli import run_controller, serve_until_signal
 from controller.worker.session import Worker
 from tests.controller.worker.conftest import (
     SCENARIO_TIMEOUT_S,
@@ -61,16 +61,17 @@ def test_stopping_the_worker_estops_the_run_and_waits(tmp_path: Path, how: str) 
 
 
 def test_run_controller_checks_its_options(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    parser = argparse.ArgumentParser()
-    add_controller_arguments(parser)
+    parser = build_parser()  # the real ``ddtv controller`` options
     monkeypatch.delenv("DDTV_TOKEN", raising=False)
-    args = parser.parse_args(["--server", "ws://127.0.0.1:1/", "--runs-dir", str(tmp_path)])
+    args = parser.parse_args(
+        ["controller", "--server", "ws://127.0.0.1:1/", "--runs-dir", str(tmp_path)]
+    )
     assert args.bench == "sim"
     with pytest.raises(InputError, match="--token"):
         run_controller(args)
-    args = parser.parse_args(["--server", "http://x", "--token", "t"])
+    args = parser.parse_args(["controller", "--server", "http://x", "--token", "t"])
     with pytest.raises(InputError, match="--server"):
         run_controller(args)
-    args = parser.parse_args(["--token", "t"])
+    args = parser.parse_args(["controller", "--token", "t"])
     with pytest.raises(InputError, match="--server"):
         run_controller(args)
