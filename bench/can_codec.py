@@ -20,6 +20,8 @@ import timeit
 from collections.abc import Callable
 
 from controller.hw import codec
+from controller.hw.crc import CHECKSUM_BYTE, CHECKSUM_SIGNAL, crc8_j1850
+from controller.hw.dbc import FrameError, MessageLayout, load_database, message_layout
 
 REPEATS = 15
 CALLS = 100
@@ -37,7 +39,7 @@ def per_call_us(fn: Callable[[], object]) -> float:
     return min(timeit.repeat(fn, number=CALLS, repeat=REPEATS)) / CALLS * 1e6
 
 
-def sample_values(layout: codec.MessageLayout) -> dict[str, float | int]:
+def sample_values(layout: MessageLayout) -> dict[str, float | int]:
     """Mid-range values (not zero: all the bits of a frame in play) for every field."""
     values: dict[str, float | int] = {}
     for signal in layout.signals:
@@ -49,8 +51,8 @@ def sample_values(layout: codec.MessageLayout) -> dict[str, float | int]:
 
 
 def measure(name: str) -> dict[str, float]:
-    layout = codec.message_layout(name)
-    message = codec.load_database().get_message_by_name(name)
+    layout = message_layout(name)
+    message = load_database().get_message_by_name(name)
     values = sample_values(layout)
     positional = tuple(values.values())
     encoder, decoder = codec.encoder(name), codec.decoder(name)
@@ -58,16 +60,16 @@ def measure(name: str) -> dict[str, float]:
     ident = layout.frame_id
 
     if layout.has_checksum:
-        with_zero = {**values, codec.CHECKSUM_SIGNAL: 0}
+        with_zero = {**values, CHECKSUM_SIGNAL: 0}
 
         def cantools_encode() -> bytes:
             raw = message.encode(with_zero, scaling=True, padding=False, strict=True)
-            covered = raw[: codec.CHECKSUM_BYTE]
-            return covered + bytes((codec.crc8_j1850(covered),))
+            covered = raw[:CHECKSUM_BYTE]
+            return covered + bytes((crc8_j1850(covered),))
 
         def cantools_decode() -> object:
-            if data[codec.CHECKSUM_BYTE] != codec.crc8_j1850(data[: codec.CHECKSUM_BYTE]):
-                raise codec.FrameError("bad checksum")
+            if data[CHECKSUM_BYTE] != crc8_j1850(data[:CHECKSUM_BYTE]):
+                raise FrameError("bad checksum")
             return message.decode(data, decode_choices=False, scaling=True)
     else:
 
@@ -99,7 +101,7 @@ def main() -> None:
     )
     print(header)
     results: dict[str, dict[str, float]] = {}
-    for message in codec.load_database().messages:
+    for message in load_database().messages:
         r = results[message.name] = measure(message.name)
         print(
             f"{message.name:<16} {r['enc_cantools']:>16.2f} {r['enc_compiled']:>9.2f}"

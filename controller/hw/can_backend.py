@@ -21,6 +21,9 @@ import can
 
 from controller.data.signals import DEMAND_ZERO
 from controller.hw import codec
+from controller.hw.busload import BUS_LOAD_WARNING, bus_load
+from controller.hw.counter import AliveCounter
+from controller.hw.dbc import FrameError, frame_id, signal_scale
 from controller.hw.interface import (
     COUNTER_MOD,
     DRIVE_OFF,
@@ -212,8 +215,8 @@ class CanBackend(BenchBackend):
         self._last_returned_ns = 0
         self._sent_ns: dict[int, int] = {}
         self._rtt_ns: int | None = None
-        self._alive = codec.AliveCounter.for_signal("Heartbeat_Ctrl", "AliveCounter")
-        self._estop_counter = codec.AliveCounter.for_signal("BenchEStop", "Counter")
+        self._alive = AliveCounter.for_signal("Heartbeat_Ctrl", "AliveCounter")
+        self._estop_counter = AliveCounter.for_signal("BenchEStop", "Counter")
         self.rx_errors = 0
 
     # --- BenchBackend ---------------------------------------------------------------------
@@ -221,33 +224,33 @@ class CanBackend(BenchBackend):
     @property
     def resolution(self) -> tuple[float, float, float, float]:
         return (
-            codec.signal_scale("TorqueSensor_L", "Torque"),
-            codec.signal_scale("SpeedSensor_L", "Speed"),
-            codec.signal_scale("DynoTorqueCmd_L", "TorqueCmd"),
-            codec.signal_scale("DriverDemand_L", "DemandValue"),
+            signal_scale("TorqueSensor_L", "Torque"),
+            signal_scale("SpeedSensor_L", "Speed"),
+            signal_scale("DynoTorqueCmd_L", "TorqueCmd"),
+            signal_scale("DriverDemand_L", "DemandValue"),
         )
 
     def capabilities(self) -> dict[str, Any]:
-        load = codec.bus_load(self.bitrate)
+        load = bus_load(self.bitrate)
         return {
             "backend": self.name,
             "interface": self.config.get("interface"),
             "channel": self.config.get("channel"),
             "bitrate_bps": self.bitrate,
             "bus_load": load,
-            "bus_load_warning": load > codec.BUS_LOAD_WARNING,
+            "bus_load_warning": load > BUS_LOAD_WARNING,
             "paces": [str(p) for p in self.paces],
             "sides": 2,
         }
 
     def open(self, setup: RunSetup) -> Readings:
-        load = codec.bus_load(self.bitrate)
-        if load > codec.BUS_LOAD_WARNING:
+        load = bus_load(self.bitrate)
+        if load > BUS_LOAD_WARNING:
             log.warning(
                 "bus load %.0f %% at %d bit/s is above %.0f %%",
                 100 * load,
                 self.bitrate,
-                100 * codec.BUS_LOAD_WARNING,
+                100 * BUS_LOAD_WARNING,
             )
         self.bus = self._make_bus()
         if self.log_path is not None and self.frame_sink is None:
@@ -310,7 +313,7 @@ class CanBackend(BenchBackend):
         """On a bus of its own: e-stop, zero demand and torque off every 2 ms until both
         drives report off at rest (``DriveFeedback``), or ``timeout_s`` passes."""
         bus = self._make_bus()
-        estop = codec.AliveCounter.for_signal("BenchEStop", "Counter")
+        estop = AliveCounter.for_signal("BenchEStop", "Counter")
         status = [-1, -1]
         speed = [float("inf"), float("inf")]
         deadline = time.monotonic() + timeout_s
@@ -336,7 +339,7 @@ class CanBackend(BenchBackend):
                 for name, signals in frames:
                     bus.send(
                         can.Message(
-                            arbitration_id=codec.frame_id(name),
+                            arbitration_id=frame_id(name),
                             is_extended_id=False,
                             data=codec.encode(name, signals),
                         )
@@ -349,7 +352,7 @@ class CanBackend(BenchBackend):
                         break
                     try:
                         name, sig = codec.decode(msg.arbitration_id, bytes(msg.data))
-                    except codec.FrameError:
+                    except FrameError:
                         continue
                     if name.startswith("DriveFeedback_"):
                         i = SIDES.index(name[-1])
@@ -441,13 +444,13 @@ class CanBackend(BenchBackend):
         if receiver is None:  # not read here; still an error if no valid frame of the DBC
             try:
                 codec.decode(fid, data)
-            except codec.FrameError:
+            except FrameError:
                 self.rx_errors += 1
             return
         kind, side, decoder = receiver
         try:
             values = decoder.decode(data)
-        except codec.FrameError:  # wrong DLC or bad checksum
+        except FrameError:  # wrong DLC or bad checksum
             self.rx_errors += 1
             return
         now = time.perf_counter_ns()

@@ -41,6 +41,8 @@ from controller.clock.sched import try_realtime
 from controller.data.signals import DEMAND_ZERO, quantise
 from controller.hw import codec
 from controller.hw.can_backend import FramePort
+from controller.hw.counter import AliveCounter
+from controller.hw.dbc import FrameError
 from controller.hw.interface import (
     COUNTER_MOD,
     DRIVE_OFF,
@@ -215,7 +217,7 @@ class SimBench:
         self._orphaned_at: float | None = None
         self._pending_demand: dict[int, tuple[int, float, int]] = {}
         self._pending_cmd: dict[int, tuple[float, int, int]] = {}
-        self._alive = codec.AliveCounter.for_signal("Heartbeat_Bench", "AliveCounter")
+        self._alive = AliveCounter.for_signal("Heartbeat_Bench", "AliveCounter")
         self._out: list[tuple[int, bytes]] = []
         self.port = FramePort(bus)
         self._priority = (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)
@@ -324,7 +326,7 @@ class SimBench:
         kind, side, decoder = receiver
         try:
             values = decoder.decode(data)
-        except codec.FrameError:
+        except FrameError:
             return  # an invalid frame is no command (the watchdog keeps counting)
         if kind == _DEMAND:
             mode, value, counter = values
