@@ -20,18 +20,20 @@ up to the kill. If the simulated bench's process dies, the loop sees its feedbac
 e-stops; its drives are without power, which is their safe state.
 
 Pace ``fast`` runs the batch simulator here instead (the same compiled step and plant as
-``ddtv simulate``), then the same controlled stop to rest: the same run directory and
-telemetry, about a hundred times faster than real time. ``lockstep`` is the loop's process
-stepping with the simulated bench over the bus, frame for frame.
+``ddtv simulate``), then the same controlled stop to rest (:mod:`controller.rt.fast`): the
+same run directory and telemetry, about a hundred times faster than real time. ``lockstep``
+is the loop's process stepping with the simulated bench over the bus, frame for frame.
+
+What moves the run between phases is :mod:`controller.rt.phases`: the loop decides, and this
+process follows what the loop tells it, except when the loop cannot tell (its process died)
+and at pace fast. The run's CAN log is written by :mod:`controller.rt.canlog`.
 """
 
 from __future__ import annotations
 
-import contextlib
 import json
 import logging
 import math
-import signal
 import threading
 import time
 from collections.abc import Callable
@@ -41,7 +43,6 @@ from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
 
-import can
 import numpy as np
 import numpy.typing as npt
 
@@ -53,25 +54,20 @@ from controller.data.bench import BenchConfig
 from controller.data.cycle import Cycle
 from controller.data.profile import VehicleProfile
 from controller.data.rundata import COL, RUN_COLUMNS, RUN_FILE_COLUMNS
-from controller.data.signals import DEMAND_ZERO, R_COMMAND, quantise
-from controller.hw.interface import DRIVE_OFF, DRIVE_RUNNING, BenchBackend, Readings, RunSetup
+from controller.data.signals import R_COMMAND
+from controller.hw.interface import BenchBackend, RunSetup
 from controller.jsonsafe import json_safe
-from controller.physics.plant import DYNO_TORQUE
 from controller.procs import process_context
-from controller.rt.loop import (
-    RING_COLUMNS,
-    SETTLE_TICKS,
-    STATE_CODE,
-    LoopResult,
-    run_file_row,
-)
+from controller.rt.canlog import CanLogWriter
+from controller.rt.fast import FAST_BLOCK_ROWS, bench_rows, stop_to_rest
+from controller.rt.loop import RING_COLUMNS, LoopResult
 from controller.rt.loop_process import LoopJob, loop_main, run_job
+from controller.rt.phases import Trigger, end_status, transition
 from controller.rt.recorder import Recorder
 from controller.rt.ring import FrameRing, RowRing
-from controller.rt.safety import stop_command
 from controller.rt.stats import LoopStats
 from controller.sim.run import BatchSimulator, start_state
-from controller.vocabulary import EndStatus, Pace, Phase, Reason, RunStateCode
+from controller.vocabulary import Pace, Phase, Reason
 
 log = logging.getLogger("ddtv.rt")
 
@@ -80,8 +76,6 @@ FloatArray = npt.NDArray[np.float64]
 BLOCK_TICKS = 25
 """Rows handed to the recorder at a time, at most: 50 ms at 500 Hz, so telemetry (and the
 console's live plots) get 20 updates a second."""
-FAST_BLOCK_ROWS = 500
-"""Pace fast: rows per block (1 s of the run; a block is a telemetry batch)."""
 RING_SECONDS = 60.0
 """The row ring holds this much of the run (s): the loop stops the run at 3/4 of it."""
 FRAME_RING_FRAMES = 1 << 18
@@ -89,9 +83,13 @@ FRAME_RING_FRAMES = 1 << 18
 READER_PERIOD_S = 0.01
 """How often the worker looks at the ring, the pipe and its children."""
 LOOP_START_TIMEOUT_S = 30.0
+"""The loop's process has this long (s) to open the bench and say it is ready."""
+LOOP_JOIN_TIMEOUT_S = 10.0
+"""At the end of a run, how long (s) the loop's process (or thread) has to exit."""
 SAFE_STATE_TIMEOUT_S = 30.0
-"""The survivor's stop path gives the drives this long to report off at rest."""
+"""The survivor's stop path gives the drives this long (s) to report off at rest."""
 CONTROL_FILE_PERIOD_S = 0.05
+"""How often (s) the run directory is looked at for the command line's stop and e-stop."""
 
 STOP_FILE, ESTOP_FILE = "STOP", "ESTOP"
 ABORT_REASONS = tuple(str(r) for r in Reason)
@@ -173,7 +171,7 @@ class RunEngine:
         self.startup_s: float | None = None
         """Seconds from the start of :meth:`run` to the loop's first tick."""
         self._lock = threading.Lock()
-        self._requests: list[tuple[str, str, str]] = []
+        self._requests: list[tuple[Trigger, Reason, str]] = []
         self.phase = Phase.RUNNING
         self.reason: str | None = None
         self.detail = ""
@@ -183,15 +181,19 @@ class RunEngine:
 
     # --- requests ---------------------------------------------------------------------
 
-    def request_stop(self, reason: str = "operator", detail: str = "operator stop") -> None:
+    def request_stop(
+        self, reason: Reason | str = Reason.OPERATOR, detail: str = "operator stop"
+    ) -> None:
         with self._lock:
-            self._requests.append(("stop", str(Reason(reason)), detail))
+            self._requests.append((Trigger.STOP, Reason(reason), detail))
 
-    def request_estop(self, reason: str = "e-stop", detail: str = "emergency stop") -> None:
+    def request_estop(
+        self, reason: Reason | str = Reason.ESTOP, detail: str = "emergency stop"
+    ) -> None:
         with self._lock:
-            self._requests.append(("estop", str(Reason(reason)), detail))
+            self._requests.append((Trigger.ESTOP, Reason(reason), detail))
 
-    def _take_requests(self) -> list[tuple[str, str, str]]:
+    def _take_requests(self) -> list[tuple[Trigger, Reason, str]]:
         with self._lock:
             requests, self._requests = self._requests, []
         return requests
@@ -213,7 +215,7 @@ class RunEngine:
         for name in (STOP_FILE, ESTOP_FILE):
             (self.out_dir / name).unlink(missing_ok=True)
         setup = self._setup()
-        self._write_meta("running", None)
+        self._write_meta(Phase.RUNNING, None)
         recorder = Recorder(
             self.out_dir / "run.csv", self.profile, self.bench, self.load, self.on_rows
         )
@@ -229,7 +231,7 @@ class RunEngine:
         finally:
             recorder.finish()
             self.stats.write_json(self.out_dir / "loop_stats.json")
-        status = EndStatus.COMPLETED if self.reason is None else EndStatus.ABORTED
+        status = end_status(self.reason)
         if failed is not None:
             log.error("the loop failed: %s", failed)
         summary = {
@@ -270,7 +272,7 @@ class RunEngine:
         ring = RowRing.create(capacity, len(RING_COLUMNS))
         log_path = self.backend.log_path
         frames = FrameRing.create(FRAME_RING_FRAMES) if log_path is not None else None
-        can_log = _CanLogWriter(frames, log_path) if frames and log_path else None
+        can_log = CanLogWriter(frames, log_path) if frames and log_path else None
         ctx = process_context()
         ours, theirs = ctx.Pipe()
         job = LoopJob(
@@ -309,12 +311,11 @@ class RunEngine:
             result, failure = self._supervise(proc, ours, ring, recorder, t0)
         finally:
             if proc is not None:
-                proc.join(timeout=10)
+                proc.join(timeout=LOOP_JOIN_TIMEOUT_S)
             self._drain(ring, recorder, final=True)
             if result is None and self._ready:
                 # the loop's process died: the survivors bring the bench to its safe state
-                how = _death(proc)
-                self._fail(Reason.FAULT, f"the loop's process died ({how})")
+                self._fail(Trigger.LOOP_DIED, f"the loop's process died ({_death(proc)})")
                 safe = self.backend.bring_to_safe_state(SAFE_STATE_TIMEOUT_S)
                 self.detail += (
                     "; bench brought to its safe state by the worker"
@@ -346,15 +347,15 @@ class RunEngine:
         next_files = 0.0
         while True:
             self._drain(ring, recorder)
-            for kind, reason, detail in self._take_requests():
-                _send(conn, (kind, reason, detail))
+            for trigger, reason, detail in self._take_requests():
+                _send(conn, (str(trigger), str(reason), detail))
             now = time.monotonic()
             if now >= next_files:
                 next_files = now + CONTROL_FILE_PERIOD_S
                 self._check_control_files()
             if not lost_said and (lost := self.backend.bench_lost()) is not None:
                 lost_said = True
-                _send(conn, ("bench-lost", str(Reason.FAULT), lost))
+                _send(conn, (str(Trigger.BENCH_LOST), str(Reason.FAULT), lost))
             try:
                 message = conn.recv() if conn.poll(READER_PERIOD_S) else None
             except (EOFError, OSError):
@@ -401,12 +402,7 @@ class RunEngine:
         n_file = len(RUN_FILE_COLUMNS)
         while ring.available >= BLOCK_TICKS or (final and ring.available):
             rows = ring.take(BLOCK_TICKS)
-            for t in rows[:, n_file:]:
-                if math.isfinite(t[0]):
-                    rtt = None if math.isnan(t[2]) else int(t[2])
-                    self.stats.record(
-                        int(t[0]), int(t[1]), rtt, overrun=bool(t[3]), skipped=int(t[4])
-                    )
+            self.stats.record_timing(rows[:, n_file:])
             self.k = int(rows[-1, len(RUN_COLUMNS)]) + 1
             recorder.put(np.ascontiguousarray(rows[:, :n_file]))
 
@@ -414,10 +410,10 @@ class RunEngine:
         """``ddtv controller stop|estop DIR`` leaves a file in the run directory."""
         if (self.out_dir / ESTOP_FILE).exists():
             (self.out_dir / ESTOP_FILE).unlink(missing_ok=True)
-            self.request_estop("e-stop", "e-stop from the command line")
+            self.request_estop(Reason.ESTOP, "e-stop from the command line")
         elif (self.out_dir / STOP_FILE).exists():
             (self.out_dir / STOP_FILE).unlink(missing_ok=True)
-            self.request_stop("operator", "stop from the command line")
+            self.request_stop(Reason.OPERATOR, "stop from the command line")
 
     def _enter(
         self, phase: Phase, reason: Reason | None, detail: str, k: int | None = None
@@ -432,9 +428,18 @@ class RunEngine:
         data = {"phase": str(phase), "reason": str(reason) if reason else None, "detail": detail}
         self._event("state", data if k is None else {**data, "k": k})
 
-    def _fail(self, reason: Reason, detail: str) -> None:
+    def _on(self, trigger: Trigger, reason: Reason | None, detail: str) -> None:
+        """This process's own decision (:func:`~controller.rt.phases.transition`): the loop
+        cannot tell (its process died), or there is no loop (pace fast)."""
+        step = transition(self.phase, trigger)
+        if step.phase is not None:
+            self._enter(step.phase, reason, detail)
+        elif step.keeps_reason and reason is not None and self.reason is None:
+            self.reason = str(reason)
+
+    def _fail(self, trigger: Trigger, detail: str) -> None:
         log.error("%s", detail)
-        self._enter(Phase.ESTOP, reason, detail)
+        self._on(trigger, Reason.FAULT, detail)
 
     def _event(self, kind: str, data: dict[str, Any]) -> None:
         if self.on_event is not None:
@@ -456,95 +461,39 @@ class RunEngine:
             resolution=self.backend.resolution,
         )
         self.startup_s = time.perf_counter() - t0
-        n_run = len(RUN_COLUMNS)
         omega_ref = math.nan
         estop = False
         while sim.running:
-            for kind, reason, detail in self._take_requests():
-                estop = estop or kind == "estop"
+            for trigger, reason, detail in self._take_requests():
+                estop = estop or trigger == Trigger.ESTOP
                 if self.reason is None:  # the first request decides
-                    phase = Phase.ESTOP if kind == "estop" else Phase.STOPPING
-                    self._enter(phase, Reason(reason), detail)
+                    self._on(trigger, reason, detail)
             self._check_control_files()
             if self.reason is not None:
                 break
             raw = sim.raw_rows()
             if raw.shape[0] == 0:
                 break
-            # as a bench reports them: the sensors' readings are the speeds and torques
-            for side in "lr":
-                raw[:, COL[f"omega_act_{side}_rad_s"]] = raw[:, COL[f"omega_meas_{side}_rad_s"]]
-                raw[:, COL[f"T_d_{side}_Nm"]] = raw[:, COL[f"T_d_meas_{side}_Nm"]]
-            rows = np.empty((raw.shape[0], len(RUN_FILE_COLUMNS)))
-            rows[:, :n_run] = raw
-            rows[:, n_run] = np.arange(self.k, self.k + raw.shape[0])
-            rows[:, n_run + 1] = RunStateCode.RUNNING
-            rows[:, n_run + 2 :] = DRIVE_RUNNING
+            rows = bench_rows(raw, self.k)
             omega_ref = float(raw[-1, COL["omega_ref_rad_s"]])
             for start in range(0, rows.shape[0], FAST_BLOCK_ROWS):  # one batch a second
                 block = rows[start : start + FAST_BLOCK_ROWS]
                 self.k += block.shape[0]
                 recorder.put(block)
         if sim.unstable:
-            self._fail(Reason.FAULT, f"unstable at {self.k * self.h:.3f} s")
+            self._fail(Trigger.UNSTABLE, f"unstable at {self.k * self.h:.3f} s")
         elif self.reason is None:
-            self._enter(Phase.STOPPING, None, "cycle complete")
-        return self._fast_stop(sim, recorder, omega_ref, estop)
-
-    def _fast_stop(
-        self, sim: BatchSimulator, recorder: Recorder, omega_ref: float, estop: bool
-    ) -> bool:
-        """Brake both simulated shafts to rest (the loop's controlled stop), settle with
-        torque off, end in the safe state; rows as the loop would record them."""
-        hw = sim.hardware
-        mode = np.full(2, DEMAND_ZERO, dtype=np.int64)
-        value = np.zeros(2)
-        step = self.backend.resolution[R_COMMAND]
-        last_slope = float(self.cycle.slope_deg[-1])
-        state = RunStateCode.ESTOP if estop else RunStateCode.STOPPING
-        limit = round(self.bench.safety.stop_timeout_s / self.h)
-        settle = -1
-        block: list[tuple[float, ...]] = []
-        k = self.k
-        safe = False
-        for _ in range(limit):
-            seen = hw.sense(k, mode, value)
-            r = Readings(
-                counter=0,
-                torque_nm=(float(seen[0]), float(seen[1])),
-                speed_rad_s=(float(seen[2]), float(seen[3])),
-            )
-            if settle < 0:
-                cmd, at_rest = stop_command(r, self.bench)
-                if at_rest:
-                    settle = 0
-            if settle >= 0:
-                cmd = (0.0, 0.0)
-                settle += 1
-            cmd = (quantise(cmd[0], step), quantise(cmd[1], step))
-            done = settle >= SETTLE_TICKS
-            off = settle >= 0
-            reported = r._replace(
-                drive_torque_nm=(float(hw.x[0, DYNO_TORQUE]), float(hw.x[1, DYNO_TORQUE])),
-                drive_status=(DRIVE_OFF, DRIVE_OFF) if off else (DRIVE_RUNNING, DRIVE_RUNNING),
-            )
-            row_state = STATE_CODE[Phase.SAFE] if done else state
-            block.append(
-                run_file_row(
-                    k, k * self.h, last_slope, math.nan, omega_ref, reported, cmd, row_state
-                )
-            )
-            hw.actuate(k, cmd[0], cmd[1])
-            k += 1
-            if len(block) >= FAST_BLOCK_ROWS or done:
-                recorder.put(np.array(block))
-                block.clear()
-            if done:
-                safe = True
-                break
-        if block:
-            recorder.put(np.array(block))
-        self.k = k
+            self._on(Trigger.CYCLE_END, None, "cycle complete")
+        self.k, safe = stop_to_rest(
+            sim,
+            self.bench,
+            self.backend.resolution[R_COMMAND],
+            self.k,
+            float(self.cycle.slope_deg[-1]),
+            omega_ref,
+            estop,
+            recorder.put,
+        )
         if safe:
             self.phase = Phase.SAFE
         else:
@@ -598,57 +547,3 @@ def _death(proc: Any) -> str:
     if code is None:
         return "no result"
     return f"killed by signal {-code}" if code < 0 else f"exit status {code}"
-
-
-class _CanLogWriter:
-    """Writes the run's CAN log (``.blf``, ``.asc``, ...) from the loop's frame ring, in a
-    process of its own (a few thousand frames a second through python-can's writers is a
-    quarter of a core here; in the worker's interpreter it would hold up the telemetry)."""
-
-    def __init__(self, frames: FrameRing, path: Path) -> None:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        self.frames = frames
-        ctx = process_context()
-        self._conn, theirs = ctx.Pipe()
-        self._proc = ctx.Process(
-            target=write_can_log, args=(str(frames.path), str(path), theirs), name="ddtv-can-log"
-        )
-        self._proc.daemon = True
-        self._proc.start()
-        theirs.close()
-
-    def close(self) -> None:
-        with contextlib.suppress(OSError):
-            self._conn.send("finish")
-        self._proc.join(timeout=60)
-        if self._proc.is_alive():
-            self._proc.terminate()
-        self._conn.close()
-        if self.frames.lost:
-            log.warning("CAN log: %d frames lost (frame ring full)", self.frames.lost)
-
-
-def write_can_log(frames_path: str, log_path: str, conn: Connection) -> None:
-    """The CAN log writer's process: frames from the ring into the log file, until told to
-    finish (then what is left, and the file closed)."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    frames = FrameRing.attach(frames_path)
-    writer = can.Logger(log_path)
-    try:
-        while True:
-            finishing = conn.poll(0.05)
-            for ts, fid, data, received in frames.take():
-                writer.on_message_received(
-                    can.Message(
-                        timestamp=ts,
-                        arbitration_id=fid,
-                        is_extended_id=False,
-                        data=data,
-                        is_rx=received,
-                    )
-                )
-            if finishing:
-                return
-    finally:
-        writer.stop()
-        frames.close()

@@ -17,7 +17,8 @@ the worker's, in another process, reading the ring. Requests (stop, e-stop) and 
 Phases: ``running`` -> ``stopping`` (controlled stop: brake at the bench's
 ``safety.stop_deceleration_rad_s2``) or ``estop`` (``BenchEStop``: every drive brakes its
 shaft with its own speed loop) -> ``settling`` (torque off at rest for 50 ms, drives
-confirming off) -> ``safe``.
+confirming off) -> ``safe``. What moves a run between them, and what each phase commands,
+is :mod:`controller.rt.phases`.
 """
 
 from __future__ import annotations
@@ -42,14 +43,16 @@ from controller.data.rundata import RUN_COLUMNS, RUN_FILE_COLUMNS
 from controller.data.signals import DEMAND_SPEED, DEMAND_TORQUE, DEMAND_ZERO, R_COMMAND, quantise
 from controller.hw.interface import DRIVE_OFF, BenchBackend, Readings
 from controller.rt.limits import Violation
+from controller.rt.phases import ACTION, STATE_CODE, Action, Trigger, transition
 from controller.rt.ring import RowRing
 from controller.rt.safety import LimitChecker, drives_at_rest, stop_command
-from controller.rt.stats import OverrunBurst
+from controller.rt.stats import TIMING_COLUMNS, OverrunBurst
 from controller.vocabulary import Pace, Phase, Reason, RunStateCode
 
 log = logging.getLogger("ddtv.rt")
 
 HEARTBEAT_TICKS = 5
+"""The controller's heartbeat goes out every this many ticks (10 ms)."""
 ESTOP_TIMEOUT_S = 30.0
 """An e-stop whose drives have not confirmed rest within this has not reached the safe state."""
 SETTLE_TICKS = 25
@@ -59,23 +62,19 @@ LOCKSTEP_FEEDBACK_TIMEOUT_S = 2.0
 the bus's: a lockstep run has no clock to keep)."""
 LOCKSTEP_ESTOP_WAIT_S = 0.005
 """Lockstep, in an e-stop: the sensors may be silent; wait this long for them per sample."""
+SHUTDOWN_READ_WAIT_S = 0.002
+"""The emergency shutdown waits this long per sample for the sensors (one tick's worth)."""
+LOCKSTEP_SHUTDOWN_READ_WAIT_S = 0.02
+"""Lockstep's emergency shutdown: the simulated bench steps only when asked; wait longer."""
 RING_STOP_FILL = 0.75
 """Ring this full (the worker's reader is behind or dead): controlled stop, before any loss."""
 RING_CHECK_TICKS = 25
+"""How often (ticks: 50 ms) the loop looks at the row ring's fill."""
 ALARM_MEMORY = 20
 """An alarm repeats only when none of the last 20 alarms had its quantity and level."""
 
-STATE_CODE = {
-    Phase.RUNNING: RunStateCode.RUNNING,
-    Phase.STOPPING: RunStateCode.STOPPING,
-    Phase.ESTOP: RunStateCode.ESTOP,
-    Phase.SETTLING: RunStateCode.STOPPING,
-    Phase.SAFE: RunStateCode.IDLE,
-}
-
-TIMING_COLUMNS = ("period_error_ns", "compute_ns", "can_rtt_ns", "overrun", "skipped")
-"""What the ring carries after the run-file columns: the tick's timing (LoopStats input)."""
 RING_COLUMNS = (*RUN_FILE_COLUMNS, *TIMING_COLUMNS)
+"""A ring row: the run file's columns, then the tick's timing (the worker's LoopStats)."""
 _N_RUN = len(RUN_COLUMNS)
 _N_FILE = len(RUN_FILE_COLUMNS)
 
@@ -203,25 +202,21 @@ class ControlLoop:
         if ControlLoop.pending_signal is not None:
             _, reason, detail = ControlLoop.pending_signal
             ControlLoop.pending_signal = None
-            self._set(Phase.ESTOP, Reason(reason), detail)
+            self._on(Trigger.ESTOP, Reason(reason), detail)
         conn = self.conn
         if conn is None or not self._poller.poll(0):
             return  # one poll(2) a tick (Connection.poll builds a selector each call)
         try:
             while conn.poll():
                 kind, reason, detail = conn.recv()
-                if kind == "estop":
-                    self._set(Phase.ESTOP, Reason(reason), detail)
-                elif kind == "stop":
-                    if self.phase == Phase.RUNNING:
-                        self._set(Phase.STOPPING, Reason(reason), detail)
-                elif kind == "bench-lost":
+                trigger = Trigger(kind)
+                if trigger == Trigger.BENCH_LOST:
                     self.bench_gone = True
-                    self._set(Phase.ESTOP, Reason.FAULT, detail)
+                self._on(trigger, Reason(reason), detail)
         except (EOFError, OSError):
             # the worker is gone: nobody records this run any more; bring the bench down
             self.conn = None
-            self._set(Phase.ESTOP, Reason.FAULT, "the worker's process is gone")
+            self._on(Trigger.WORKER_GONE, Reason.FAULT, "the worker's process is gone")
 
     def _event(self, kind: str, data: dict[str, Any]) -> None:
         if self.conn is not None:
@@ -230,23 +225,21 @@ class ControlLoop:
             except (OSError, ValueError):
                 self.conn = None
 
-    def _set(self, phase: Phase, reason: Reason | None, detail: str) -> None:
-        if self.phase in (Phase.SAFE, Phase.SETTLING) or (
-            phase == Phase.ESTOP and self.phase == Phase.ESTOP
-        ):
-            if reason is not None and self.reason is None:
-                self.reason = reason  # at rest with torque off already: the safe state
+    def _on(self, trigger: Trigger, reason: Reason | None, detail: str) -> None:
+        """What ``trigger`` does to the run (:func:`~controller.rt.phases.transition`): a
+        new phase, told to the worker, or only the run's reason (the first one stays)."""
+        step = transition(self.phase, trigger)
+        if step.keeps_reason and reason is not None and self.reason is None:
+            self.reason = reason
+        if step.phase is None:
             return
-        if phase == Phase.ESTOP or self.phase == Phase.RUNNING:
-            log.warning("%s at sample %d: %s", phase, self.k, detail)
-            self.phase = phase
-            if reason is not None and self.reason is None:
-                self.reason = reason
-            self.detail = detail if not self.detail else f"{self.detail}; {detail}"
-            self._event(
-                "state",
-                {"phase": str(phase), "reason": str(reason) if reason else None, "detail": detail},
-            )
+        log.warning("%s at sample %d: %s", step.phase, self.k, detail)
+        self.phase = step.phase
+        self.detail = detail if not self.detail else f"{self.detail}; {detail}"
+        self._event(
+            "state",
+            {"phase": str(step.phase), "reason": str(reason) if reason else None, "detail": detail},
+        )
 
     def _alarm(self, v: Violation) -> None:
         key = (v.quantity, v.level)
@@ -292,11 +285,11 @@ class ControlLoop:
             t_work = time.perf_counter_ns()
             k = self.k
             self._take_requests()
-            if self.phase == Phase.RUNNING and k >= n:
-                self._set(Phase.STOPPING, None, "cycle complete")
+            if k == n:
+                self._on(Trigger.CYCLE_END, None, "cycle complete")
             running = self.phase == Phase.RUNNING
             kk = min(k, n - 1)
-            controlling = self.phase in (Phase.RUNNING, Phase.STOPPING)
+            controlling = ACTION[self.phase] in (Action.CONTROL, Action.CONTROLLED_STOP)
             wait = 0.0
             if lockstep:  # in an e-stop the sensors may be silent
                 wait = feedback_timeout if controlling else LOCKSTEP_ESTOP_WAIT_S
@@ -307,8 +300,8 @@ class ControlLoop:
                 latest = readings
             else:
                 if controlling and (now - last_fresh) / 1e9 >= feedback_timeout:
-                    self._set(
-                        Phase.ESTOP,
+                    self._on(
+                        Trigger.FEEDBACK_LOST,
                         Reason.FAULT,
                         f"lost CAN feedback: no sensor frame for {(now - last_fresh) / 1e6:.0f} ms",
                     )
@@ -318,7 +311,8 @@ class ControlLoop:
             dt = self.h if lockstep else tick.elapsed_s
             enable = True
             cmd: tuple[float, float]
-            if self.phase == Phase.RUNNING and latest is not None:
+            action = ACTION[self.phase]
+            if action == Action.CONTROL and latest is not None:
                 cmd = controller_step(
                     cs,
                     self.cp,
@@ -329,7 +323,7 @@ class ControlLoop:
                     slope_k,
                     dt,
                 )
-            elif self.phase == Phase.STOPPING and latest is not None:
+            elif action == Action.CONTROLLED_STOP and latest is not None:
                 if stop_started is None:
                     stop_started = time.monotonic()
                 cmd, at_rest = stop_command(latest, self.bench)
@@ -337,7 +331,11 @@ class ControlLoop:
                     cmd, enable = (0.0, 0.0), False
                     self.phase, settle = Phase.SETTLING, 0
                 elif time.monotonic() - stop_started > safety.stop_timeout_s:
-                    self._set(Phase.ESTOP, self.reason or Reason.FAULT, "controlled stop timed out")
+                    self._on(
+                        Trigger.STOP_TIMEOUT,
+                        self.reason or Reason.FAULT,
+                        "controlled stop timed out",
+                    )
             else:
                 cmd, enable = (0.0, 0.0), False
             if self.phase == Phase.ESTOP:
@@ -364,7 +362,7 @@ class ControlLoop:
                     self.phase = Phase.SAFE
             if latest is not None:
                 self._limits(latest, cmd, omega_ref, dt)
-            estop = self.phase == Phase.ESTOP
+            estop = ACTION[self.phase] == Action.ESTOP
             if estop:  # the e-stop frame first: the drives brake
                 cmd, enable = (0.0, 0.0), False
             cmd = (quantise(cmd[0], self._step), quantise(cmd[1], self._step))
@@ -383,8 +381,8 @@ class ControlLoop:
             self._prev_cmd = cmd
             self._fill_row(k, latest, omega_ref, cmd, running and self.phase == Phase.RUNNING)
             if k % RING_CHECK_TICKS == 0 and self.ring.fill() >= RING_STOP_FILL:
-                self._set(
-                    Phase.STOPPING,
+                self._on(
+                    Trigger.RING_NEAR_FULL,
                     Reason.FAULT,
                     "the row ring is about to overflow (the worker's reader is behind)",
                 )
@@ -395,8 +393,8 @@ class ControlLoop:
             row[_N_FILE + 4] = tick.skipped
             row[_N_FILE + 1] = time.perf_counter_ns() - t_work
             self.ring.push(row)
-            if self.burst.update(tick.overrun) and self.phase == Phase.RUNNING:
-                self._set(Phase.STOPPING, Reason.FAULT, "loop overrun burst")
+            if self.burst.update(tick.overrun):
+                self._on(Trigger.OVERRUN_BURST, Reason.FAULT, "loop overrun burst")
             self.k += 1
         return self.result()
 
@@ -414,7 +412,7 @@ class ControlLoop:
 
     def abort(self, err: Exception) -> LoopResult:
         """After an exception in the loop: the emergency stop, keeping the data."""
-        self._set(Phase.ESTOP, Reason.FAULT, f"exception in the loop: {err!r}")
+        self._on(Trigger.LOOP_EXCEPTION, Reason.FAULT, f"exception in the loop: {err!r}")
         self.emergency_shutdown()
         return self.result()
 
@@ -438,16 +436,16 @@ class ControlLoop:
         for v in check.violations:
             self._alarm(v)
         if check.level == "estop":
-            self._set(Phase.ESTOP, Reason.LIMIT, check.detail)
-        elif check.level == "stop" and self.phase == Phase.RUNNING:
-            self._set(Phase.STOPPING, Reason.LIMIT, check.detail)
+            self._on(Trigger.LIMIT_ESTOP, Reason.LIMIT, check.detail)
+        elif check.level == "stop":
+            self._on(Trigger.LIMIT_STOP, Reason.LIMIT, check.detail)
 
     def _fill_row(
         self, k: int, r: Readings | None, omega_ref: float, cmd: tuple[float, float], running: bool
     ) -> None:
         kk = min(k, self.cycle.n_samples - 1)
         v_target = self._v_target[kk] if self._v_target is not None and running else math.nan
-        state = RunStateCode.RUNNING if running else STATE_CODE.get(self.phase, RunStateCode.IDLE)
+        state = RunStateCode.RUNNING if running else STATE_CODE[self.phase]
         self._row[:_N_FILE] = run_file_row(
             k, k * self.h, self._slope_deg[kk], v_target, omega_ref, r, cmd, state
         )
@@ -462,7 +460,9 @@ class ControlLoop:
             try:
                 self.backend.send_estop()
                 self.backend.send_demand(self.k, (DEMAND_ZERO, DEMAND_ZERO), (0.0, 0.0))
-                r = self.backend.read(self.k, 0.02 if lockstep else 0.002)
+                r = self.backend.read(
+                    self.k, LOCKSTEP_SHUTDOWN_READ_WAIT_S if lockstep else SHUTDOWN_READ_WAIT_S
+                )
                 self.backend.send_command(self.k, (0.0, 0.0), False)
                 latest = r if r is not None else self.backend.latest()
                 self._fill_row(self.k, latest, math.nan, (0.0, 0.0), False)

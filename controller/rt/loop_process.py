@@ -29,6 +29,7 @@ from controller.data.cycle import Cycle
 from controller.data.profile import VehicleProfile
 from controller.hw.interface import BenchBackend, RunSetup
 from controller.rt.loop import ControlLoop
+from controller.rt.phases import Trigger
 from controller.rt.ring import FrameRing, RowRing
 from controller.vocabulary import Pace, Reason
 
@@ -122,4 +123,8 @@ def loop_main(job: LoopJob, conn: Connection) -> None:
 
 def _estop_self(conn: Connection) -> None:
     # the request arrives like the worker's, through the loop's own reading of the pipe
-    ControlLoop.pending_signal = ("estop", str(Reason.ESTOP), "SIGTERM to the loop's process")
+    ControlLoop.pending_signal = (
+        str(Trigger.ESTOP),
+        str(Reason.ESTOP),
+        "SIGTERM to the loop's process",
+    )

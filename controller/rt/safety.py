@@ -1,5 +1,6 @@
-"""The loop's safety actions as pure functions: what to command in a controlled stop, when
-the shafts count as at rest, and what the limits say. No bus, no clock: testable alone.
+"""The safety actions as pure functions: what to command in a controlled stop (tick by tick
+to rest: :class:`RampToRest`), when the shafts count as at rest, and what the limits say. No
+bus, no clock: testable alone.
 """
 
 from __future__ import annotations
@@ -41,6 +42,29 @@ def stop_command(r: Readings, bench: BenchConfig) -> tuple[tuple[float, float], 
         abs(t) < REST_TORQUE_NM for t in r.torque_nm
     )
     return (cmds[0], cmds[1]), at_rest
+
+
+class RampToRest:
+    """A controlled stop to rest on the readings alone, tick by tick (pace fast's stop after
+    the cycle, on the simulated hardware): brake with :func:`stop_command` until both shafts
+    are at rest and unloaded, then torque off for ``settle_ticks`` ticks."""
+
+    def __init__(self, bench: BenchConfig, settle_ticks: int) -> None:
+        self.bench = bench
+        self.settle_ticks = settle_ticks
+        self._settled = -1  # ticks with torque off at rest; -1: still braking
+
+    def step(self, r: Readings) -> tuple[tuple[float, float], bool, bool]:
+        """This tick's commands (N m), whether the torque is off, whether the stop is done."""
+        cmd = (0.0, 0.0)
+        if self._settled < 0:
+            cmd, at_rest = stop_command(r, self.bench)
+            if at_rest:
+                self._settled = 0
+        if self._settled >= 0:
+            cmd = (0.0, 0.0)
+            self._settled += 1
+        return cmd, self._settled >= 0, self._settled >= self.settle_ticks
 
 
 def drives_at_rest(r: Readings) -> bool:

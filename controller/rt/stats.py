@@ -13,6 +13,9 @@ value; the smallest and largest are exact. An order statistic in the overflow is
 as the exact max. Negative values (a
 clock that went backwards) count in the first bin.
 
+The loop's ring rows carry each tick's timing after the run-file columns
+(:data:`TIMING_COLUMNS`); :meth:`LoopStats.record_timing` takes them as they come.
+
 :meth:`LoopStats.snapshot` gives the figures in microseconds under fixed keys, and
 :meth:`LoopStats.write_json` writes them as ``loop_stats.json`` of a run directory.
 
@@ -33,10 +36,14 @@ import numpy.typing as npt
 
 from controller.clock.pacer import Tick
 
-__all__ = ["KINDS", "Histogram", "Kind", "LoopStats", "OverrunBurst"]
+__all__ = ["KINDS", "TIMING_COLUMNS", "Histogram", "Kind", "LoopStats", "OverrunBurst"]
 
 Kind = Literal["period_error", "compute", "can_rtt"]
 KINDS: tuple[Kind, ...] = ("period_error", "compute", "can_rtt")
+
+TIMING_COLUMNS = ("period_error_ns", "compute_ns", "can_rtt_ns", "overrun", "skipped")
+"""A tick's timing as the loop's ring rows carry it (:meth:`LoopStats.record_timing`): ns,
+ns, ns (NaN: no round trip measured), 0 or 1, ticks skipped."""
 
 BIN_NS = 1_000
 RANGE_NS = 100_000_000
@@ -171,6 +178,19 @@ class LoopStats:
             overrun=tick.overrun,
             skipped=tick.skipped,
         )
+
+    def record_timing(self, timing: npt.NDArray[np.float64]) -> None:
+        """Ticks as rows of :data:`TIMING_COLUMNS`; a row whose period error is not finite
+        is no tick of the loop's clock (the emergency shutdown's rows) and is left out."""
+        for period_error, compute, rtt, overrun, skipped in timing:
+            if math.isfinite(period_error):
+                self.record(
+                    int(period_error),
+                    int(compute),
+                    None if math.isnan(rtt) else int(rtt),
+                    overrun=bool(overrun),
+                    skipped=int(skipped),
+                )
 
     def histogram(self, kind: Kind) -> Histogram:
         try:

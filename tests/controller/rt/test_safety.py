@@ -6,7 +6,7 @@ import pytest
 
 from controller.data.builtin import load_bench
 from controller.hw.interface import DRIVE_OFF, DRIVE_RUNNING, Readings
-from controller.rt.safety import LimitChecker, drives_at_rest, stop_command
+from controller.rt.safety import LimitChecker, RampToRest, drives_at_rest, stop_command
 
 READINGS = Readings(counter=0, torque_nm=(1000.0, 1000.0), speed_rad_s=(10.0, 10.0))
 
@@ -61,3 +61,17 @@ def test_safe_state_needs_both_drives_off_at_rest() -> None:
     assert not drives_at_rest(one_on)
     turning = Readings(0, (0.0, 0.0), (0.0, 0.0), drive_speed_rad_s=(1.0, 0.0), drive_status=off)
     assert not drives_at_rest(turning)
+
+
+def test_ramp_to_rest_brakes_then_settles_with_torque_off() -> None:
+    """Braking (the controlled stop's command) until at rest and unloaded; from then torque
+    off, and done after ``settle_ticks`` ticks of it."""
+    bench = load_bench("paper")
+    ramp = RampToRest(bench, settle_ticks=3)
+    moving = Readings(counter=0, torque_nm=(500.0, -500.0), speed_rad_s=(2.0, -2.0))
+    still = Readings(counter=0, torque_nm=(10.0, 10.0), speed_rad_s=(0.01, 0.0))
+    assert ramp.step(moving) == (stop_command(moving, bench)[0], False, False)
+    assert ramp.step(moving) == (stop_command(moving, bench)[0], False, False)
+    assert ramp.step(still) == ((0.0, 0.0), True, False)  # at rest: torque off, tick 1
+    assert ramp.step(moving) == ((0.0, 0.0), True, False)  # settling, whatever is read: 2
+    assert ramp.step(still) == ((0.0, 0.0), True, True)  # 3: done

@@ -10,7 +10,14 @@ import numpy as np
 import pytest
 
 from controller.clock.pacer import Tick
-from controller.rt.stats import KINDS, SNAPSHOT_KEYS, Histogram, LoopStats, OverrunBurst
+from controller.rt.stats import (
+    KINDS,
+    SNAPSHOT_KEYS,
+    TIMING_COLUMNS,
+    Histogram,
+    LoopStats,
+    OverrunBurst,
+)
 
 QS = [0.0, 1.0, 10.0, 25.0, 50.0, 75.0, 90.0, 99.0, 99.9, 100.0]
 
@@ -196,3 +203,25 @@ def test_overrun_burst_against_brute_force() -> None:
 def test_overrun_burst_bad_arguments(limit: int, window: int) -> None:
     with pytest.raises(ValueError):
         OverrunBurst(limit, window)
+
+
+def test_timing_columns_from_the_ring() -> None:
+    """Rows as the loop's ring carries them: period error, compute, CAN round trip (NaN:
+    none), overrun, skipped; a row with a NaN period error (the emergency shutdown's) is no
+    tick."""
+    nan = np.nan
+    timing = np.array(
+        [
+            [10_000.0, 300_000.0, 150_000.0, 0.0, 0.0],
+            [900_000.0, 400_000.0, nan, 1.0, 2.0],
+            [nan, nan, nan, nan, nan],
+            [20_000.0, 350_000.0, 250_000.0, 0.0, 0.0],
+        ]
+    )
+    stats = LoopStats()
+    stats.record_timing(timing)
+    assert (stats.ticks, stats.overruns, stats.skipped) == (3, 1, 2)
+    assert stats.max_us("period_error") == 900.0
+    assert stats.max_us("compute") == 400.0
+    assert stats.count("can_rtt") == 2 and stats.max_us("can_rtt") == 250.0
+    assert TIMING_COLUMNS == ("period_error_ns", "compute_ns", "can_rtt_ns", "overrun", "skipped")
