@@ -45,10 +45,13 @@ def slopes_csv(seconds: float = 3.0) -> str:
     return out.getvalue()
 
 
-def start_msg(run_id: str, limits: dict[str, Any] | None = None, **safety: Any) -> p.Start:
+def start_msg(
+    run_id: str, limits: dict[str, Any] | None = None, seconds: float = 3.0, **safety: Any
+) -> p.Start:
     """Start ``run_id``: 30t on the paper bench (with changed ``safety`` and ``limits``),
-    3 s of slopes as CSV text, lockstep (the loop's process and the simulated bench's
-    process over the bus, frame for frame)."""
+    ``seconds`` of slopes as CSV text, lockstep (the loop's process and the simulated bench's
+    process over the bus, frame for frame, as fast as both go: on a quick machine 3 s of
+    cycle take a fraction of a second)."""
     bench = load_bench("paper").model_dump()
     bench["safety"].update(safety)
     bench["limits"].update(limits or {})
@@ -56,7 +59,7 @@ def start_msg(run_id: str, limits: dict[str, Any] | None = None, **safety: Any) 
         run_id=run_id,
         profile=load_profile("30t").model_dump(),
         bench=bench,
-        cycle=p.CycleSpec(csv=slopes_csv(), name="slopes[:3s]"),
+        cycle=p.CycleSpec(csv=slopes_csv(seconds), name=f"slopes[:{seconds:g}s]"),
         controller="speed-tracking",
         pace=Pace.LOCKSTEP,
     )

@@ -57,11 +57,17 @@ def test_full_run(tmp_path: Path) -> None:
     assert worker.outcomes["run-1"].status == "completed"
 
 
+STOPPED_S = 20.0
+"""Cycle length (s) of the runs a test stops or e-stops."""
+
+
 def test_estop_from_the_server(tmp_path: Path) -> None:
     async def hook(server: TestServer, ws: ServerConnection, msg: p.WorkerMessage) -> None:
         if isinstance(msg, p.Hello):
             warn_early = {"shaft_speed_rad_s": {"warn": 1.0, "stop": 70.0, "estop": 80.0}}
-            await ws.send(p.encode(start_msg("run-4", limits=warn_early)))
+            # long enough that the e-stop, sent on the third telemetry message, comes
+            # before the cycle's end however fast lockstep runs
+            await ws.send(p.encode(start_msg("run-4", limits=warn_early, seconds=STOPPED_S)))
         if isinstance(msg, p.Telemetry) and msg.seq == 3:
             await ws.send(p.encode(p.EStop(run_id=None, detail="red button")))
 
@@ -77,7 +83,7 @@ def test_estop_from_the_server(tmp_path: Path) -> None:
     assert "red button" in end.detail
     states = [(m.state, m.reason) for m in server.of_type(p.RunState)]
     assert ("estop", "e-stop") in states and states[-1] == ("aborted", "e-stop")
-    assert end.samples < 1500
+    assert end.samples < STOPPED_S * 500
     alarms = server.of_type(p.Alarm)
     assert alarms and alarms[0].quantity == "shaft_speed_rad_s" and alarms[0].level == "warn"
     assert alarms[0].threshold == 1.0 and alarms[0].value > 1.0
@@ -90,10 +96,10 @@ def test_stop_and_busy(tmp_path: Path) -> None:
 
     async def hook(server: TestServer, ws: ServerConnection, msg: p.WorkerMessage) -> None:
         if isinstance(msg, p.Hello):
-            await ws.send(p.encode(start_msg("run-5")))
+            await ws.send(p.encode(start_msg("run-5", seconds=STOPPED_S)))
         if isinstance(msg, p.Telemetry) and msg.seq == 2:
             await ws.send(p.encode(start_msg("run-6")))
-            await ws.send(p.encode(start_msg("run-5")))
+            await ws.send(p.encode(start_msg("run-5", seconds=STOPPED_S)))
             await ws.send(p.encode(p.Stop(run_id="other")))
             await ws.send(p.encode(p.Ping()))
         if isinstance(msg, p.RunState) and msg.run_id == "run-6":
