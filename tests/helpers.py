@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import io
 from typing import Any
 
+import numpy as np
+
 from controller.data.bench import BenchConfig
+from controller.data.builtin import load_cycle
 from controller.data.profile import VehicleProfile
 from controller.physics.eri import eri_breakdown
 
@@ -29,3 +33,15 @@ def bench_with(bench: BenchConfig, **sections: dict[str, Any]) -> BenchConfig:
         else:
             doc[section] = fields
     return BenchConfig.model_validate(doc)
+
+
+def cycle_csv_text(seconds: float, name: str = "slopes") -> str:
+    """The first ``seconds`` of built-in cycle ``name`` as cycle CSV text (500 Hz)."""
+    full = load_cycle(name)
+    assert full.v_target_kmh is not None
+    n = round(seconds * 500) + 1
+    out = io.StringIO()
+    out.write("t_s,slope_deg,v_target_kmh\n")
+    table = np.column_stack([full.t_s[:n], full.slope_deg[:n], full.v_target_kmh[:n]])
+    np.savetxt(out, table, fmt="%.9g", delimiter=",")
+    return out.getvalue()

@@ -27,9 +27,8 @@ so the bytes are cantools' bytes.
   (``decoder("TorqueSensor_L", "Torque", "Counter").decode(data) -> (torque_nm, counter)``),
   with the same checks and errors.
 
-The names of the DBC (:mod:`~controller.hw.dbc`), CRC (:mod:`~controller.hw.crc`), counter
-(:mod:`~controller.hw.counter`) and bus-load (:mod:`~controller.hw.busload`) modules that
-this module's users have always imported from here stay importable from here too.
+DBC loading and layouts are :mod:`~controller.hw.dbc`, the CRC :mod:`~controller.hw.crc`, the
+alive counters :mod:`~controller.hw.counter`, bus load :mod:`~controller.hw.busload`.
 """
 
 from __future__ import annotations
@@ -38,8 +37,6 @@ import math
 from collections.abc import Mapping
 from functools import cache
 
-from controller.hw.busload import BUS_LOAD_WARNING, bus_load, frame_bits
-from controller.hw.counter import AliveCounter
 from controller.hw.crc import CHECKSUM_BYTE, CHECKSUM_FRAME_LENGTH, CHECKSUM_SIGNAL, crc8_j1850
 from controller.hw.dbc import (
     FrameError,
@@ -47,41 +44,19 @@ from controller.hw.dbc import (
     SignalError,
     SignalLayout,
     SignalValue,
-    compile_layouts,
-    cycle_time_ms,
-    frame_id,
-    load_database,
     message_layout,
     message_layout_for,
-    signal_scale,
 )
 
 __all__ = [
-    "BUS_LOAD_WARNING",
-    "CHECKSUM_BYTE",
-    "CHECKSUM_SIGNAL",
-    "AliveCounter",
     "Decoder",
     "Encoder",
-    "FrameError",
-    "MessageLayout",
-    "SignalError",
-    "SignalLayout",
-    "bus_load",
     "checksum",
-    "compile_layouts",
-    "crc8_j1850",
-    "cycle_time_ms",
     "decode",
     "decoder",
     "decoder_for",
     "encode",
     "encoder",
-    "frame_bits",
-    "frame_id",
-    "load_database",
-    "message_layout",
-    "signal_scale",
 ]
 
 

@@ -35,7 +35,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from controller.data.profile import VehicleProfile
+from controller.data.profile import Steering, VehicleProfile
 from controller.physics.constants import GRAVITY_M_S2
 from controller.physics.eri import eri_breakdown
 
@@ -251,18 +251,20 @@ def yaw_inertia_of(profile: VehicleProfile) -> float | None:
     """The profile's I_z (kg m^2), its documented default where it gives none; None for a
     profile without steering."""
     st = profile.steering
-    if st is None:
-        return None
+    return None if st is None else _yaw_inertia(profile.mass_kg, st)
+
+
+def _yaw_inertia(mass_kg: float, st: Steering) -> float:
     if st.yaw_inertia_kg_m2 is not None:
         return st.yaw_inertia_kg_m2
-    return default_yaw_inertia_kg_m2(profile.mass_kg, st.track_contact_length_m, st.tread_m)
+    return default_yaw_inertia_kg_m2(mass_kg, st.track_contact_length_m, st.tread_m)
 
 
 def side_inertia_of(profile: VehicleProfile, *, paper_literal: bool = False) -> SideInertia | None:
     """The 2 x 2 inertia matrix of ``profile`` (None without steering): m_b and J_s as the
     ERI breakdown counts them (eqs. 4-13, docs/physics.md §3)."""
-    st, yaw = profile.steering, yaw_inertia_of(profile)
-    if st is None or yaw is None:
+    st = profile.steering
+    if st is None:
         return None
     radius_m = profile.drive_wheel_radius_m
     eri = eri_breakdown(profile, paper_literal=paper_literal)
@@ -270,7 +272,7 @@ def side_inertia_of(profile: VehicleProfile, *, paper_literal: bool = False) -> 
         eri.body / (radius_m * radius_m),
         radius_m,
         st.tread_m,
-        yaw,
+        _yaw_inertia(profile.mass_kg, st),
         eri.track_side + eri.roadwheels_side,
     )
 
@@ -279,7 +281,12 @@ def steering_breakdown(profile: VehicleProfile, *, paper_literal: bool = False) 
     """The steering keys of ``ddtv eri --json`` and ``POST /api/eri`` (kg m^2): ``yaw_inertia``
     (I_z), ``steering_own`` (J_ll = J_rr) and ``steering_cross`` (J_lr); none without
     steering."""
-    j, yaw = side_inertia_of(profile, paper_literal=paper_literal), yaw_inertia_of(profile)
-    if j is None or yaw is None:
+    st = profile.steering
+    j = side_inertia_of(profile, paper_literal=paper_literal)
+    if st is None or j is None:
         return {}
-    return {"yaw_inertia": yaw, "steering_own": j.own_kg_m2, "steering_cross": j.cross_kg_m2}
+    return {
+        "yaw_inertia": _yaw_inertia(profile.mass_kg, st),
+        "steering_own": j.own_kg_m2,
+        "steering_cross": j.cross_kg_m2,
+    }

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import io
 import secrets
 import socket
 import threading
@@ -18,13 +17,11 @@ from typing import Any
 
 import httpx
 import httpx2
-import numpy as np
 import pytest
 import uvicorn
 from fastapi.testclient import TestClient
 from sqlalchemy import create_engine, text
 
-from controller.data.builtin import load_cycle
 from controller.hw.interface import BenchBackend
 from controller.hw.sim_backend import SimBackend
 from controller.worker.session import Worker
@@ -34,6 +31,7 @@ from server.db.base import transaction
 from server.local_bench import ensure_bench
 from server.main import create_app
 from server.settings import Settings
+from tests.helpers import cycle_csv_text
 
 PG_ADMIN_URL = "postgresql+psycopg://postgres@127.0.0.1:5432/test"
 
@@ -258,14 +256,7 @@ def wait_for(cond: Callable[[], Any], what: str, timeout: float = 60.0) -> Any:
 
 def cycle_csv(seconds: float, name: str = "slopes") -> bytes:
     """The first ``seconds`` of a built-in cycle as cycle CSV bytes."""
-    full = load_cycle(name)
-    assert full.v_target_kmh is not None
-    n = round(seconds * 500) + 1
-    out = io.StringIO()
-    out.write("t_s,slope_deg,v_target_kmh\n")
-    table = np.column_stack([full.t_s[:n], full.slope_deg[:n], full.v_target_kmh[:n]])
-    np.savetxt(out, table, fmt="%.9g", delimiter=",")
-    return out.getvalue().encode()
+    return cycle_csv_text(seconds, name).encode()
 
 
 def upload_cycle(post: Callable[..., Any], name: str, seconds: float) -> dict[str, Any]:

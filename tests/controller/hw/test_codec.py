@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import math
-from importlib import import_module
 
 import pytest
 
@@ -295,25 +294,3 @@ def test_decode_errors_name_the_message() -> None:
         decode(0x120, bytes(4))
     with pytest.raises(FrameError, match=r"Heartbeat_Ctrl \(0x050\): bad checksum 0x00"):
         decode(0x050, bytes(8))
-
-
-def test_the_codec_keeps_its_names() -> None:
-    """What the codec's users import from it stays importable from it, as the same objects
-    the DBC, CRC, counter and bus-load modules define."""
-    modules = [
-        import_module(f"controller.hw.{name}") for name in ("busload", "counter", "crc", "dbc")
-    ]
-    defined = {name: getattr(module, name) for module in modules for name in module.__all__}
-    for name in codec.__all__:
-        if name in defined:
-            assert getattr(codec, name) is defined[name], name
-    assert set(codec.__all__) - set(defined) == {
-        "Decoder",
-        "Encoder",
-        "checksum",
-        "decode",
-        "decoder",
-        "decoder_for",
-        "encode",
-        "encoder",
-    }

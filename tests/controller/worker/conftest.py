@@ -6,7 +6,6 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import http
-import io
 from collections import defaultdict
 from collections.abc import Awaitable, Callable
 from pathlib import Path
@@ -17,12 +16,13 @@ from websockets.asyncio.server import Server, ServerConnection, serve
 from websockets.http11 import Request, Response
 
 from controller import protocol as p
-from controller.data.builtin import load_bench, load_cycle, load_profile
+from controller.data.builtin import load_bench, load_profile
 from controller.data.rundata import RUN_FILE_COLUMNS
 from controller.hw.interface import BenchBackend
 from controller.hw.sim_backend import SimBackend
 from controller.vocabulary import Pace
 from controller.worker.session import Worker
+from tests.helpers import cycle_csv_text
 
 T = TypeVar("T")
 TOKEN = "s3cret-token"
@@ -35,14 +35,7 @@ def sim_factory(pace: str, log_path: Path | None) -> BenchBackend:
 
 def slopes_csv(seconds: float = 3.0) -> str:
     """The first ``seconds`` of the built-in ``slopes`` cycle as cycle CSV text."""
-    full = load_cycle("slopes")
-    assert full.v_target_kmh is not None
-    n = round(seconds * 500) + 1
-    out = io.StringIO()
-    out.write("t_s,slope_deg,v_target_kmh\n")
-    table = np.column_stack([full.t_s[:n], full.slope_deg[:n], full.v_target_kmh[:n]])
-    np.savetxt(out, table, fmt="%.9g", delimiter=",")
-    return out.getvalue()
+    return cycle_csv_text(seconds)
 
 
 def start_msg(
