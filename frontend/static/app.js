@@ -3,9 +3,9 @@
 import { onUnauthorized } from "./js/api.js";
 import { h, mount } from "./js/dom.js";
 import { installEstop } from "./js/estop.js";
-import { installLinks, render, route, setGuard } from "./js/router.js";
+import { installLinks, render, route, setGuard, setPrepare } from "./js/router.js";
 import { checkSession, setSession } from "./js/session.js";
-import { renderConnection, store } from "./js/store.js";
+import { meta, renderConnection, store } from "./js/store.js";
 
 const page = (name) => () => import(`./js/pages/${name}.js`);
 const SIGNIN = { load: page("signin"), title: "Sign in" };
@@ -22,6 +22,7 @@ route(/^\/validation\/?$/, page("validation"), "Model validation");
 route(/^\/signin-form\/?$/, page("signin"), "Sign in");
 
 setGuard(() => (store.session ? null : SIGNIN));
+setPrepare(() => (store.session ? meta() : null)); // the run vocabulary (needs a sign-in)
 
 onUnauthorized(() => {
   if (!store.session) return;

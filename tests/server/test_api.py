@@ -410,4 +410,15 @@ def test_session_probe_and_meta(api: Api) -> None:
     assert set(meta["bench_parameters"]) == {"paper", "combined"}
     assert "speed-tracking" in meta["controllers"] and "imd" in meta["controllers"]
     assert "mu.filtered.within_2pct" in meta["metrics"]
+    # the run vocabulary the console shows (README, run states; the DBC's RunState table)
+    assert meta["run_states"] == ["queued", "running", "completed", "aborted", "failed"]
+    assert meta["active_run_states"] == ["queued", "running"]
+    assert meta["reasons"] == ["operator", "e-stop", "limit", "fault", "lost link"]
+    assert meta["run_state_codes"] == {
+        "idle": 0,
+        "running": 1,
+        "stopping": 2,
+        "estop": 3,
+        "fault": 4,
+    }
     assert api.client.get("/api/meta").status_code == 401

@@ -3,19 +3,20 @@
 
 import { h } from "./dom.js";
 
-// The server has no endpoint listing these (see the report): kept in step with
-// controller/data/builtin/benches/*.json and controller/control/records.py LAWS.
-export const BUILTIN_BENCHES = ["combined", "paper"];
-export const CONTROLLERS = ["speed-tracking", "speed-tracking-paper", "imd"];
-// server/criteria.py KNOWN_METRICS
-export const METRICS = [
-  ...["raw", "filtered"].flatMap((k) => ["within_2pct", "within_5pct", "mean_pct", "rms_pct", "max_abs_pct"].map((m) => `mu.${k}.${m}`)),
-  ...["left", "right"].flatMap((s) => ["rms_kmh", "max_abs_kmh", "lag_ms"].map((m) => `tracking.${s}.${m}`)),
-  "windows.max_abs_error_pct",
-  ...["drive_l_kwh", "drive_r_kwh", "regen_l_kwh", "regen_r_kwh"].map((m) => `energy_kwh.${m}`),
-  "duration_s",
-];
-export const OPS = [">=", "<=", ">", "<"];
+// What the server offers (``/api/meta``: its built-in bench parameter sets, controller laws,
+// criteria metrics and operators), learnt before the first page renders (``store.meta``).
+export const BUILTIN_BENCHES = [];
+export const CONTROLLERS = [];
+export const METRICS = [];
+export const OPS = [];
+
+/** Fill the lists above from an ``/api/meta`` answer. */
+export function learnChoices(meta) {
+  BUILTIN_BENCHES.splice(0, Infinity, ...Object.keys(meta.bench_parameters).sort());
+  CONTROLLERS.splice(0, Infinity, ...meta.controllers);
+  METRICS.splice(0, Infinity, ...meta.metrics);
+  OPS.splice(0, Infinity, ...meta.criteria_ops);
+}
 
 export function select(options, value, attrs = {}) {
   return h(

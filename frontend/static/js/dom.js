@@ -81,7 +81,9 @@ export function ago(iso) {
   return s < 2 ? "just now" : `${duration(s)} ago`;
 }
 
-export const ACTIVE = new Set(["queued", "running"]);
+/** States of a run still going: the server's ``active_run_states`` (``/api/meta``), learnt
+ * before the first page renders (``store.meta``). */
+export const ACTIVE = new Set();
 
 /** "aborted (e-stop)", "running (stopping)", "completed". */
 export function stateText(run) {

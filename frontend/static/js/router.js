@@ -4,10 +4,17 @@ const routes = [];
 let cleanup = null;
 let rendering = 0;
 let guard = () => null;
+let prepare = async () => {};
 
 /** ``fn(path)`` returns a route to show instead (the sign-in form), or null. */
 export function setGuard(fn) {
   guard = fn;
+}
+
+/** ``fn()`` runs (and is awaited) before every page but the guard's renders: what all
+ * pages need first. */
+export function setPrepare(fn) {
+  prepare = fn;
 }
 
 /** Register ``pattern`` (a RegExp on the path) to ``load`` (returns the page module). */
@@ -67,7 +74,7 @@ export async function render(override) {
   }
   document.title = `${found.title} · DDTV Bench`;
   markNav(path);
-  const page = await found.load();
+  const [page] = await Promise.all([found.load(), override ? null : prepare()]);
   if (token !== rendering) return;
   const result = await page.render(main, match ? match.slice(1) : []);
   if (token !== rendering) {

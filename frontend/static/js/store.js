@@ -2,6 +2,8 @@
 // the dashboard events socket and the connection state shown in the top bar.
 
 import { get, onReachable } from "./api.js";
+import { learnChoices } from "./controls.js";
+import { ACTIVE } from "./dom.js";
 import { describeSocket, LiveSocket } from "./live.js";
 
 const ROLES = ["viewer", "operator", "admin"];
@@ -21,12 +23,22 @@ export const store = {
 
 let metaAnswer = null;
 
-/** ``GET /api/meta`` (the paces and the other choices the server offers), asked once. */
+/** ``GET /api/meta`` (the paces, the run vocabulary and the other choices the server
+ * offers), asked once; it also teaches ``dom.ACTIVE`` the active run states and the
+ * forms' choices (``controls.learnChoices``). */
 export function meta() {
-  metaAnswer ??= get("/api/meta").catch((err) => {
-    metaAnswer = null; // asked again next time
-    throw err;
-  });
+  metaAnswer ??= get("/api/meta").then(
+    (answer) => {
+      ACTIVE.clear();
+      for (const state of answer.active_run_states) ACTIVE.add(state);
+      learnChoices(answer);
+      return answer;
+    },
+    (err) => {
+      metaAnswer = null; // asked again next time
+      throw err;
+    },
+  );
   return metaAnswer;
 }
 

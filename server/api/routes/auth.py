@@ -10,10 +10,10 @@ from fastapi.responses import HTMLResponse, RedirectResponse
 from pydantic import BaseModel, ConfigDict, Field
 from sqlalchemy import select
 
-from controller.vocabulary import Pace
+from controller.vocabulary import Pace, Phase, Reason, RunStateCode
 from server.api.deps import Admin, CtxDep, DbDep, RowId, SignedIn, Viewer, principal_from
 from server.auth import SESSION_COOKIE, find_token, hash_password, new_token, verify_password
-from server.db.models import ROLES, Token, User
+from server.db.models import ACTIVE_STATES, ROLES, RUN_STATES, Token, User
 from server.db.runstore import iso
 from server.errors import conflict, not_found
 
@@ -91,7 +91,9 @@ def health() -> dict[str, str]:
 @router.get("/api/meta")
 def meta(_: Viewer) -> dict[str, Any]:
     """What forms offer: built-in bench parameter sets (their JSON), controller laws,
-    acceptance-criteria metrics and operators, paces, roles, the server's version."""
+    acceptance-criteria metrics and operators, paces, roles, the server's version; and the
+    run vocabulary the console shows: run states (those of an active run too), phases, end
+    reasons and the run-state codes of run files and series (``controller.vocabulary``)."""
     from controller import __version__
     from controller.control.records import LAWS
     from controller.data.builtin import bench_names, load_bench
@@ -106,6 +108,11 @@ def meta(_: Viewer) -> dict[str, Any]:
         "criteria_ops": [">=", "<=", ">", "<"],
         "paces": [str(p) for p in Pace],
         "roles": list(ROLES),
+        "run_states": [str(s) for s in RUN_STATES],
+        "active_run_states": [str(s) for s in ACTIVE_STATES],
+        "phases": [str(p) for p in Phase],
+        "reasons": [str(r) for r in Reason],
+        "run_state_codes": {code.name.lower(): int(code) for code in RunStateCode},
     }
 
 

@@ -1,7 +1,7 @@
 // Dashboard: benches with their state and current run, alarms, the campaign in progress.
 
 import { get, query } from "../api.js";
-import { ago, duration, h, mount, num, stateBadge, when } from "../dom.js";
+import { ACTIVE, ago, duration, h, mount, num, stateBadge, when } from "../dom.js";
 import { can, onEvent, store, subscribe } from "../store.js";
 
 const POLL_MS = 2000;
@@ -66,7 +66,7 @@ export async function render(main) {
 }
 
 async function seedAlarms(runs, alarms) {
-  for (const run of runs.filter((r) => r.state === "running" || r.state === "queued").slice(0, 3)) {
+  for (const run of runs.filter((r) => ACTIVE.has(r.state)).slice(0, 3)) {
     for (const e of await get(`/api/runs/${run.id}/events`)) {
       if (e.kind === "alarm") alarms.push({ ...e.data, run_id: run.id, at: e.at });
     }

@@ -7,7 +7,7 @@ import { LiveFigures, SERIES } from "../livefig.js";
 import { describeSocket, LiveSocket } from "../live.js";
 import { columnsFrom, draw, purge, runFigure } from "../plots.js";
 import { params, setParams } from "../router.js";
-import { can, markActive } from "../store.js";
+import { can, markActive, meta } from "../store.js";
 import { renderReport } from "./report.js";
 
 const WINDOWS_S = [30, 60, 120, 300];
@@ -303,11 +303,12 @@ async function showStored(ui, run, radiusM) {
   const doc = await get(
     `/api/runs/${run.id}/series?points=4000&columns=${FIG_COLUMNS},run_state`,
   );
-  // run_state 1 is running (emulation); after the last such row the bench ramps to safe
+  // after the last row in the running (emulation) state the bench ramps to safe
+  const running = (await meta()).run_state_codes.running;
   const stateAt = doc.columns.indexOf("run_state");
   let stopFrom = null;
   for (let i = doc.rows.length - 1; i >= 0 && stateAt >= 0; i -= 1) {
-    if (doc.rows[i][stateAt] === 1) {
+    if (doc.rows[i][stateAt] === running) {
       if (i < doc.rows.length - 1) stopFrom = doc.rows[i][0];
       break;
     }

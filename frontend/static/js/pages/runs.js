@@ -8,7 +8,6 @@ import { clearErrors, onSubmit, showErrors } from "../errors.js";
 import { navigate, params, setParams } from "../router.js";
 import { can, meta } from "../store.js";
 
-const STATES = ["", "queued", "running", "completed", "aborted", "failed"];
 const PACE_NOTES = {
   realtime: "500 Hz on the bench clock",
   lockstep: "the 500 Hz loop over the bus, frame for frame, as fast as it goes",
@@ -16,7 +15,7 @@ const PACE_NOTES = {
 };
 
 export async function render(main) {
-  const [profiles, schedules, cycles, benches, { paces }] = await Promise.all([
+  const [profiles, schedules, cycles, benches, { paces, run_states: runStates }] = await Promise.all([
     get("/api/profiles"),
     get("/api/schedules"),
     get("/api/cycles"),
@@ -27,7 +26,7 @@ export async function render(main) {
   const filters = {
     profile: select([["", "any profile"], ...nameOptions(profiles)], p.get("profile") || "", { name: "profile" }),
     schedule: select([["", "any schedule"], ...schedules.map((s) => [s.id, s.name])], p.get("schedule") || "", { name: "schedule" }),
-    state: select(STATES.map((s) => [s, s || "any state"]), p.get("state") || "", { name: "state" }),
+    state: select([["", "any state"], ...runStates.map((s) => [s, s])], p.get("state") || "", { name: "state" }),
     since: h("input", { type: "date", name: "since", value: p.get("since") || "" }),
     until: h("input", { type: "date", name: "until", value: p.get("until") || "" }),
   };
