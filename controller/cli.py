@@ -7,6 +7,7 @@ Exit status: 0 success; 2 bad input (one line on stderr naming the file, field a
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -155,6 +156,16 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--windows", help="Table 3 style windows, e.g. 3-4,20-21 (seconds)")
     sim.set_defaults(func=cmd_simulate)
 
+    cd = sub.add_parser(
+        "coastdown-fit", help="road-load coefficients A, B, C from a recorded coastdown CSV"
+    )
+    cd.add_argument("file", metavar="FILE.csv", help="columns t_s,v_kmh (a roll-out)")
+    mass = cd.add_mutually_exclusive_group()
+    mass.add_argument("--profile", help="take the effective mass from this profile (J_total / R^2)")
+    mass.add_argument("--mass-kg", type=float, help="the effective mass (kg)")
+    cd.add_argument("--json", action="store_true", help="print the fit as JSON")
+    cd.set_defaults(func=cmd_coastdown_fit)
+
     camp = sub.add_parser("campaign", help="run the paper's Table 2 campaign and print mu")
     camp.add_argument("--bench", default="paper")
     camp.add_argument("--controller", default="speed-tracking", choices=list(LAWS))
@@ -227,6 +238,35 @@ def cmd_controller(args: argparse.Namespace) -> int:
     from controller.worker.cli import run_controller
 
     return int(run_controller(args))
+
+
+def cmd_coastdown_fit(args: argparse.Namespace) -> int:
+    from controller.analysis.coastdown import fit_coastdown
+    from controller.data.coastdown import load_coastdown
+
+    if args.profile is not None:
+        profile = load_profile(args.profile)
+        mass_kg = eri_breakdown(profile).total / profile.drive_wheel_radius_m**2
+    elif args.mass_kg is not None:
+        if not (math.isfinite(args.mass_kg) and args.mass_kg > 0):
+            raise InputError("command line", "--mass-kg", "must be a positive number")
+        mass_kg = args.mass_kg
+    else:
+        raise InputError("command line", "--mass-kg", "give --mass-kg or --profile")
+    rec = load_coastdown(Path(args.file))
+    fit = fit_coastdown(rec.t_s, rec.speed_m_s, mass_kg)
+    if args.json:
+        dump_json(fit.as_dict(), sys.stdout)
+        return EXIT_OK
+    print(f"Coastdown fit of {args.file} ({fit.n_samples} samples, m_e {mass_kg:.1f} kg)")
+    print(f"  A {fit.a_n:12.3f} +- {fit.a_se_n:.3f} N")
+    print(f"  B {fit.b_n_s_m:12.4f} +- {fit.b_se_n_s_m:.4f} N s/m")
+    print(f"  C {fit.c_n_s2_m2:12.5f} +- {fit.c_se_n_s2_m2:.5f} N s^2/m^2")
+    print(
+        f"  speed residual RMS {fit.residual_rms_kmh:.4f} km/h, "
+        f"max {fit.residual_max_abs_kmh:.4f} km/h"
+    )
+    return EXIT_OK
 
 
 def cmd_validate_model(args: argparse.Namespace) -> int:
