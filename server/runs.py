@@ -14,6 +14,8 @@ from sqlalchemy.orm import Session, sessionmaker
 from controller import __version__
 from controller.control.records import LAWS
 from controller.data.bench import BenchConfig
+from controller.data.cycle import TURN_COLUMNS, check_turns, parse_cycle_csv
+from controller.data.errors import InputError
 from controller.data.profile import VehicleProfile
 from controller.data.rundata import RUN_FILE_COLUMNS
 from controller.vocabulary import EndStatus, Pace
@@ -106,6 +108,7 @@ def new_run(
             ProfileVersion.version == profile.current_version,
         )
     ).one()
+    check_turns_fit(VehicleProfile.model_validate(version.data), cycle, controller)
     run = Run(
         wire_id="pending",
         state="queued",
@@ -130,6 +133,21 @@ def new_run(
     db.flush()
     run.wire_id = f"run{run.id:06d}-{secrets.token_hex(3)}"
     return run
+
+
+def check_turns_fit(profile: VehicleProfile, cycle: Cycle, controller: str) -> None:
+    """A cycle that turns (a ``curvature_1_m`` column with a turn in it) needs a profile with
+    steering, curvature within 2 / tread, and a law that emulates turns: 422 otherwise,
+    before anything is queued."""
+    if TURN_COLUMNS[-1].encode() not in cycle.csv.split(b"\n", 1)[0]:
+        return  # no curvature column: straight
+    parsed = parse_cycle_csv(cycle.name, cycle.csv)
+    try:
+        check_turns(parsed, profile.steering.tread_m if profile.steering else None)
+    except InputError as err:
+        raise unprocessable("cycle", f"{err.field}: {err.rule}") from None
+    if parsed.turns and controller == "imd":
+        raise unprocessable("controller", "imd emulates straight running only; the cycle turns")
 
 
 def create_run(db: Session, body: RunCreate, created_by: str, connected: set[int]) -> Run:

@@ -48,13 +48,22 @@ CONTROLLER_PARAMS_DTYPE = np.dtype(
         # dynamometer rating
         ("torque_limit_nm", np.float64),
         ("power_limit_w", np.float64),
+        # skid steering (docs/physics.md §16): 1 = the coupled two-side reference model
+        ("steer", np.int64),
+        ("j_own_kg_m2", np.float64),
+        ("j_cross_kg_m2", np.float64),
+        ("tread_m", np.float64),
+        ("contact_length_m", np.float64),
+        ("lateral_resistance_max", np.float64),
     ]
 )
 
 CONTROLLER_STATE_DTYPE = np.dtype(
     [
-        ("omega_ref_rad_s", np.float64),
+        ("omega_ref_rad_s", np.float64),  # the vehicle's: the mean of the sides'
         ("alpha_ref_rad_s2", np.float64),
+        ("omega_ref_side_rad_s", np.float64, (2,)),
+        ("alpha_ref_side_rad_s2", np.float64, (2,)),
         ("road_load_nm", np.float64),
         ("integral_nm", np.float64, (2,)),
         ("derivative_nm", np.float64, (2,)),

@@ -16,6 +16,7 @@ from controller.data.errors import InputError
 from controller.data.profile import VehicleProfile
 from controller.physics.constants import GRAVITY_M_S2, SIGN_SPEED_M_S
 from controller.physics.eri import eri_breakdown
+from controller.physics.steering import side_inertia_of
 
 
 def law_code(name: str) -> int:
@@ -35,11 +36,14 @@ def controller_params(
     *,
     paper_literal_eri: bool = False,
     delta: tuple[float, float] = (0.5, 0.5),
+    steer: bool = False,
 ) -> Record:
     """A ``CONTROLLER_PARAMS_DTYPE`` record: what the bench software knows of vehicle and bench.
 
     The inertia is the bench's nominal J_t (the controller does not know the true value);
-    J_total is the profile's ERI (eq. 13).
+    J_total is the profile's ERI (eq. 13). ``steer`` (a cycle that turns; the profile must
+    have its ``steering`` section) takes the coupled two-side reference model with the
+    profile's 2 x 2 inertia (docs/physics.md §16.1).
     """
     p = new_record(CONTROLLER_PARAMS_DTYPE)
     p["law"] = law_code(law)
@@ -60,6 +64,19 @@ def controller_params(
     p["derivative_filter_s"] = bench.gains.derivative_filter_s
     p["torque_limit_nm"] = bench.dynamometer.torque_limit_nm
     p["power_limit_w"] = bench.dynamometer.power_limit_w
+    if steer:
+        j = side_inertia_of(profile, paper_literal=paper_literal_eri)
+        st = profile.steering
+        if j is None or st is None:
+            raise InputError(profile.name, "steering", "a cycle that turns needs this section")
+        if p["law"] == LAW_IMD:
+            raise InputError("--controller", law, "emulates straight running only (no turns)")
+        p["steer"] = 1
+        p["j_own_kg_m2"] = j.own_kg_m2
+        p["j_cross_kg_m2"] = j.cross_kg_m2
+        p["tread_m"] = st.tread_m
+        p["contact_length_m"] = st.track_contact_length_m
+        p["lateral_resistance_max"] = st.lateral_resistance_max
     return p
 
 
@@ -77,6 +94,7 @@ def initial_controller_state(
     """
     s = new_record(CONTROLLER_STATE_DTYPE)
     s["omega_ref_rad_s"] = omega0_rad_s
+    s["omega_ref_side_rad_s"] = (omega0_rad_s, omega0_rad_s)
     s["prev_omega_rad_s"] = (omega0_rad_s, omega0_rad_s)
     if int(p["law"]) != LAW_IMD:
         for side in (0, 1):
@@ -106,4 +124,7 @@ def controller_start(
     t_l, t_r, w_l, w_r = readings
     omega0 = 0.5 * (w_l + w_r)
     alpha0 = (t_l + t_r - vehicle_road_load_nm(p, omega0, slope_rad)) / p["j_total_kg_m2"]
-    return initial_controller_state(p, omega0, (t_l, t_r), dyno_torque_nm, alpha0)
+    s = initial_controller_state(p, omega0, (t_l, t_r), dyno_torque_nm, alpha0)
+    if p["steer"]:  # in a turn each side's reference starts at its own bench speed
+        s["omega_ref_side_rad_s"] = (w_l, w_r)
+    return s

@@ -11,6 +11,9 @@ reference speed omega_r is driven by the sum of both measured drive torques,
 
 integrated with forward Euler, omega_r[k+1] = omega_r[k] + dt alpha_r[k]; each side gets
 J_e,side = delta_side J_total and T_R,side = delta_side T_R, so alpha_r is common to both.
+In a turn (``p.steer``, docs/physics.md §16) each side has its own reference speed, from the
+coupled model J [alpha_l, alpha_r] = [T_d^l - T_L,l, T_d^r - T_L,r]; a straight line gives
+the same as above.
 
 Speed tracking with feedforward compensation (Fig. 6 and 8; docs/physics.md §8.2)::
 
@@ -38,6 +41,7 @@ from __future__ import annotations
 from controller.control.records import LAW_IMD, LAW_SPEED_TRACKING, Record
 from controller.jit import jit
 from controller.physics.road_load import road_load_torque_nm
+from controller.physics.steering import side_load_torques_nm
 from controller.pid import clamp, filtered_derivative, integrate_unless_winding_up
 
 
@@ -77,7 +81,7 @@ def _tracking_side(
     alpha_ref_rad_s2: float,
     dt_s: float,
 ) -> float:
-    omega_ref = s.omega_ref_rad_s
+    omega_ref = s.omega_ref_side_rad_s[side]
     error = omega_meas_rad_s - omega_ref
     derivative = 0.0
     if p.kd > 0.0:
@@ -138,19 +142,60 @@ def controller_step(
     ``CONTROLLER_PARAMS_DTYPE`` record; torques are the torque-sensor readings (N m), speeds
     the speed-sensor readings (rad/s), ``dt_s`` the true time since the previous step (s).
     """
-    road_load = vehicle_road_load_nm(p, s.omega_ref_rad_s, slope_rad)
-    alpha = (torque_meas_l_nm + torque_meas_r_nm - road_load) / p.j_total_kg_m2
+    if p.steer:
+        alpha_l, alpha_r = _coupled_reference(s, p, torque_meas_l_nm, torque_meas_r_nm, slope_rad)
+    else:
+        road_load = vehicle_road_load_nm(p, s.omega_ref_rad_s, slope_rad)
+        alpha_l = alpha_r = (torque_meas_l_nm + torque_meas_r_nm - road_load) / p.j_total_kg_m2
+        s.road_load_nm = road_load
+        s.omega_ref_side_rad_s[0] = s.omega_ref_side_rad_s[1] = s.omega_ref_rad_s
     if p.law == LAW_IMD:
         cmd_l = _imd_side(s, p, 0, omega_meas_l_rad_s, slope_rad, dt_s)
         cmd_r = _imd_side(s, p, 1, omega_meas_r_rad_s, slope_rad, dt_s)
     else:
-        cmd_l = _tracking_side(s, p, 0, torque_meas_l_nm, omega_meas_l_rad_s, alpha, dt_s)
-        cmd_r = _tracking_side(s, p, 1, torque_meas_r_nm, omega_meas_r_rad_s, alpha, dt_s)
+        cmd_l = _tracking_side(s, p, 0, torque_meas_l_nm, omega_meas_l_rad_s, alpha_l, dt_s)
+        cmd_r = _tracking_side(s, p, 1, torque_meas_r_nm, omega_meas_r_rad_s, alpha_r, dt_s)
     s.prev_omega_rad_s[0] = omega_meas_l_rad_s
     s.prev_omega_rad_s[1] = omega_meas_r_rad_s
-    s.road_load_nm = road_load
-    s.alpha_ref_rad_s2 = alpha
-    s.omega_ref_rad_s = s.omega_ref_rad_s + alpha * dt_s
+    s.alpha_ref_side_rad_s2[0] = alpha_l
+    s.alpha_ref_side_rad_s2[1] = alpha_r
+    if p.steer:
+        s.omega_ref_side_rad_s[0] += alpha_l * dt_s
+        s.omega_ref_side_rad_s[1] += alpha_r * dt_s
+        s.alpha_ref_rad_s2 = 0.5 * (alpha_l + alpha_r)
+        s.omega_ref_rad_s = 0.5 * (s.omega_ref_side_rad_s[0] + s.omega_ref_side_rad_s[1])
+    else:
+        s.alpha_ref_rad_s2 = alpha_l
+        s.omega_ref_rad_s = s.omega_ref_rad_s + alpha_l * dt_s
+        s.omega_ref_side_rad_s[0] = s.omega_ref_side_rad_s[1] = s.omega_ref_rad_s
     s.command_nm[0] = cmd_l
     s.command_nm[1] = cmd_r
     return cmd_l, cmd_r
+
+
+@jit
+def _coupled_reference(
+    s: Record, p: Record, torque_l_nm: float, torque_r_nm: float, slope_rad: float
+) -> tuple[float, float]:
+    """The two sides' reference accelerations (rad/s^2) in a turn: J [alpha_l, alpha_r] =
+    [T_l - T_L,l, T_r - T_L,r] with the 2 x 2 inertia (docs/physics.md §16.1-§16.2)."""
+    load_l, load_r = side_load_torques_nm(
+        s.omega_ref_side_rad_s[0],
+        s.omega_ref_side_rad_s[1],
+        slope_rad,
+        p.mass_kg,
+        p.radius_m,
+        p.rolling_resistance,
+        p.drag_area_m2,
+        p.air_density_kg_m3,
+        p.gravity_m_s2,
+        p.sign_speed_m_s,
+        p.tread_m,
+        p.contact_length_m,
+        p.lateral_resistance_max,
+    )
+    s.road_load_nm = load_l + load_r
+    net_l, net_r = torque_l_nm - load_l, torque_r_nm - load_r
+    own, cross = p.j_own_kg_m2, p.j_cross_kg_m2
+    det = own * own - cross * cross
+    return (own * net_l - cross * net_r) / det, (own * net_r - cross * net_l) / det

@@ -1,8 +1,12 @@
 """Driving cycles: what the test object is asked to do, sampled at the bench rate.
 
-Cycle CSV (public format), one row per sample at 500 Hz, one of two header sets:
+Cycle CSV (public format), one row per sample at 500 Hz, one of three header sets:
 
 * target speed: ``t_s, slope_deg, v_target_kmh`` -- the simulated driver follows it;
+* target speed in turns: ``t_s, slope_deg, v_target_kmh, curvature_1_m`` -- and the signed
+  curvature of the vehicle centre's path, 1/R in 1/m (positive = left, 0 = straight;
+  docs/physics.md §16); |curvature| <= 2 / tread is checked against the profile's tread when
+  a run starts (:func:`check_turns`);
 * drive-torque replay: ``t_s, slope_deg, T_d_l_Nm, T_d_r_Nm`` -- measured drive torques per
   side are replayed as the test object's output (model validation, Section 6.2).
 
@@ -30,6 +34,7 @@ from controller.data.errors import InputError
 FloatArray = npt.NDArray[np.float64]
 
 TARGET_COLUMNS = ("t_s", "slope_deg", "v_target_kmh")
+TURN_COLUMNS = (*TARGET_COLUMNS, "curvature_1_m")
 REPLAY_COLUMNS = ("t_s", "slope_deg", "T_d_l_Nm", "T_d_r_Nm")
 TIME_TOLERANCE_S = 1e-6
 MAX_SLOPE_DEG = 45.0
@@ -51,11 +56,24 @@ class Cycle:
     v_target_kmh: FloatArray | None = None
     drive_torque_nm: FloatArray | None = None  # (n, 2): left, right
     sha256: str = ""
+    curvature_1_m: FloatArray | None = None
+    """Path curvature of a target cycle (1/m, positive = left); None: straight."""
 
     def __post_init__(self) -> None:
-        for value in (self.t_s, self.slope_deg, self.v_target_kmh, self.drive_torque_nm):
+        for value in (
+            self.t_s,
+            self.slope_deg,
+            self.v_target_kmh,
+            self.drive_torque_nm,
+            self.curvature_1_m,
+        ):
             if value is not None:
                 value.setflags(write=False)
+
+    @property
+    def turns(self) -> bool:
+        """Whether the cycle asks for any turn (a non-zero curvature)."""
+        return self.curvature_1_m is not None and bool(np.any(self.curvature_1_m != 0.0))
 
     @property
     def kind(self) -> str:
@@ -95,7 +113,7 @@ def validate_cycle(
         return row
 
     names = tuple(columns)
-    if names not in (TARGET_COLUMNS, REPLAY_COLUMNS):
+    if names not in (TARGET_COLUMNS, TURN_COLUMNS, REPLAY_COLUMNS):
         _raise_for_header(source, names)
     n = len(columns["t_s"])
     if n < 2:
@@ -127,10 +145,15 @@ def validate_cycle(
             f"row {row}: irregular time step {dt[row - 3]:.6g} s, must be {expected:g} s",
         )
     _check_range(source, "slope_deg", columns["slope_deg"], MAX_SLOPE_DEG, line)
-    if names == TARGET_COLUMNS:
+    if names in (TARGET_COLUMNS, TURN_COLUMNS):
         _check_range(source, "v_target_kmh", columns["v_target_kmh"], MAX_SPEED_KMH, line)
         return Cycle(
-            source, t, columns["slope_deg"], v_target_kmh=columns["v_target_kmh"], sha256=sha256
+            source,
+            t,
+            columns["slope_deg"],
+            v_target_kmh=columns["v_target_kmh"],
+            sha256=sha256,
+            curvature_1_m=columns.get("curvature_1_m"),
         )
     for name in ("T_d_l_Nm", "T_d_r_Nm"):
         _check_range(source, name, columns[name], MAX_TORQUE_NM, line)
@@ -141,7 +164,7 @@ def validate_cycle(
 def _raise_for_header(source: str, names: tuple[str, ...]) -> None:
     expected = TARGET_COLUMNS if "v_target_kmh" in names else REPLAY_COLUMNS
     for name in names:
-        if name not in TARGET_COLUMNS + REPLAY_COLUMNS:
+        if name not in TURN_COLUMNS + REPLAY_COLUMNS:
             raise InputError(source, name, "unknown column")
     for name in expected:
         if name not in names:
@@ -149,8 +172,29 @@ def _raise_for_header(source: str, names: tuple[str, ...]) -> None:
     raise InputError(
         source,
         "(header)",
-        f"columns must be exactly {', '.join(TARGET_COLUMNS)} or {', '.join(REPLAY_COLUMNS)}",
+        f"columns must be exactly {', '.join(TARGET_COLUMNS)} or {', '.join(TURN_COLUMNS)} or "
+        f"{', '.join(REPLAY_COLUMNS)}",
     )
+
+
+def check_turns(cycle: Cycle, tread_m: float | None) -> None:
+    """A cycle that turns needs a profile with steering (its ``tread_m``), and then
+    |curvature| <= 2 / tread: the inner track at most at rest (a pivot turn)."""
+    if not cycle.turns:
+        return
+    assert cycle.curvature_1_m is not None
+    if tread_m is None:
+        raise InputError(
+            cycle.name, "curvature_1_m", "the cycle turns: the profile needs a steering section"
+        )
+    limit = 2.0 / tread_m
+    bad = np.abs(cycle.curvature_1_m) > limit
+    if bad.any():
+        raise InputError(
+            cycle.name,
+            "curvature_1_m",
+            f"sample {int(np.argmax(bad))}: |value| must be <= 2 / tread = {limit:.6g} 1/m",
+        )
 
 
 def _check_range(

@@ -35,7 +35,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+import numpy.typing as npt
+
 from controller.data.profile import Steering, VehicleProfile
+from controller.jit import jit
 from controller.physics.constants import GRAVITY_M_S2
 from controller.physics.eri import eri_breakdown
 
@@ -45,6 +49,8 @@ NIKITIN_RADIUS_FACTOR = 0.15
 """... and the factor of the relative turning radius R_turn / B (dimensionless)."""
 TURN_SLIDE_SPEED_M_S = 0.01
 """Sliding speed scale (m/s) that regularises the turning moment at v = Omega = 0."""
+FloatArray = npt.NDArray[np.float64]
+
 HULL_LENGTH_PER_CONTACT_LENGTH = 1.6
 """Hull length over track contact length for the default yaw inertia (STEERING.md)."""
 
@@ -91,17 +97,83 @@ def turning_moment_nm(
 ) -> float:
     """Turning resistance moment M_r (N m) about the vertical axis, signed like the yaw rate
     (it opposes it). ``normal_load_n`` is W cos(theta)."""
-    slide = yaw_rate_rad_s * tread_m  # the tracks' relative sliding speed, m/s
-    denominator = math.hypot(
-        NIKITIN_CONSTANT * abs(slide) + NIKITIN_RADIUS_FACTOR * abs(speed_m_s),
-        NIKITIN_CONSTANT * slide_speed_m_s,
+    moment = low_speed_turning_moment_nm(
+        speed_m_s,
+        yaw_rate_rad_s,
+        normal_load_n,
+        contact_length_m,
+        tread_m,
+        lateral_resistance_max,
+        slide_speed_m_s,
     )
-    moment = lateral_resistance_max * normal_load_n * contact_length_m / 4.0 * slide / denominator
     if high_speed:
         moment *= high_speed_factor(
             speed_m_s, yaw_rate_rad_s, tread_m, lateral_resistance_max, gravity_m_s2
         )
     return moment
+
+
+@jit
+def low_speed_turning_moment_nm(
+    speed_m_s: float,
+    yaw_rate_rad_s: float,
+    normal_load_n: float,
+    contact_length_m: float,
+    tread_m: float,
+    lateral_resistance_max: float,
+    slide_speed_m_s: float,
+) -> float:
+    """Nikitin's M_r (N m) without the radius, regularised at rest (compiled: the control
+    step calls it every sample)."""
+    slide = yaw_rate_rad_s * tread_m  # the tracks' relative sliding speed, m/s
+    denominator = math.hypot(
+        NIKITIN_CONSTANT * abs(slide) + NIKITIN_RADIUS_FACTOR * abs(speed_m_s),
+        NIKITIN_CONSTANT * slide_speed_m_s,
+    )
+    return lateral_resistance_max * normal_load_n * contact_length_m / 4.0 * slide / denominator
+
+
+@jit
+def side_load_torques_nm(
+    omega_l_rad_s: float,
+    omega_r_rad_s: float,
+    slope_rad: float,
+    mass_kg: float,
+    radius_m: float,
+    rolling_resistance: float,
+    drag_area_m2: float,
+    air_density_kg_m3: float,
+    gravity_m_s2: float,
+    sign_speed_m_s: float,
+    tread_m: float,
+    contact_length_m: float,
+    lateral_resistance_max: float,
+) -> tuple[float, float]:
+    """(T_L,l, T_L,r) in N m at the sprocket speeds (omega_l, omega_r): each track's rolling
+    resistance by its own direction, grade and aero at the centre split equally, and the
+    turning moment moved from the inner to the outer side (docs/physics.md §16.2)."""
+    speed = radius_m * (omega_l_rad_s + omega_r_rad_s) / 2.0
+    yaw = radius_m * (omega_r_rad_s - omega_l_rad_s) / tread_m
+    weight = mass_kg * gravity_m_s2
+    normal = weight * math.cos(slope_rad)
+    per_track = rolling_resistance * normal / 2.0
+    rolling_l = per_track * math.tanh(radius_m * omega_l_rad_s / sign_speed_m_s)
+    rolling_r = per_track * math.tanh(radius_m * omega_r_rad_s / sign_speed_m_s)
+    centre = weight * math.sin(slope_rad) + 0.5 * air_density_kg_m3 * drag_area_m2 * speed * abs(
+        speed
+    )
+    moment = low_speed_turning_moment_nm(
+        speed,
+        yaw,
+        normal,
+        contact_length_m,
+        tread_m,
+        lateral_resistance_max,
+        TURN_SLIDE_SPEED_M_S,
+    )
+    shared = radius_m * centre / 2.0
+    turn = radius_m / tread_m * moment
+    return radius_m * rolling_l + shared - turn, radius_m * rolling_r + shared + turn
 
 
 def high_speed_factor(
@@ -290,3 +362,15 @@ def steering_breakdown(profile: VehicleProfile, *, paper_literal: bool = False) 
         "steering_own": j.own_kg_m2,
         "steering_cross": j.cross_kg_m2,
     }
+
+
+def side_target_speeds_rad_s(
+    profile: VehicleProfile, v_target_kmh: FloatArray, curvature_1_m: FloatArray | None
+) -> FloatArray:
+    """(n, 2) sprocket target speeds (rad/s) of the driver: v (1 -/+ kappa B / 2) / R per side
+    (docs/physics.md §16.1), both v / R on a straight path."""
+    omega = np.asarray(v_target_kmh, dtype=np.float64) / 3.6 / profile.drive_wheel_radius_m
+    if curvature_1_m is None or profile.steering is None:
+        return np.column_stack([omega, omega])
+    half = np.asarray(curvature_1_m) * profile.steering.tread_m / 2.0
+    return np.column_stack([omega * (1.0 - half), omega * (1.0 + half)])

@@ -37,11 +37,12 @@ from controller.clock.pacer import make_pacer
 from controller.control.setup import controller_params, controller_start
 from controller.control.step import controller_step
 from controller.data.bench import BenchConfig
-from controller.data.cycle import Cycle
+from controller.data.cycle import Cycle, check_turns
 from controller.data.profile import VehicleProfile
 from controller.data.rundata import RUN_COLUMNS, RUN_FILE_COLUMNS
 from controller.data.signals import DEMAND_SPEED, DEMAND_TORQUE, DEMAND_ZERO, R_COMMAND, quantise
 from controller.hw.interface import DRIVE_OFF, BenchBackend, Readings
+from controller.physics.steering import side_target_speeds_rad_s
 from controller.rt.limits import Violation
 from controller.rt.phases import ACTION, STATE_CODE, Action, Trigger, transition
 from controller.rt.ring import RowRing
@@ -163,7 +164,8 @@ class ControlLoop:
         self.pace = pace
         self.ring, self.conn = ring, conn
         self.h = bench.sample_time_s
-        self.cp = controller_params(profile, bench, law)
+        check_turns(cycle, profile.steering.tread_m if profile.steering else None)
+        self.cp = controller_params(profile, bench, law, steer=cycle.turns)
         self.burst = OverrunBurst(bench.safety.overrun_limit, bench.safety.overrun_window)
         self.phase = Phase.RUNNING
         self.reason: Reason | None = None
@@ -176,9 +178,13 @@ class ControlLoop:
         slope = np.radians(cycle.slope_deg)
         self._slope = [float(v) for v in slope]
         self._slope_deg = [float(v) for v in cycle.slope_deg]
-        R = profile.drive_wheel_radius_m
         self._target = (
-            [float(v) / 3.6 / R for v in cycle.v_target_kmh]
+            [
+                (float(left), float(right))
+                for left, right in side_target_speeds_rad_s(
+                    profile, cycle.v_target_kmh, cycle.curvature_1_m
+                )
+            ]
             if cycle.v_target_kmh is not None
             else None
         )
@@ -307,6 +313,8 @@ class ControlLoop:
                     )
                 latest = backend.latest()
             omega_ref = float(cs["omega_ref_rad_s"])
+            side_ref = cs["omega_ref_side_rad_s"]
+            omega_ref_side = (float(side_ref[0]), float(side_ref[1]))
             slope_k = self._slope[kk]
             dt = self.h if lockstep else tick.elapsed_s
             enable = True
@@ -361,7 +369,7 @@ class ControlLoop:
                 ):
                     self.phase = Phase.SAFE
             if latest is not None:
-                self._limits(latest, cmd, omega_ref, dt)
+                self._limits(latest, cmd, omega_ref_side, dt)
             estop = ACTION[self.phase] == Action.ESTOP
             if estop:  # the e-stop frame first: the drives brake
                 cmd, enable = (0.0, 0.0), False
@@ -421,13 +429,14 @@ class ControlLoop:
         n = self.cycle.n_samples
         if running and k < n:
             if self._target is not None:
-                v = self._target[k]
-                return (DEMAND_SPEED, DEMAND_SPEED), (v, v)
+                return (DEMAND_SPEED, DEMAND_SPEED), self._target[k]
             if self._replay is not None:
                 return (DEMAND_TORQUE, DEMAND_TORQUE), self._replay[k]
         return (DEMAND_ZERO, DEMAND_ZERO), (0.0, 0.0)
 
-    def _limits(self, r: Readings, cmd: tuple[float, float], omega_ref: float, dt: float) -> None:
+    def _limits(
+        self, r: Readings, cmd: tuple[float, float], omega_ref: tuple[float, float], dt: float
+    ) -> None:
         check = self._limit_checker.check(
             r, cmd, self._prev_cmd, omega_ref, dt, self.phase == Phase.RUNNING
         )

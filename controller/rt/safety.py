@@ -115,18 +115,20 @@ class LimitChecker:
         r: Readings,
         cmd: tuple[float, float],
         prev_cmd: tuple[float, float],
-        omega_ref_rad_s: float,
+        omega_ref_rad_s: tuple[float, float],
         dt_s: float,
         running: bool,
     ) -> LimitCheck:
-        """What the limits say (:data:`WITHIN_LIMITS` when no threshold is crossed)."""
+        """What the limits say (:data:`WITHIN_LIMITS` when no threshold is crossed);
+        ``omega_ref_rad_s`` is each side's reference speed (equal in a straight line)."""
         wl, wr = r.speed_rad_s
         cl, cr = cmd
         speed = max(abs(wl), abs(wr))
         torque = max(abs(cl), abs(cr))
         power = max(abs(cl * wl), abs(cr * wr))
         slope = max(abs(cl - prev_cmd[0]), abs(cr - prev_cmd[1])) / max(dt_s, self.h)
-        tracking = max(abs(wl - omega_ref_rad_s), abs(wr - omega_ref_rad_s)) if running else 0.0
+        ref_l, ref_r = omega_ref_rad_s
+        tracking = max(abs(wl - ref_l), abs(wr - ref_r)) if running else 0.0
         if (
             speed <= self._speed
             and torque <= self._torque

@@ -81,7 +81,7 @@ def run_samples(
 ) -> tuple[int, int]:
     """Simulate samples ``k0 <= k < k1`` with sample time ``h``; rows go to ``out[k - k0]``.
 
-    ``t_s`` is the whole cycle's time; ``slope_rad``, ``target_rad_s``, ``replay_nm`` (n, 2)
+    ``t_s`` is the whole cycle's time; ``slope_rad``, ``target_rad_s`` (n, 2), ``replay_nm`` (n, 2)
     and ``noise_nm`` (n, 2) hold this chunk only (index ``k - k0``). The hardware arrays are
     those of ``hardware.SimHardware``. ``divergence`` = [speed error limit rad/s, activity
     limit N m, activity time constant s]. Returns (samples done, status).
@@ -99,7 +99,7 @@ def run_samples(
                 value[side] = quantise(replay_nm[j, side], resolution[R_DEMAND])
             else:
                 mode[side] = DEMAND_SPEED
-                value[side] = quantise(target_rad_s[j], resolution[R_DEMAND])
+                value[side] = quantise(target_rad_s[j, side], resolution[R_DEMAND])
         hw_sense(
             k,
             mode,
@@ -120,6 +120,7 @@ def run_samples(
         row[C_T] = t_s[k]
         row[C_SLOPE] = slope_rad[j] * 180.0 / math.pi
         row[C_OMEGA_REF] = cs.omega_ref_rad_s
+        ref_l, ref_r = cs.omega_ref_side_rad_s[0], cs.omega_ref_side_rad_s[1]
         cmd_l, cmd_r = controller_step(cs, cp, seen[0], seen[1], seen[2], seen[3], slope_rad[j], h)
         cmd_l = quantise(cmd_l, resolution[R_COMMAND])
         cmd_r = quantise(cmd_r, resolution[R_COMMAND])
@@ -141,7 +142,7 @@ def run_samples(
             a += (abs(cmd - loop[L_PREV_CMD + side]) - a) * h / divergence[2]
             loop[L_ACTIVITY + side] = a
             loop[L_PREV_CMD + side] = cmd
-            err = abs(row[C_OMEGA_ACT + side] - row[C_OMEGA_REF])
+            err = abs(row[C_OMEGA_ACT + side] - (ref_l if side == 0 else ref_r))
             if not (err <= divergence[0]) or not (a <= divergence[1]):
                 return j + 1, STATUS_UNSTABLE
     return k1 - k0, STATUS_RUNNING

@@ -20,13 +20,14 @@ from controller.analysis.summary import AnalysisSettings, RunAnalyser
 from controller.control.records import Record
 from controller.control.setup import controller_params, controller_start
 from controller.data.bench import BenchConfig
-from controller.data.cycle import Cycle
+from controller.data.cycle import Cycle, check_turns
 from controller.data.errors import InputError
 from controller.data.profile import VehicleProfile
 from controller.data.rundata import COL as COL
 from controller.data.rundata import RUN_COLUMNS
 from controller.data.signals import R_COMMAND, quantise
 from controller.physics.sensors import torque_noise_nm
+from controller.physics.steering import side_target_speeds_rad_s
 from controller.sim import loop as L  # noqa: N812 (short prefix for the loop constants)
 from controller.sim.hardware import build_hardware
 
@@ -112,6 +113,10 @@ def initial_speed_rad_s(profile: VehicleProfile, cycle: Cycle, override_kmh: flo
     return v / 3.6 / profile.drive_wheel_radius_m
 
 
+def _part(values: FloatArray | None, k0: int, k1: int) -> FloatArray | None:
+    return None if values is None else values[k0:k1]
+
+
 def start_state(
     profile: VehicleProfile, load: LoadModel, cycle: Cycle, override_kmh: float | None
 ) -> tuple[float, tuple[float, float]]:
@@ -149,8 +154,9 @@ class BatchSimulator:
         self.profile, self.bench, self.cycle, self.law = profile, bench, cycle, law
         self.chunk_samples = chunk_samples
         self.mu_exclusion_nm = mu_exclusion_nm
+        check_turns(cycle, profile.steering.tread_m if profile.steering else None)
         self.cp: Record = controller_params(
-            profile, bench, law, paper_literal_eri=paper_literal_eri
+            profile, bench, law, paper_literal_eri=paper_literal_eri, steer=cycle.turns
         )
         self.load = LoadModel.from_profile(profile, paper_literal=paper_literal_eri)
         self.h = bench.sample_time_s
@@ -193,11 +199,13 @@ class BatchSimulator:
         c = self.cycle
         slope_rad = np.radians(c.slope_deg[k0:k1])
         if c.v_target_kmh is not None:
-            target = c.v_target_kmh[k0:k1] / 3.6 / self.profile.drive_wheel_radius_m
+            target = side_target_speeds_rad_s(
+                self.profile, c.v_target_kmh[k0:k1], _part(c.curvature_1_m, k0, k1)
+            )
             replay = np.zeros((1, 2))
         else:
             assert c.drive_torque_nm is not None
-            target = np.full(k1 - k0, np.nan)
+            target = np.full((k1 - k0, 2), np.nan)
             replay = np.ascontiguousarray(c.drive_torque_nm[k0:k1])
         out = np.empty((k1 - k0, L.N_RAW))
         noise = torque_noise_nm(self.bench.seed, k1 - k0, self.bench.nonideal.torque_noise_nm, k0)

@@ -422,3 +422,34 @@ def test_session_probe_and_meta(api: Api) -> None:
         "fault": 4,
     }
     assert api.client.get("/api/meta").status_code == 401
+
+
+def turn_csv(seconds: float, radius_m: float) -> bytes:
+    """A left turn of ``radius_m`` at 10 km/h (cycle CSV with curvature)."""
+    n = round(seconds * 500) + 1
+    lines = ["t_s,slope_deg,v_target_kmh,curvature_1_m"]
+    lines += [f"{k * 0.002:.3f},0,10,{1 / radius_m:.9g}" for k in range(n)]
+    return ("\n".join(lines) + "\n").encode()
+
+
+def test_a_turning_cycle_uploads_previews_and_checks_its_run(api: Api) -> None:
+    register_bench(api)
+    for name, radius in (("turn", 15.0), ("too-tight", 1.0)):
+        r = api.post(
+            "/api/cycles", data={"name": name}, files={"file": ("t.csv", turn_csv(2.0, radius))}
+        )
+        assert r.status_code == 201, r.text
+    preview = api.get("/api/cycles/turn/preview", params={"points": 10}).json()
+    assert preview["curvature_1_m"][0] == pytest.approx(1 / 15)
+    assert api.post("/api/runs", json={"profile": "20t", "cycle": "turn"}).status_code == 201
+    api.post("/api/profiles", json=profile_doc("straight-only", steering=None))
+    for body, loc, rule in (
+        ({"profile": "straight-only", "cycle": "turn"}, "cycle", "needs a steering section"),
+        ({"profile": "20t", "cycle": "too-tight"}, "cycle", "2 / tread = 0.784314 1/m"),
+        ({"profile": "20t", "cycle": "turn", "controller": "imd"}, "controller", "straight"),
+    ):
+        r = api.post("/api/runs", json=body)
+        assert r.status_code == 422, body
+        first = r.json()["detail"][0]
+        assert first["loc"][-1] == loc and rule in first["msg"], first
+    assert len(api.get("/api/runs").json()) == 1

@@ -60,7 +60,10 @@ async def upload_cycle(
     name: CycleName,
     file: Annotated[
         UploadFile,
-        File(description="cycle CSV: t_s, slope_deg, v_target_kmh (or T_d_l_Nm, T_d_r_Nm)"),
+        File(
+            description="cycle CSV: t_s, slope_deg, v_target_kmh [, curvature_1_m] "
+            "(or t_s, slope_deg, T_d_l_Nm, T_d_r_Nm)"
+        ),
     ],
     description: Annotated[str, Form(max_length=2000)] = "",
 ) -> dict[str, Any]:
@@ -85,7 +88,7 @@ def preview_cycle(
     ref: str, _: Viewer, db: DbDep, points: Annotated[int, Query(ge=2, le=20000)] = 1000
 ) -> dict[str, Any]:
     """The cycle decimated to about ``points`` samples: time, target speed (or drive
-    torques) and slope, for a plot."""
+    torques), slope and, where the cycle has it, the path curvature, for a plot."""
     row = by_ref(db, Cycle, ref, "cycle")
     cycle = parse(row.name, row.csv)
     step = max(1, cycle.n_samples // points)
@@ -99,6 +102,8 @@ def preview_cycle(
     }
     if cycle.v_target_kmh is not None:
         doc["v_target_kmh"] = cycle.v_target_kmh[idx].tolist()
+    if cycle.curvature_1_m is not None:
+        doc["curvature_1_m"] = cycle.curvature_1_m[idx].tolist()
     if cycle.drive_torque_nm is not None:
         doc["T_d_l_Nm"] = cycle.drive_torque_nm[idx, 0].tolist()
         doc["T_d_r_Nm"] = cycle.drive_torque_nm[idx, 1].tolist()

@@ -14,6 +14,8 @@ from controller.data import builtin
 from controller.data.cycle import (
     REPLAY_COLUMNS,
     TARGET_COLUMNS,
+    TURN_COLUMNS,
+    check_turns,
     load_cycle,
     parse_cycle_csv,
     validate_cycle,
@@ -157,7 +159,46 @@ def test_validate_cycle_takes_columns_directly() -> None:
 
 def test_header_sets_are_the_public_ones() -> None:
     assert TARGET_COLUMNS == ("t_s", "slope_deg", "v_target_kmh")
+    assert TURN_COLUMNS == ("t_s", "slope_deg", "v_target_kmh", "curvature_1_m")
     assert REPLAY_COLUMNS == ("t_s", "slope_deg", "T_d_l_Nm", "T_d_r_Nm")
+
+
+def test_a_cycle_with_curvature_loads_and_says_it_turns(tmp_path: Path) -> None:
+    rows = [[k * H, 0.0, 10.0, 0.0 if k < 2 else -1 / 15] for k in range(5)]
+    c = load_cycle(write(tmp_path, csv_text(",".join(TURN_COLUMNS), rows)))
+    assert c.kind == "target" and c.turns
+    assert c.curvature_1_m is not None
+    np.testing.assert_allclose(c.curvature_1_m, [0, 0, -1 / 15, -1 / 15, -1 / 15])
+    straight = [[k * H, 0.0, 10.0, 0.0] for k in range(5)]
+    assert not load_cycle(write(tmp_path, csv_text(",".join(TURN_COLUMNS), straight))).turns
+    assert not load_cycle(write(tmp_path, csv_text(TARGET, [r[:3] for r in straight]))).turns
+
+
+def test_non_finite_curvature_is_rejected_with_its_row(tmp_path: Path) -> None:
+    rows: list[list[float | str]] = [[k * H, 0.0, 10.0, 0.0] for k in range(4)]
+    rows[2][3] = "nan"
+    err = reject(write(tmp_path, csv_text(",".join(TURN_COLUMNS), rows)))
+    assert (err.field, err.rule) == ("curvature_1_m", "row 4: value is not a finite number")
+
+
+def test_turns_are_checked_against_the_tread() -> None:
+    n = 5
+    columns = {
+        "t_s": np.arange(n) * H,
+        "slope_deg": np.zeros(n),
+        "v_target_kmh": np.full(n, 10.0),
+        "curvature_1_m": np.array([0.0, 0.2, 0.78, -0.79, 0.0]),
+    }
+    cycle = validate_cycle("turns.csv", columns)
+    check_turns(cycle, 2.5)  # 2 / 2.5 = 0.8 1/m: within
+    with pytest.raises(InputError) as info:
+        check_turns(cycle, 2.55)  # 2 / 2.55 = 0.784 1/m
+    assert (info.value.field, info.value.rule) == (
+        "curvature_1_m",
+        "sample 3: |value| must be <= 2 / tread = 0.784314 1/m",
+    )
+    with pytest.raises(InputError, match="the profile needs a steering section"):
+        check_turns(cycle, None)
 
 
 # --- header errors --------------------------------------------------------------------------

@@ -16,7 +16,9 @@ from controller.physics.steering import (
     lateral_resistance_coefficient,
     side_inertia,
     side_inertia_of,
+    side_load_torques_nm,
     side_loads_nm,
+    side_target_speeds_rad_s,
     steady_turn,
     track_speeds_rad_s,
     turning_moment_nm,
@@ -173,3 +175,38 @@ def test_straight_side_loads_are_half_todays_road_load() -> None:
     shift = profile.drive_wheel_radius_m / 2.7 * 1e4
     assert turning.right_nm - loads.right_nm == pytest.approx(shift)
     assert loads.left_nm - turning.left_nm == pytest.approx(shift)
+
+
+def test_the_compiled_side_loads_are_the_pieces_put_together() -> None:
+    profile = load_profile("20t")
+    slope = math.radians(4.0)
+    args = (slope, M, R, F, CDA, RHO, G, 0.1, B, L, MU_MAX)
+    # straight: half of today's road load each (eq. 2)
+    wl = wr = V / R
+    left, right = side_load_torques_nm(wl, wr, *args)
+    total = road_load_torque_nm(wl, slope, M, R, F, CDA, RHO, G, 0.1)
+    assert left == pytest.approx(total / 2) and right == pytest.approx(total / 2)
+    # the worked example's turn on a 4 deg slope: rolling per track, the centre's forces,
+    # the turning moment of the mean speed and yaw rate
+    wl, wr = track_speeds_rad_s(V, 1 / R_TURN, R, B)
+    v, yaw = vehicle_motion(wl, wr, R, B)
+    normal = M * G * math.cos(slope)
+    rolling = [F * normal / 2 * math.tanh(R * w / 0.1) for w in (wl, wr)]
+    centre = M * G * math.sin(slope) + 0.5 * RHO * CDA * v * abs(v)
+    moment = turning_moment_nm(v, yaw, normal, L, B, MU_MAX)
+    expected = side_loads_nm(rolling[0], rolling[1], centre, moment, R, B)
+    left, right = side_load_torques_nm(wl, wr, *args)
+    assert left == pytest.approx(expected.left_nm) and right == pytest.approx(expected.right_nm)
+    assert profile.steering is not None  # the built-in 20t carries the same L, B, mu_max
+
+
+def test_driver_targets_per_side() -> None:
+    profile = load_profile("20t")
+    v = np.array([10.0, 10.0, 36.0])
+    kappa = np.array([0.0, 1 / 15, -0.1])
+    targets = side_target_speeds_rad_s(profile, v, kappa)
+    omega = v / 3.6 / R
+    half = kappa * B / 2
+    np.testing.assert_allclose(targets[:, 0], omega * (1 - half))
+    np.testing.assert_allclose(targets[:, 1], omega * (1 + half))
+    np.testing.assert_allclose(side_target_speeds_rad_s(profile, v, None), np.c_[omega, omega])

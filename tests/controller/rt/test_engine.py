@@ -13,7 +13,7 @@ from controller.analysis.summary import summarise
 from controller.data.bench import BenchConfig
 from controller.data.builtin import load_bench, load_profile
 from controller.data.profile import VehicleProfile
-from controller.data.rundata import RUN_FILE_COLUMNS
+from controller.data.rundata import COL, RUN_FILE_COLUMNS
 from controller.hw import codec
 from controller.hw.sim_backend import SimBackend
 from controller.rt.engine import RunEngine
@@ -110,3 +110,32 @@ def test_realtime_emulates_as_well_as_fast(tmp_path: Path) -> None:
     assert ours["within_2pct"] >= 0.995 and batch["within_2pct"] >= 0.999
     assert ours["rms_pct"] <= 0.5
     assert abs(ours["mean_pct"] - batch["mean_pct"]) < 0.1
+
+
+@pytest.mark.parametrize("pace", [Pace.LOCKSTEP, Pace.FAST])
+def test_a_turn_over_the_bus_equals_the_batch_simulation(tmp_path: Path, pace: Pace) -> None:
+    """A turning cycle at every pace but real time (docs/physics.md §16): the vehicle drive
+    gets a target speed per side on ``DriverDemand_L/R``, the controller's coupled reference
+    model runs in the loop's process, and the result is the batch simulation's, sample for
+    sample (the batch modelling the CAN signals' resolution)."""
+    from tests.controller.sim.test_run import turn_cycle
+
+    profile, bench = load_profile("20t"), load_bench("paper")
+    cycle = turn_cycle(8.0)
+    backend = SimBackend(pace=pace)
+    outcome = RunEngine(backend, profile, bench, cycle, tmp_path, pace=pace).run()
+    assert outcome.status == "completed" and outcome.safe_state
+    batch_chunks: list[np.ndarray] = []
+    batch = simulate(profile, bench, cycle, resolution=backend.resolution, sink=batch_chunks.append)
+    theirs = summarise(batch)["mu"]["filtered"]
+    assert outcome.summary["mu"]["filtered"]["within_2pct"] == theirs["within_2pct"]
+    assert outcome.summary["mu"]["filtered"]["rms_pct"] == pytest.approx(
+        theirs["rms_pct"], rel=1e-9, abs=1e-12
+    )
+    run = np.genfromtxt(tmp_path / "run.csv", delimiter=",", names=True)
+    k = cycle.n_samples - 1  # the cycle's last sample: the inner (left) track turns slower
+    rows = np.vstack(batch_chunks)
+    for name in ("omega_meas_l_rad_s", "omega_meas_r_rad_s", "T_d_l_Nm", "T_d_r_Nm"):
+        assert run[name][k] == pytest.approx(rows[k, COL[name]], rel=1e-6)
+    assert run["omega_meas_l_rad_s"][k] / run["omega_meas_r_rad_s"][k] < 0.9
+    assert run["T_d_l_Nm"][k] < 0 < run["T_d_r_Nm"][k]  # the inner side brakes

@@ -15,9 +15,13 @@ def test_command_slope_is_measured_per_nominal_sample_at_least() -> None:
     """A tick that comes 0.1 ms after the previous one (after an overrun) does not make an
     ordinary 2 kNm step a 2e7 N m/s slope; a 20 kNm step (1e7 N m/s per 2 ms) still is."""
     bench = load_bench("combined")
-    ordinary = LimitChecker(bench).check(READINGS, (2000.0, 2000.0), (0.0, 0.0), 10.0, 1e-4, True)
+    ordinary = LimitChecker(bench).check(
+        READINGS, (2000.0, 2000.0), (0.0, 0.0), (10.0, 10.0), 1e-4, True
+    )
     assert ordinary.level is None
-    step = LimitChecker(bench).check(READINGS, (20000.0, 2000.0), (0.0, 0.0), 10.0, 1e-4, True)
+    step = LimitChecker(bench).check(
+        READINGS, (20000.0, 2000.0), (0.0, 0.0), (10.0, 10.0), 1e-4, True
+    )
     assert step.level == "estop"
     assert "command_slope_nm_s" in step.detail
     # 20 kN m over the nominal 2 ms: 1e7 N m/s, beyond the 5e6 e-stop threshold
@@ -28,9 +32,13 @@ def test_command_slope_is_measured_per_nominal_sample_at_least() -> None:
 def test_tracking_error_counts_only_while_running() -> None:
     bench = load_bench("paper")
     far = Readings(counter=0, torque_nm=(1000.0, 1000.0), speed_rad_s=(10.0, 10.0))
-    running = LimitChecker(bench).check(far, (1000.0, 1000.0), (1000.0, 1000.0), 4.0, 0.002, True)
+    running = LimitChecker(bench).check(
+        far, (1000.0, 1000.0), (1000.0, 1000.0), (4.0, 4.0), 0.002, True
+    )
     assert running.level == "estop"  # 6 rad/s beyond the 5 rad/s e-stop threshold
-    stopping = LimitChecker(bench).check(far, (1000.0, 1000.0), (1000.0, 1000.0), 4.0, 0.002, False)
+    stopping = LimitChecker(bench).check(
+        far, (1000.0, 1000.0), (1000.0, 1000.0), (4.0, 4.0), 0.002, False
+    )
     assert stopping.level is None
 
 

@@ -11,7 +11,8 @@ from controller.analysis.mu import MuStats, mu_filtered_pct, mu_stats
 from controller.analysis.summary import summarise
 from controller.data.bench import BenchConfig
 from controller.data.builtin import load_bench, load_cycle, load_profile
-from controller.data.cycle import validate_cycle
+from controller.data.cycle import Cycle, validate_cycle
+from controller.data.errors import InputError
 from controller.data.profile import VehicleProfile
 from controller.data.synthetic import demanding_cycle
 from controller.sim import simulate
@@ -223,3 +224,100 @@ def test_paper_literal_eri_emulates_a_heavier_vehicle(paper_bench: BenchConfig) 
     # more inertia, same driver: the vehicle accelerates more slowly at first
     k = 3000  # 6 s, accelerating
     assert literal.omega_ref_rad_s[k] < normal.omega_ref_rad_s[k]
+
+
+# --- turns (docs/physics.md §16) ---------------------------------------------------------
+
+
+def turn_cycle(seconds: float = 30.0, radius_m: float = 15.0, v_kmh: float = 10.0) -> Cycle:
+    """Straight at ``v_kmh``, then the curvature ramps to a left turn of ``radius_m`` over
+    2 s (from 2 s on) and holds."""
+    n = round(seconds * 500) + 1
+    t = np.arange(n, dtype=np.float64) * 0.002
+    kappa = np.asarray(np.clip((t - 2.0) / 2.0, 0.0, 1.0) / radius_m, dtype=np.float64)
+    return validate_cycle(
+        "turn",
+        {
+            "t_s": t,
+            "slope_deg": np.zeros(n),
+            "v_target_kmh": np.full(n, v_kmh),
+            "curvature_1_m": kappa,
+        },
+    )
+
+
+@pytest.mark.parametrize("bench", ["paper", "combined"])
+def test_a_steady_turn_takes_the_closed_form_torques(bench: str) -> None:
+    """STEERING.md's worked example driven on the bench: 20 t, 15 m to the left at 10 km/h.
+    Over the last 5 s the mean drive torque per side is the closed form's within 1 %
+    (outer, right, 9,077 N m; inner, left, -6,264 N m: it brakes) and the track speed ratio
+    the kinematics' (1 - kappa B / 2) / (1 + kappa B / 2) = 0.8433 within 0.2 %."""
+    chunks: list[np.ndarray] = []
+    run = simulate(load_profile("20t"), load_bench(bench), turn_cycle(), sink=chunks.append)
+    assert run.status == "completed"
+    last = np.vstack(chunks)[-2500:]
+    assert last[:, COL["T_d_l_Nm"]].mean() == pytest.approx(-6264, rel=0.01)
+    assert last[:, COL["T_d_r_Nm"]].mean() == pytest.approx(9077, rel=0.01)
+    ratio = last[:, COL["omega_act_l_rad_s"]].mean() / last[:, COL["omega_act_r_rad_s"]].mean()
+    half = 2.55 / 2 / 15.0
+    assert ratio == pytest.approx((1 - half) / (1 + half), rel=0.002)
+    # the whole vehicle's mu holds in the turn (the turning moment cancels in the sum)
+    assert summarise(run)["mu"]["filtered"]["within_2pct"] >= 0.995
+
+
+def test_a_right_turn_mirrors_a_left_one() -> None:
+    left = np.vstack(list(_rows(turn_cycle(8.0))))
+    right_cycle = turn_cycle(8.0)
+    assert right_cycle.curvature_1_m is not None
+    mirrored = validate_cycle(
+        "right",
+        {
+            "t_s": np.array(right_cycle.t_s),
+            "slope_deg": np.array(right_cycle.slope_deg),
+            "v_target_kmh": np.array(right_cycle.v_target_kmh),
+            "curvature_1_m": -np.array(right_cycle.curvature_1_m),
+        },
+    )
+    right = np.vstack(list(_rows(mirrored)))
+    np.testing.assert_allclose(
+        right[-1, COL["T_d_l_Nm"]], left[-1, COL["T_d_r_Nm"]], rtol=1e-6, atol=1e-3
+    )
+    np.testing.assert_allclose(
+        right[-1, COL["omega_act_r_rad_s"]], left[-1, COL["omega_act_l_rad_s"]], rtol=1e-6
+    )
+
+
+def _rows(cycle: Cycle) -> list[np.ndarray]:
+    chunks: list[np.ndarray] = []
+    simulate(load_profile("20t"), load_bench("paper"), cycle, sink=chunks.append)
+    return chunks
+
+
+def test_a_zero_curvature_column_drives_exactly_straight() -> None:
+    straight = load_cycle("slopes")
+    assert straight.v_target_kmh is not None
+    with_column = validate_cycle(
+        "slopes+curvature",
+        {
+            "t_s": np.array(straight.t_s),
+            "slope_deg": np.array(straight.slope_deg),
+            "v_target_kmh": np.array(straight.v_target_kmh),
+            "curvature_1_m": np.zeros(straight.n_samples),
+        },
+    )
+    profile, bench = load_profile("30t"), load_bench("combined")
+    a = rows_of(profile, bench, "slopes")
+    chunks: list[np.ndarray] = []
+    simulate(profile, bench, with_column, sink=chunks.append)
+    np.testing.assert_array_equal(np.vstack(chunks), a)
+
+
+def test_turns_need_a_steering_profile_a_tight_enough_turn_and_not_imd() -> None:
+    profile = load_profile("20t")
+    straight_only = profile.model_copy(update={"steering": None})
+    with pytest.raises(InputError, match="curvature_1_m: the cycle turns: the profile needs"):
+        simulate(straight_only, load_bench("paper"), turn_cycle(3.0))
+    with pytest.raises(InputError, match=r"must be <= 2 / tread = 0\.784314 1/m"):
+        simulate(profile, load_bench("paper"), turn_cycle(4.0, radius_m=1.0))
+    with pytest.raises(InputError, match="--controller: imd: emulates straight running only"):
+        simulate(profile, load_bench("paper"), turn_cycle(3.0), "imd")
