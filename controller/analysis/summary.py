@@ -79,10 +79,11 @@ class RunAnalyser:
         self._pending_raw = np.concatenate([self._pending_raw, raw])
         self._pending_ref = np.concatenate([self._pending_ref, t_ref])
         self._filtered_part(self._lp_ref.push(t_ref), self._lp_act.push(t_act))
-        omega_ref = rows[:, COL["omega_ref_rad_s"]]
+        # each side against its own reference (in a turn they differ, docs/physics.md §16.5)
+        omega_ref = rows[:, [COL["omega_ref_l_rad_s"], COL["omega_ref_r_rad_s"]]]
         omega_act = rows[:, [COL["omega_act_l_rad_s"], COL["omega_act_r_rad_s"]]]
         for side, acc in enumerate(self._sides):
-            acc.add(omega_ref, omega_act[:, side])
+            acc.add(omega_ref[:, side], omega_act[:, side])
         self._windows.add(rows[:, COL["t_s"]], np.radians(rows[:, COL["slope_deg"]]), t_ref, t_act)
         self._energy.add(rows[:, [COL["T_d_l_Nm"], COL["T_d_r_Nm"]]], omega_act)
 

@@ -5,9 +5,13 @@ One row per sample at the bench rate; SI units in the column names. This is the 
 
 ``t_s, slope_deg, v_target_kmh, omega_ref_rad_s, omega_act_l_rad_s, omega_act_r_rad_s,
 omega_meas_l_rad_s, omega_meas_r_rad_s, T_d_l_Nm, T_d_r_Nm, T_d_meas_l_Nm, T_d_meas_r_Nm,
-T_D_cmd_l_Nm, T_D_cmd_r_Nm, T_D_l_Nm, T_D_r_Nm, T_ref_total_Nm, T_act_total_Nm, mu_pct``
+T_D_cmd_l_Nm, T_D_cmd_r_Nm, T_D_l_Nm, T_D_r_Nm, T_ref_total_Nm, T_act_total_Nm, mu_pct,
+curvature_1_m, omega_ref_l_rad_s, omega_ref_r_rad_s``
 
-``omega_ref``: reference-model speed (eq. 19); ``omega_act``: bench speed (true);
+``omega_ref``: reference-model speed (eq. 19; in a turn the mean of the two sides'
+``omega_ref_l``/``omega_ref_r``, docs/physics.md §16.5; equal to it in a straight line);
+``curvature_1_m``: the cycle's path curvature (0 for a straight cycle, NaN for a replay or
+after the cycle); ``omega_act``: bench speed (true);
 ``omega_meas``: speed-sensor reading; ``T_d``: drive torque per side (true); ``T_d_meas``:
 torque-sensor reading; ``T_D_cmd``: dynamometer command; ``T_D``: dynamometer torque
 (positive braking); ``T_ref_total`` and ``T_act_total``: eqs. (24)-(25) from the sensor
@@ -37,6 +41,9 @@ RUN_COLUMNS = (
     "T_ref_total_Nm",
     "T_act_total_Nm",
     "mu_pct",
+    "curvature_1_m",
+    "omega_ref_l_rad_s",
+    "omega_ref_r_rad_s",
 )
 COL = {name: i for i, name in enumerate(RUN_COLUMNS)}
 """Column index by name."""

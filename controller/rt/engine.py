@@ -461,7 +461,7 @@ class RunEngine:
             resolution=self.backend.resolution,
         )
         self.startup_s = time.perf_counter() - t0
-        omega_ref = math.nan
+        omega_ref = (math.nan, math.nan)
         estop = False
         while sim.running:
             for trigger, reason, detail in self._take_requests():
@@ -475,7 +475,10 @@ class RunEngine:
             if raw.shape[0] == 0:
                 break
             rows = bench_rows(raw, self.k)
-            omega_ref = float(raw[-1, COL["omega_ref_rad_s"]])
+            omega_ref = (
+                float(raw[-1, COL["omega_ref_l_rad_s"]]),
+                float(raw[-1, COL["omega_ref_r_rad_s"]]),
+            )
             for start in range(0, rows.shape[0], FAST_BLOCK_ROWS):  # one batch a second
                 block = rows[start : start + FAST_BLOCK_ROWS]
                 self.k += block.shape[0]

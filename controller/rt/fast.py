@@ -55,7 +55,7 @@ def stop_to_rest(
     command_step_nm: float,
     k0: int,
     slope_deg: float,
-    omega_ref_rad_s: float,
+    omega_ref_rad_s: tuple[float, float],
     estop: bool,
     put: Callable[[FloatArray], None],
 ) -> tuple[int, bool]:
@@ -89,7 +89,9 @@ def stop_to_rest(
         )
         row_state = STATE_CODE[Phase.SAFE] if done else state
         block.append(
-            run_file_row(k, k * h, slope_deg, math.nan, omega_ref_rad_s, reported, cmd, row_state)
+            run_file_row(
+                k, k * h, slope_deg, math.nan, math.nan, omega_ref_rad_s, reported, cmd, row_state
+            )
         )
         hw.actuate(k, cmd[0], cmd[1])
         k += 1

@@ -85,14 +85,16 @@ def run_file_row(
     t_s: float,
     slope_deg: float,
     v_target_kmh: float,
-    omega_ref_rad_s: float,
+    curvature_1_m: float,
+    omega_ref_rad_s: tuple[float, float],
     r: Readings | None,
     cmd_nm: tuple[float, float],
     state: int,
 ) -> tuple[float, ...]:
     """Sample k as the run file records it (``RUN_FILE_COLUMNS``; the load columns ``T_ref``,
     ``T_act`` and ``mu`` are the recorder's): on a bench the speed and torque columns hold
-    the sensors' readings, ``T_D`` the drives' reported torque."""
+    the sensors' readings, ``T_D`` the drives' reported torque; ``omega_ref_rad_s`` is each
+    side's reference speed (the ``omega_ref_rad_s`` column their mean)."""
     nan = math.nan
     sl: float
     sr: float
@@ -102,12 +104,14 @@ def run_file_row(
     else:
         tl = tr = wl = wr = dl = dr = sl = sr = nan
     # t, slope, v_target, omega_ref, omega_act l r, omega_meas l r, T_d l r, T_d_meas l r,
-    # T_D_cmd l r, T_D l r, T_ref_total, T_act_total, mu, k, state, drive status l r
+    # T_D_cmd l r, T_D l r, T_ref_total, T_act_total, mu, curvature, omega_ref l r, k,
+    # state, drive status l r
+    ref_l, ref_r = omega_ref_rad_s
     return (
         t_s,
         slope_deg,
         v_target_kmh,
-        omega_ref_rad_s,
+        0.5 * (ref_l + ref_r),
         wl,
         wr,
         wl,
@@ -123,6 +127,9 @@ def run_file_row(
         nan,
         nan,
         nan,
+        curvature_1_m,
+        ref_l,
+        ref_r,
         k,
         int(state),
         sl,
@@ -190,6 +197,15 @@ class ControlLoop:
         )
         self._v_target = (
             [float(v) for v in cycle.v_target_kmh] if cycle.v_target_kmh is not None else None
+        )
+        self._curvature = (
+            (
+                [float(c) for c in cycle.curvature_1_m]
+                if cycle.curvature_1_m is not None
+                else [0.0] * cycle.n_samples
+            )
+            if cycle.v_target_kmh is not None
+            else None
         )
         self._replay = (
             [(float(a), float(b)) for a, b in cycle.drive_torque_nm]
@@ -312,7 +328,6 @@ class ControlLoop:
                         f"lost CAN feedback: no sensor frame for {(now - last_fresh) / 1e6:.0f} ms",
                     )
                 latest = backend.latest()
-            omega_ref = float(cs["omega_ref_rad_s"])
             side_ref = cs["omega_ref_side_rad_s"]
             omega_ref_side = (float(side_ref[0]), float(side_ref[1]))
             slope_k = self._slope[kk]
@@ -387,7 +402,7 @@ class ControlLoop:
                 estop,
             )
             self._prev_cmd = cmd
-            self._fill_row(k, latest, omega_ref, cmd, running and self.phase == Phase.RUNNING)
+            self._fill_row(k, latest, omega_ref_side, cmd, running and self.phase == Phase.RUNNING)
             if k % RING_CHECK_TICKS == 0 and self.ring.fill() >= RING_STOP_FILL:
                 self._on(
                     Trigger.RING_NEAR_FULL,
@@ -450,13 +465,19 @@ class ControlLoop:
             self._on(Trigger.LIMIT_STOP, Reason.LIMIT, check.detail)
 
     def _fill_row(
-        self, k: int, r: Readings | None, omega_ref: float, cmd: tuple[float, float], running: bool
+        self,
+        k: int,
+        r: Readings | None,
+        omega_ref: tuple[float, float],
+        cmd: tuple[float, float],
+        running: bool,
     ) -> None:
         kk = min(k, self.cycle.n_samples - 1)
         v_target = self._v_target[kk] if self._v_target is not None and running else math.nan
+        curvature = self._curvature[kk] if self._curvature is not None and running else math.nan
         state = RunStateCode.RUNNING if running else STATE_CODE[self.phase]
         self._row[:_N_FILE] = run_file_row(
-            k, k * self.h, self._slope_deg[kk], v_target, omega_ref, r, cmd, state
+            k, k * self.h, self._slope_deg[kk], v_target, curvature, omega_ref, r, cmd, state
         )
 
     def emergency_shutdown(self) -> None:
@@ -474,7 +495,7 @@ class ControlLoop:
                 )
                 self.backend.send_command(self.k, (0.0, 0.0), False)
                 latest = r if r is not None else self.backend.latest()
-                self._fill_row(self.k, latest, math.nan, (0.0, 0.0), False)
+                self._fill_row(self.k, latest, (math.nan, math.nan), (0.0, 0.0), False)
                 self._row[_N_FILE:] = math.nan
                 self.ring.push(self._row)
                 if settle < 0 and latest is not None and drives_at_rest(latest):

@@ -40,7 +40,8 @@ C_TD = 8  # +side
 C_TD_MEAS = 10  # +side
 C_TDYN_CMD = 12  # +side
 C_TDYN = 14  # +side
-N_RAW = 16
+C_OMEGA_REF_SIDE = 16  # +side
+N_RAW = 18
 
 STATUS_RUNNING, STATUS_DONE, STATUS_UNSTABLE = 0, 1, 2
 
@@ -121,6 +122,8 @@ def run_samples(
         row[C_SLOPE] = slope_rad[j] * 180.0 / math.pi
         row[C_OMEGA_REF] = cs.omega_ref_rad_s
         ref_l, ref_r = cs.omega_ref_side_rad_s[0], cs.omega_ref_side_rad_s[1]
+        row[C_OMEGA_REF_SIDE] = ref_l
+        row[C_OMEGA_REF_SIDE + 1] = ref_r
         cmd_l, cmd_r = controller_step(cs, cp, seen[0], seen[1], seen[2], seen[3], slope_rad[j], h)
         cmd_l = quantise(cmd_l, resolution[R_COMMAND])
         cmd_r = quantise(cmd_r, resolution[R_COMMAND])

@@ -274,12 +274,19 @@ class BatchSimulator:
 
     def _full_rows(self, raw: FloatArray) -> FloatArray:
         rows = np.empty((raw.shape[0], len(RUN_COLUMNS)))
-        rows[:, : L.N_RAW] = raw
+        rows[:, : L.C_OMEGA_REF_SIDE] = raw[:, : L.C_OMEGA_REF_SIDE]
+        rows[:, COL["omega_ref_l_rad_s"]] = raw[:, L.C_OMEGA_REF_SIDE]
+        rows[:, COL["omega_ref_r_rad_s"]] = raw[:, L.C_OMEGA_REF_SIDE + 1]
         k0 = self.k - raw.shape[0]
-        if self.cycle.v_target_kmh is not None:
-            rows[:, COL["v_target_kmh"]] = self.cycle.v_target_kmh[k0 : self.k]
+        c = self.cycle
+        if c.v_target_kmh is not None:
+            rows[:, COL["v_target_kmh"]] = c.v_target_kmh[k0 : self.k]
+            rows[:, COL["curvature_1_m"]] = (
+                0.0 if c.curvature_1_m is None else c.curvature_1_m[k0 : self.k]
+            )
         else:
             rows[:, COL["v_target_kmh"]] = np.nan
+            rows[:, COL["curvature_1_m"]] = np.nan
         return rows
 
 

@@ -20,6 +20,7 @@ UNIT_SUFFIXES: tuple[tuple[str, str], ...] = (
     ("_deg", "deg"),
     ("_pct", "%"),
     ("_Nm", "Nm"),
+    ("_1_m", "1/m"),
     ("_s", "s"),
 )
 

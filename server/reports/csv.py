@@ -16,6 +16,8 @@ import math
 from collections.abc import Iterator
 from typing import Any
 
+import numpy as np
+
 from controller.data.rundata import RUN_COLUMNS
 from controller.io.csv_out import NUMBER_FORMAT, format_header, format_rows
 from server.reports.columns import iter_columns
@@ -89,10 +91,17 @@ def run_csv(record: RunRecord) -> Iterator[bytes]:
 
     The first block is the header line; each further block holds the ``RUN_COLUMNS`` of one
     chunk (picked by name from ``record.columns``; the worker's extra columns are left out).
-    A run without samples yields the header only.
+    A column the run was recorded without (a run from before it existed, such as
+    ``curvature_1_m``) is empty (NaN). A run without samples yields the header only.
     """
     yield format_header(RUN_COLUMNS)
-    for block in iter_columns(record.chunks, record.columns, RUN_COLUMNS):
+    present = [name for name in RUN_COLUMNS if name in record.columns]
+    at = [RUN_COLUMNS.index(name) for name in present]
+    for block in iter_columns(record.chunks, record.columns, present):
+        if len(present) < len(RUN_COLUMNS):
+            full = np.full((block.shape[0], len(RUN_COLUMNS)), np.nan)
+            full[:, at] = block
+            block = full
         yield format_rows(block)
 
 

@@ -48,12 +48,15 @@ def test_stop_to_rest_ends_in_the_safe_state(
     resolution = SimBackend(pace=Pace.FAST).resolution
     sim = BatchSimulator(profile_30t, paper_bench, cycle, resolution=resolution)
     k = 0
-    omega_ref = 0.0
+    omega_ref = (0.0, 0.0)
     while sim.running:
         raw = sim.raw_rows()
         k += raw.shape[0]
         if raw.shape[0]:
-            omega_ref = float(raw[-1, FILE["omega_ref_rad_s"]])
+            omega_ref = (
+                float(raw[-1, FILE["omega_ref_l_rad_s"]]),
+                float(raw[-1, FILE["omega_ref_r_rad_s"]]),
+            )
     blocks: list[np.ndarray] = []
     end, safe = stop_to_rest(
         sim, paper_bench, resolution[R_COMMAND], k, 0.0, omega_ref, False, blocks.append

@@ -19,6 +19,7 @@ from tests.server.reports.builders import chunk_source
         ("v_target_kmh", "km/h"),
         ("slope_deg", "deg"),
         ("mu_pct", "%"),
+        ("curvature_1_m", "1/m"),
         ("k", ""),
         ("run_state", ""),
         ("drive_status_l", ""),

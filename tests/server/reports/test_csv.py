@@ -47,7 +47,7 @@ def test_nan_written_as_nan(combined_run: tuple[RunRecord, FloatArray]) -> None:
     assert nan_rows.size  # the run starts below the exclusion threshold somewhere
     lines = b"".join(run_csv(record)).decode().splitlines()
     for i in nan_rows[:5]:
-        assert lines[1 + i].split(",")[-1] == "nan"
+        assert lines[1 + i].split(",")[RUN_COLUMNS.index("mu_pct")] == "nan"
 
 
 def test_columns_picked_by_name_not_position(combined_run: tuple[RunRecord, FloatArray]) -> None:
@@ -104,3 +104,22 @@ def test_campaign_csv_quotes_a_reason_with_a_comma(failed_run: RunRecord) -> Non
     (row,) = campaign_rows(CampaignRecord({}, [run]))
     assert row["reason"] == 'limit, "estop"'
     assert row["passed"] == ""
+
+
+def test_a_run_recorded_before_the_steering_columns_has_them_empty(
+    combined_run: tuple[RunRecord, FloatArray],
+) -> None:
+    record, data = combined_run
+    new = ("curvature_1_m", "omega_ref_l_rad_s", "omega_ref_r_rad_s")
+    keep = [i for i, name in enumerate(record.columns) if name not in new]
+    old = dataclasses.replace(
+        record,
+        columns=tuple(record.columns[i] for i in keep),
+        chunks=chunk_source(data[:, keep], 500),
+    )
+    header, values = parse(list(run_csv(old)))
+    assert header == list(RUN_COLUMNS)
+    for name in new:
+        assert np.isnan(values[:, RUN_COLUMNS.index(name)]).all()
+    mu = RUN_COLUMNS.index("mu_pct")
+    np.testing.assert_allclose(values[:, mu], data[:, mu], rtol=5e-9, equal_nan=True)
