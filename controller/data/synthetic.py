@@ -73,3 +73,42 @@ def demanding_cycle(repeat: int = 1) -> Cycle:
         Segment(6, 0),
     ]
     return build_cycle("demanding", base * repeat)
+
+
+TURN_SPEED_KMH = 15.0
+"""The ``turns`` cycle's speed: moderate, low lateral acceleration (0.06-0.12 g)."""
+LANE_CHANGE_CURVATURE_1_M = 0.035
+LANE_CHANGE_S = 6.0
+"""A full sine of curvature over 6 s at 15 km/h moves the vehicle 3.5 m sideways."""
+
+
+def turning_cycle(sample_rate_hz: float = 500.0) -> Cycle:
+    """The built-in ``turns`` cycle (``builtin/cycles/turns.csv`` is this, written out): at
+    15 km/h on level ground, 5 s straight, then steady turns left and right at 30 m and at
+    15 m radius (each: curvature ramped in over 3 s, held 10 s, ramped out over 3 s, 4 s
+    straight), then a lane change (one sine period of curvature, 6 s) and 5 s straight."""
+    h = 1.0 / sample_rate_hz
+    pieces: list[np.ndarray] = [np.zeros(round(5.0 * sample_rate_hz))]
+    for kappa in (1 / 30, -1 / 30, 1 / 15, -1 / 15):
+        ramp = np.linspace(0.0, kappa, round(3.0 * sample_rate_hz), endpoint=False)
+        pieces += [
+            ramp,
+            np.full(round(10.0 * sample_rate_hz), kappa),
+            kappa - ramp,
+            np.zeros(round(4.0 * sample_rate_hz)),
+        ]
+    tau = np.arange(round(LANE_CHANGE_S * sample_rate_hz)) * h
+    pieces.append(LANE_CHANGE_CURVATURE_1_M * np.sin(2 * np.pi * tau / LANE_CHANGE_S))
+    pieces.append(np.zeros(round(5.0 * sample_rate_hz) + 1))
+    curvature = np.concatenate(pieces).astype(np.float64)
+    n = curvature.shape[0]
+    return validate_cycle(
+        "turns",
+        {
+            "t_s": np.arange(n, dtype=np.float64) * h,
+            "slope_deg": np.zeros(n),
+            "v_target_kmh": np.full(n, TURN_SPEED_KMH),
+            "curvature_1_m": curvature,
+        },
+        sample_rate_hz,
+    )

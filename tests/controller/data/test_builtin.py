@@ -31,7 +31,7 @@ def package_bytes(kind: str, filename: str) -> bytes:
 def test_builtin_names() -> None:
     assert profile_names() == ["20t", "30t"]
     assert bench_names() == ["combined", "paper"]
-    assert cycle_names() == ["slopes", "straight"]
+    assert cycle_names() == ["slopes", "straight", "turns"]
 
 
 @pytest.mark.parametrize("name", ["20t", "30t"])
@@ -127,7 +127,7 @@ def test_builtin_name_wins_over_a_file_of_that_name(
     ("loader", "kind", "known"),
     [
         (load_profile, "profile", "20t, 30t"),
-        (load_cycle, "cycle", "slopes, straight"),
+        (load_cycle, "cycle", "slopes, straight, turns"),
     ],
 )
 def test_unknown_name_is_an_input_error(
@@ -196,3 +196,16 @@ def test_file_cycles_are_read_only_too(tmp_path: Path) -> None:
     assert c.drive_torque_nm is not None
     with pytest.raises(ValueError, match="read-only"):
         c.drive_torque_nm[0, 0] = 5.0
+
+
+def test_the_turns_cycle_is_its_generator_written_out() -> None:
+    from controller.data.synthetic import turning_cycle
+
+    shipped, built = load_cycle("turns"), turning_cycle()
+    assert shipped.curvature_1_m is not None and built.curvature_1_m is not None
+    assert shipped.n_samples == built.n_samples == 48001  # 96 s
+    np.testing.assert_allclose(shipped.curvature_1_m, built.curvature_1_m, atol=5e-10)
+    np.testing.assert_array_equal(shipped.v_target_kmh, built.v_target_kmh)
+    # steady left and right turns at 30 m and 15 m radius, then a lane change
+    held = np.round(1 / shipped.curvature_1_m[np.abs(shipped.curvature_1_m) > 0.03], 6)
+    assert set(np.unique(np.abs(held[np.isin(np.abs(held), (15.0, 30.0))]))) == {15.0, 30.0}

@@ -321,3 +321,16 @@ def test_turns_need_a_steering_profile_a_tight_enough_turn_and_not_imd() -> None
         simulate(profile, load_bench("paper"), turn_cycle(4.0, radius_m=1.0))
     with pytest.raises(InputError, match="--controller: imd: emulates straight running only"):
         simulate(profile, load_bench("paper"), turn_cycle(3.0), "imd")
+
+
+@pytest.mark.parametrize("mass", ["20t", "30t"])
+@pytest.mark.parametrize(("bench", "target"), [("paper", 0.995), ("combined", 0.99)])
+def test_fidelity_in_turns(mass: str, bench: str, target: float) -> None:
+    """The built-in ``turns`` cycle: the whole vehicle's filtered mu within +-2 % (the issue's
+    per-side figures, >= 99.5 % and >= 99 % with ``combined``, are not measured yet: per-side
+    mu is not built), each side tracking its own reference."""
+    s = summarise(simulate(load_profile(mass), load_bench(bench), load_cycle("turns")))
+    assert s["status"] == "completed"
+    assert s["mu"]["filtered"]["within_2pct"] >= target
+    for side in ("left", "right"):
+        assert s["tracking"][side]["rms_kmh"] < 0.005
