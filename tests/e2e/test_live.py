@@ -12,24 +12,9 @@ from playwright.sync_api import Page, WebSocketRoute, expect
 from tests.e2e.conftest import Console, shoot, trace_points, window_samples
 from tests.server.conftest import wait_for
 
-# These runs are about the console. The test machine is a 2-core virtual machine whose host
-# deschedules it now and then (the bare pacer shows bursts of late ticks), and a realtime
-# run under the default safety settings stops itself on them; so the bench rides such
-# bursts out (see tests/server/test_faults.py, bench_parameters). A late loop can still
-# raise a tracking error warning, which the page shows.
-RIDE_OUT_STALLS = {
-    "base": "combined",
-    "safety": {
-        "feedback_timeout_s": 1.0,
-        "drive_watchdog_s": 1.0,
-        "overrun_limit": 450,
-        "overrun_window": 500,
-    },
-    "limits": {
-        "tracking_error_rad_s": {"warn": 0.5, "stop": 20.0, "estop": 50.0},
-        "command_slope_nm_s": {"warn": None, "stop": None, "estop": 1e12},
-    },
-}
+# The combined bench at its default safety settings. A late tick can still raise a
+# tracking error warning, which the page shows.
+COMBINED_BENCH = {"base": "combined"}
 LIMIT_STATUS = re.compile(r"^(All limits OK|Limit warn raised)$")
 FIG11 = ("speed reference", "actual left", "actual right", "load reference", "actual load", "μ")
 
@@ -53,7 +38,7 @@ def start_campaign(console: Console, name: str, cycle: str) -> dict[str, Any]:
         "name": "realtime group",
         "profile": "20t",
         "cycle": cycle,
-        "bench_parameters": RIDE_OUT_STALLS,
+        "bench_parameters": COMBINED_BENCH,
         "criteria": [{"metric": "mu.filtered.within_5pct", "op": ">=", "threshold": 0.9}],
     }
     r = call("POST", "/api/schedules", json={"name": name, "groups": [group]})
@@ -72,7 +57,7 @@ def test_live_run_plots_grow_and_the_estop_button_ends_it(console: Console) -> N
     form.get_by_label("Profile").select_option("20t")
     form.get_by_label("Cycle").select_option("e2e-live-90s")
     form.get_by_label("Bench parameters", exact=True).select_option("custom")
-    form.get_by_role("textbox", name="Bench parameters as JSON").fill(json.dumps(RIDE_OUT_STALLS))
+    form.get_by_role("textbox", name="Bench parameters as JSON").fill(json.dumps(COMBINED_BENCH))
     expect(form.get_by_label("realtime")).to_be_checked()
     form.get_by_role("button", name="Start run").click()
     expect(page).to_have_url(re.compile(r"/runs/\d+$"))
@@ -192,7 +177,7 @@ def test_a_lost_history_is_filled_from_stored_data_and_stop_ends_the_run(
     r = call(
         "POST",
         "/api/runs",
-        json={"profile": "20t", "cycle": "e2e-backfill-60s", "bench_parameters": RIDE_OUT_STALLS},
+        json={"profile": "20t", "cycle": "e2e-backfill-60s", "bench_parameters": COMBINED_BENCH},
     )
     assert r.status_code == 201, r.text
     run_id = r.json()["id"]

@@ -38,16 +38,8 @@ from tests.server.conftest import (
 )
 
 ENDED = ("completed", "aborted", "failed")
-BENCH_PARAMETERS = {
-    "base": "combined",
-    "safety": {"feedback_timeout_s": 2.0, "overrun_limit": 400},
-    "limits": {
-        "command_slope_nm_s": {"estop": 50_000_000.0},
-        "tracking_error_rad_s": {"warn": 1.0, "stop": 20.0, "estop": 50.0},
-    },
-}
-"""Ride out a stalled machine: see ``test_faults.bench_parameters`` (these tests are about
-the fan-out, not the loop's timing)."""
+BENCH_PARAMETERS = {"base": "combined"}
+"""The combined bench at its default safety settings."""
 
 
 # --- clients ---------------------------------------------------------------------------

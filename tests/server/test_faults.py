@@ -57,24 +57,9 @@ RUNNING_CODE, ESTOP_CODE = 1, 3
 
 
 def bench_parameters(**safety: object) -> dict[str, Any]:
-    """The combined bench with ``safety`` (the server-link policy of a test) on top, and
-    safety settings that ride out a stalled machine.
-
-    This machine is a 2-core virtual machine whose host deschedules it now and then: the bare
-    pacer, with no work at all, shows bursts of late ticks when the host is busy
-    (``bench/rt_pacer.py``), and a realtime run under the default settings stops itself on
-    them ("loop overrun burst", or lost feedback and a command-slope e-stop after a stall).
-    A bench PC with an isolated core holds the defaults (README, Performance); these tests
-    are about the server link and the stop paths, so their bench rides such bursts out.
-    """
-    return {
-        "base": "combined",
-        "safety": {"feedback_timeout_s": 2.0, "overrun_limit": 400, **safety},
-        "limits": {
-            "command_slope_nm_s": {"estop": 50_000_000.0},
-            "tracking_error_rad_s": {"warn": 1.0, "stop": 20.0, "estop": 50.0},
-        },
-    }
+    """The combined bench at its default safety settings, with ``safety`` (the server-link
+    policy of a test) on top."""
+    return {"base": "combined", "safety": dict(safety)} if safety else {"base": "combined"}
 
 
 # --- processes ------------------------------------------------------------------------

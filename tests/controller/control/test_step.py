@@ -100,6 +100,8 @@ def closed_loop_error(
     p["ki"] *= kp_sign
     d = discretise(PlantSide(541.65, 27.0, 0.0, 0.0, 1e9), H, 4)
     x = np.array([0.0, 10.5, 0.0, 5000.0])
+    # the linear law's stability, so the dynamometer's ratings are lifted out of the way; the
+    # bench's safety limits are not part of this step and stay the default elsewhere
     p["torque_limit_nm"] = 1e9
     p["power_limit_w"] = 1e12
     err, alpha = [], []
