@@ -9,6 +9,14 @@ measures how well the bench emulates the road. The derivative is the forward dif
 (omega[k+1] - omega[k]) / dt, the same discretisation as the reference model's forward-Euler
 update: fed with omega_r, T_ref equals T_act to rounding (a documented, tested property).
 The last sample uses the backward difference.
+
+Per side (issue 11, docs/physics.md §16.6), with each side's own speed-sensor reading:
+
+    T_ref,j = T_L,j(omega_t,l, omega_t,r, theta) + (J d(omega_t)/dt)_j
+    T_act,j = T_d,meas^j
+
+in a turning run T_L,j are the side loads of §16.2 and J the 2 x 2 inertia of §16.1; in a
+straight run T_L,j = T_R(omega_t,j, theta) / 2 and J = diag(J_total / 2) (eq. 20 per side).
 """
 
 from __future__ import annotations
@@ -22,8 +30,20 @@ from controller.data.profile import VehicleProfile
 from controller.physics.constants import GRAVITY_M_S2, SIGN_SPEED_M_S
 from controller.physics.eri import eri_breakdown
 from controller.physics.road_load import road_load_torque_nm
+from controller.physics.steering import side_inertia_of, side_load_torques_many_nm
 
 FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class TurningLoad:
+    """What the per-side eq. (24) of a turning run needs of the steering (docs/physics.md §16)."""
+
+    tread_m: float
+    contact_length_m: float
+    lateral_resistance_max: float
+    j_own_kg_m2: float
+    j_cross_kg_m2: float
 
 
 @dataclass(frozen=True)
@@ -38,9 +58,27 @@ class LoadModel:
     j_total_kg_m2: float
     gravity_m_s2: float = GRAVITY_M_S2
     sign_speed_m_s: float = SIGN_SPEED_M_S
+    turning: TurningLoad | None = None
+    """The skid-steering side loads and 2 x 2 inertia of a turning run; None straight."""
 
     @classmethod
-    def from_profile(cls, profile: VehicleProfile, *, paper_literal: bool = False) -> LoadModel:
+    def from_profile(
+        cls, profile: VehicleProfile, *, paper_literal: bool = False, steer: bool = False
+    ) -> LoadModel:
+        """``steer``: a turning run (the controller's coupled model, docs/physics.md §16.5);
+        the profile must then have its ``steering`` section."""
+        turning = None
+        if steer:
+            st, j = profile.steering, side_inertia_of(profile, paper_literal=paper_literal)
+            if st is None or j is None:
+                raise ValueError(f"profile {profile.name}: a turning run needs a steering section")
+            turning = TurningLoad(
+                tread_m=st.tread_m,
+                contact_length_m=st.track_contact_length_m,
+                lateral_resistance_max=st.lateral_resistance_max,
+                j_own_kg_m2=j.own_kg_m2,
+                j_cross_kg_m2=j.cross_kg_m2,
+            )
         return cls(
             mass_kg=profile.mass_kg,
             radius_m=profile.drive_wheel_radius_m,
@@ -48,6 +86,51 @@ class LoadModel:
             drag_area_m2=profile.drag_area_m2,
             air_density_kg_m3=profile.air_density_kg_m3,
             j_total_kg_m2=eri_breakdown(profile, paper_literal=paper_literal).total,
+            turning=turning,
+        )
+
+    def side_road_load_nm(self, omega_rad_s: FloatArray, slope_rad: FloatArray) -> FloatArray:
+        """(n, 2) load torques T_L,l and T_L,r (N m) at the sides' speeds ``omega_rad_s``
+        (n, 2): the turning side loads (§16.2), or half of eq. (2) at each side's speed."""
+        omega = np.ascontiguousarray(omega_rad_s, dtype=np.float64)
+        slope = np.ascontiguousarray(slope_rad, dtype=np.float64)
+        t = self.turning
+        if t is None:
+            return np.column_stack(
+                [
+                    0.5 * self.road_load_nm(omega[:, 0], slope),
+                    0.5 * self.road_load_nm(omega[:, 1], slope),
+                ]
+            )
+        return np.asarray(
+            side_load_torques_many_nm(
+                np.ascontiguousarray(omega[:, 0]),
+                np.ascontiguousarray(omega[:, 1]),
+                slope,
+                self.mass_kg,
+                self.radius_m,
+                self.rolling_resistance,
+                self.drag_area_m2,
+                self.air_density_kg_m3,
+                self.gravity_m_s2,
+                self.sign_speed_m_s,
+                t.tread_m,
+                t.contact_length_m,
+                t.lateral_resistance_max,
+            )
+        )
+
+    def side_inertia_nm(self, alpha_rad_s2: FloatArray) -> FloatArray:
+        """J alpha (N m), (n, 2), for side accelerations ``alpha_rad_s2`` (n, 2)."""
+        t = self.turning
+        if t is None:
+            return 0.5 * self.j_total_kg_m2 * alpha_rad_s2
+        own, cross = t.j_own_kg_m2, t.j_cross_kg_m2
+        return np.column_stack(
+            [
+                own * alpha_rad_s2[:, 0] + cross * alpha_rad_s2[:, 1],
+                cross * alpha_rad_s2[:, 0] + own * alpha_rad_s2[:, 1],
+            ]
         )
 
     def road_load_nm(self, omega_rad_s: FloatArray, slope_rad: FloatArray) -> FloatArray:
@@ -86,13 +169,19 @@ class LoadModel:
         return self.road_load_nm(omega, slope_rad) + self.j_total_kg_m2 * accel
 
 
+SIDE_EXCLUSION_SHARE = 0.5
+"""A side's mu exclusion threshold as a share of the whole vehicle's (issue 11: half)."""
+
+
 class LoadColumns:
-    """Fills T_ref_total_Nm (eq. 24) and mu_pct (eq. 26) of run-data rows as they stream in.
+    """Fills the load columns of run-data rows as they stream in: T_ref_total_Nm,
+    T_act_total_Nm and mu_pct (eqs. 24-26), and per side T_ref_l/r_Nm, T_act_l/r_Nm and
+    mu_l/r_pct (the module docstring; a side's exclusion is half the vehicle's).
 
     T_ref at sample k needs the speed at k + 1, so each pushed block's last row is held back
     and completed by the next block; :meth:`finish` completes the last row with the backward
-    difference. Speeds are the mean of the two speed-sensor columns, T_act the sum of the two
-    torque-sensor columns (``controller.data.rundata``).
+    difference. The vehicle's speed is the mean of the two speed-sensor columns, T_act the
+    sum of the two torque-sensor columns (``controller.data.rundata``).
     """
 
     def __init__(self, load: LoadModel, dt_s: float, exclusion_nm: float) -> None:
@@ -100,12 +189,10 @@ class LoadColumns:
 
         self._col = COL
         self.load, self.dt_s, self.exclusion_nm = load, dt_s, exclusion_nm
+        self.side_exclusion_nm = SIDE_EXCLUSION_SHARE * exclusion_nm
+        self._speeds = [COL["omega_meas_l_rad_s"], COL["omega_meas_r_rad_s"]]
         self._pending: FloatArray | None = None
-        self._last_omega: float | None = None
-
-    def _omega(self, rows: FloatArray) -> FloatArray:
-        c = self._col
-        return 0.5 * (rows[:, c["omega_meas_l_rad_s"]] + rows[:, c["omega_meas_r_rad_s"]])
+        self._last: FloatArray | None = None  # the sides' speeds of the last completed row
 
     def push(self, rows: FloatArray) -> FloatArray:
         """Complete rows (all but the newest one), in order."""
@@ -113,9 +200,9 @@ class LoadColumns:
             return rows
         if self._pending is not None:
             rows = np.vstack([self._pending, rows])
-        next_omega = float(self._omega(rows[-1:])[0])
+        next_sides = rows[-1, self._speeds].astype(np.float64)
         done = rows[:-1]
-        self._fill(done, next_omega)
+        self._fill(done, next_sides)
         self._pending = rows[-1:].copy()
         return done
 
@@ -127,29 +214,59 @@ class LoadColumns:
         self._fill(row, None)
         return row
 
-    def _fill(self, rows: FloatArray, next_omega: float | None) -> None:
-        if rows.shape[0] == 0:
+    def _fill(self, rows: FloatArray, next_sides: FloatArray | None) -> None:
+        n = rows.shape[0]
+        if n == 0:
             return
         c = self._col
-        omega = self._omega(rows)
+        sides = rows[:, self._speeds]
         slope = np.radians(rows[:, c["slope_deg"]])
-        if next_omega is None and self._last_omega is not None and rows.shape[0] == 1:
-            tref = (
-                self.load.road_load_nm(omega, slope)
-                + self.load.j_total_kg_m2 * (omega - self._last_omega) / self.dt_s
-            )
-        else:
-            tref = self.reference(omega, slope, next_omega)
-        rows[:, c["T_ref_total_Nm"]] = tref
+        last = self._last
+        self._last = sides[-1].copy()
+        accel = _derivative(sides, next_sides, last, self.dt_s)
+        omega = 0.5 * (sides[:, 0] + sides[:, 1])
+        # the vehicle's speed differentiated as such: the totals as before, to the bit
+        accel_total = _derivative(
+            omega[:, None],
+            None if next_sides is None else 0.5 * (next_sides[:1] + next_sides[1:]),
+            None if last is None else 0.5 * (last[:1] + last[1:]),
+            self.dt_s,
+        )[:, 0]
+        tref = self.load.road_load_nm(omega, slope) + self.load.j_total_kg_m2 * accel_total
         tact = rows[:, c["T_d_meas_l_Nm"]] + rows[:, c["T_d_meas_r_Nm"]]
+        rows[:, c["T_ref_total_Nm"]] = tref
         rows[:, c["T_act_total_Nm"]] = tact
-        keep = np.abs(tref) >= self.exclusion_nm
-        mu = np.full(tref.shape, np.nan)
-        mu[keep] = (tref[keep] - tact[keep]) / tref[keep] * 100.0
-        rows[:, c["mu_pct"]] = mu
-        self._last_omega = float(omega[-1])
+        rows[:, c["mu_pct"]] = _mu(tref, tact, self.exclusion_nm)
+        side_ref = self.load.side_road_load_nm(sides, slope) + self.load.side_inertia_nm(accel)
+        for j, side in enumerate("lr"):
+            act = rows[:, c[f"T_d_meas_{side}_Nm"]]
+            rows[:, c[f"T_ref_{side}_Nm"]] = side_ref[:, j]
+            rows[:, c[f"T_act_{side}_Nm"]] = act
+            rows[:, c[f"mu_{side}_pct"]] = _mu(side_ref[:, j], act, self.side_exclusion_nm)
 
-    def reference(
-        self, omega: FloatArray, slope: FloatArray, next_omega: float | None
-    ) -> FloatArray:
-        return self.load.reference_load_nm(omega, slope, self.dt_s, next_omega)
+
+def _derivative(
+    speeds: FloatArray, after: FloatArray | None, before: FloatArray | None, dt_s: float
+) -> FloatArray:
+    """Forward differences of the (n, m) ``speeds`` (§9.2); the last row uses the speed
+    ``after`` it when known, else the backward difference (from ``before`` for a single row)."""
+    n = speeds.shape[0]
+    accel = np.empty_like(speeds)
+    if n > 1:
+        accel[:-1] = np.diff(speeds, axis=0) / dt_s
+    if after is not None:
+        accel[-1] = (after - speeds[-1]) / dt_s
+    elif n == 1 and before is not None:
+        accel[-1] = (speeds[-1] - before) / dt_s
+    elif n > 1:
+        accel[-1] = accel[-2]
+    else:
+        accel[-1] = 0.0
+    return accel
+
+
+def _mu(t_ref_nm: FloatArray, t_act_nm: FloatArray, exclusion_nm: float) -> FloatArray:
+    keep = np.abs(t_ref_nm) >= exclusion_nm
+    mu = np.full(t_ref_nm.shape, np.nan)
+    mu[keep] = (t_ref_nm[keep] - t_act_nm[keep]) / t_ref_nm[keep] * 100.0
+    return mu

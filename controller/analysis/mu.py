@@ -191,7 +191,8 @@ class NoiseShare:
     high_frequency_share: float
     """Share of the raw mu variance that lies above the cut-off (0..1)."""
     sensor_noise_expected_rms_pct: float
-    """What torque-sensor noise alone puts into mu: 100 sqrt(2) sigma / |T_ref|, RMS."""
+    """What torque-sensor noise alone puts into mu: 100 sqrt(n) sigma / |T_ref|, RMS, with n
+    the sensors summed into T_act (2 for the vehicle, 1 for a side)."""
 
     def as_dict(self) -> dict[str, float]:
         return asdict(self)
@@ -200,8 +201,9 @@ class NoiseShare:
 class NoiseAccumulator:
     """Sums behind :class:`NoiseShare`, fed with aligned raw and filtered mu."""
 
-    def __init__(self, sensor_sigma_nm: float) -> None:
+    def __init__(self, sensor_sigma_nm: float, sensors: int = 2) -> None:
         self.sigma = sensor_sigma_nm
+        self.sensors = sensors  # torque sensors summed into T_act
         self.sums = np.zeros(5)  # n, raw, raw^2, (raw - filt)^2, expected^2
 
     def add(self, mu_raw: FloatArray, mu_filt: FloatArray, t_ref_nm: FloatArray) -> None:
@@ -209,7 +211,7 @@ class NoiseAccumulator:
         if not both.any():
             return
         raw, hf = mu_raw[both], mu_raw[both] - mu_filt[both]
-        expected = 100.0 * math.sqrt(2.0) * self.sigma / np.abs(t_ref_nm[both])
+        expected = 100.0 * math.sqrt(self.sensors) * self.sigma / np.abs(t_ref_nm[both])
         self.sums += (
             raw.size,
             raw.sum(),

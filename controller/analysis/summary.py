@@ -15,6 +15,7 @@ import numpy.typing as npt
 
 from controller import __version__
 from controller.analysis.energy import EnergyAccumulator
+from controller.analysis.load import SIDE_EXCLUSION_SHARE
 from controller.analysis.mu import (
     EXCLUSION_NM,
     FILTER_CUTOFF_HZ,
@@ -23,6 +24,7 @@ from controller.analysis.mu import (
     ZeroPhaseLowpass,
     mu_pct,
 )
+from controller.analysis.steering import SteeringAccumulator
 from controller.analysis.tracking import TrackingAccumulator
 from controller.analysis.windows import TABLE3_WINDOWS_S, WindowAccumulator, Windows
 from controller.data.bench import BenchConfig
@@ -47,6 +49,59 @@ class AnalysisSettings:
         object.__setattr__(self, "windows", tuple((float(a), float(b)) for a, b in self.windows))
 
 
+class MuChannel:
+    """mu of one pair of load columns (the vehicle's, or a side's), raw and filtered, with
+    the noise share; ``sensors`` torque sensors of noise sigma make up T_act."""
+
+    def __init__(
+        self,
+        columns: tuple[str, str],
+        exclusion_nm: float,
+        cutoff_hz: float,
+        sample_rate_hz: float,
+        sigma_nm: float,
+        sensors: int,
+    ) -> None:
+        self._ref, self._act = COL[columns[0]], COL[columns[1]]
+        self.exclusion_nm, self.cutoff_hz = exclusion_nm, cutoff_hz
+        self._raw = MuAccumulator()
+        self._filtered = MuAccumulator()
+        self._noise = NoiseAccumulator(sigma_nm, sensors)
+        self._lp_ref = ZeroPhaseLowpass(sample_rate_hz, cutoff_hz)
+        self._lp_act = ZeroPhaseLowpass(sample_rate_hz, cutoff_hz)
+        self._pending_raw = np.zeros(0)  # raw mu waiting for its filtered value
+        self._pending_ref = np.zeros(0)
+
+    def add(self, rows: FloatArray) -> None:
+        t_ref, t_act = rows[:, self._ref], rows[:, self._act]
+        raw = mu_pct(t_ref, t_act, self.exclusion_nm)
+        self._raw.add(raw)
+        self._pending_raw = np.concatenate([self._pending_raw, raw])
+        self._pending_ref = np.concatenate([self._pending_ref, t_ref])
+        self._filtered_part(self._lp_ref.push(t_ref), self._lp_act.push(t_act))
+
+    def _filtered_part(self, f_ref: FloatArray, f_act: FloatArray) -> None:
+        m = f_ref.shape[0]
+        if m == 0:
+            return
+        filt = mu_pct(f_ref, f_act, self.exclusion_nm)
+        self._filtered.add(filt)
+        self._noise.add(self._pending_raw[:m], filt, self._pending_ref[:m])
+        self._pending_raw = self._pending_raw[m:]
+        self._pending_ref = self._pending_ref[m:]
+
+    def result(self) -> dict[str, Any]:
+        """The ``mu`` shape of the summary (call once, after the last chunk)."""
+        self._filtered_part(self._lp_ref.finish(), self._lp_act.finish())
+        return {
+            "exclusion_nm": self.exclusion_nm,
+            "filter": f"{self.cutoff_hz:g} Hz Butterworth low-pass, zero phase",
+            "raw": self._raw.result().as_dict(),
+            "filtered": self._filtered.result().as_dict(),
+            "noise": {"torque_noise_nm": self._noise.sigma, **self._noise.result().as_dict()},
+        }
+
+
 class RunAnalyser:
     """Accumulates the summary statistics of a run from its rows, chunk by chunk."""
 
@@ -56,65 +111,77 @@ class RunAnalyser:
         self.settings = settings or AnalysisSettings()
         fs = bench.sample_rate_hz
         R = profile.drive_wheel_radius_m
-        self._raw = MuAccumulator()
-        self._filtered = MuAccumulator()
-        self._noise = NoiseAccumulator(bench.nonideal.torque_noise_nm)
-        self._lp_ref = ZeroPhaseLowpass(fs, self.settings.cutoff_hz)
-        self._lp_act = ZeroPhaseLowpass(fs, self.settings.cutoff_hz)
-        self._pending_raw = np.zeros(0)  # raw mu waiting for its filtered value
-        self._pending_ref = np.zeros(0)
+        sigma = bench.nonideal.torque_noise_nm
+        cut, excl = self.settings.cutoff_hz, self.settings.exclusion_nm
+        self._mu = MuChannel(("T_ref_total_Nm", "T_act_total_Nm"), excl, cut, fs, sigma, 2)
+        self._mu_sides = [
+            MuChannel(
+                (f"T_ref_{side}_Nm", f"T_act_{side}_Nm"),
+                SIDE_EXCLUSION_SHARE * excl,
+                cut,
+                fs,
+                sigma,
+                1,
+            )
+            for side in "lr"
+        ]
         self._sides = [TrackingAccumulator(R, bench.sample_time_s) for _ in range(2)]
         self._windows = WindowAccumulator(
             self.settings.windows, profile.mass_kg, R, profile.rolling_resistance
         )
+        self._side_windows = [
+            WindowAccumulator(
+                self.settings.windows, profile.mass_kg / 2, R, profile.rolling_resistance
+            )
+            for _ in "lr"
+        ]
         self._energy = EnergyAccumulator(bench.sample_time_s)
+        self._steering = SteeringAccumulator(
+            R, None if profile.steering is None else profile.steering.tread_m
+        )
 
     def add(self, rows: FloatArray) -> None:
         if rows.shape[0] == 0:
             return
         t_ref = rows[:, COL["T_ref_total_Nm"]]
         t_act = rows[:, COL["T_act_total_Nm"]]
-        raw = mu_pct(t_ref, t_act, self.settings.exclusion_nm)
-        self._raw.add(raw)
-        self._pending_raw = np.concatenate([self._pending_raw, raw])
-        self._pending_ref = np.concatenate([self._pending_ref, t_ref])
-        self._filtered_part(self._lp_ref.push(t_ref), self._lp_act.push(t_act))
+        self._mu.add(rows)
+        for channel in self._mu_sides:
+            channel.add(rows)
         # each side against its own reference (in a turn they differ, docs/physics.md §16.5)
         omega_ref = rows[:, [COL["omega_ref_l_rad_s"], COL["omega_ref_r_rad_s"]]]
         omega_act = rows[:, [COL["omega_act_l_rad_s"], COL["omega_act_r_rad_s"]]]
         for side, acc in enumerate(self._sides):
             acc.add(omega_ref[:, side], omega_act[:, side])
-        self._windows.add(rows[:, COL["t_s"]], np.radians(rows[:, COL["slope_deg"]]), t_ref, t_act)
+        t_s, slope = rows[:, COL["t_s"]], np.radians(rows[:, COL["slope_deg"]])
+        self._windows.add(t_s, slope, t_ref, t_act)
+        for name, windows in zip("lr", self._side_windows, strict=True):
+            windows.add(
+                t_s, slope, rows[:, COL[f"T_ref_{name}_Nm"]], rows[:, COL[f"T_act_{name}_Nm"]]
+            )
         self._energy.add(rows[:, [COL["T_d_l_Nm"], COL["T_d_r_Nm"]]], omega_act)
-
-    def _filtered_part(self, f_ref: FloatArray, f_act: FloatArray) -> None:
-        m = f_ref.shape[0]
-        if m == 0:
-            return
-        filt = mu_pct(f_ref, f_act, self.settings.exclusion_nm)
-        self._filtered.add(filt)
-        self._noise.add(self._pending_raw[:m], filt, self._pending_ref[:m])
-        self._pending_raw = self._pending_raw[m:]
-        self._pending_ref = self._pending_ref[m:]
+        self._steering.add(rows)
 
     def result(self) -> dict[str, Any]:
         """The analysis part of the summary (call once, after the last chunk)."""
-        self._filtered_part(self._lp_ref.finish(), self._lp_act.finish())
-        s = self.settings
+        mu = self._mu.result()
+        mu["per_side"] = {
+            name: channel.result()
+            for name, channel in zip(("left", "right"), self._mu_sides, strict=True)
+        }
         return {
-            "mu": {
-                "exclusion_nm": s.exclusion_nm,
-                "filter": f"{s.cutoff_hz:g} Hz Butterworth low-pass, zero phase",
-                "raw": self._raw.result().as_dict(),
-                "filtered": self._filtered.result().as_dict(),
-                "noise": {"torque_noise_nm": self._noise.sigma, **self._noise.result().as_dict()},
-            },
+            "mu": mu,
             "tracking": {
                 name: acc.result().as_dict()
                 for name, acc in zip(("left", "right"), self._sides, strict=True)
             },
             "windows": [row.as_dict() for row in self._windows.result()],
+            "windows_per_side": {
+                name: [row.as_dict() for row in acc.result()]
+                for name, acc in zip(("left", "right"), self._side_windows, strict=True)
+            },
             "energy_kwh": self._energy.result(),
+            "steering": self._steering.result(),
         }
 
 

@@ -176,6 +176,46 @@ def side_load_torques_nm(
     return radius_m * rolling_l + shared - turn, radius_m * rolling_r + shared + turn
 
 
+@jit
+def side_load_torques_many_nm(
+    omega_l_rad_s: FloatArray,
+    omega_r_rad_s: FloatArray,
+    slope_rad: FloatArray,
+    mass_kg: float,
+    radius_m: float,
+    rolling_resistance: float,
+    drag_area_m2: float,
+    air_density_kg_m3: float,
+    gravity_m_s2: float,
+    sign_speed_m_s: float,
+    tread_m: float,
+    contact_length_m: float,
+    lateral_resistance_max: float,
+) -> FloatArray:
+    """:func:`side_load_torques_nm` per sample: an (n, 2) array of (T_L,l, T_L,r) in N m."""
+    n = omega_l_rad_s.shape[0]
+    out = np.empty((n, 2))
+    for i in range(n):
+        left, right = side_load_torques_nm(
+            omega_l_rad_s[i],
+            omega_r_rad_s[i],
+            slope_rad[i],
+            mass_kg,
+            radius_m,
+            rolling_resistance,
+            drag_area_m2,
+            air_density_kg_m3,
+            gravity_m_s2,
+            sign_speed_m_s,
+            tread_m,
+            contact_length_m,
+            lateral_resistance_max,
+        )
+        out[i, 0] = left
+        out[i, 1] = right
+    return out
+
+
 def high_speed_factor(
     speed_m_s: float,
     yaw_rate_rad_s: float,

@@ -161,7 +161,7 @@ class RunEngine:
                 f"pace {self.pace}: this bench runs at {', '.join(map(str, backend.paces))}"
             )
         self.h = bench.sample_time_s
-        self.load = LoadModel.from_profile(profile)
+        self.load = LoadModel.from_profile(profile, steer=cycle.turns)
         self.stats = LoopStats()
         self.on_rows, self.on_event = on_rows, on_event
         self.initial_speed_kmh = initial_speed_kmh

@@ -104,8 +104,8 @@ def run_file_row(
     else:
         tl = tr = wl = wr = dl = dr = sl = sr = nan
     # t, slope, v_target, omega_ref, omega_act l r, omega_meas l r, T_d l r, T_d_meas l r,
-    # T_D_cmd l r, T_D l r, T_ref_total, T_act_total, mu, curvature, omega_ref l r, k,
-    # state, drive status l r
+    # T_D_cmd l r, T_D l r, T_ref_total, T_act_total, mu, curvature, omega_ref l r,
+    # T_ref l r, T_act l r, mu l r, k, state, drive status l r
     ref_l, ref_r = omega_ref_rad_s
     return (
         t_s,
@@ -130,6 +130,12 @@ def run_file_row(
         curvature_1_m,
         ref_l,
         ref_r,
+        nan,
+        nan,
+        nan,
+        nan,
+        nan,
+        nan,
         k,
         int(state),
         sl,

@@ -158,7 +158,9 @@ class BatchSimulator:
         self.cp: Record = controller_params(
             profile, bench, law, paper_literal_eri=paper_literal_eri, steer=cycle.turns
         )
-        self.load = LoadModel.from_profile(profile, paper_literal=paper_literal_eri)
+        self.load = LoadModel.from_profile(
+            profile, paper_literal=paper_literal_eri, steer=cycle.turns
+        )
         self.h = bench.sample_time_s
         self.n = cycle.n_samples
         self.replay = cycle.drive_torque_nm is not None

@@ -8,9 +8,11 @@ import math
 import numpy as np
 import pytest
 
-from controller.analysis.load import LoadModel
+from controller.analysis.load import LoadColumns, LoadModel
 from controller.data.builtin import load_profile
 from controller.data.profile import VehicleProfile
+from controller.data.rundata import COL
+from controller.physics.eri import eri_breakdown
 
 # Built-in 30 t profile, written out by hand (controller/data/builtin/profiles/30t.json).
 M_KG = 30_000.0
@@ -161,3 +163,101 @@ def test_reference_load_on_forward_euler_speed_equals_drive_torque(model: LoadMo
     back = hand_road_load_nm(omega[n - 1], slope_deg[-1]) + j * (omega[n - 1] - omega[n - 2]) / DT
     assert t_ref2[-1] == pytest.approx(back, rel=1e-9)
     assert abs(t_ref2[-1] - t_act[-1]) > 1.0
+
+
+# --- per side (docs/physics.md §16.6) ----------------------------------------------------
+
+
+def _rows(omega_l: np.ndarray, omega_r: np.ndarray, t_l: np.ndarray, t_r: np.ndarray) -> np.ndarray:
+    rows = np.full((omega_l.shape[0], len(COL)), np.nan)
+    rows[:, COL["slope_deg"]] = 0.0
+    rows[:, COL["omega_meas_l_rad_s"]] = omega_l
+    rows[:, COL["omega_meas_r_rad_s"]] = omega_r
+    rows[:, COL["T_d_meas_l_Nm"]] = t_l
+    rows[:, COL["T_d_meas_r_Nm"]] = t_r
+    return rows
+
+
+def _filled(load: LoadModel, rows: np.ndarray, split: int) -> np.ndarray:
+    """The rows through LoadColumns in two pushes (a block boundary at ``split``)."""
+    cols = LoadColumns(load, DT, 1000.0)
+    return np.vstack(
+        [cols.push(rows[:split].copy()), cols.push(rows[split:].copy()), cols.finish()]
+    )
+
+
+def test_straight_run_per_side_is_half_the_vehicle_at_each_sides_speed(model: LoadModel) -> None:
+    omega_l = np.array([10.0, 10.5, 10.25, 11.0, 11.5])
+    omega_r = np.array([10.1, 10.4, 10.5, 11.0, 11.25])
+    t_l = np.array([9000.0, 900.0, -700.0, 5000.0, 6000.0])
+    t_r = t_l + 100.0
+    got = _filled(model, _rows(omega_l, omega_r, t_l, t_r), 2)
+    j_side = model.j_total_kg_m2 / 2
+    for side, omega, t_act in (("l", omega_l, t_l), ("r", omega_r, t_r)):
+        accel = np.append(np.diff(omega), omega[-1] - omega[-2]) / DT  # last looks back
+        expect = [
+            hand_road_load_nm(w, 0.0) / 2 + j_side * a for w, a in zip(omega, accel, strict=True)
+        ]
+        np.testing.assert_allclose(got[:, COL[f"T_ref_{side}_Nm"]], expect, rtol=1e-12)
+        np.testing.assert_array_equal(got[:, COL[f"T_act_{side}_Nm"]], t_act)
+        ref = got[:, COL[f"T_ref_{side}_Nm"]]
+        mu = got[:, COL[f"mu_{side}_pct"]]
+        # a side's exclusion threshold is half the vehicle's: 500 N m
+        keep = np.abs(ref) >= 500.0
+        np.testing.assert_allclose(
+            mu[keep], (ref[keep] - t_act[keep]) / ref[keep] * 100, rtol=1e-12
+        )
+        assert np.isnan(mu[~keep]).all()
+    # the vehicle's columns are as before: eq. (24) at the mean speed
+    total = LoadModel.reference_load_nm(model, 0.5 * (omega_l + omega_r), np.zeros(5), DT)
+    np.testing.assert_array_equal(got[:, COL["T_ref_total_Nm"]], total)
+
+
+def test_a_steady_turn_per_side_is_the_worked_example() -> None:
+    """STEERING.md: 20 t, 15 m to the left at 10 km/h, at the kinematic track speeds: the
+    road puts -6,264 N m on the inner (left) side and 9,077 N m on the outer (right) one."""
+    profile = load_profile("20t")
+    load = LoadModel.from_profile(profile, steer=True)
+    v, kappa, b, r = 10 / 3.6, 1 / 15, 2.55, profile.drive_wheel_radius_m
+    n = 6
+    omega_l = np.full(n, v * (1 - kappa * b / 2) / r)
+    omega_r = np.full(n, v * (1 + kappa * b / 2) / r)
+    got = _filled(load, _rows(omega_l, omega_r, np.full(n, -6000.0), np.full(n, 9000.0)), 3)
+    np.testing.assert_allclose(got[:, COL["T_ref_l_Nm"]], -6264, atol=1.0)
+    np.testing.assert_allclose(got[:, COL["T_ref_r_Nm"]], 9077, atol=1.0)
+    assert got[0, COL["mu_r_pct"]] == pytest.approx((9077 - 9000) / 9077 * 100, abs=0.02)
+
+
+def test_a_turning_run_couples_the_sides_inertia() -> None:
+    """J [alpha_l, alpha_r] with J_ll = m_b R^2 / 4 + I_z R^2 / B^2 + J_s and
+    J_lr = m_b R^2 / 4 - I_z R^2 / B^2 (docs/physics.md §16.1), by hand from the ERI parts."""
+    profile = load_profile("20t")
+    load = LoadModel.from_profile(profile, steer=True)
+    eri = eri_breakdown(profile)
+    r, b, length = profile.drive_wheel_radius_m, 2.55, 3.6
+    i_z = 20_000.0 * ((1.6 * length) ** 2 + b**2) / 12
+    own = eri.body / 4 + i_z * r**2 / b**2 + eri.track_side + eri.roadwheels_side
+    cross = eri.body / 4 - i_z * r**2 / b**2
+    omega_l = np.array([10.0, 10.0, 10.02])  # the left side speeds up at the end
+    omega_r = np.array([10.0, 10.01, 10.01])  # the right one first
+    got = _filled(load, _rows(omega_l, omega_r, np.zeros(3), np.zeros(3)), 1)
+    road = hand_road_load_nm_20t(10.0) / 2  # both tracks at 10 rad/s: no turn yet
+    alpha_l, alpha_r = 0.0, 0.01 / DT
+    assert got[0, COL["T_ref_l_Nm"]] == pytest.approx(
+        road + own * alpha_l + cross * alpha_r, rel=1e-9
+    )
+    assert got[0, COL["T_ref_r_Nm"]] == pytest.approx(
+        road + cross * alpha_l + own * alpha_r, rel=1e-9
+    )
+
+
+def hand_road_load_nm_20t(omega_rad_s: float) -> float:
+    """Eq. (2) times R on the flat for the 20t profile (its other values are the 30t's)."""
+    v = omega_rad_s * R_M
+    return (20_000.0 * G * F_ROLL * math.tanh(v / V_SIGN) + 0.5 * RHO * CDA_M2 * v * abs(v)) * R_M
+
+
+def test_a_turning_run_needs_the_steering_section() -> None:
+    straight_only = load_profile("20t").model_copy(update={"steering": None})
+    with pytest.raises(ValueError, match="needs a steering section"):
+        LoadModel.from_profile(straight_only, steer=True)

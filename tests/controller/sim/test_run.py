@@ -261,8 +261,28 @@ def test_a_steady_turn_takes_the_closed_form_torques(bench: str) -> None:
     ratio = last[:, COL["omega_act_l_rad_s"]].mean() / last[:, COL["omega_act_r_rad_s"]].mean()
     half = 2.55 / 2 / 15.0
     assert ratio == pytest.approx((1 - half) / (1 + half), rel=0.002)
+    # the road's load per side, from the bench speeds, is the closed form's too
+    assert last[:, COL["T_ref_l_Nm"]].mean() == pytest.approx(-6264, rel=0.01)
+    assert last[:, COL["T_ref_r_Nm"]].mean() == pytest.approx(9077, rel=0.01)
+    s = summarise(run)
     # the whole vehicle's mu holds in the turn (the turning moment cancels in the sum)
-    assert summarise(run)["mu"]["filtered"]["within_2pct"] >= 0.995
+    assert s["mu"]["filtered"]["within_2pct"] >= 0.995
+    for side in ("left", "right"):
+        assert s["mu"]["per_side"][side]["exclusion_nm"] == 500.0
+        assert s["mu"]["per_side"][side]["filtered"]["within_2pct"] >= 0.99
+    st = s["steering"]
+    assert st["turning_samples"] == 28 * 500  # curvature non-zero from t = 2 s on
+    assert st["peak_outer_torque_nm"] > 9077 * 0.99
+    assert st["peak_inner_torque_nm"] < -6264 * 0.99  # the inner side brakes
+    # 15 m held from 4 s on, ramped in over the 1000 samples before (kappa = i / 1000 / 15 m,
+    # i = 1 .. 1000): the cycle's radius of the mean motion, mean v / mean (v kappa), is
+    # 14000 samples x 15 m / (13000 + 500.5) = 15.555 m
+    assert st["mean_target_radius_m"] == pytest.approx(14000 * 15 / 13500.5, rel=1e-9)
+    # the bench's lags the cycle's (the driver turns in over a few seconds)
+    assert 15.56 < st["mean_turning_radius_m"] < 20.0
+    assert st["mean_yaw_rate_rad_s"] == pytest.approx(
+        (10 / 3.6) / st["mean_turning_radius_m"], rel=0.01
+    )
 
 
 def test_a_right_turn_mirrors_a_left_one() -> None:
@@ -326,11 +346,15 @@ def test_turns_need_a_steering_profile_a_tight_enough_turn_and_not_imd() -> None
 @pytest.mark.parametrize("mass", ["20t", "30t"])
 @pytest.mark.parametrize(("bench", "target"), [("paper", 0.995), ("combined", 0.99)])
 def test_fidelity_in_turns(mass: str, bench: str, target: float) -> None:
-    """The built-in ``turns`` cycle: the whole vehicle's filtered mu within +-2 % (the issue's
-    per-side figures, >= 99.5 % and >= 99 % with ``combined``, are not measured yet: per-side
-    mu is not built), each side tracking its own reference."""
+    """The built-in ``turns`` cycle: the filtered mu within +-2 % for >= 99.5 % of the
+    included samples per side (>= 99 % with ``combined``), and for the whole vehicle; each
+    side tracking its own reference."""
     s = summarise(simulate(load_profile(mass), load_bench(bench), load_cycle("turns")))
     assert s["status"] == "completed"
     assert s["mu"]["filtered"]["within_2pct"] >= target
+    for side in ("left", "right"):
+        per_side = s["mu"]["per_side"][side]["filtered"]
+        assert per_side["within_2pct"] >= target
+        assert per_side["n_included"] > 0.9 * s["n_samples"]
     for side in ("left", "right"):
         assert s["tracking"][side]["rms_kmh"] < 0.005
