@@ -19,12 +19,27 @@ _MU = ("within_2pct", "within_5pct", "mean_pct", "rms_pct", "max_abs_pct")
 KNOWN_METRICS: tuple[str, ...] = (
     *(f"mu.{kind}.{m}" for kind in ("raw", "filtered") for m in _MU),
     *(
+        f"mu.per_side.{side}.{kind}.{m}"
+        for side in ("left", "right")
+        for kind in ("raw", "filtered")
+        for m in _MU
+    ),
+    *(
         f"tracking.{side}.{m}"
         for side in ("left", "right")
         for m in ("rms_kmh", "max_abs_kmh", "lag_ms")
     ),
     "windows.max_abs_error_pct",
     *(f"energy_kwh.{m}" for m in ("drive_l_kwh", "drive_r_kwh", "regen_l_kwh", "regen_r_kwh")),
+    *(
+        f"steering.{m}"
+        for m in (
+            "mean_yaw_rate_rad_s",
+            "mean_turning_radius_m",
+            "peak_outer_torque_nm",
+            "peak_inner_torque_nm",
+        )
+    ),
     "duration_s",
 )
 Op = Literal[">=", "<=", ">", "<"]
@@ -54,6 +69,31 @@ TABLE2_CRITERIA = [
         label="filtered mu within +-2 % for at least 99 % of samples",
     )
 ]
+
+
+def per_side_criteria(metric: str, threshold: float, label: str) -> list[Criterion]:
+    """``mu.per_side.{left,right}.<metric>`` >= ``threshold``, one criterion per side."""
+    return [
+        Criterion(
+            metric=f"mu.per_side.{side}.{metric}",
+            op=">=",
+            threshold=threshold,
+            label=f"{side}: {label}",
+        )
+        for side in ("left", "right")
+    ]
+
+
+TURNS_CRITERIA = per_side_criteria(
+    "filtered.within_2pct", 0.99, "filtered mu within +-2 % for at least 99 % of samples"
+)
+"""Issue 11's figure for the ``turns`` cycle on the ``combined`` bench, per side."""
+PIVOT_CRITERIA = per_side_criteria(
+    "filtered.within_5pct", 0.98, "filtered mu within +-5 % for at least 98 % of samples"
+)
+"""A pivot turn from standstill on the ``combined`` bench: the inner track stands, where the
+bench's Coulomb friction (unknown to the controller without an identified model) flips with
+its creep; docs/physics.md §16.7 gives the figures."""
 
 
 def metric_value(summary: dict[str, Any] | None, metric: str) -> float | None:

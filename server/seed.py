@@ -1,5 +1,6 @@
-"""First contents of a new database: the built-in profiles (``20t``, ``30t``), the Table 2
-driving conditions (``straight``, ``slopes``) and the paper's Table 2 schedule. Seeding is
+"""First contents of a new database: the built-in profiles (``20t``, ``30t``), the built-in
+cycles (Table 2's ``straight`` and ``slopes``, and ``turns`` and ``pivot``), the paper's
+Table 2 schedule and the ``Steering`` schedule. Seeding is
 idempotent: what exists (by name) is left as it is, so an edited seed survives restarts."""
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from controller.data.builtin import builtin_cycle_csv, cycle_names, load_cycle, 
 from controller.data.cycle import Cycle as CoreCycle
 from controller.data.profile import VehicleProfile
 from controller.physics.eri import eri_breakdown
-from server.criteria import TABLE2_CRITERIA
+from server.criteria import PIVOT_CRITERIA, TABLE2_CRITERIA, TURNS_CRITERIA, Criterion
 from server.db.models import Cycle, Profile, ProfileVersion, Schedule, ScheduleGroup
 
 SEED_PROFILES = ("20t", "30t")
@@ -23,9 +24,22 @@ TABLE2_GROUPS = (
     ("Group 2: 30 t, straight line without slope", "30t", "straight"),
     ("Group 3: 30 t, straight line with slopes 4-20 deg", "30t", "slopes"),
 )
+STEERING_NAME = "Steering"
+STEERING_GROUPS = (
+    ("Turns: 20 t, 30 m and 15 m left and right, lane change", "20t", "turns", TURNS_CRITERIA),
+    ("Turns: 30 t, 30 m and 15 m left and right, lane change", "30t", "turns", TURNS_CRITERIA),
+    (
+        "Pivot: 20 t, about the standing inner track, from standstill",
+        "20t",
+        "pivot",
+        PIVOT_CRITERIA,
+    ),
+)
 CYCLE_DESCRIPTIONS = {
     "straight": "Table 2 groups 1-2: straight line without slope",
     "slopes": "Table 2 group 3: straight line with slopes of 4, 8, 12, 15, 18, 20 deg",
+    "turns": "Skid steering: steady turns at 30 m and 15 m, left and right, then a lane change",
+    "pivot": "Skid steering: pivot turns about the standing inner track, from standstill",
 }
 
 
@@ -74,28 +88,51 @@ def seed(db: Session) -> dict[str, Any]:
             )
             added["cycles"].append(name)
     db.flush()
-    if db.scalars(select(Schedule).where(Schedule.name == TABLE2_NAME)).first() is None:
-        schedule = Schedule(
-            name=TABLE2_NAME,
-            description="The paper's test contents (Sensors 2018, Table 2), on the combined bench.",
-        )
-        for position, (label, profile, cycle) in enumerate(TABLE2_GROUPS):
-            p = db.scalars(select(Profile).where(Profile.name == profile)).first()
-            c = db.scalars(select(Cycle).where(Cycle.name == cycle)).first()
-            if p is None or c is None:
-                continue  # a seed profile or cycle was deleted: leave the schedule out
-            schedule.groups.append(
-                ScheduleGroup(
-                    position=position,
-                    name=label,
-                    profile_id=p.id,
-                    cycle_id=c.id,
-                    bench_parameters="combined",
-                    controller="speed-tracking",
-                    repetitions=1,
-                    criteria=[c_.model_dump() for c_ in TABLE2_CRITERIA],
-                )
-            )
-        db.add(schedule)
-        added["schedules"].append(TABLE2_NAME)
+    table2 = [(label, p, c, TABLE2_CRITERIA) for label, p, c in TABLE2_GROUPS]
+    for name, description, groups in (
+        (
+            TABLE2_NAME,
+            "The paper's test contents (Sensors 2018, Table 2), on the combined bench.",
+            table2,
+        ),
+        (
+            STEERING_NAME,
+            "Skid steering (beyond the paper): turns and a pivot turn, on the combined bench.",
+            list(STEERING_GROUPS),
+        ),
+    ):
+        if _seed_schedule(db, name, description, groups):
+            added["schedules"].append(name)
     return added
+
+
+def _seed_schedule(
+    db: Session,
+    name: str,
+    description: str,
+    groups: list[tuple[str, str, str, list[Criterion]]],
+) -> bool:
+    """Add the schedule ``name`` unless it exists; a group whose seed profile or cycle was
+    deleted is left out."""
+    if db.scalars(select(Schedule).where(Schedule.name == name)).first() is not None:
+        return False
+    schedule = Schedule(name=name, description=description)
+    for position, (label, profile, cycle, criteria) in enumerate(groups):
+        p = db.scalars(select(Profile).where(Profile.name == profile)).first()
+        c = db.scalars(select(Cycle).where(Cycle.name == cycle)).first()
+        if p is None or c is None:
+            continue
+        schedule.groups.append(
+            ScheduleGroup(
+                position=position,
+                name=label,
+                profile_id=p.id,
+                cycle_id=c.id,
+                bench_parameters="combined",
+                controller="speed-tracking",
+                repetitions=1,
+                criteria=[c_.model_dump() for c_ in criteria],
+            )
+        )
+    db.add(schedule)
+    return True

@@ -112,3 +112,44 @@ def turning_cycle(sample_rate_hz: float = 500.0) -> Cycle:
         },
         sample_rate_hz,
     )
+
+
+PIVOT_SPEED_KMH = 3.0
+"""Centre speed of the ``pivot`` cycle's turns (km/h): the outer track runs at twice it."""
+PIVOT_CURVATURE_1_M = 0.784313725
+"""The tightest curvature a cycle may ask of the built-in profiles, 2 / B = 2 / 2.55 m
+(written to 9 digits, rounded down): the inner track stands still and the vehicle pivots
+about it."""
+
+
+def pivot_cycle(sample_rate_hz: float = 500.0) -> Cycle:
+    """The built-in ``pivot`` cycle (``builtin/cycles/pivot.csv`` is this, written out), on
+    level ground: 2 s at rest, then a pivot turn to the left from standstill and one to the
+    right, each at the tightest curvature 2 / B (the inner track stands: docs/physics.md
+    §16.7): the centre speed ramped from 0 to 3 km/h over 3 s, held 6 s, ramped back to rest
+    over 3 s, 2 s at rest; the curvature is set at rest, before the vehicle moves."""
+    h = 1.0 / sample_rate_hz
+    rest = np.zeros(round(2.0 * sample_rate_hz))
+    up = np.linspace(0.0, PIVOT_SPEED_KMH, round(3.0 * sample_rate_hz), endpoint=False)
+    turn = np.concatenate(
+        [up, np.full(round(6.0 * sample_rate_hz), PIVOT_SPEED_KMH), PIVOT_SPEED_KMH - up]
+    )
+    speed = [rest]
+    curvature = [rest]
+    for kappa in (PIVOT_CURVATURE_1_M, -PIVOT_CURVATURE_1_M):
+        speed += [turn, rest]
+        curvature += [np.full(turn.shape[0] + rest.shape[0], kappa)]
+    speed.append(np.zeros(1))
+    curvature.append(np.zeros(1))
+    v = np.concatenate(speed).astype(np.float64)
+    n = v.shape[0]
+    return validate_cycle(
+        "pivot",
+        {
+            "t_s": np.arange(n, dtype=np.float64) * h,
+            "slope_deg": np.zeros(n),
+            "v_target_kmh": v,
+            "curvature_1_m": np.concatenate(curvature).astype(np.float64),
+        },
+        sample_rate_hz,
+    )

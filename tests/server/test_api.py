@@ -60,6 +60,24 @@ def test_table2_schedule_is_seeded_with_its_three_groups(api: Api) -> None:
     )
 
 
+def test_the_steering_schedule_is_seeded_with_per_side_criteria(api: Api) -> None:
+    steering = next(s for s in api.get("/api/schedules").json() if s["name"] == "Steering")
+    assert [(g["profile"], g["cycle"]) for g in steering["groups"]] == [
+        ("20t", "turns"),
+        ("30t", "turns"),
+        ("20t", "pivot"),
+    ]
+    assert {g["bench_parameters"] for g in steering["groups"]} == {"combined"}
+    turns = [(c["metric"], c["op"], c["threshold"]) for c in steering["groups"][0]["criteria"]]
+    assert turns == [
+        ("mu.per_side.left.filtered.within_2pct", ">=", 0.99),
+        ("mu.per_side.right.filtered.within_2pct", ">=", 0.99),
+    ]
+    meta = api.get("/api/meta").json()
+    assert "mu.per_side.right.filtered.within_2pct" in meta["metrics"]
+    assert "steering.peak_outer_torque_nm" in meta["metrics"]
+
+
 def test_cycles_seeded_and_previewed(api: Api) -> None:
     names = {c["name"]: c for c in api.get("/api/cycles").json()}
     assert names["straight"]["n_samples"] == 50001
@@ -297,7 +315,7 @@ def test_schedule_validation_names_the_group_field(api: Api) -> None:
     r = api.post("/api/schedules", json=body)
     assert r.status_code == 422
     assert "unknown metric" in r.json()["detail"][0]["msg"]
-    assert [s["name"] for s in api.get("/api/schedules").json()] == ["Table 2 (paper)"]
+    assert [s["name"] for s in api.get("/api/schedules").json()] == ["Table 2 (paper)", "Steering"]
 
 
 def test_starting_table2_queues_its_groups_in_order(api: Api) -> None:

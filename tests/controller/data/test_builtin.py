@@ -31,7 +31,7 @@ def package_bytes(kind: str, filename: str) -> bytes:
 def test_builtin_names() -> None:
     assert profile_names() == ["20t", "30t"]
     assert bench_names() == ["combined", "paper"]
-    assert cycle_names() == ["slopes", "straight", "turns"]
+    assert cycle_names() == ["pivot", "slopes", "straight", "turns"]
 
 
 @pytest.mark.parametrize("name", ["20t", "30t"])
@@ -127,7 +127,7 @@ def test_builtin_name_wins_over_a_file_of_that_name(
     ("loader", "kind", "known"),
     [
         (load_profile, "profile", "20t, 30t"),
-        (load_cycle, "cycle", "slopes, straight, turns"),
+        (load_cycle, "cycle", "pivot, slopes, straight, turns"),
     ],
 )
 def test_unknown_name_is_an_input_error(
@@ -209,3 +209,20 @@ def test_the_turns_cycle_is_its_generator_written_out() -> None:
     # steady left and right turns at 30 m and 15 m radius, then a lane change
     held = np.round(1 / shipped.curvature_1_m[np.abs(shipped.curvature_1_m) > 0.03], 6)
     assert set(np.unique(np.abs(held[np.isin(np.abs(held), (15.0, 30.0))]))) == {15.0, 30.0}
+
+
+def test_the_pivot_cycle_is_its_generator_written_out() -> None:
+    from controller.data.cycle import check_turns
+    from controller.data.synthetic import pivot_cycle
+
+    shipped, built = load_cycle("pivot"), pivot_cycle()
+    assert shipped.curvature_1_m is not None and built.curvature_1_m is not None
+    assert shipped.n_samples == built.n_samples == 15001  # 30 s
+    np.testing.assert_allclose(shipped.curvature_1_m, built.curvature_1_m, atol=5e-10)
+    np.testing.assert_allclose(shipped.v_target_kmh, built.v_target_kmh, atol=5e-5)
+    # the tightest turn the built-ins allow: |curvature| = 2 / B = 2 / 2.55 m, just inside
+    assert np.abs(shipped.curvature_1_m).max() == pytest.approx(2 / 2.55, abs=1e-9)
+    check_turns(shipped, 2.55)
+    # from standstill: the vehicle is at rest when the curvature is set
+    first = int(np.argmax(shipped.curvature_1_m != 0))
+    assert shipped.v_target_kmh[first] == 0.0

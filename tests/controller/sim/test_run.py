@@ -358,3 +358,58 @@ def test_fidelity_in_turns(mass: str, bench: str, target: float) -> None:
         assert per_side["n_included"] > 0.9 * s["n_samples"]
     for side in ("left", "right"):
         assert s["tracking"][side]["rms_kmh"] < 0.005
+
+
+def test_a_pivot_turn_from_standstill_is_stable_and_takes_the_hand_torques() -> None:
+    """The built-in ``pivot`` cycle on 20 t: at the tightest curvature, 2 / B, the inner
+    track stands and v = Omega B / 2, so D = 0.925 Omega B + 0.15 v = Omega B and Nikitin's
+    moment is mu_max W L / 4 = 0.7 x 20,000 x 9.81 x 3.6 / 4 = 123,606 N m whatever the speed
+    (docs/physics.md §16.7). Held at 3 km/h (t 7-11 s): outer (right) drive torque
+    R f W / 2 + (R / B) M_r = 1,402.8 + 13,863.3 = 15,266 N m (aero < 1 N m); inner (left)
+    -13,863.3 N m plus its own track's rolling resistance 1,402.8 tanh(R omega_l / 0.1)."""
+    profile = load_profile("20t")
+    chunks: list[np.ndarray] = []
+    run = simulate(profile, load_bench("paper"), load_cycle("pivot"), sink=chunks.append)
+    assert run.status == "completed"
+    rows = np.vstack(chunks)
+    assert np.isfinite(rows[:, COL["T_ref_l_Nm"]]).all()
+    t = rows[:, COL["t_s"]]
+    held = (t >= 7.0) & (t < 11.0)
+    r, b = 0.286, 2.55
+    turn = r / b * 0.7 * 20_000 * 9.81 * 3.6 / 4
+    rolling = r * 0.05 * 20_000 * 9.81 / 2
+    outer_speed = 2 * 3 / 3.6 / r  # the outer track at twice the centre speed
+    assert rows[held, COL["omega_act_r_rad_s"]].mean() == pytest.approx(outer_speed, rel=0.002)
+    inner = rows[held, COL["omega_act_l_rad_s"]]
+    assert np.abs(inner).max() < 0.05 * outer_speed  # the inner track (nearly) stands
+    assert rows[held, COL["T_d_r_Nm"]].mean() == pytest.approx(rolling + turn, rel=0.005)
+    inner_rolling = rolling * np.tanh(r * inner / 0.1)
+    assert rows[held, COL["T_d_l_Nm"]].mean() == pytest.approx(
+        (-turn + inner_rolling).mean(), rel=0.005
+    )
+    # at rest between and after the turns the model stays put: no drift, no chatter
+    rest = (t >= 14.5) & (t < 16.0)
+    assert np.abs(rows[rest][:, [COL["omega_act_l_rad_s"], COL["omega_act_r_rad_s"]]]).max() < 0.2
+    s = summarise(run)
+    for side in ("left", "right"):
+        assert s["mu"]["per_side"][side]["filtered"]["within_2pct"] >= 0.99
+
+
+def test_a_pivot_turn_beyond_the_motors_is_limited_and_stays_stable() -> None:
+    """30 t asks R f W / 2 + (R / B) mu_max W L / 4 = 2,104 + 20,795 = 22,899 N m of the
+    outer drive motor: more than its 20 kN m. The driver holds it at the limit, the vehicle
+    turns slower than asked, and the run stays stable and completes."""
+    chunks: list[np.ndarray] = []
+    run = simulate(
+        load_profile("30t"), load_bench("paper"), load_cycle("pivot"), sink=chunks.append
+    )
+    assert run.status == "completed"
+    rows = np.vstack(chunks)
+    t = rows[:, COL["t_s"]]
+    held = (t >= 7.0) & (t < 11.0)
+    assert rows[held, COL["T_d_r_Nm"]].max() == pytest.approx(20_000, rel=1e-6)
+    assert rows[held, COL["omega_act_r_rad_s"]].mean() < 0.5 * 2 * 3 / 3.6 / 0.286
+    s = summarise(run)
+    assert s["steering"]["peak_outer_torque_nm"] == pytest.approx(20_000, rel=1e-6)
+    assert s["steering"]["mean_turning_radius_m"] > s["steering"]["mean_target_radius_m"]
+    assert np.isfinite(rows[:, COL["omega_act_l_rad_s"]]).all()
