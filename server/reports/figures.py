@@ -9,6 +9,9 @@ Sizes are for an A4 page, 7 in wide at 150 dpi, fonts 8-9 pt: readable when prin
 * :func:`mu_figure`: Fig. 11 (c), mu (eq. 26) per raw sample as a scatter, the filtered mu as
   a line, and the +-2 % and +-5 % bands;
 * :func:`slope_figure`: the slope the run drove;
+* :func:`path_figure`, :func:`side_torque_figure`, :func:`side_mu_figure`: the steering page
+  (issue 11): the path driven against the cycle's, load torque with its reference per side,
+  filtered mu per side;
 * :func:`validation_figure`: Figs. 14-15, simulated vs measured bench speed per side and
   their difference (Section 6.2).
 """
@@ -26,6 +29,7 @@ from matplotlib.figure import Figure
 from controller.sim.validation import ModelValidation
 from server.reports.decimate import MinMaxBuckets
 from server.reports.series import KMH_PER_M_S, XY, RunSeries
+from server.reports.steering import SteeringSeries
 
 WIDTH_IN = 7.0
 DPI = 150
@@ -144,6 +148,64 @@ def mu_figure(series: RunSeries) -> bytes:
             color="dimgray",
         )
     ax.legend(fontsize=7, loc="upper right", ncols=2, markerscale=4)
+    _time_axis(ax)
+    return _png(fig)
+
+
+def path_figure(series: SteeringSeries) -> bytes:
+    """The path of the vehicle centre (x-y, m, equal scales): as the bench drove it (its
+    speeds integrated) and as the cycle asked for it (v_target and curvature)."""
+    fig, (ax,) = _figure(3.6)
+    ax.plot(*series.path_target_m, label="cycle (v_target, curvature)", **_REF)
+    ax.plot(*series.path_bench_m, label="bench (speeds integrated)", **_LEFT)
+    x0, y0 = series.path_bench_m
+    ax.plot(x0[:1], y0[:1], "o", color="black", markersize=3, label="start")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x (m)", fontsize=9)
+    ax.set_ylabel("y (m)", fontsize=9)
+    ax.set_title("Path of the vehicle centre (left turns to +y)", fontsize=9, loc="left")
+    ax.legend(fontsize=8, loc="best")
+    return _png(fig)
+
+
+def side_torque_figure(series: SteeringSeries) -> bytes:
+    """Per side: the load torque the bench put on the drive (T_act,j, its torque sensor) and
+    the road's (T_ref,j, docs/physics.md §16.6), kN m."""
+    fig, axes = _figure(4.4, rows=2)
+    for ax, side, ref, act, style in (
+        (axes[0], "left", series.torque_ref_l_nm, series.torque_act_l_nm, _LEFT),
+        (axes[1], "right", series.torque_ref_r_nm, series.torque_act_r_nm, _RIGHT),
+    ):
+        ax.plot(act[0], act[1] / 1000.0, label=f"actual T_act ({side})", **style)
+        ax.plot(ref[0], ref[1] / 1000.0, label="reference T_ref (side load + inertia)", **_REF)
+        ax.set_ylabel("Load torque (kN·m)", fontsize=9)
+        ax.set_title(f"Load torque, {side} side", fontsize=9, loc="left")
+        ax.legend(fontsize=8, loc="best")
+    _time_axis(axes[1])
+    return _png(fig)
+
+
+def side_mu_figure(series: SteeringSeries, exclusion_nm: float) -> bytes:
+    """Filtered mu per side with the +-2 / +-5 % bands."""
+    fig, (ax,) = _figure(2.6)
+    ax.plot(*series.mu_l_filtered_pct, label="left (filtered)", **_LEFT)
+    ax.plot(*series.mu_r_filtered_pct, label="right (filtered)", **_RIGHT)
+    for band, style in zip(MU_BANDS_PCT, ("--", ":"), strict=True):
+        for sign in (1.0, -1.0):
+            ax.axhline(sign * band, color="tab:green", linestyle=style, linewidth=0.9)
+    peak = max(
+        [
+            float(np.nanmax(np.abs(c[1])))
+            for c in (series.mu_l_filtered_pct, series.mu_r_filtered_pct)
+            if c[1].size and np.isfinite(c[1]).any()
+        ]
+        or [0.0]
+    )
+    scale = float(np.clip(1.2 * peak, MU_MIN_SCALE_PCT, MU_MAX_SCALE_PCT))
+    ax.set_ylim(-scale, scale)
+    ax.set_ylabel("µ (%)", fontsize=9)
+    ax.set_title(f"µ per side (|T_ref,j| < {exclusion_nm:g} N·m excluded)", fontsize=9, loc="left")
+    ax.legend(fontsize=8, loc="upper right", ncols=2)
     _time_axis(ax)
     return _png(fig)
 

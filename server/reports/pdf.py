@@ -39,6 +39,7 @@ from server.reports.pdf_kit import (
 from server.reports.pdf_run import run_story, run_verdict
 from server.reports.record import CampaignRecord, RunRecord
 from server.reports.series import RunSeries, collect_series
+from server.reports.steering import collect_steering
 
 CAMPAIGN_FIGURE_WIDTH = 0.85  # of the text width: three figures and a header fit one page
 
@@ -55,7 +56,7 @@ def write_run_pdf(record: RunRecord, path: Path, validation: ModelValidation | N
     run_id = text_of(record.meta.get("run_id"))
     build(
         path,
-        run_story(record, validation, series),
+        run_story(record, validation, series, collect_steering(record)),
         title=f"DDTV Bench run {run_id}",
         footer=f"DDTV Bench run report: run {run_id}",
     )

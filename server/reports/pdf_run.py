@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from reportlab.platypus import Flowable  # type: ignore[import-untyped]
+from reportlab.platypus import Flowable, PageBreak  # type: ignore[import-untyped]
 
 from controller.sim.validation import ModelValidation
 from controller.vocabulary import EndStatus
@@ -36,6 +36,7 @@ from server.reports.pdf_setup import (
 )
 from server.reports.record import RunRecord
 from server.reports.series import RunSeries
+from server.reports.steering import SteeringSeries
 
 
 def run_verdict(record: RunRecord) -> bool | None:
@@ -193,6 +194,111 @@ def figures_section(series: RunSeries | None) -> list[Flowable]:
     return out
 
 
+def _mu_row(label: str, st: dict[str, Any]) -> list[Any]:
+    return [
+        label,
+        text_of(st.get("n_included")),
+        share_pct(st.get("within_2pct")),
+        share_pct(st.get("within_5pct")),
+        fixed(st.get("mean_pct"), 3, "%"),
+        fixed(st.get("rms_pct"), 3, "%"),
+        fixed(st.get("max_abs_pct"), 3, "%"),
+    ]
+
+
+def steering_section(record: RunRecord, steering: SteeringSeries | None) -> list[Flowable]:
+    """The steering page of a run that turned (issue 11): per-side mu, the steering summary,
+    the path, per-side torques and mu, and the steady turns beside the closed form."""
+    if steering is None:
+        return []
+    s = record.summary
+    out: list[Flowable] = [PageBreak(), heading("Skid steering: load and µ per side")]
+    per_side = (s.get("mu") or {}).get("per_side") or {}
+    rows: list[list[Any]] = [
+        ["side", "included", "within ±2 %", "within ±5 %", "mean", "RMS", "max |µ|"]
+    ]
+    exclusion = None
+    for side in ("left", "right"):
+        doc = per_side.get(side) or {}
+        exclusion = doc.get("exclusion_nm", exclusion)
+        for kind, label in (("filtered", "filtered"), ("raw", "raw")):
+            rows.append(_mu_row(f"{side}, {label}", doc.get(kind) or {}))
+    out.append(table(rows, [0.2, 0.12, 0.13, 0.13, 0.14, 0.14, 0.14], align_right_from=1))
+    st = s.get("steering") or {}
+    out.append(
+        key_values(
+            [
+                ("turning samples", text_of(st.get("turning_samples"))),
+                ("mean yaw rate |Omega|", sig(st.get("mean_yaw_rate_rad_s"), 4, "rad/s")),
+                (
+                    "mean turning radius, bench / cycle",
+                    f"{sig(st.get('mean_turning_radius_m'), 4, 'm')} /"
+                    f" {sig(st.get('mean_target_radius_m'), 4, 'm')}",
+                ),
+                ("peak outer drive torque", fixed(st.get("peak_outer_torque_nm"), 0, "N·m")),
+                ("peak inner drive torque", fixed(st.get("peak_inner_torque_nm"), 0, "N·m")),
+            ]
+        )
+    )
+    out.append(
+        para(
+            "T_ref,j: the road's load on side j at the bench's measured track speeds (side loads"
+            " with Nikitin's turning moment and the 2 x 2 inertia, docs/physics.md §16.6);"
+            f" T_act,j: side j's torque sensor. |T_ref,j| < {text_of(exclusion)} N·m excluded"
+            " (half the vehicle's threshold).",
+            "small",
+        )
+    )
+    out += [
+        figure(figures.path_figure(steering)),
+        figure(figures.side_torque_figure(steering)),
+        figure(figures.side_mu_figure(steering, float(exclusion or 0.0))),
+    ]
+    out.append(heading("Steady turns against the closed form (docs/physics.md §16.3)"))
+    if not steering.steady_turns:
+        return [*out, para("No turn held one curvature and speed long enough (4 s).")]
+    rows = [
+        [
+            "held",
+            "radius cycle / bench",
+            "outer: bench",
+            "closed form",
+            "inner: bench",
+            "closed form",
+            "speed ratio / kinematic",
+        ]
+    ]
+    for turn in steering.steady_turns:
+        rows.append(
+            [
+                f"{turn.start_s:.1f}-{turn.end_s:.1f} s {turn.direction}",
+                f"{turn.target_radius_m:.2f} / {turn.measured_radius_m:.2f} m",
+                fixed(turn.outer_nm, 0),
+                f"{fixed(turn.closed_outer_nm, 0)} ({_off(turn.outer_nm, turn.closed_outer_nm)})",
+                fixed(turn.inner_nm, 0),
+                f"{fixed(turn.closed_inner_nm, 0)} ({_off(turn.inner_nm, turn.closed_inner_nm)})",
+                f"{turn.speed_ratio:.4f} / {turn.kinematic_ratio:.4f}",
+            ]
+        )
+    out.append(table(rows, [0.17, 0.15, 0.11, 0.16, 0.11, 0.16, 0.14], align_right_from=1))
+    out.append(
+        para(
+            "Means over the second half of each held turn; drive torques in N·m. The closed form"
+            " is evaluated at the motion the bench measured (mean speed and turning radius"
+            " mean |v| / mean |Omega|), so it checks the emulated load, whatever the driver"
+            " reached; in brackets the bench's deviation from it.",
+            "small",
+        )
+    )
+    return out
+
+
+def _off(measured: float, expected: float) -> str:
+    if not expected:
+        return "-"
+    return f"{(measured - expected) / abs(expected) * 100:+.2f} %"
+
+
 def windows_section(record: RunRecord) -> list[Flowable]:
     out: list[Flowable] = [heading("Load torque per window (Table 3 style)")]
     windows = record.summary.get("windows")
@@ -291,14 +397,19 @@ def validation_section(record: RunRecord, validation: ModelValidation | None) ->
 
 
 def run_story(
-    record: RunRecord, validation: ModelValidation | None, series: RunSeries | None
+    record: RunRecord,
+    validation: ModelValidation | None,
+    series: RunSeries | None,
+    steering: SteeringSeries | None = None,
 ) -> list[Flowable]:
-    """Every section of the run report, in reading order."""
+    """Every section of the run report, in reading order (the steering page for a run that
+    turned)."""
     return [
         *title_section(record),
         *criteria_section(record),
         *results_section(record),
         *figures_section(series),
+        *steering_section(record, steering),
         *windows_section(record),
         *validation_section(record, validation),
         *profile_section(record),

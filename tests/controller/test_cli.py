@@ -390,7 +390,8 @@ BAD_INPUT: dict[str, Callable[[Path], tuple[list[str], str]]] = {
     ),
     "unknown-cycle": lambda tmp: (
         ["--cycle", "hills"],
-        "hills: (file): no such file and no built-in cycle (built-in: pivot, slopes, straight, turns)",
+        "hills: (file): no such file and no built-in cycle"
+        " (built-in: pivot, slopes, straight, turns)",
     ),
     "unknown-bench": lambda tmp: (
         ["--bench", "lab"],
