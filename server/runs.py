@@ -108,7 +108,7 @@ def new_run(
             ProfileVersion.version == profile.current_version,
         )
     ).one()
-    check_turns_fit(VehicleProfile.model_validate(version.data), cycle, controller)
+    check_turns_fit(VehicleProfile.model_validate(version.data), cycle)
     run = Run(
         wire_id="pending",
         state="queued",
@@ -135,10 +135,9 @@ def new_run(
     return run
 
 
-def check_turns_fit(profile: VehicleProfile, cycle: Cycle, controller: str) -> None:
+def check_turns_fit(profile: VehicleProfile, cycle: Cycle) -> None:
     """A cycle that turns (a ``curvature_1_m`` column with a turn in it) needs a profile with
-    steering, curvature within 2 / tread, and a law that emulates turns: 422 otherwise,
-    before anything is queued."""
+    steering and curvature within 2 / tread: 422 otherwise, before anything is queued."""
     if TURN_COLUMNS[-1].encode() not in cycle.csv.split(b"\n", 1)[0]:
         return  # no curvature column: straight
     parsed = parse_cycle_csv(cycle.name, cycle.csv)
@@ -146,8 +145,6 @@ def check_turns_fit(profile: VehicleProfile, cycle: Cycle, controller: str) -> N
         check_turns(parsed, profile.steering.tread_m if profile.steering else None)
     except InputError as err:
         raise unprocessable("cycle", f"{err.field}: {err.rule}") from None
-    if parsed.turns and controller == "imd":
-        raise unprocessable("controller", "imd emulates straight running only; the cycle turns")
 
 
 def create_run(db: Session, body: RunCreate, created_by: str, connected: set[int]) -> Run:

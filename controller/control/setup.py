@@ -69,8 +69,6 @@ def controller_params(
         st = profile.steering
         if j is None or st is None:
             raise InputError(profile.name, "steering", "a cycle that turns needs this section")
-        if p["law"] == LAW_IMD:
-            raise InputError("--controller", law, "emulates straight running only (no turns)")
         p["steer"] = 1
         p["j_own_kg_m2"] = j.own_kg_m2
         p["j_cross_kg_m2"] = j.cross_kg_m2

@@ -126,6 +126,45 @@ def _imd_side(
 
 
 @jit
+def _imd_turning(
+    s: Record,
+    p: Record,
+    omega_l_rad_s: float,
+    omega_r_rad_s: float,
+    slope_rad: float,
+    dt_s: float,
+) -> tuple[float, float]:
+    """IMD (eq. 16) per side in a turn, with the cross-coupling of the 2 x 2 inertia:
+    T_D*,j = (J alpha)_j - J_t alpha_j - B omega_j + T_L,j(omega_l, omega_r) with the
+    measured speeds and their backward differences (docs/physics.md §16.8)."""
+    accel_l = (omega_l_rad_s - s.prev_omega_rad_s[0]) / dt_s
+    accel_r = (omega_r_rad_s - s.prev_omega_rad_s[1]) / dt_s
+    load_l, load_r = side_load_torques_nm(
+        omega_l_rad_s,
+        omega_r_rad_s,
+        slope_rad,
+        p.mass_kg,
+        p.radius_m,
+        p.rolling_resistance,
+        p.drag_area_m2,
+        p.air_density_kg_m3,
+        p.gravity_m_s2,
+        p.sign_speed_m_s,
+        p.tread_m,
+        p.contact_length_m,
+        p.lateral_resistance_max,
+    )
+    own, cross, j_t, b = p.j_own_kg_m2, p.j_cross_kg_m2, p.j_bench_kg_m2, p.damping_nm_s_rad
+    un_l = (own - j_t) * accel_l + cross * accel_r - b * omega_l_rad_s + load_l
+    un_r = cross * accel_l + (own - j_t) * accel_r - b * omega_r_rad_s + load_r
+    cmd_l = clamp(un_l, command_limit_nm(p, omega_l_rad_s))
+    cmd_r = clamp(un_r, command_limit_nm(p, omega_r_rad_s))
+    s.saturated[0] = 1.0 if cmd_l != un_l else 0.0
+    s.saturated[1] = 1.0 if cmd_r != un_r else 0.0
+    return cmd_l, cmd_r
+
+
+@jit
 def controller_step(
     s: Record,
     p: Record,
@@ -149,7 +188,9 @@ def controller_step(
         alpha_l = alpha_r = (torque_meas_l_nm + torque_meas_r_nm - road_load) / p.j_total_kg_m2
         s.road_load_nm = road_load
         s.omega_ref_side_rad_s[0] = s.omega_ref_side_rad_s[1] = s.omega_ref_rad_s
-    if p.law == LAW_IMD:
+    if p.law == LAW_IMD and p.steer:
+        cmd_l, cmd_r = _imd_turning(s, p, omega_meas_l_rad_s, omega_meas_r_rad_s, slope_rad, dt_s)
+    elif p.law == LAW_IMD:
         cmd_l = _imd_side(s, p, 0, omega_meas_l_rad_s, slope_rad, dt_s)
         cmd_r = _imd_side(s, p, 1, omega_meas_r_rad_s, slope_rad, dt_s)
     else:

@@ -464,10 +464,12 @@ def test_a_turning_cycle_uploads_previews_and_checks_its_run(api: Api) -> None:
     for body, loc, rule in (
         ({"profile": "straight-only", "cycle": "turn"}, "cycle", "needs a steering section"),
         ({"profile": "20t", "cycle": "too-tight"}, "cycle", "2 / tread = 0.784314 1/m"),
-        ({"profile": "20t", "cycle": "turn", "controller": "imd"}, "controller", "straight"),
     ):
         r = api.post("/api/runs", json=body)
         assert r.status_code == 422, body
         first = r.json()["detail"][0]
         assert first["loc"][-1] == loc and rule in first["msg"], first
     assert len(api.get("/api/runs").json()) == 1
+    # IMD emulates turns too (per side, with the cross-coupling)
+    imd = api.post("/api/runs", json={"profile": "20t", "cycle": "turn", "controller": "imd"})
+    assert imd.status_code == 201, imd.text

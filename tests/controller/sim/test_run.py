@@ -332,15 +332,42 @@ def test_a_zero_curvature_column_drives_exactly_straight() -> None:
     np.testing.assert_array_equal(np.vstack(chunks), a)
 
 
-def test_turns_need_a_steering_profile_a_tight_enough_turn_and_not_imd() -> None:
+def test_turns_need_a_steering_profile_and_a_tight_enough_turn() -> None:
     profile = load_profile("20t")
     straight_only = profile.model_copy(update={"steering": None})
     with pytest.raises(InputError, match="curvature_1_m: the cycle turns: the profile needs"):
         simulate(straight_only, load_bench("paper"), turn_cycle(3.0))
     with pytest.raises(InputError, match=r"must be <= 2 / tread = 0\.784314 1/m"):
         simulate(profile, load_bench("paper"), turn_cycle(4.0, radius_m=1.0))
-    with pytest.raises(InputError, match="--controller: imd: emulates straight running only"):
-        simulate(profile, load_bench("paper"), turn_cycle(3.0), "imd")
+
+
+def test_imd_in_a_steady_turn_takes_the_closed_form_torques() -> None:
+    """IMD per side with the cross-coupling (docs/physics.md §16.8) on the ideal bench, 20 t:
+    its yaw mode, (J_ll - J_lr) / J_t = 3.60, is inside the no-delay limit 4.37 (§8.8). The
+    steady turn's drive torques are the closed form's within 1 %, the track speed ratio the
+    kinematics' within 0.2 %."""
+    chunks: list[np.ndarray] = []
+    run = simulate(
+        load_profile("20t"), load_bench("paper"), turn_cycle(), "imd", sink=chunks.append
+    )
+    assert run.status == "completed"
+    last = np.vstack(chunks)[-2500:]
+    assert last[:, COL["T_d_l_Nm"]].mean() == pytest.approx(-6264, rel=0.01)
+    assert last[:, COL["T_d_r_Nm"]].mean() == pytest.approx(9077, rel=0.01)
+    ratio = last[:, COL["omega_act_l_rad_s"]].mean() / last[:, COL["omega_act_r_rad_s"]].mean()
+    half = 2.55 / 2 / 15.0
+    assert ratio == pytest.approx((1 - half) / (1 + half), rel=0.002)
+    s = summarise(run)
+    for side in ("left", "right"):
+        assert s["mu"]["per_side"][side]["filtered"]["within_2pct"] >= 0.99
+
+
+def test_imd_in_a_turn_beyond_its_yaw_mode_limit_goes_unstable() -> None:
+    """The same turn on the combined bench (2 samples of command delay): the yaw mode's
+    3.60 exceeds the 2-sample limit 2.17 (§8.8), so IMD diverges and the run says so, as
+    for straight running beyond the limit."""
+    run = simulate(load_profile("20t"), load_bench("combined"), turn_cycle(), "imd")
+    assert run.status == "unstable"
 
 
 @pytest.mark.parametrize("mass", ["20t", "30t"])
