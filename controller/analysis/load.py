@@ -44,6 +44,8 @@ class TurningLoad:
     lateral_resistance_max: float
     j_own_kg_m2: float
     j_cross_kg_m2: float
+    high_speed: bool = False
+    """Wong's high-speed factor on the turning moment, as the controller has it."""
 
 
 @dataclass(frozen=True)
@@ -78,6 +80,7 @@ class LoadModel:
                 lateral_resistance_max=st.lateral_resistance_max,
                 j_own_kg_m2=j.own_kg_m2,
                 j_cross_kg_m2=j.cross_kg_m2,
+                high_speed=st.high_speed_correction,
             )
         return cls(
             mass_kg=profile.mass_kg,
@@ -117,6 +120,7 @@ class LoadModel:
                 t.tread_m,
                 t.contact_length_m,
                 t.lateral_resistance_max,
+                t.high_speed,
             )
         )
 

@@ -55,6 +55,7 @@ CONTROLLER_PARAMS_DTYPE = np.dtype(
         ("tread_m", np.float64),
         ("contact_length_m", np.float64),
         ("lateral_resistance_max", np.float64),
+        ("high_speed", np.int64),  # 1 = Wong's high-speed factor on the turning moment
     ]
 )
 

@@ -75,6 +75,7 @@ def controller_params(
         p["tread_m"] = st.tread_m
         p["contact_length_m"] = st.track_contact_length_m
         p["lateral_resistance_max"] = st.lateral_resistance_max
+        p["high_speed"] = int(st.high_speed_correction)
     return p
 
 

@@ -153,6 +153,7 @@ def _imd_turning(
         p.tread_m,
         p.contact_length_m,
         p.lateral_resistance_max,
+        p.high_speed != 0,
     )
     own, cross, j_t, b = p.j_own_kg_m2, p.j_cross_kg_m2, p.j_bench_kg_m2, p.damping_nm_s_rad
     un_l = (own - j_t) * accel_l + cross * accel_r - b * omega_l_rad_s + load_l
@@ -234,6 +235,7 @@ def _coupled_reference(
         p.tread_m,
         p.contact_length_m,
         p.lateral_resistance_max,
+        p.high_speed != 0,
     )
     s.road_load_nm = load_l + load_r
     net_l, net_r = torque_l_nm - load_l, torque_r_nm - load_r

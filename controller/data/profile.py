@@ -72,6 +72,8 @@ class Steering(_Strict):
     """mu_max: Nikitin's lateral resistance coefficient at a turning radius of B / 2."""
     yaw_inertia_kg_m2: Positive | None = None
     """I_z: yaw moment of inertia of the vehicle (kg m^2); None: the documented default."""
+    high_speed_correction: bool = False
+    """Wong's high-speed factor on the turning moment (docs/physics.md §16.2): off by default."""
 
 
 class VehicleProfile(_Strict):

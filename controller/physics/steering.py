@@ -148,10 +148,12 @@ def side_load_torques_nm(
     tread_m: float,
     contact_length_m: float,
     lateral_resistance_max: float,
+    high_speed: bool = False,
 ) -> tuple[float, float]:
     """(T_L,l, T_L,r) in N m at the sprocket speeds (omega_l, omega_r): each track's rolling
     resistance by its own direction, grade and aero at the centre split equally, and the
-    turning moment moved from the inner to the outer side (docs/physics.md §16.2)."""
+    turning moment moved from the inner to the outer side (docs/physics.md §16.2);
+    ``high_speed``: with Wong's high-speed factor on the moment."""
     speed = radius_m * (omega_l_rad_s + omega_r_rad_s) / 2.0
     yaw = radius_m * (omega_r_rad_s - omega_l_rad_s) / tread_m
     weight = mass_kg * gravity_m_s2
@@ -171,6 +173,8 @@ def side_load_torques_nm(
         lateral_resistance_max,
         TURN_SLIDE_SPEED_M_S,
     )
+    if high_speed:
+        moment *= high_speed_factor(speed, yaw, tread_m, lateral_resistance_max, gravity_m_s2)
     shared = radius_m * centre / 2.0
     turn = radius_m / tread_m * moment
     return radius_m * rolling_l + shared - turn, radius_m * rolling_r + shared + turn
@@ -191,6 +195,7 @@ def side_load_torques_many_nm(
     tread_m: float,
     contact_length_m: float,
     lateral_resistance_max: float,
+    high_speed: bool = False,
 ) -> FloatArray:
     """:func:`side_load_torques_nm` per sample: an (n, 2) array of (T_L,l, T_L,r) in N m."""
     n = omega_l_rad_s.shape[0]
@@ -210,12 +215,14 @@ def side_load_torques_many_nm(
             tread_m,
             contact_length_m,
             lateral_resistance_max,
+            high_speed,
         )
         out[i, 0] = left
         out[i, 1] = right
     return out
 
 
+@jit
 def high_speed_factor(
     speed_m_s: float,
     yaw_rate_rad_s: float,
@@ -339,6 +346,7 @@ def steady_turn(
     turn_radius_m: float,
     slope_rad: float = 0.0,
     gravity_m_s2: float = GRAVITY_M_S2,
+    high_speed: bool = False,
 ) -> SteadyTurn:
     """T_outer,inner = R (f W cos(theta) / 2 + W sin(theta) / 2 + F_aero / 2 +- M_r / B), at
     low lateral acceleration, both tracks moving forward (R_turn > B / 2)."""
@@ -346,6 +354,10 @@ def steady_turn(
     normal_n = weight_n * math.cos(slope_rad)
     mu_t = lateral_resistance_coefficient(turn_radius_m, tread_m, lateral_resistance_max)
     moment = mu_t * normal_n * contact_length_m / 4.0
+    if high_speed:
+        moment *= high_speed_factor(
+            speed_m_s, speed_m_s / turn_radius_m, tread_m, lateral_resistance_max, gravity_m_s2
+        )
     aero_n = 0.5 * air_density_kg_m3 * drag_area_m2 * speed_m_s * speed_m_s
     straight = rolling_resistance * normal_n / 2.0 + weight_n * math.sin(slope_rad) / 2.0
     straight += aero_n / 2.0

@@ -221,6 +221,7 @@ class _SteadyTurns:
             speed,
             radius,
             math.radians(slope_deg),
+            high_speed=st.high_speed_correction,
         )
         self.rows.append(
             SteadyTurnRow(

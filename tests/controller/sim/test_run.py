@@ -440,3 +440,32 @@ def test_a_pivot_turn_beyond_the_motors_is_limited_and_stays_stable() -> None:
     assert s["steering"]["peak_outer_torque_nm"] == pytest.approx(20_000, rel=1e-6)
     assert s["steering"]["mean_turning_radius_m"] > s["steering"]["mean_target_radius_m"]
     assert np.isfinite(rows[:, COL["omega_act_l_rad_s"]]).all()
+
+
+def test_the_high_speed_correction_is_a_profile_option() -> None:
+    """``steering.high_speed_correction``: Wong's factor on the turning moment. 30 m at
+    20 km/h: a_y = 1.029 m/s^2, mu_t = 0.7 / (0.925 + 0.15 x 30 / 2.55) = 0.2603, so the
+    factor is 1 - (a_y / (mu_t g))^2 = 1 - 0.4030^2 = 0.8376 (docs/physics.md §16.2); the
+    bench's steady drive torques follow the corrected closed form, not the plain one."""
+    base = load_profile("20t")
+    assert base.steering is not None and not base.steering.high_speed_correction
+    fast = base.model_copy(
+        update={"steering": base.steering.model_copy(update={"high_speed_correction": True})}
+    )
+    v, radius, r, b = 20 / 3.6, 30.0, 0.286, 2.55
+    mu_t = 0.7 / (0.925 + 0.15 * radius / b)
+    factor = 1 - (v * v / radius / (mu_t * 9.81)) ** 2
+    assert factor == pytest.approx(0.8376, abs=5e-4)
+    moment = mu_t * 20_000 * 9.81 * 3.6 / 4
+    straight = r * (0.05 * 20_000 * 9.81 / 2 + 0.5 * 1.22 * 4.84 * v * v / 2)
+    cycle = turn_cycle(30.0, radius_m=radius, v_kmh=20.0)
+    for profile, f in ((fast, factor), (base, 1.0)):
+        chunks: list[np.ndarray] = []
+        simulate(profile, load_bench("paper"), cycle, sink=chunks.append)
+        last = np.vstack(chunks)[-2500:]
+        outer = straight + r / b * moment * f
+        inner = straight - r / b * moment * f
+        assert last[:, COL["T_d_r_Nm"]].mean() == pytest.approx(outer, rel=0.005)
+        assert last[:, COL["T_d_l_Nm"]].mean() == pytest.approx(inner, rel=0.01)
+        # the analysis' per-side reference has the same model: mu per side holds
+        assert last[:, COL["T_ref_r_Nm"]].mean() == pytest.approx(outer, rel=0.005)
