@@ -35,6 +35,14 @@ const FIELDS = [
     ["roadwheels.inner_radius_m", "Inner radius r2", "m", "smaller than r1"],
   ]],
 ];
+// Skid steering (docs/physics.md §16): optional; all four empty leaves the section out
+// (the vehicle drives straight), an empty yaw inertia takes the documented default.
+const STEERING = [
+  ["steering.track_contact_length_m", "Track contact length L", "m", "each track on the ground"],
+  ["steering.tread_m", "Tread B", "m", "between the tracks' centre lines"],
+  ["steering.lateral_resistance_max", "Lateral resistance max μ_max", "", "above 0, at most 1.5"],
+  ["steering.yaw_inertia_kg_m2", "Yaw inertia I_z", "kg·m²", "empty: default m((1.6 L)² + B²)/12"],
+];
 
 export async function render(main) {
   let profiles = await get("/api/profiles");
@@ -107,6 +115,28 @@ function profileEditor(profile, profiles, onSaved) {
   const editable = can("operator");
   const base = profile ? profile.data : { ...(profiles[0]?.data || {}), name: "" };
   const inputs = {};
+  const makeInput = (path, required) => {
+    const isName = path === "name";
+    const input = h("input", {
+      id: `p-${path.replace(".", "-")}`,
+      name: path,
+      type: isName ? "text" : "number",
+      step: path.endsWith("count_per_side") ? "1" : "any",
+      inputmode: isName ? "text" : "decimal",
+      value: getPath(base, path) ?? "",
+      readonly: !editable,
+      required,
+    });
+    inputs[path] = input;
+    return input;
+  };
+  const steeringSet = h(
+    "fieldset",
+    { class: "steering", "data-testid": "steering-fields" },
+    h("legend", {}, "Steering (optional)"),
+    h("p", { class: "hint" }, "Skid steering for cycles with a path curvature. Leave all empty for a vehicle that drives straight only."),
+    h("div", { class: "fields" }, STEERING.map(([path, label, unit, hint]) => field(label, makeInput(path, false), { path, unit, hint }))),
+  );
   const fieldsets = FIELDS.map(([legend, fields]) =>
     h(
       "fieldset",
@@ -115,27 +145,15 @@ function profileEditor(profile, profiles, onSaved) {
       h(
         "div",
         { class: "fields" },
-        fields.map(([path, label, unit, hint]) => {
-          const isName = path === "name";
-          const input = h("input", {
-            id: `p-${path.replace(".", "-")}`,
-            name: path,
-            type: isName ? "text" : "number",
-            step: path.endsWith("count_per_side") ? "1" : "any",
-            inputmode: isName ? "text" : "decimal",
-            value: getPath(base, path) ?? "",
-            readonly: !editable,
-            required: true,
-          });
-          inputs[path] = input;
-          return field(label, input, { path, unit, hint });
-        }),
+        fields.map(([path, label, unit, hint]) => field(label, makeInput(path, true), { path, unit, hint })),
       ),
     ),
   );
+  fieldsets.push(steeringSet);
   const totalEl = h("p", { class: "eri-total", "data-testid": "eri-total", "aria-live": "polite" });
   const chartEl = h("div", { class: "plot plot-eri", "data-testid": "eri-chart" });
   const eriError = h("p", { class: "muted", "data-testid": "eri-state" });
+  const steeringEl = h("div", { class: "steering-eri", "data-testid": "steering-eri", "aria-live": "polite" });
   const submit = h("button", { type: "submit" }, profile ? `Save as version ${profile.version + 1}` : "Create profile");
   const remove = h("button", { type: "button", class: "danger" }, "Delete");
   const form = h(
@@ -153,6 +171,7 @@ function profileEditor(profile, profiles, onSaved) {
     totalEl,
     eriError,
     chartEl,
+    steeringEl,
   );
 
   const doc = () => {
@@ -162,6 +181,8 @@ function profileEditor(profile, profiles, onSaved) {
       if (path !== "name") value = value.trim() === "" ? null : Number(value);
       setPath(out, path, value);
     }
+    // no steering value given: no section (an empty yaw inertia alone is the default)
+    if (out.steering && Object.values(out.steering).every((v) => v === null)) delete out.steering;
     return out;
   };
 
@@ -175,6 +196,7 @@ function profileEditor(profile, profiles, onSaved) {
       if (mine !== seq) return;
       clearErrors(form);
       drawEri(chartEl, totalEl, eri);
+      drawSteering(steeringEl, eri, inputs["steering.yaw_inertia_kg_m2"].value.trim() === "");
       eriError.textContent = "Updated as you type (POST /api/eri, nothing saved).";
       chartEl.dataset.stale = "false";
     } catch (err) {
@@ -212,8 +234,9 @@ function profileEditor(profile, profiles, onSaved) {
     form,
     eri: eriCard,
     start() {
+      // a saved version's ERI has no steering part: the breakdown is asked for as well
       if (profile) drawEri(chartEl, totalEl, profile.eri);
-      else updateEri();
+      updateEri();
     },
     destroy() {
       onInput.cancel();
@@ -254,4 +277,30 @@ function drawEri(el, totalEl, eri) {
     hovermode: "closest",
   });
   plot(el, data, lay);
+}
+
+/** The 2 x 2 steering inertia at the drive wheels (docs/physics.md §16.1) and I_z. */
+function drawSteering(el, eri, yawDefault) {
+  if (eri.steering_own === undefined) {
+    mount(el, h("p", { class: "muted", "data-testid": "steering-none" }, "No steering section: the vehicle drives straight only (one inertia per side, above)."));
+    return;
+  }
+  const cell = (v, key) => h("td", { "data-key": key }, num(v, 1));
+  mount(
+    el,
+    h("h3", {}, "Steering inertia (2 × 2, kg·m²)"),
+    h("p", { class: "hint" }, "T = J ω̇ with ω = (ω_l, ω_r): own J_ll = J_rr on the diagonal, cross J_lr off it."),
+    h(
+      "table",
+      { class: "data compact matrix", "data-testid": "steering-matrix" },
+      h("thead", {}, h("tr", {}, h("th", { scope: "col" }, ""), h("th", { scope: "col" }, "left"), h("th", { scope: "col" }, "right"))),
+      h(
+        "tbody",
+        {},
+        h("tr", {}, h("th", { scope: "row" }, "left"), cell(eri.steering_own, "steering_own"), cell(eri.steering_cross, "steering_cross")),
+        h("tr", {}, h("th", { scope: "row" }, "right"), cell(eri.steering_cross, "steering_cross"), cell(eri.steering_own, "steering_own")),
+      ),
+    ),
+    h("p", { "data-testid": "yaw-inertia" }, `Yaw inertia I_z ${num(eri.yaw_inertia, 0)} kg·m²`, yawDefault ? h("span", { class: "muted" }, " (the default m((1.6 L)² + B²)/12)") : null),
+  );
 }
