@@ -80,3 +80,19 @@ export function query(params) {
   const s = q.toString();
   return s ? `?${s}` : "";
 }
+
+/** ``GET /api/runs/{id}/series`` for ``columns`` and, where the run has them, ``optional``
+ * ones (a run from before a column was added does not: the server answers 422 naming the
+ * columns it knows, and the question is asked again with those of ``optional`` it has).
+ * ``params``: points, t_from, t_to. */
+export async function runSeries(runId, columns, optional = [], params = {}) {
+  const ask = (cols) => get(`/api/runs/${runId}/series${query({ ...params, columns: cols.join(",") })}`);
+  try {
+    return await ask([...columns, ...optional]);
+  } catch (err) {
+    const known = err instanceof ApiError && err.status === 422 ? /\(known: ([^)]*)\)/.exec(err.message) : null;
+    if (!known || !optional.length) throw err;
+    const have = new Set(known[1].split(",").map((c) => c.trim()));
+    return ask([...columns, ...optional.filter((c) => have.has(c))]);
+  }
+}

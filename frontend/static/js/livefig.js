@@ -7,7 +7,7 @@
 // (min/max decimation: every peak stays), and the mu scatter keeps every step-th sample.
 // `make bench` (bench/console.py) measures the redraw rate during a 500 Hz run.
 
-import { draw, runFigure } from "./plots.js";
+import { draw, runFigure, sideFigure } from "./plots.js";
 
 /** The columns the live figure keeps (and the page asks the stored series for). */
 export const SERIES = [
@@ -19,7 +19,17 @@ export const SERIES = [
   "T_act_total_Nm",
   "mu_pct",
   "slope_deg",
+  // per side (issue 11), drawn in the second figure once a row carries them
+  "T_ref_l_Nm",
+  "T_act_l_Nm",
+  "T_ref_r_Nm",
+  "T_act_r_Nm",
+  "mu_l_pct",
+  "mu_r_pct",
+  "curvature_1_m",
 ];
+/** The per-side columns: a row with any of them set shows the per-side figure. */
+const SIDE_SERIES = ["T_ref_l_Nm", "T_act_l_Nm", "T_ref_r_Nm", "T_act_r_Nm", "mu_l_pct", "mu_r_pct"];
 const MIN_FRAME_MS = 66; // about 15 redraws per second at most
 // SVG markers cost a DOM node each (about 40 us apiece here, software rendering): the live
 // mu scatter shows at most this many points of the window; the stored view shows them all.
@@ -35,6 +45,16 @@ const LINES = [
   ["T_act_total_Nm", "tAct", false],
   ["slope_deg", "slope", false],
 ];
+const SIDE_LINES = [
+  ["T_ref_l_Nm", "tRefL"],
+  ["T_act_l_Nm", "tActL"],
+  ["T_ref_r_Nm", "tRefR"],
+  ["T_act_r_Nm", "tActR"],
+  ["curvature_1_m", "kappa"],
+];
+// the per-side figure is redrawn at most every SIDE_MIN_MS (about 5 per second): it would
+// double what a redraw costs otherwise; the last rows are always drawn (a timer)
+const SIDE_MIN_MS = 200;
 
 class Ring {
   constructor(capacity) {
@@ -142,11 +162,17 @@ class Ring {
 
 export class LiveFigures {
   /**
-   * @param {{run: HTMLElement}} els the run figure's element
+   * @param {{run: HTMLElement, sides?: HTMLElement}} els the run figure's element and the
+   *   per-side figure's (shown, by ``onSides``, once a row carries per-side values)
    * @param {number} radiusM drive-wheel radius (rad/s to km/h)
    */
-  constructor(els, radiusM, { windowS = 60, hz = 50, onDraw = () => {} } = {}) {
+  constructor(els, radiusM, { windowS = 60, hz = 50, onDraw = () => {}, onSides = () => {} } = {}) {
     this.els = els;
+    this.onSides = onSides;
+    this.sides = false; // a row with a per-side value seen
+    this.sideDraws = 0;
+    this.lastSideDraw = -Infinity;
+    this.sideTimer = null;
     this.kmh = radiusM * 3.6;
     this.hz = hz;
     this.onDraw = onDraw;
@@ -186,6 +212,7 @@ export class LiveFigures {
       ring.push(idx.map((i) => (i < 0 || row[i] === null ? NaN : row[i])));
       lastT = t;
     }
+    this.seeSides(columns, rows);
     ring.extend(this.ring);
     this.ring = ring;
     this.schedule();
@@ -206,7 +233,19 @@ export class LiveFigures {
       this.ring.push(idx.map((i) => (i < 0 || row[i] === null ? NaN : row[i])));
       lastT = t;
     }
+    this.seeSides(columns, rows);
     this.schedule();
+  }
+
+  /** Notes the first rows with a per-side value (a run from before issue 11 has none). */
+  seeSides(columns, rows) {
+    if (this.sides || !this.els.sides) return;
+    const idx = SIDE_SERIES.map((name) => columns.indexOf(name)).filter((i) => i >= 0);
+    if (!idx.length) return;
+    if (rows.some((row) => idx.some((i) => row[i] !== null && Number.isFinite(row[i])))) {
+      this.sides = true;
+      this.onSides();
+    }
   }
 
   latest(name) {
@@ -252,12 +291,49 @@ export class LiveFigures {
     fig.layout.xaxis.autorange = false;
     fig.layout.uirevision = undefined;
     draw(this.els.run, fig);
+    if (this.sides && this.els.sides) this.sidesSoon();
     this.draws += 1;
     this.onDraw(this.ring.count(tFrom));
   }
 
+  sidesSoon() {
+    const wait = SIDE_MIN_MS - (performance.now() - this.lastSideDraw);
+    if (wait <= 0) this.redrawSides();
+    else if (this.sideTimer === null) {
+      this.sideTimer = setTimeout(() => {
+        this.sideTimer = null;
+        if (!this.destroyed) this.redrawSides();
+      }, wait);
+    }
+  }
+
+  redrawSides() {
+    this.lastSideDraw = performance.now();
+    const tLast = this.ring.last(0);
+    const tFrom = Number.isNaN(tLast) ? 0 : tLast - this.windowS;
+    const bucketS = this.windowS / LIVE_BUCKETS;
+    const step = Math.ceil((this.windowS * this.hz) / MAX_LIVE_MARKERS);
+    const d = { x: {} };
+    for (const [column, key] of SIDE_LINES) {
+      const line = this.ring.minMax(SERIES.indexOf(column), tFrom, bucketS);
+      [d[key], d.x[key]] = [line.y, line.x];
+    }
+    for (const [column, key] of [["mu_l_pct", "muL"], ["mu_r_pct", "muR"]]) {
+      const mu = this.ring.thinned(SERIES.indexOf(column), tFrom, step, this.hz);
+      [d[key], d.x[key]] = [mu.y, mu.x];
+    }
+    const fig = sideFigure(d, { muNote: step > 1 ? ` — live: 1 sample in ${step}` : "" });
+    const x0 = Math.max(0, tFrom);
+    fig.layout.xaxis.range = [x0, x0 + this.windowS];
+    fig.layout.xaxis.autorange = false;
+    fig.layout.uirevision = undefined;
+    draw(this.els.sides, fig);
+    this.sideDraws += 1;
+  }
+
   destroy() {
     this.destroyed = true;
+    clearTimeout(this.sideTimer);
     if (this.frame !== null) cancelAnimationFrame(this.frame);
     this.frame = null;
   }

@@ -1,5 +1,6 @@
 // Plotly figures: the paper's Fig. 11 views (speed, total load torque, mu scatter), slope,
-// and the look shared by every plot. plotly.js comes from /static/vendor (no CDN).
+// the per-side views (load torque and mu per side, curvature), a cycle's x-y path, and the
+// look shared by every plot. plotly.js comes from /static/vendor (no CDN).
 
 export const FONT = 'system-ui, -apple-system, "Segoe UI", Roboto, "Noto Sans", "Liberation Sans", Arial, sans-serif';
 export const COLORS = {
@@ -174,6 +175,68 @@ export function runFigure(d, { muNote = "", stopFrom = null } = {}) {
   return { data, layout: lay };
 }
 
+/** The rows of the per-side figure (issue 11: skid steering loads the sides differently). */
+const SIDE_ROWS = [
+  { key: "left", y: "y", domain: [0.74, 0.97], title: "(d) Load torque, left side: reference and actual", unit: "T_l (N·m)" },
+  { key: "right", y: "y2", domain: [0.45, 0.68], title: "(e) Load torque, right side: reference and actual", unit: "T_r (N·m)" },
+  { key: "mu", y: "y3", domain: [0.165, 0.39], title: "(f) Relative error μ per side", unit: "μ (%)" },
+  { key: "kappa", y: "y4", domain: [0, 0.105], title: "Path curvature (+ = left)", unit: "κ (1/m)" },
+];
+
+/** The per-side columns of a run, recorded in runs since issue 11 (older runs: absent or
+ * empty). */
+export const SIDE_COLUMNS = ["T_ref_l_Nm", "T_act_l_Nm", "T_ref_r_Nm", "T_act_r_Nm", "mu_l_pct", "mu_r_pct", "curvature_1_m"];
+
+/** Whether ``d`` (runFigure's column arrays) holds any per-side value. */
+export function hasSides(d) {
+  return ["tRefL", "tActL", "tRefR", "tActR", "muL", "muR"].some((key) => (d[key] || []).some((v) => v !== null && Number.isFinite(v)));
+}
+
+/** The per-side figure of a run on one shared time axis: load torque per side (reference
+ * and actual), mu per side and the path curvature. ``d`` holds {t, tRefL, tActL, tRefR,
+ * tActR, muL, muR, kappa} on the times ``t`` or on times of their own in ``d.x``;
+ * ``stopFrom`` as for :func:`runFigure`. */
+export function sideFigure(d, { muNote = "", stopFrom = null } = {}) {
+  const k = fontScale();
+  const x = (key) => d.x?.[key] ?? d.t;
+  const dashed = (color) => ({ line: { color, width: 1.6, dash: "dash" } });
+  const data = [
+    line("load reference left", x("tRefL"), d.tRefL, COLORS.reference, { ...dashed(COLORS.reference), legend: "legend" }),
+    line("actual load left", x("tActL"), d.tActL, COLORS.left, { legend: "legend" }),
+    line("load reference right", x("tRefR"), d.tRefR, COLORS.reference, { ...dashed(COLORS.reference), yaxis: "y2", legend: "legend2" }),
+    line("actual load right", x("tActR"), d.tActR, COLORS.right, { yaxis: "y2", legend: "legend2" }),
+    { type: "scatter", mode: "markers", name: "μ left", x: x("muL"), y: d.muL, yaxis: "y3", legend: "legend3", marker: { color: COLORS.left, size: 3.5 } },
+    { type: "scatter", mode: "markers", name: "μ right", x: x("muR"), y: d.muR, yaxis: "y3", legend: "legend3", marker: { color: COLORS.right, size: 3.5 } },
+    line("curvature", x("kappa"), d.kappa, COLORS.slope, { yaxis: "y4", showlegend: false }),
+  ];
+  const base = layout("", "", { hoversubplots: "axis", showlegend: true });
+  const lay = {
+    ...base,
+    margin: { l: Math.round(64 * k), r: Math.round(20 * k), t: Math.round(40 * k), b: Math.round(44 * k) },
+    xaxis: { ...base.xaxis, anchor: "y4" },
+    shapes: muBands("y3"),
+    annotations: [],
+  };
+  const legendAt = (row) => ({ orientation: "h", x: 1, xanchor: "right", y: row.domain[1], yanchor: "bottom", bgcolor: "rgba(255,255,255,0)", font: { size: Math.round(12 * k) } });
+  SIDE_ROWS.forEach((row, i) => {
+    const axis = { ...AXIS, title: { text: row.unit }, domain: row.domain, anchor: "x", zerolinecolor: "#c5cad1" };
+    if (row.key === "mu") Object.assign(axis, { range: [-8, 8], zeroline: true });
+    lay[i ? `yaxis${i + 1}` : "yaxis"] = axis;
+    lay.annotations.push({ xref: "paper", yref: "paper", x: 0, y: row.domain[1], xanchor: "left", yanchor: "bottom", showarrow: false, text: row.key === "mu" ? row.title + muNote : row.title, font: { size: Math.round(14 * k) } });
+  });
+  const tEnd = d.t?.length ? d.t[d.t.length - 1] : null;
+  if (stopFrom !== null && tEnd !== null && tEnd > stopFrom) {
+    lay.shapes.push({ type: "rect", xref: "x", yref: "paper", x0: stopFrom, x1: tEnd, y0: 0, y1: SIDE_ROWS[0].domain[1], fillcolor: "rgba(107, 114, 128, 0.12)", line: { width: 0 }, layer: "below" });
+  }
+  lay.legend = legendAt(SIDE_ROWS[0]);
+  lay.legend2 = legendAt(SIDE_ROWS[1]);
+  lay.legend3 = legendAt(SIDE_ROWS[2]);
+  for (const y of [2, 5]) {
+    lay.annotations.push({ xref: "paper", yref: "y3", x: 1, y, text: `±${y} %`, showarrow: false, xanchor: "right", yanchor: "bottom", font: { size: Math.round(11 * k) } });
+  }
+  return { data, layout: lay };
+}
+
 /** Column arrays (km/h for speeds) from rows of the run-file columns. */
 export function columnsFrom(columns, rows, radiusM) {
   const ix = Object.fromEntries(columns.map((c, i) => [c, i]));
@@ -193,7 +256,64 @@ export function columnsFrom(columns, rows, radiusM) {
     tAct: col("T_act_total_Nm"),
     mu: col("mu_pct"),
     slope: col("slope_deg"),
+    tRefL: col("T_ref_l_Nm"),
+    tActL: col("T_act_l_Nm"),
+    tRefR: col("T_ref_r_Nm"),
+    tActR: col("T_act_r_Nm"),
+    muL: col("mu_l_pct"),
+    muR: col("mu_r_pct"),
+    kappa: col("curvature_1_m"),
   };
+}
+
+/** The path of a cycle in the plane from its target speed (km/h) and signed path curvature
+ * (1/m, + = left) over t: psi' = v kappa, x' = v cos psi, y' = v sin psi, from (0, 0)
+ * heading along +x, integrated by the trapezoidal rule (the heading) and the midpoint
+ * heading (the position) on the samples given. A missing value counts as 0 (straight at
+ * rest). Returns {x, y, psi} in m and rad. */
+export function pathXY(t, vKmh, kappa) {
+  const n = Math.min(t.length, vKmh.length, kappa.length);
+  const x = new Array(n).fill(0);
+  const y = new Array(n).fill(0);
+  const psi = new Array(n).fill(0);
+  const v = (i) => (vKmh[i] ?? 0) / 3.6;
+  const k = (i) => kappa[i] ?? 0;
+  for (let i = 1; i < n; i += 1) {
+    const dt = t[i] - t[i - 1];
+    psi[i] = psi[i - 1] + 0.5 * (v(i - 1) * k(i - 1) + v(i) * k(i)) * dt;
+    const heading = 0.5 * (psi[i - 1] + psi[i]);
+    const ds = 0.5 * (v(i - 1) + v(i)) * dt;
+    x[i] = x[i - 1] + ds * Math.cos(heading);
+    y[i] = y[i - 1] + ds * Math.sin(heading);
+  }
+  return { x, y, psi };
+}
+
+/** The x-y path figure of a cycle (equal scale on both axes). */
+export function pathFigure(t, vKmh, kappa) {
+  const p = pathXY(t, vKmh, kappa);
+  const n = p.x.length;
+  const data = [
+    {
+      type: "scatter",
+      mode: "lines",
+      name: "path",
+      x: p.x,
+      y: p.y,
+      customdata: t.slice(0, n).map((ti, i) => [ti, kappa[i] ?? 0]),
+      line: { color: COLORS.left, width: 2 },
+      hovertemplate: "t %{customdata[0]:.1f} s<br>x %{x:.1f} m, y %{y:.1f} m<br>κ %{customdata[1]:.4f} 1/m<extra></extra>",
+    },
+    { type: "scatter", mode: "markers", name: "start", x: [p.x[0]], y: [p.y[0]], marker: { color: COLORS.actual, size: 9, symbol: "circle" }, hoverinfo: "skip" },
+    { type: "scatter", mode: "markers", name: "end", x: [p.x[n - 1]], y: [p.y[n - 1]], marker: { color: COLORS.right, size: 9, symbol: "square" }, hoverinfo: "skip" },
+  ];
+  const lay = layout("", "y (m)", {
+    margin: { l: 64, r: 20, t: 30, b: 44 },
+    xaxis: { title: { text: "x (m)" }, zeroline: false },
+    yaxis: { scaleanchor: "x", scaleratio: 1, zeroline: false },
+    hovermode: "closest",
+  });
+  return { data, layout: lay, path: p };
 }
 
 /** Plotly.react into ``el``, unless the page has gone (a plot into a removed element, or

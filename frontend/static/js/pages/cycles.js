@@ -1,10 +1,11 @@
-// Driving cycles: the list, a preview plot (target speed and slope over time), CSV upload
+// Driving cycles: the list, a preview plot (target speed and slope over time; the x-y path
+// of a cycle that turns), CSV upload
 // with the server's validation errors shown next to the field.
 
 import { api, del, get } from "../api.js";
 import { duration, field, h, mount, num, toast, when } from "../dom.js";
 import { onSubmit } from "../errors.js";
-import { COLORS, layout, line, plot, purge } from "../plots.js";
+import { COLORS, draw, layout, line, pathFigure, plot, purge } from "../plots.js";
 import { params, setParams } from "../router.js";
 import { can } from "../store.js";
 
@@ -14,6 +15,9 @@ export async function render(main) {
   const titleEl = h("h2", {}, "Preview");
   const plotEl = h("div", { class: "plot", "data-testid": "cycle-preview" });
   const infoEl = h("p", { class: "muted" });
+  const pathEl = h("div", { class: "plot plot-path", "data-testid": "cycle-path", role: "img", "aria-label": "Path of the cycle in the plane, from its target speed and curvature" });
+  const pathNote = h("p", { class: "hint", "data-testid": "cycle-path-note" });
+  const pathBox = h("div", { class: "cycle-path", hidden: true }, h("h3", {}, "Path (x-y, equal scale)"), pathNote, pathEl);
 
   const preview = async (c) => {
     setParams({ id: c.id });
@@ -32,6 +36,28 @@ export async function render(main) {
     });
     lay.yaxis2 = { title: { text: "slope (°)" }, overlaying: "y", side: "right", showgrid: false, rangemode: "tozero" };
     await plot(plotEl, data, lay);
+    await drawPath(doc);
+  };
+
+  // a cycle with a path curvature: where the vehicle goes (heading psi' = v kappa)
+  const drawPath = async (doc) => {
+    const kappa = doc.curvature_1_m;
+    const turns = doc.v_target_kmh && kappa && kappa.some((k) => k !== null && k !== 0);
+    pathBox.hidden = !turns;
+    pathEl.dataset.drawn = "false";
+    if (!turns) {
+      purge(pathEl);
+      return;
+    }
+    const fig = pathFigure(doc.t_s, doc.v_target_kmh, kappa);
+    const p = fig.path;
+    const turned = (p.psi.at(-1) * 180) / Math.PI;
+    const kMax = Math.max(...kappa.map((k) => Math.abs(k ?? 0)));
+    pathNote.textContent =
+      `From target speed and curvature (+ = left). Heading change ${num(turned, 0)}°, ` +
+      `end at x ${num(p.x.at(-1), 0)} m, y ${num(p.y.at(-1), 0)} m; tightest radius ${num(1 / kMax, 1)} m.`;
+    await draw(pathEl, fig);
+    pathEl.dataset.drawn = "true";
   };
 
   const drawList = () =>
@@ -89,7 +115,7 @@ export async function render(main) {
       "div",
       { class: "grid2" },
       h("section", { class: "card" }, h("h2", {}, "Cycles"), listEl),
-      h("section", { class: "card" }, titleEl, infoEl, plotEl),
+      h("section", { class: "card" }, titleEl, infoEl, plotEl, pathBox),
     ),
     can("operator")
       ? uploadForm(async (created) => {
@@ -103,7 +129,10 @@ export async function render(main) {
   const want = params().get("id");
   const first = cycles.find((c) => String(c.id) === want) || cycles[0];
   if (first) await preview(first);
-  return () => purge(plotEl);
+  return () => {
+    purge(plotEl);
+    purge(pathEl);
+  };
 }
 
 function uploadForm(onDone) {
@@ -115,7 +144,7 @@ function uploadForm(onDone) {
     "form",
     { class: "card", "aria-labelledby": "upload-title", novalidate: true },
     h("h2", { id: "upload-title" }, "Upload a cycle"),
-    h("p", { class: "hint" }, "CSV with a header: t_s, slope_deg, v_target_kmh (speed cycle) or t_s, slope_deg, T_d_l_Nm, T_d_r_Nm (drive-torque replay), at the bench's sample time."),
+    h("p", { class: "hint" }, "CSV with a header: t_s, slope_deg, v_target_kmh (speed cycle, optionally curvature_1_m: signed path curvature in 1/m, + = left) or t_s, slope_deg, T_d_l_Nm, T_d_r_Nm (drive-torque replay), at the bench's sample time."),
     h("div", { class: "fields" }, field("Name", name, { path: "name" }), field("Description", description, { path: "description" }), field("CSV file", file, { path: "file" })),
     h("p", { class: "form-error", hidden: true }),
     h("div", { class: "actions" }, submit),

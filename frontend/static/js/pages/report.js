@@ -1,5 +1,6 @@
-// A finished run's report: verdict and criteria, mu statistics, tracking, the Table 3 style
-// window table, energy, ERI, model validation, events and the downloads.
+// A finished run's report: verdict and criteria, mu statistics (whole vehicle and per side),
+// the steering summary of a run that turns, tracking, the Table 3 style window tables,
+// energy, ERI, model validation, events and the downloads.
 
 import { get } from "../api.js";
 import { h, mount, num, share, table, verdictBadge, when } from "../dom.js";
@@ -57,6 +58,9 @@ export async function renderReport(el, run) {
         )
       : h("p", { class: "muted" }, "No analysis (the run has no cycle samples)."),
   );
+  const sideMu = perSideMu(mu);
+  const steering = steeringCard(s.steering);
+  const sideWindows = perSideWindows(s.windows_per_side);
   const tr = s.tracking || {};
   const tracking = h(
     "section",
@@ -137,7 +141,7 @@ export async function renderReport(el, run) {
   mount(
     el,
     h("h2", { class: "report-title" }, `Report: ${run.state}${run.reason ? ` (${run.reason})` : ""}, ended ${when(run.ended_at)}`),
-    h("div", { class: "grid2" }, verdict, downloads, muCard, tracking, windows, energy, eriCard, validation, events),
+    h("div", { class: "grid2" }, verdict, downloads, muCard, sideMu, steering, tracking, windows, sideWindows, energy, eriCard, validation, events),
     h("details", { class: "card" }, h("summary", {}, "Reproduction record"), h("pre", {}, JSON.stringify(run.reproduction, null, 2))),
   );
   try {
@@ -153,6 +157,93 @@ export async function renderReport(el, run) {
   } catch (err) {
     mount(events, h("h2", {}, "Events"), h("p", { class: "form-error" }, err.message));
   }
+}
+
+/** mu per side (eq. 26 from each side's own load, docs/physics.md §16.6). */
+function perSideMu(mu) {
+  const card = h("section", { class: "card", "data-testid": "mu-sides" }, h("h2", {}, "Load emulation error μ per side"));
+  const sides = mu.per_side;
+  const recorded = sides && ["left", "right"].some((side) => sides[side]?.raw?.n_included > 0);
+  if (!recorded) {
+    card.append(h("p", { class: "muted not-recorded", "data-testid": "mu-sides-not-recorded" }, "Not recorded: this run has no per-side μ (a run from before it was added, or no cycle samples)."));
+    return card;
+  }
+  const pct = (v, d) => (v === null || v === undefined ? "—" : `${num(v, d)} %`);
+  card.append(
+    table(
+      ["Side", "filtered within ±2 %", "filtered within ±5 %", "filtered RMS", "filtered max |μ|", "raw within ±2 %", "raw RMS", "samples (excluded)"],
+      ["left", "right"].map((side) => {
+        const m = sides[side] || {};
+        return [
+          side,
+          share(m.filtered?.within_2pct, 2),
+          share(m.filtered?.within_5pct, 2),
+          pct(m.filtered?.rms_pct, 3),
+          pct(m.filtered?.max_abs_pct, 2),
+          share(m.raw?.within_2pct, 2),
+          pct(m.raw?.rms_pct, 3),
+          `${num(m.raw?.n_included, 0)} (${num(m.raw?.n_excluded, 0)})`,
+        ];
+      }),
+      { "data-testid": "mu-side-table" },
+    ),
+    h("p", { class: "hint" }, `Each side's μ against its own reference load; samples with |T_ref| below ${num(sides.left?.exclusion_nm ?? mu.exclusion_nm / 2, 0)} N·m on that side excluded.`),
+  );
+  return card;
+}
+
+/** The steering summary of a run that turns (nothing for one that does not). */
+function steeringCard(st) {
+  if (!st || !st.turning_samples) return null;
+  const deg = (rad) => (rad === null || rad === undefined ? null : (rad * 180) / Math.PI);
+  return h(
+    "section",
+    { class: "card", "data-testid": "steering-summary" },
+    h("h2", {}, "Steering (skid-steer turns)"),
+    table(
+      ["Quantity", "Value"],
+      [
+        ["turning samples", num(st.turning_samples, 0)],
+        ["mean yaw rate", `${num(st.mean_yaw_rate_rad_s, 4)} rad/s (${num(deg(st.mean_yaw_rate_rad_s), 2)} °/s)`],
+        ["mean turning radius (measured)", `${num(st.mean_turning_radius_m, 1)} m`],
+        ["mean turning radius (target)", `${num(st.mean_target_radius_m, 1)} m`],
+        ["peak outer-track torque", `${num(st.peak_outer_torque_nm, 1)} N·m`],
+        ["peak inner-track torque", `${num(st.peak_inner_torque_nm, 1)} N·m`],
+      ],
+      { "data-testid": "steering-table" },
+    ),
+  );
+}
+
+/** The window table per side (Table 3 style, each side's reference and actual load). */
+function perSideWindows(ws) {
+  if (!ws || !(ws.left?.length || ws.right?.length)) return null;
+  const left = ws.left || [];
+  const right = ws.right || [];
+  return h(
+    "section",
+    { class: "card" },
+    h("h2", {}, "Window table per side"),
+    h(
+      "div",
+      { class: "table-wrap" },
+      table(
+        ["Time range (s)", "Slope", "Left ref. / act. (N·m)", "Left error", "Right ref. / act. (N·m)", "Right error"],
+        left.map((w, i) => {
+          const r = right[i] || {};
+          return [
+            `${num(w.start_s, 0)}–${num(w.end_s, 0)}`,
+            `${num(w.slope_deg, 1)}°`,
+            `${num(w.reference_load_nm, 1)} / ${num(w.actual_load_nm, 1)}`,
+            `${num(w.error_pct, 2)} %`,
+            `${num(r.reference_load_nm, 1)} / ${num(r.actual_load_nm, 1)}`,
+            `${num(r.error_pct, 2)} %`,
+          ];
+        }),
+        { "data-testid": "window-side-table" },
+      ),
+    ),
+  );
 }
 
 /** The validation is computed in the background after the run: look again a few times. */

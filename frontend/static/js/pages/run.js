@@ -1,11 +1,12 @@
-// One run: live while it is queued or running (Fig. 11's views, slope, limits, loop
-// statistics over a rolling window), then the full run from stored data and its report.
+// One run: live while it is queued or running (Fig. 11's views, slope, the per-side load
+// and mu, limits, loop statistics over a rolling window), then the full run from stored
+// data and its report.
 
-import { get, post } from "../api.js";
+import { get, post, runSeries } from "../api.js";
 import { ACTIVE, debounce, duration, h, mount, num, stateBadge, toast, verdictBadge, when } from "../dom.js";
 import { LiveFigures, SERIES } from "../livefig.js";
 import { describeSocket, LiveSocket } from "../live.js";
-import { columnsFrom, draw, purge, runFigure } from "../plots.js";
+import { columnsFrom, draw, hasSides, purge, runFigure, SIDE_COLUMNS, sideFigure } from "../plots.js";
 import { params, setParams } from "../router.js";
 import { can, markActive, meta } from "../store.js";
 import { renderReport } from "./report.js";
@@ -21,7 +22,9 @@ const LIMIT_LABELS = {
   command_slope_nm_s: ["Command slope", "N·m/s"],
 };
 const LEVELS = ["ok", "warn", "stop", "estop"];
-const FIG_COLUMNS = SERIES.join(",");
+// the whole-vehicle columns every run has; the per-side ones (SIDE_COLUMNS) where it has them
+const BASE_COLUMNS = SERIES.filter((c) => !SIDE_COLUMNS.includes(c));
+const NOT_RECORDED = "Per-side load torque and μ were not recorded for this run (a run from before they were added).";
 
 export async function render(main, [idText]) {
   const id = Number(idText);
@@ -99,6 +102,7 @@ export async function render(main, [idText]) {
 function skeleton(run) {
   const plots = {
     run: h("div", { class: "plot plot-run", id: "plot-run", "data-testid": "plot-run", role: "img", "aria-label": "Fig. 11 views of the run: speed per side, total load torque, relative error mu, slope" }),
+    sides: h("div", { class: "plot plot-sides", id: "plot-sides", "data-testid": "plot-sides", role: "img", "aria-label": "Per-side views of the run: load torque left and right (reference and actual), relative error mu per side, path curvature" }),
   };
   const ui = {
     plots,
@@ -111,6 +115,7 @@ function skeleton(run) {
     windowSelect: null,
     mode: h("p", { class: "mode muted" }),
     report: h("div", { class: "report" }),
+    sidesNote: h("p", { class: "muted not-recorded", "data-testid": "sides-not-recorded", hidden: true }, NOT_RECORDED),
   };
   const meta = [
     ["Profile", `${run.profile} v${run.profile_version}`],
@@ -141,6 +146,8 @@ function skeleton(run) {
     ui.strip,
     ui.mode,
     h("figure", { class: "run-figure" }, plots.run),
+    h("figure", { class: "run-figure side-figure", hidden: true }, plots.sides),
+    ui.sidesNote,
     h("div", { class: "grid2" }, h("section", { class: "card" }, h("h2", {}, "Limits"), ui.limits), h("section", { class: "card" }, h("h2", {}, "Loop statistics"), ui.loop)),
     ui.report,
   );
@@ -169,6 +176,9 @@ function startLive(ui, run, radiusM, { onEnd, onState }) {
   const figures = new LiveFigures(ui.plots, radiusM, {
     windowS,
     hz: HZ,
+    onSides: () => {
+      ui.plots.sides.closest("figure").hidden = false;
+    },
     onDraw: (n) => {
       points = n;
       ui.strip.dataset.draws = String(figures.draws);
@@ -190,9 +200,11 @@ function startLive(ui, run, radiusM, { onEnd, onState }) {
     if (first - from < 1) return; // the window is (nearly) all there
     backfilling = true;
     try {
-      const doc = await get(
-        `/api/runs/${run.id}/series?columns=${FIG_COLUMNS}&points=${Math.ceil((first - from) * HZ)}&t_from=${from}&t_to=${first}`,
-      );
+      const doc = await runSeries(run.id, BASE_COLUMNS, SIDE_COLUMNS, {
+        points: Math.max(10, Math.ceil((first - from) * HZ)),
+        t_from: from,
+        t_to: first,
+      });
       figures.prepend(doc.columns, doc.rows);
       ui.strip.dataset.backfilled = String(doc.rows.length);
     } catch {
@@ -299,10 +311,9 @@ async function showStored(ui, run, radiusM) {
     for (const el of Object.values(ui.plots)) el.closest("figure").hidden = true;
     return;
   }
+  const sideBox = ui.plots.sides.closest("figure");
   mount(ui.mode, `The whole run from stored data (${num(run.stored_rows, 0)} samples at 500 Hz, decimated for the plots).`);
-  const doc = await get(
-    `/api/runs/${run.id}/series?points=4000&columns=${FIG_COLUMNS},run_state`,
-  );
+  const doc = await runSeries(run.id, [...BASE_COLUMNS, "run_state"], SIDE_COLUMNS, { points: 4000 });
   // after the last row in the running (emulation) state the bench ramps to safe
   const running = (await meta()).run_state_codes.running;
   const stateAt = doc.columns.indexOf("run_state");
@@ -313,10 +324,17 @@ async function showStored(ui, run, radiusM) {
       break;
     }
   }
-  const fig = runFigure(columnsFrom(doc.columns, doc.rows, radiusM), { stopFrom });
+  const cols = columnsFrom(doc.columns, doc.rows, radiusM);
+  const fig = runFigure(cols, { stopFrom });
   ui.plots.run.dataset.stopFrom = stopFrom === null ? "" : String(stopFrom);
   ui.strip.dataset.points = String(doc.rows.length);
   await draw(ui.plots.run, fig);
+  // per side: a run from before they were recorded has the columns absent or empty
+  const sides = hasSides(cols);
+  sideBox.hidden = !sides;
+  ui.sidesNote.hidden = sides;
+  if (sides) await draw(ui.plots.sides, sideFigure(cols, { stopFrom }));
+  else purge(ui.plots.sides);
   renderLoop(ui.loop, run.loop_stats || run.summary?.loop_stats);
   renderLimits(ui.limits, run, await alarmsOf(run.id));
 }
