@@ -1,11 +1,18 @@
-// Compare runs: 2+ runs overlaid on the same axes, mu statistics side by side.
+// Compare runs: 2+ runs overlaid on the same axes (whole vehicle, or per side: each side's
+// load torque and mu), mu statistics side by side.
 
-import { get, query } from "../api.js";
+import { get, query, runSeries } from "../api.js";
 import { h, mount, num, share, stateBadge, verdictBadge, when } from "../dom.js";
-import { layout, muLayout, PALETTE, plot, purge } from "../plots.js";
+import { layout, muLayout, PALETTE, plot, purge, SIDE_COLUMNS } from "../plots.js";
 import { params, setParams } from "../router.js";
 
-const COLUMNS = "t_s,omega_ref_rad_s,omega_act_l_rad_s,omega_act_r_rad_s,T_ref_total_Nm,T_act_total_Nm,mu_pct";
+const COLUMNS = ["t_s", "omega_ref_rad_s", "omega_act_l_rad_s", "omega_act_r_rad_s", "T_ref_total_Nm", "T_act_total_Nm", "mu_pct"];
+const SIDE_KEYS = ["T_ref_l_Nm", "T_act_l_Nm", "T_ref_r_Nm", "T_act_r_Nm", "mu_l_pct", "mu_r_pct"];
+// the two views of the overlay (a page choice, not the server's)
+const VIEWS = [
+  ["vehicle", "Whole vehicle"],
+  ["sides", "Per side"],
+];
 
 export async function render(main) {
   const recent = await get(`/api/runs${query({ limit: 100 })}`);
@@ -17,6 +24,27 @@ export async function render(main) {
     torque: h("div", { class: "plot", "data-testid": "compare-torque" }),
     mu: h("div", { class: "plot", "data-testid": "compare-mu" }),
   };
+  const sidePlots = {
+    torqueL: h("div", { class: "plot", "data-testid": "compare-torque-left" }),
+    torqueR: h("div", { class: "plot", "data-testid": "compare-torque-right" }),
+    muL: h("div", { class: "plot", "data-testid": "compare-mu-left" }),
+    muR: h("div", { class: "plot", "data-testid": "compare-mu-right" }),
+  };
+  const wantView = VIEWS.some(([v]) => v === params().get("view")) ? params().get("view") : "vehicle";
+  const viewSelect = h(
+    "select",
+    { id: "compare-view", "data-testid": "compare-view" },
+    VIEWS.map(([v, label]) => h("option", { value: v, selected: v === wantView }, label)),
+  );
+  const sideNote = h("p", { class: "muted", "data-testid": "compare-sides-note", hidden: true });
+  const vehicleBox = h("div", { class: "plots" }, h("figure", {}, plots.speed), h("figure", {}, plots.torque), h("figure", {}, plots.mu));
+  const sidesBox = h(
+    "div",
+    { hidden: true },
+    sideNote,
+    h("div", { class: "plots" }, Object.values(sidePlots).map((el) => h("figure", {}, el))),
+  );
+  let loaded = null; // {runs, series} of the last Compare
   const status = h("p", { class: "muted", role: "status" });
   const show = h("button", { type: "button" }, "Compare");
   const candidates = recent.filter((r) => r.stored_rows > 0 || chosen.has(r.id));
@@ -48,8 +76,9 @@ export async function render(main) {
     }
     status.textContent = "Loading…";
     const runs = await Promise.all(ids.map((id) => get(`/api/runs/${id}`)));
-    const series = await Promise.all(ids.map((id) => get(`/api/runs/${id}/series?points=3000&columns=${COLUMNS}`)));
+    const series = await Promise.all(ids.map((id) => runSeries(id, COLUMNS, SIDE_COLUMNS, { points: 3000 })));
     status.textContent = `${ids.length} runs on the same axes.`;
+    loaded = { runs, series };
     const speed = [];
     const torque = [];
     const mu = [];
@@ -67,28 +96,93 @@ export async function render(main) {
       torque.push({ type: "scatter", mode: "lines", name: `${tag} actual`, x: t, y: col("T_act_total_Nm"), line: { color, width: 1.6 }, legendgroup: tag });
       mu.push({ type: "scatter", mode: "markers", name: tag, x: t, y: col("mu_pct"), marker: { color, size: 3, opacity: 0.7 } });
     });
-    await Promise.all([
-      plot(plots.speed, speed, layout("Speed: reference (dashed) and actual left side", "v (km/h)")),
-      plot(plots.torque, torque, layout("Total load torque: reference (dashed) and actual", "T (N·m)")),
-      plot(plots.mu, mu, muLayout("Relative error μ")),
-    ]);
     renderTable(tableEl, runs);
+    loaded.vehicle = () =>
+      Promise.all([
+        plot(plots.speed, speed, layout("Speed: reference (dashed) and actual left side", "v (km/h)")),
+        plot(plots.torque, torque, layout("Total load torque: reference (dashed) and actual", "T (N·m)")),
+        plot(plots.mu, mu, muLayout("Relative error μ")),
+      ]);
+    await showView();
   };
+
+  /** The chosen view shown, then drawn (plotly sizes a plot from its element: a plot is
+   * drawn once it is visible). */
+  const showView = async () => {
+    const view = viewSelect.value;
+    vehicleBox.hidden = view !== "vehicle";
+    sidesBox.hidden = view !== "sides";
+    if (!loaded) return;
+    if (view === "vehicle") await loaded.vehicle();
+    else await drawSides(sidePlots, sideNote, loaded.runs, loaded.series);
+  };
+  viewSelect.addEventListener("change", () => {
+    setParams({ view: viewSelect.value === "vehicle" ? "" : viewSelect.value });
+    showView();
+  });
   show.addEventListener("click", draw);
 
   main.append(
     h("h1", {}, "Compare runs"),
-    h("section", { class: "card" }, h("h2", {}, "Runs"), pickEl, h("div", { class: "actions" }, show, status)),
+    h(
+      "section",
+      { class: "card" },
+      h("h2", {}, "Runs"),
+      pickEl,
+      h("div", { class: "actions" }, show, h("label", { for: "compare-view" }, "View"), viewSelect, status),
+    ),
     h("section", { class: "card" }, h("h2", {}, "μ statistics side by side"), tableEl),
-    h("div", { class: "plots" }, h("figure", {}, plots.speed), h("figure", {}, plots.torque), h("figure", {}, plots.mu)),
+    vehicleBox,
+    sidesBox,
   );
   if (chosen.size >= 2) await draw();
   else status.textContent = "Choose two runs or more.";
-  return () => Object.values(plots).forEach(purge);
+  return () => [...Object.values(plots), ...Object.values(sidePlots)].forEach(purge);
+}
+
+/** Each side's load torque (reference dashed, actual) and mu, every run in its colour; a run
+ * without per-side data (from before they were recorded) is named and left out. */
+async function drawSides(els, note, runs, series) {
+  const traces = { torqueL: [], torqueR: [], muL: [], muR: [] };
+  const missing = [];
+  runs.forEach((run, i) => {
+    const s = series[i];
+    const ix = Object.fromEntries(s.columns.map((c, j) => [c, j]));
+    const col = (c) => (ix[c] === undefined ? null : s.rows.map((r) => r[ix[c]]));
+    const recorded = SIDE_KEYS.some((c) => (col(c) || []).some((v) => v !== null));
+    const tag = `run ${run.id}`;
+    if (!recorded) {
+      missing.push(tag);
+      return;
+    }
+    const t = col("t_s");
+    const color = PALETTE[i % PALETTE.length];
+    for (const [key, side] of [["L", "l"], ["R", "r"]]) {
+      traces[`torque${key}`].push(
+        { type: "scatter", mode: "lines", name: `${tag} reference`, x: t, y: col(`T_ref_${side}_Nm`), line: { color, width: 1.2, dash: "dash" }, legendgroup: tag },
+        { type: "scatter", mode: "lines", name: `${tag} actual`, x: t, y: col(`T_act_${side}_Nm`), line: { color, width: 1.6 }, legendgroup: tag },
+      );
+      traces[`mu${key}`].push({ type: "scatter", mode: "markers", name: tag, x: t, y: col(`mu_${side}_pct`), marker: { color, size: 3, opacity: 0.7 } });
+    }
+  });
+  note.hidden = !missing.length;
+  note.textContent = missing.length ? `Per side not recorded for ${missing.join(", ")} (runs from before per-side data): left out.` : "";
+  await Promise.all([
+    plot(els.torqueL, traces.torqueL, layout("Load torque, left side: reference (dashed) and actual", "T_l (N·m)")),
+    plot(els.torqueR, traces.torqueR, layout("Load torque, right side: reference (dashed) and actual", "T_r (N·m)")),
+    plot(els.muL, traces.muL, muLayout("Relative error μ, left side")),
+    plot(els.muR, traces.muR, muLayout("Relative error μ, right side")),
+  ]);
 }
 
 function renderTable(el, runs) {
   const m = (run, kind, key) => run.summary?.mu?.[kind]?.[key];
+  // per side: "not recorded" for a run from before it (no per_side, or no sample in it)
+  const sides = (run, f) => {
+    const ps = run.summary?.mu?.per_side;
+    if (!ps || !["left", "right"].some((s) => ps[s]?.raw?.n_included > 0)) return h("span", { class: "muted" }, "not recorded");
+    return `${f(ps.left)} / ${f(ps.right)}`;
+  };
   const rows = [
     ["Profile", (r) => `${r.profile} v${r.profile_version}`],
     ["Cycle", (r) => r.cycle],
@@ -101,6 +195,8 @@ function renderTable(el, runs) {
     ["μ filtered mean", (r) => `${num(m(r, "filtered", "mean_pct"), 3)} %`],
     ["μ filtered RMS", (r) => `${num(m(r, "filtered", "rms_pct"), 3)} %`],
     ["μ filtered max |μ|", (r) => `${num(m(r, "filtered", "max_abs_pct"), 2)} %`],
+    ["μ left / right filtered within ±2 %", (r) => sides(r, (x) => share(x?.filtered?.within_2pct, 2))],
+    ["μ left / right filtered RMS", (r) => sides(r, (x) => `${num(x?.filtered?.rms_pct, 3)} %`)],
     ["Tracking RMS left / right", (r) => `${num(r.summary?.tracking?.left?.rms_kmh, 3)} / ${num(r.summary?.tracking?.right?.rms_kmh, 3)} km/h`],
     ["Lag left / right", (r) => `${num(r.summary?.tracking?.left?.lag_ms, 1)} / ${num(r.summary?.tracking?.right?.lag_ms, 1)} ms`],
     ["Samples", (r) => num(r.samples, 0)],
