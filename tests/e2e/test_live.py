@@ -17,6 +17,12 @@ from tests.server.conftest import wait_for
 COMBINED_BENCH = {"base": "combined"}
 LIMIT_STATUS = re.compile(r"^(All limits OK|Limit warn raised)$")
 FIG11 = ("speed reference", "actual left", "actual right", "load reference", "actual load", "μ")
+SIDE_TRACES = (
+    "load reference left",
+    "actual load left",
+    "load reference right",
+    "actual load right",
+)
 
 
 def grows(page: Page, wait_ms: int = 1500) -> tuple[int, int]:
@@ -72,6 +78,14 @@ def test_live_run_plots_grow_and_the_estop_button_ends_it(console: Console) -> N
     for name, before in drawn.items():
         assert trace_points(page, name) > before > 0, name
     assert trace_points(page, "slope") > 0
+    # the per-side figure (issue 11) draws live too, at its own lower rate
+    expect(page.locator("#plot-sides")).to_be_visible()
+    page.wait_for_function(
+        """() => { const d = document.querySelector("#plot-sides");
+            return d && d.data && d.data.length === 7 && d.data[1].x.length > 0; }"""
+    )
+    for name in SIDE_TRACES:
+        assert trace_points(page, name, "#plot-sides") > 0, name
     expect(page.get_by_test_id("limit-status")).to_have_text(LIMIT_STATUS)
     expect(page.locator(".limits tbody tr")).to_have_count(5)
     expect(page.get_by_test_id("loop-stats")).to_be_visible()

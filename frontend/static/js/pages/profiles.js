@@ -38,9 +38,9 @@ const FIELDS = [
 // Skid steering (docs/physics.md §16): optional; all four empty leaves the section out
 // (the vehicle drives straight), an empty yaw inertia takes the documented default.
 const STEERING = [
-  ["steering.track_contact_length_m", "Track contact length L", "m", "each track on the ground"],
+  ["steering.track_contact_length_m", "Contact length L", "m", "each track on the ground"],
   ["steering.tread_m", "Tread B", "m", "between the tracks' centre lines"],
-  ["steering.lateral_resistance_max", "Lateral resistance max μ_max", "", "above 0, at most 1.5"],
+  ["steering.lateral_resistance_max", "Lateral μ_max", "", "max. lateral resistance, 0 < μ_max ≤ 1.5"],
   ["steering.yaw_inertia_kg_m2", "Yaw inertia I_z", "kg·m²", "empty: default m((1.6 L)² + B²)/12"],
 ];
 
