@@ -112,13 +112,22 @@ def test_profile_steering_fields_errors_and_inertia(console: Console) -> None:
     )
     assert matrix(page)[0] == [kgm2(want2["steering_own"]), kgm2(want2["steering_cross"])]
     expect(page.get_by_test_id("yaw-inertia")).to_have_text("Yaw inertia I_z 150,000 kg·m²")
+    high_speed = steering.get_by_label(re.compile("High-speed correction"))
+    expect(high_speed).not_to_be_checked()
+    high_speed.check()
     page.get_by_role("button", name="Create profile").click()
     expect(page.get_by_role("heading", name=re.compile(r"^e2e-steer \(version 1"))).to_be_visible()
     saved = call("GET", "/api/profiles/e2e-steer").json()["data"]
-    assert saved["steering"] == {**base["steering"], "tread_m": 3.1, "yaw_inertia_kg_m2": 150000}
-    # reopened: the steering inertia is shown for the saved version too
+    assert saved["steering"] == {
+        **base["steering"],
+        "tread_m": 3.1,
+        "yaw_inertia_kg_m2": 150000,
+        "high_speed_correction": True,
+    }
+    # reopened: the steering inertia and the option are shown for the saved version too
     page.reload()
     expect(page.get_by_role("heading", name=re.compile(r"^e2e-steer \(version 1"))).to_be_visible()
+    expect(steering.get_by_label(re.compile("High-speed correction"))).to_be_checked()
     expect(page.get_by_test_id("steering-matrix").locator("td").first).to_have_text(
         kgm2(want2["steering_own"])
     )

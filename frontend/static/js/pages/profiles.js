@@ -130,12 +130,25 @@ function profileEditor(profile, profiles, onSaved) {
     inputs[path] = input;
     return input;
   };
+  const highSpeed = h("input", {
+    type: "checkbox",
+    name: "steering.high_speed_correction",
+    id: "p-steering-high_speed_correction",
+    checked: Boolean(getPath(base, "steering.high_speed_correction")),
+    disabled: !editable,
+  });
   const steeringSet = h(
     "fieldset",
     { class: "steering", "data-testid": "steering-fields" },
     h("legend", {}, "Steering (optional)"),
     h("p", { class: "hint" }, "Skid steering for cycles with a path curvature. Leave all empty for a vehicle that drives straight only."),
     h("div", { class: "fields" }, STEERING.map(([path, label, unit, hint]) => field(label, makeInput(path, false), { path, unit, hint }))),
+    h(
+      "label",
+      { class: "check" },
+      highSpeed,
+      " High-speed correction (Wong): the turning moment shrinks as the turning centre moves forward in fast turns",
+    ),
   );
   const fieldsets = FIELDS.map(([legend, fields]) =>
     h(
@@ -183,6 +196,7 @@ function profileEditor(profile, profiles, onSaved) {
     }
     // no steering value given: no section (an empty yaw inertia alone is the default)
     if (out.steering && Object.values(out.steering).every((v) => v === null)) delete out.steering;
+    else if (out.steering) out.steering.high_speed_correction = highSpeed.checked;
     return out;
   };
 
