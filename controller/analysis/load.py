@@ -98,13 +98,10 @@ class LoadModel:
         omega = np.ascontiguousarray(omega_rad_s, dtype=np.float64)
         slope = np.ascontiguousarray(slope_rad, dtype=np.float64)
         t = self.turning
-        if t is None:
-            return np.column_stack(
-                [
-                    0.5 * self.road_load_nm(omega[:, 0], slope),
-                    0.5 * self.road_load_nm(omega[:, 1], slope),
-                ]
-            )
+        if t is None:  # one call for both sides: half of eq. (2) at each side's speed
+            n = omega.shape[0]
+            both = self.road_load_nm(omega.T.reshape(-1), np.concatenate([slope, slope]))
+            return np.column_stack([0.5 * both[:n], 0.5 * both[n:]])
         return np.asarray(
             side_load_torques_many_nm(
                 np.ascontiguousarray(omega[:, 0]),

@@ -67,7 +67,7 @@ def butterworth_sos(
 def _filtfilt(sos: npt.NDArray[np.float64], x: FloatArray) -> FloatArray:
     if x.shape[0] <= 3 * (2 * sos.shape[0] + 1):
         return np.array(x, dtype=np.float64)
-    return np.asarray(sosfiltfilt(sos, x))
+    return np.asarray(sosfiltfilt(sos, x, axis=0))
 
 
 def lowpass(
@@ -83,15 +83,22 @@ class ZeroPhaseLowpass:
     A sample is final once ``margin`` samples on both sides have arrived: the filter's impulse
     response (slowest pole about 22 /s at 5 Hz) has decayed far below rounding over 2.5 s.
     The true ends of the signal are filtered exactly as :func:`lowpass` does. :meth:`push`
-    returns the samples that became final, :meth:`finish` the rest, in order.
+    returns the samples that became final, :meth:`finish` the rest, in order. With
+    ``width`` the signal is ``width`` signals side by side, (n, width), filtered together
+    (one call for all of them).
     """
 
     def __init__(
-        self, sample_rate_hz: float, cutoff_hz: float = FILTER_CUTOFF_HZ, margin_s: float = 2.5
+        self,
+        sample_rate_hz: float,
+        cutoff_hz: float = FILTER_CUTOFF_HZ,
+        margin_s: float = 2.5,
+        width: int | None = None,
     ) -> None:
         self.sos = butterworth_sos(sample_rate_hz, cutoff_hz)
         self.margin = max(64, round(margin_s * sample_rate_hz))
-        self._buf = np.zeros(0)
+        self._shape: tuple[int, ...] = (0,) if width is None else (0, width)
+        self._buf = np.zeros(self._shape)
         self._buf_start = 0  # global index of _buf[0]
         self._done = 0  # global index of the next sample to output
 
@@ -99,7 +106,7 @@ class ZeroPhaseLowpass:
         self._buf = np.concatenate([self._buf, np.asarray(x, dtype=np.float64)])
         ready = self._buf_start + self._buf.shape[0] - self.margin
         if ready - self._done < self.margin:
-            return np.zeros(0)
+            return np.zeros(self._shape)
         y = _filtfilt(self.sos, self._buf)
         out = y[self._done - self._buf_start : ready - self._buf_start]
         self._done = ready
@@ -112,7 +119,7 @@ class ZeroPhaseLowpass:
         y = _filtfilt(self.sos, self._buf)
         out = y[self._done - self._buf_start :]
         self._done = self._buf_start + self._buf.shape[0]
-        self._buf = np.zeros(0)
+        self._buf = np.zeros(self._shape)
         self._buf_start = self._done
         return out
 

@@ -51,36 +51,35 @@ class AnalysisSettings:
 
 class MuChannel:
     """mu of one pair of load columns (the vehicle's, or a side's), raw and filtered, with
-    the noise share; ``sensors`` torque sensors of noise sigma make up T_act."""
+    the noise share; ``sensors`` torque sensors of noise sigma make up T_act. The filtered
+    torques come from the caller (:meth:`add_filtered`), which low-passes every channel's
+    columns in one go."""
 
     def __init__(
         self,
         columns: tuple[str, str],
         exclusion_nm: float,
         cutoff_hz: float,
-        sample_rate_hz: float,
         sigma_nm: float,
         sensors: int,
     ) -> None:
-        self._ref, self._act = COL[columns[0]], COL[columns[1]]
+        self.columns = (COL[columns[0]], COL[columns[1]])
         self.exclusion_nm, self.cutoff_hz = exclusion_nm, cutoff_hz
         self._raw = MuAccumulator()
         self._filtered = MuAccumulator()
         self._noise = NoiseAccumulator(sigma_nm, sensors)
-        self._lp_ref = ZeroPhaseLowpass(sample_rate_hz, cutoff_hz)
-        self._lp_act = ZeroPhaseLowpass(sample_rate_hz, cutoff_hz)
         self._pending_raw = np.zeros(0)  # raw mu waiting for its filtered value
         self._pending_ref = np.zeros(0)
 
     def add(self, rows: FloatArray) -> None:
-        t_ref, t_act = rows[:, self._ref], rows[:, self._act]
+        t_ref, t_act = rows[:, self.columns[0]], rows[:, self.columns[1]]
         raw = mu_pct(t_ref, t_act, self.exclusion_nm)
         self._raw.add(raw)
         self._pending_raw = np.concatenate([self._pending_raw, raw])
         self._pending_ref = np.concatenate([self._pending_ref, t_ref])
-        self._filtered_part(self._lp_ref.push(t_ref), self._lp_act.push(t_act))
 
-    def _filtered_part(self, f_ref: FloatArray, f_act: FloatArray) -> None:
+    def add_filtered(self, f_ref: FloatArray, f_act: FloatArray) -> None:
+        """The next final samples of the low-passed T_ref and T_act."""
         m = f_ref.shape[0]
         if m == 0:
             return
@@ -91,8 +90,8 @@ class MuChannel:
         self._pending_ref = self._pending_ref[m:]
 
     def result(self) -> dict[str, Any]:
-        """The ``mu`` shape of the summary (call once, after the last chunk)."""
-        self._filtered_part(self._lp_ref.finish(), self._lp_act.finish())
+        """The ``mu`` shape of the summary (call once, after the last chunk and the last
+        filtered samples)."""
         return {
             "exclusion_nm": self.exclusion_nm,
             "filter": f"{self.cutoff_hz:g} Hz Butterworth low-pass, zero phase",
@@ -113,18 +112,20 @@ class RunAnalyser:
         R = profile.drive_wheel_radius_m
         sigma = bench.nonideal.torque_noise_nm
         cut, excl = self.settings.cutoff_hz, self.settings.exclusion_nm
-        self._mu = MuChannel(("T_ref_total_Nm", "T_act_total_Nm"), excl, cut, fs, sigma, 2)
+        self._mu = MuChannel(("T_ref_total_Nm", "T_act_total_Nm"), excl, cut, sigma, 2)
         self._mu_sides = [
             MuChannel(
                 (f"T_ref_{side}_Nm", f"T_act_{side}_Nm"),
                 SIDE_EXCLUSION_SHARE * excl,
                 cut,
-                fs,
                 sigma,
                 1,
             )
             for side in "lr"
         ]
+        self._channels = [self._mu, *self._mu_sides]
+        self._load_columns = [c for channel in self._channels for c in channel.columns]
+        self._lowpass = ZeroPhaseLowpass(fs, cut, width=len(self._load_columns))
         self._sides = [TrackingAccumulator(R, bench.sample_time_s) for _ in range(2)]
         self._windows = WindowAccumulator(
             self.settings.windows, profile.mass_kg, R, profile.rolling_resistance
@@ -145,9 +146,9 @@ class RunAnalyser:
             return
         t_ref = rows[:, COL["T_ref_total_Nm"]]
         t_act = rows[:, COL["T_act_total_Nm"]]
-        self._mu.add(rows)
-        for channel in self._mu_sides:
+        for channel in self._channels:
             channel.add(rows)
+        self._filtered(self._lowpass.push(rows[:, self._load_columns]))
         # each side against its own reference (in a turn they differ, docs/physics.md §16.5)
         omega_ref = rows[:, [COL["omega_ref_l_rad_s"], COL["omega_ref_r_rad_s"]]]
         omega_act = rows[:, [COL["omega_act_l_rad_s"], COL["omega_act_r_rad_s"]]]
@@ -162,8 +163,13 @@ class RunAnalyser:
         self._energy.add(rows[:, [COL["T_d_l_Nm"], COL["T_d_r_Nm"]]], omega_act)
         self._steering.add(rows)
 
+    def _filtered(self, filtered: FloatArray) -> None:
+        for i, channel in enumerate(self._channels):
+            channel.add_filtered(filtered[:, 2 * i], filtered[:, 2 * i + 1])
+
     def result(self) -> dict[str, Any]:
         """The analysis part of the summary (call once, after the last chunk)."""
+        self._filtered(self._lowpass.finish())
         mu = self._mu.result()
         mu["per_side"] = {
             name: channel.result()
