@@ -5,7 +5,10 @@
    (median of 7, after one warm-up that loads numba's cache), and the same work with numba
    switched off (``NUMBA_DISABLE_JIT=1``: the identical code as a plain per-sample Python
    loop) as the baseline in the same run; plus the whole ``ddtv simulate --json`` process.
-2. A 1 h run through the command line, from a 1 h cycle CSV to a 1 h output CSV with the
+2. Skid steering (issue 11): per-side filtered mu on the built-in ``turns`` and ``pivot``
+   cycles, and the straight Table 2 figures beside them (the straight path is unchanged by
+   the steering code: a zero-curvature cycle gives the straight rows bit for bit, a test).
+3. A 1 h run through the command line, from a 1 h cycle CSV to a 1 h output CSV with the
    JSON summary: wall time and the process's peak memory (max RSS, imports included).
 """
 
@@ -19,6 +22,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 DDTV = Path(sys.executable).with_name("ddtv")
@@ -39,6 +43,23 @@ print(json.dumps({"median_s": statistics.median(times[1:] if repeats > 1 else ti
                   "first_s": times[0], "simulated_s": cycle.duration_s}))
 """
 
+STEERING_RUNS = """
+import json
+from controller.analysis.summary import summarise
+from controller.data.builtin import load_bench, load_cycle, load_profile
+from controller.sim import simulate
+out = []
+for mass, cycle in (("20t", "straight"), ("30t", "straight"), ("30t", "slopes"),
+                    ("20t", "turns"), ("30t", "turns"), ("20t", "pivot")):
+    for bench in ("paper", "combined"):
+        s = summarise(simulate(load_profile(mass), load_bench(bench), load_cycle(cycle)))
+        sides = s["mu"]["per_side"]
+        out.append([mass, cycle, bench, s["mu"]["filtered"]["within_2pct"],
+                    sides["left"]["filtered"]["within_2pct"],
+                    sides["right"]["filtered"]["within_2pct"]])
+print(json.dumps({"rows": out}))
+"""
+
 WRITE_LONG_CYCLE = """
 import sys
 import numpy as np
@@ -51,7 +72,7 @@ print("{}")
 """
 
 
-def run_python(code: str, *args: str, env: dict[str, str] | None = None) -> dict[str, float]:
+def run_python(code: str, *args: str, env: dict[str, str] | None = None) -> dict[str, Any]:
     out = subprocess.run(
         [sys.executable, "-c", code, *args],
         check=True,
@@ -92,6 +113,17 @@ def main() -> None:
         f"whole `ddtv simulate --profile 30t --cycle slopes --json` process:"
         f" {whole:.2f} s (interpreter start, imports, CSV parse, run, analysis)"
     )
+
+    print(
+        "\nskid steering (issue 11): filtered mu within +-2 %, vehicle / left / right"
+        " (targets on turns: >= 99.5 % per side, >= 99 % with combined)"
+    )
+    for mass, cycle_name, bench, total, left, right in run_python(STEERING_RUNS)["rows"]:
+        print(
+            f"  {mass} {cycle_name:8} {bench:8}: {100 * total:6.2f} / {100 * left:6.2f} /"
+            f" {100 * right:6.2f} %"
+        )
+    print()
 
     with tempfile.TemporaryDirectory() as tmp:
         cycle, out = Path(tmp) / "one_hour.csv", Path(tmp) / "run.csv"

@@ -217,6 +217,7 @@ def test_the_pivot_cycle_is_its_generator_written_out() -> None:
 
     shipped, built = load_cycle("pivot"), pivot_cycle()
     assert shipped.curvature_1_m is not None and built.curvature_1_m is not None
+    assert shipped.v_target_kmh is not None and built.v_target_kmh is not None
     assert shipped.n_samples == built.n_samples == 15001  # 30 s
     np.testing.assert_allclose(shipped.curvature_1_m, built.curvature_1_m, atol=5e-10)
     np.testing.assert_allclose(shipped.v_target_kmh, built.v_target_kmh, atol=5e-5)

@@ -24,7 +24,7 @@ def circle_cycle() -> Cycle:
     return validate_cycle(
         "circle",
         {
-            "t_s": np.arange(n) * 0.002,
+            "t_s": np.arange(n, dtype=np.float64) * 0.002,
             "slope_deg": np.zeros(n),
             "v_target_kmh": np.full(n, V_KMH),
             "curvature_1_m": np.full(n, 1 / RADIUS_M),
