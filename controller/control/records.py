@@ -37,9 +37,14 @@ CONTROLLER_PARAMS_DTYPE = np.dtype(
         ("air_density_kg_m3", np.float64),
         ("gravity_m_s2", np.float64),
         ("sign_speed_m_s", np.float64),
-        # the bench as the controller knows it (eqs. 21-22)
-        ("j_bench_kg_m2", np.float64),
-        ("damping_nm_s_rad", np.float64),
+        # the bench as the controller knows it, per side (eqs. 21-22; the bench JSON's
+        # ``model``, docs/physics.md §17): inertia, total viscous damping, Coulomb friction,
+        # and how far ahead the drive torque is predicted (command delay + dynamometer lag,
+        # in samples)
+        ("j_bench_kg_m2", np.float64, (2,)),
+        ("damping_nm_s_rad", np.float64, (2,)),
+        ("coulomb_nm", np.float64, (2,)),
+        ("lead_samples", np.float64, (2,)),
         # PID (N m s/rad, N m/rad, N m s^2/rad, s)
         ("kp", np.float64),
         ("ki", np.float64),
@@ -72,6 +77,8 @@ CONTROLLER_STATE_DTYPE = np.dtype(
         ("prev_omega_rad_s", np.float64, (2,)),
         ("saturated", np.float64, (2,)),
         ("command_nm", np.float64, (2,)),
+        ("prev_torque_nm", np.float64, (2,)),  # drive torque reading of the previous sample
+        ("torque_rate_nm", np.float64, (2,)),  # its filtered change per sample
     ]
 )
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 from controller.control.records import (
     CONTROLLER_PARAMS_DTYPE,
     CONTROLLER_STATE_DTYPE,
@@ -16,6 +18,7 @@ from controller.data.errors import InputError
 from controller.data.profile import VehicleProfile
 from controller.physics.constants import GRAVITY_M_S2, SIGN_SPEED_M_S
 from controller.physics.eri import eri_breakdown
+from controller.physics.plant import COULOMB_SPEED_RAD_S
 from controller.physics.steering import side_inertia_of
 
 
@@ -56,8 +59,14 @@ def controller_params(
     p["air_density_kg_m3"] = profile.air_density_kg_m3
     p["gravity_m_s2"] = GRAVITY_M_S2
     p["sign_speed_m_s"] = SIGN_SPEED_M_S
-    p["j_bench_kg_m2"] = bench.inertia.total_kg_m2
-    p["damping_nm_s_rad"] = bench.damping_nm_s_rad
+    model = bench.controller_model()
+    h = bench.sample_time_s
+    for side in (0, 1):
+        m = model.side(side)
+        p["j_bench_kg_m2"][side] = m.inertia_kg_m2
+        p["damping_nm_s_rad"][side] = m.viscous_damping_nm_s_rad
+        p["coulomb_nm"][side] = m.coulomb_friction_nm
+        p["lead_samples"][side] = m.command_delay_samples + m.dynamometer_time_constant_s / h
     p["kp"] = bench.kp_nm_s_rad
     p["ki"] = bench.ki_nm_rad
     p["kd"] = bench.gains.kd_nm_s2_rad
@@ -95,9 +104,14 @@ def initial_controller_state(
     s["omega_ref_rad_s"] = omega0_rad_s
     s["omega_ref_side_rad_s"] = (omega0_rad_s, omega0_rad_s)
     s["prev_omega_rad_s"] = (omega0_rad_s, omega0_rad_s)
+    s["prev_torque_nm"] = drive_torque0_nm
     if int(p["law"]) != LAW_IMD:
         for side in (0, 1):
-            feedforward = -p["j_bench_kg_m2"] * alpha0_rad_s2 - p["damping_nm_s_rad"] * omega0_rad_s
+            feedforward = (
+                -p["j_bench_kg_m2"][side] * alpha0_rad_s2
+                - p["damping_nm_s_rad"][side] * omega0_rad_s
+                - p["coulomb_nm"][side] * math.tanh(omega0_rad_s / COULOMB_SPEED_RAD_S)
+            )
             if int(p["law"]) == LAW_SPEED_TRACKING:
                 feedforward += drive_torque0_nm[side]
             s["integral_nm"][side] = dyno_torque0_nm[side] - feedforward

@@ -38,8 +38,11 @@ with conditional-integration anti-windup. Signs: T_D is positive when it brakes.
 
 from __future__ import annotations
 
+import math
+
 from controller.control.records import LAW_IMD, LAW_SPEED_TRACKING, Record
 from controller.jit import jit
+from controller.physics.plant import COULOMB_SPEED_RAD_S
 from controller.physics.road_load import road_load_torque_nm
 from controller.physics.steering import side_load_torques_nm
 from controller.pid import clamp, filtered_derivative, integrate_unless_winding_up
@@ -71,6 +74,22 @@ def vehicle_road_load_nm(p: Record, omega_rad_s: float, slope_rad: float) -> flo
     )
 
 
+TORQUE_RATE_GAIN = 0.2
+"""First-order filter gain (per sample) of the drive torque's change per sample: a time
+constant of about 4 samples (8 ms at 500 Hz), against the torque sensor's noise."""
+
+
+@jit
+def _torque_trend(s: Record, p: Record, torque_l_nm: float, torque_r_nm: float) -> None:
+    """The drive torque readings' filtered change per sample, where a lead is known."""
+    for side in range(2):
+        torque = torque_l_nm if side == 0 else torque_r_nm
+        if p.lead_samples[side] > 0.0:
+            change = torque - s.prev_torque_nm[side]
+            s.torque_rate_nm[side] += TORQUE_RATE_GAIN * (change - s.torque_rate_nm[side])
+        s.prev_torque_nm[side] = torque
+
+
 @jit
 def _tracking_side(
     s: Record,
@@ -93,9 +112,16 @@ def _tracking_side(
             p.derivative_filter_s,
             dt_s,
         )
-    feedforward = -p.j_bench_kg_m2 * alpha_ref_rad_s2 - p.damping_nm_s_rad * omega_ref
+    # the bench's own losses as the model has them (docs/physics.md §8.2, §17)
+    feedforward = (
+        -p.j_bench_kg_m2[side] * alpha_ref_rad_s2
+        - p.damping_nm_s_rad[side] * omega_ref
+        - p.coulomb_nm[side] * math.tanh(omega_ref / COULOMB_SPEED_RAD_S)
+    )
     if p.law == LAW_SPEED_TRACKING:
-        feedforward += torque_meas_nm
+        # the drive torque when the command takes effect: the reading, and where a delay is
+        # known its filtered trend over the lead (docs/physics.md §17.3)
+        feedforward += torque_meas_nm + p.lead_samples[side] * s.torque_rate_nm[side]
     integral = s.integral_nm[side]
     unsaturated = feedforward + p.kp * error + integral + derivative
     command = clamp(unsaturated, command_limit_nm(p, omega_meas_rad_s))
@@ -116,8 +142,9 @@ def _imd_side(
     j_side = delta * p.j_total_kg_m2
     accel = (omega_meas_rad_s - s.prev_omega_rad_s[side]) / dt_s
     unsaturated = (
-        (j_side - p.j_bench_kg_m2) * accel
-        - p.damping_nm_s_rad * omega_meas_rad_s
+        (j_side - p.j_bench_kg_m2[side]) * accel
+        - p.damping_nm_s_rad[side] * omega_meas_rad_s
+        - p.coulomb_nm[side] * math.tanh(omega_meas_rad_s / COULOMB_SPEED_RAD_S)
         + delta * vehicle_road_load_nm(p, omega_meas_rad_s, slope_rad)
     )
     command = clamp(unsaturated, command_limit_nm(p, omega_meas_rad_s))
@@ -156,8 +183,11 @@ def _imd_turning(
         p.high_speed != 0,
     )
     own, cross, j_t, b = p.j_own_kg_m2, p.j_cross_kg_m2, p.j_bench_kg_m2, p.damping_nm_s_rad
-    un_l = (own - j_t) * accel_l + cross * accel_r - b * omega_l_rad_s + load_l
-    un_r = cross * accel_l + (own - j_t) * accel_r - b * omega_r_rad_s + load_r
+    c = p.coulomb_nm
+    un_l = (own - j_t[0]) * accel_l + cross * accel_r - b[0] * omega_l_rad_s + load_l
+    un_r = cross * accel_l + (own - j_t[1]) * accel_r - b[1] * omega_r_rad_s + load_r
+    un_l -= c[0] * math.tanh(omega_l_rad_s / COULOMB_SPEED_RAD_S)
+    un_r -= c[1] * math.tanh(omega_r_rad_s / COULOMB_SPEED_RAD_S)
     cmd_l = clamp(un_l, command_limit_nm(p, omega_l_rad_s))
     cmd_r = clamp(un_r, command_limit_nm(p, omega_r_rad_s))
     s.saturated[0] = 1.0 if cmd_l != un_l else 0.0
@@ -182,6 +212,7 @@ def controller_step(
     ``CONTROLLER_PARAMS_DTYPE`` record; torques are the torque-sensor readings (N m), speeds
     the speed-sensor readings (rad/s), ``dt_s`` the true time since the previous step (s).
     """
+    _torque_trend(s, p, torque_meas_l_nm, torque_meas_r_nm)
     if p.steer:
         alpha_l, alpha_r = _coupled_reference(s, p, torque_meas_l_nm, torque_meas_r_nm, slope_rad)
     else:

@@ -156,6 +156,30 @@ class Safety(_Strict):
         return self
 
 
+class SideModel(_Strict):
+    """What the controller assumes of one bench side (issue 12; docs/physics.md §17)."""
+
+    inertia_kg_m2: Positive
+    """J_t of the side: gearbox, dynamometer and shaft together (kg m^2)."""
+    viscous_damping_nm_s_rad: NonNegative
+    """Total viscous damping, B plus any extra viscous loss (N m s/rad)."""
+    coulomb_friction_nm: NonNegative = 0.0
+    command_delay_samples: Samples = 0
+    dynamometer_time_constant_s: NonNegative = 0.0
+
+
+class BenchModel(_Strict):
+    """The controller's model of the bench, per side, and where it comes from."""
+
+    left: SideModel
+    right: SideModel
+    source: Annotated[str, Field(max_length=500)] = ""
+    """Where the values come from, e.g. "identified 2026-12-16T10:00:00Z ..."."""
+
+    def side(self, index: int) -> SideModel:
+        return self.left if index == 0 else self.right
+
+
 class BenchConfig(_Strict):
     """One bench: plant, controller settings, non-idealities and the simulated test object."""
 
@@ -173,10 +197,23 @@ class BenchConfig(_Strict):
     divergence: Divergence = Divergence()
     limits: Limits = Limits()
     safety: Safety = Safety()
+    model: BenchModel | None = None
+    """What the controller assumes (None: the nominal plant values above, as the paper)."""
 
     @property
     def sample_time_s(self) -> float:
         return 1.0 / self.sample_rate_hz
+
+    def controller_model(self) -> BenchModel:
+        """The controller's model: the ``model`` section, or the nominal plant values
+        (inertia, damping, no friction, no delay, no lag) when there is none."""
+        if self.model is not None:
+            return self.model
+        nominal = SideModel(
+            inertia_kg_m2=self.inertia.total_kg_m2,
+            viscous_damping_nm_s_rad=self.damping_nm_s_rad,
+        )
+        return BenchModel(left=nominal, right=nominal, source="nominal plant values")
 
     @property
     def kp_nm_s_rad(self) -> float:
