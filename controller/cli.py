@@ -1,7 +1,8 @@
 """The ``ddtv`` command line.
 
 Exit status: 0 success; 2 bad input (one line on stderr naming the file, field and rule);
-3 the run went unstable (reported in the output, not a crash).
+3 the run went unstable (reported in the output, not a crash); 6 a verification check failed
+(``ddtv bench verify``).
 """
 
 from __future__ import annotations
@@ -187,6 +188,27 @@ def build_parser() -> argparse.ArgumentParser:
     add_run_arguments(actions)
     ctl.set_defaults(func=cmd_controller)
 
+    bench_cmd = sub.add_parser(
+        "bench", help="know the bench: identify its own dynamics (ddtv bench identify ...)"
+    )
+    bench_actions = bench_cmd.add_subparsers(dest="action", required=True, parser_class=_Parser)
+    ident = bench_actions.add_parser(
+        "identify",
+        help="run the identification experiments and fit the bench's model per side",
+    )
+    ident.add_argument("--bench", required=True, help="built-in name or bench JSON")
+    ident.add_argument(
+        "--backend",
+        default="sim",
+        choices=["sim", "can"],
+        help="sim: the simulated bench (its plant is the bench JSON's); can: real hardware",
+    )
+    ident.add_argument(
+        "--out", metavar="FILE", help="write the bench with its model section set to FILE"
+    )
+    ident.add_argument("--json", action="store_true", help="print the identification as JSON")
+    ident.set_defaults(func=cmd_bench_identify)
+
     val = sub.add_parser(
         "validate-model", help="Section 6.2: replay recorded drive torques and compare bench speeds"
     )
@@ -266,6 +288,57 @@ def cmd_coastdown_fit(args: argparse.Namespace) -> int:
         f"  speed residual RMS {fit.residual_rms_kmh:.4f} km/h, "
         f"max {fit.residual_max_abs_kmh:.4f} km/h"
     )
+    return EXIT_OK
+
+
+def cmd_bench_identify(args: argparse.Namespace) -> int:
+    import datetime as dt
+    import json
+
+    from controller.hw.dbc import can_resolution
+    from controller.sim.experiments import Experiment, identify_bench
+
+    bench = load_bench(args.bench)
+    if args.backend == "can":
+        # the open-loop experiments need the real-time engine's experiment pacing, which is
+        # not built yet (docs/physics.md §17.1)
+        raise InputError(
+            "--backend", "can", "identification runs on the simulated bench only for now"
+        )
+
+    def progress(i: int, n: int, experiment: Experiment) -> None:
+        print(f"identify: experiment {i}/{n}: {experiment.name}", file=sys.stderr, flush=True)
+
+    result = identify_bench(bench, can_resolution(), progress)
+    stamp = dt.datetime.now(dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
+    source = (
+        f"identified {stamp} by ddtv {__version__} bench identify"
+        f" (backend {args.backend}, bench {bench.name})"
+    )
+    doc = result.as_dict()
+    if args.out:
+        data = bench.model_dump(mode="json")
+        data["model"] = result.model_section(source)
+        Path(args.out).write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
+    if args.json:
+        dump_json(doc, sys.stdout)
+        return EXIT_OK
+    print(f"Identification of bench {bench.name} ({args.backend}):")
+    names = (
+        ("inertia_kg_m2", "inertia", "kg m^2"),
+        ("viscous_damping_nm_s_rad", "viscous damping", "N m s/rad"),
+        ("coulomb_friction_nm", "Coulomb friction", "N m"),
+        ("command_delay_samples", "command delay", "samples"),
+        ("dynamometer_time_constant_s", "dynamometer time constant", "s"),
+    )
+    for side in ("left", "right"):
+        values = doc["identified"][side]
+        print(f"  {side}")
+        for key, label, unit in names:
+            v = values[key]
+            print(f"    {label:<27} {v['value']:.6g} +- {v['standard_error']:.2g} {unit}")
+    if args.out:
+        print(f"  written: {args.out} (model section; plant unchanged)")
     return EXIT_OK
 
 

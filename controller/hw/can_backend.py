@@ -23,7 +23,7 @@ from controller.data.signals import DEMAND_ZERO
 from controller.hw import codec
 from controller.hw.busload import BUS_LOAD_WARNING, bus_load
 from controller.hw.counter import AliveCounter
-from controller.hw.dbc import FrameError, frame_id, signal_scale
+from controller.hw.dbc import FrameError, can_resolution, frame_id
 from controller.hw.interface import (
     COUNTER_MOD,
     DRIVE_OFF,
@@ -223,12 +223,7 @@ class CanBackend(BenchBackend):
 
     @property
     def resolution(self) -> tuple[float, float, float, float]:
-        return (
-            signal_scale("TorqueSensor_L", "Torque"),
-            signal_scale("SpeedSensor_L", "Speed"),
-            signal_scale("DynoTorqueCmd_L", "TorqueCmd"),
-            signal_scale("DriverDemand_L", "DemandValue"),
-        )
+        return can_resolution()
 
     def capabilities(self) -> dict[str, Any]:
         load = bus_load(self.bitrate)

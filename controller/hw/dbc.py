@@ -305,3 +305,14 @@ def signal_scale(message: str, signal: str) -> float:
     except KeyError:
         raise SignalError(f"{message}: unknown signal {signal!r}") from None
     return float(sig.scale)
+
+
+def can_resolution() -> tuple[float, float, float, float]:
+    """The CAN signals' steps as a simulated bench models them: (torque sensor N m, speed
+    sensor rad/s, dynamometer command N m, drive demand)."""
+    return (
+        signal_scale("TorqueSensor_L", "Torque"),
+        signal_scale("SpeedSensor_L", "Speed"),
+        signal_scale("DynoTorqueCmd_L", "TorqueCmd"),
+        signal_scale("DriverDemand_L", "DemandValue"),
+    )
