@@ -22,7 +22,7 @@ from controller.io.cli_out import dump_json, print_summary
 from controller.physics.eri import eri_breakdown
 from controller.physics.steering import steering_breakdown
 
-EXIT_OK, EXIT_INPUT, EXIT_UNSTABLE = 0, 2, 3
+EXIT_OK, EXIT_INPUT, EXIT_UNSTABLE, EXIT_CHECK_FAILED = 0, 2, 3, 6
 
 
 class _Parser(argparse.ArgumentParser):
@@ -208,6 +208,18 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ident.add_argument("--json", action="store_true", help="print the identification as JSON")
     ident.set_defaults(func=cmd_bench_identify)
+    ver = bench_actions.add_parser(
+        "verify",
+        help="the verification checks labs run before they trust a test (exit 6: one failed)",
+    )
+    ver.add_argument("--bench", required=True, help="built-in name or bench JSON")
+    ver.add_argument("--profile", required=True, help="the vehicle the bench emulates")
+    ver.add_argument("--controller", default="speed-tracking", choices=list(LAWS))
+    ver.add_argument(
+        "--daily", action="store_true", help="the daily check only (one short coastdown)"
+    )
+    ver.add_argument("--json", action="store_true", help="print the checks as JSON")
+    ver.set_defaults(func=cmd_bench_verify)
 
     val = sub.add_parser(
         "validate-model", help="Section 6.2: replay recorded drive torques and compare bench speeds"
@@ -340,6 +352,32 @@ def cmd_bench_identify(args: argparse.Namespace) -> int:
     if args.out:
         print(f"  written: {args.out} (model section; plant unchanged)")
     return EXIT_OK
+
+
+def cmd_bench_verify(args: argparse.Namespace) -> int:
+    from controller.hw.dbc import can_resolution
+    from controller.sim.verification import verify_bench
+
+    bench, profile = load_bench(args.bench), load_profile(args.profile)
+
+    def progress(i: int, n: int, name: str) -> None:
+        print(f"verify: check {i}/{n}: {name}", file=sys.stderr, flush=True)
+
+    doc = verify_bench(
+        profile, bench, args.controller, can_resolution(), progress, daily_only=args.daily
+    )
+    if args.json:
+        dump_json(doc, sys.stdout)
+    else:
+        print(f"Verification of bench {bench.name} emulating {profile.name} ({args.controller}):")
+        for c in doc["checks"]:
+            verdict = "pass" if c["passed"] else "FAIL"
+            print(
+                f"  {verdict}  {c['name']:<36} {c['measured']:.4g} {c['unit']}"
+                f" (tolerance {c['tolerance']:g})"
+            )
+        print("all checks passed" if doc["passed"] else "a check failed")
+    return EXIT_OK if doc["passed"] else EXIT_CHECK_FAILED
 
 
 def cmd_validate_model(args: argparse.Namespace) -> int:

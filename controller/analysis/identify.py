@@ -7,7 +7,7 @@ fits, per side:
 
 1. **Dynamometer: command delay d and time constant tau.** Eq. (23) with a ZOH command is
    exactly T_D[k+1] - T_D*[k-d] = a (T_D[k] - T_D*[k-d]), a = exp(-h / tau). For every d
-   in 0..``max_delay`` the least-squares a and its residual; the d of the smallest residual
+   in 0..``max_delay`` (100) the least-squares a and its residual; the d of the smallest residual
    wins, tau = -h / ln a.
 2. **Shaft: inertia J, total viscous damping B, Coulomb friction T_c.** Output error: eq.
    (21) J omega' = -T_D - B omega - T_c tanh(omega / omega_c) is simulated with the
@@ -36,7 +36,7 @@ from controller.physics.plant import OMEGA, PlantSide, discretise, plant_advance
 
 FloatArray = npt.NDArray[np.float64]
 
-MAX_DELAY_SAMPLES = 20
+MAX_DELAY_SAMPLES = 100
 """The longest command or measurement delay the search considers (samples)."""
 
 

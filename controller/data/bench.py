@@ -35,7 +35,8 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
-Samples = Annotated[int, Field(ge=0, le=50)]
+Samples = Annotated[int, Field(ge=0, le=500)]
+"""A delay in samples (up to 1 s at 500 Hz)."""
 
 
 class _Strict(BaseModel):

@@ -1,0 +1,104 @@
+"""The verification checks (issue 12; docs/physics.md §17.4) on benches built to pass and to
+fail them."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from controller.cli import main as cli_main
+from controller.data.bench import BenchConfig
+from controller.data.builtin import load_bench, load_profile
+from controller.hw.dbc import can_resolution
+from controller.sim.verification import verify_bench
+
+
+def bench_with(base: str, **sections: dict[str, object]) -> BenchConfig:
+    doc = load_bench(base).model_dump()
+    for name, values in sections.items():
+        doc[name] = values if doc.get(name) is None else {**doc[name], **values}
+    return BenchConfig.model_validate(doc)
+
+
+def by_word(doc: dict[str, object], word: str) -> dict[str, object]:
+    checks = doc["checks"]
+    assert isinstance(checks, list)
+    (check,) = [c for c in checks if word in c["name"]]
+    return check  # type: ignore[no-any-return]
+
+
+@pytest.mark.parametrize("mass", ["20t", "30t"])
+def test_the_paper_bench_passes_every_check(mass: str) -> None:
+    doc = verify_bench(load_profile(mass), load_bench("paper"), resolution=can_resolution())
+    failed = [c["name"] for c in doc["checks"] if not c["passed"]]
+    assert failed == [] and doc["passed"] is True
+    names = " ".join(c["name"] for c in doc["checks"])
+    for word in ("response", "inertia", "coastdown"):
+        assert word in names
+    assert len(doc["checks"]) == 7
+
+
+def test_120_ms_of_command_delay_fails_the_response_check() -> None:
+    slow = bench_with("paper", delays={"command_samples": 60})  # 60 x 2 ms
+    doc = verify_bench(load_profile("20t"), slow, resolution=can_resolution())
+    response = by_word(doc, "response")
+    assert response["passed"] is False
+    assert response["measured"] == pytest.approx(0.120, abs=0.005)
+    assert doc["passed"] is False
+
+
+def test_a_model_5_percent_off_in_inertia_with_imd_fails_the_inertia_check() -> None:
+    """IMD has no speed feedback: T_D* = (J_e - J_t,model) alpha + ..., so a model inertia
+    5 % high (27 kg m^2 of 541.65) leaves the shaft 27 / 979.65 = 2.8 % short of J_total / 2
+    (20 t). The true model passes."""
+    side = {"viscous_damping_nm_s_rad": 27.0}
+    off = bench_with(
+        "paper",
+        model={
+            "left": {**side, "inertia_kg_m2": 541.65 * 1.05},
+            "right": {**side, "inertia_kg_m2": 541.65 * 1.05},
+        },
+    )
+    doc = verify_bench(load_profile("20t"), off, "imd", can_resolution())
+    inertia = by_word(doc, "inertia")
+    assert inertia["passed"] is False
+    assert inertia["measured"] == pytest.approx(100 * 0.05 * 541.65 / 979.65, rel=0.05)
+    right = bench_with(
+        "paper",
+        model={
+            "left": {**side, "inertia_kg_m2": 541.65},
+            "right": {**side, "inertia_kg_m2": 541.65},
+        },
+    )
+    assert by_word(verify_bench(load_profile("20t"), right, "imd", can_resolution()), "inertia")[
+        "passed"
+    ]
+
+
+def test_identify_then_verify_the_combined_bench(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Without a model the combined bench's friction is unknown to the controller: the
+    parasitic-loss check fails (exit 6). Identified, every check passes (exit 0)."""
+    assert cli_main(["bench", "verify", "--bench", "combined", "--profile", "30t", "--json"]) == 6
+    doc = json.loads(capsys.readouterr().out)
+    assert [c["name"] for c in doc["checks"] if not c["passed"]] == ["parasitic loss"]
+    out = tmp_path / "combined-identified.json"
+    assert cli_main(["bench", "identify", "--bench", "combined", "--out", str(out), "--json"]) == 0
+    ident = json.loads(capsys.readouterr().out)
+    written = json.loads(out.read_text())
+    assert written["model"]["left"]["command_delay_samples"] == 2
+    assert written["model"]["source"].startswith("identified ")
+    assert written["nonideal"] == load_bench("combined").model_dump(mode="json")["nonideal"]
+    assert ident["identified"]["right"]["inertia_kg_m2"]["value"] == pytest.approx(
+        written["model"]["right"]["inertia_kg_m2"]
+    )
+    assert cli_main(["bench", "verify", "--bench", str(out), "--profile", "30t"]) == 0
+    assert "all checks passed" in capsys.readouterr().out
+
+
+def test_the_can_backend_is_refused_for_now(capsys: pytest.CaptureFixture[str]) -> None:
+    assert cli_main(["bench", "identify", "--bench", "paper", "--backend", "can"]) == 2
+    assert "--backend" in capsys.readouterr().err
