@@ -396,6 +396,7 @@ def cmd_validate_model(args: argparse.Namespace) -> int:
         rec.omega_rad_s,
         args.controller,
         source=args.recorded,
+        turning=rec.turning,
     )
     doc: dict[str, Any] = result.as_dict()
     if args.json:

@@ -40,6 +40,9 @@ class Recording:
     slope_deg: FloatArray
     drive_torque_nm: FloatArray  # (n, 2)
     omega_rad_s: FloatArray  # (n, 2)
+    turning: bool = False
+    """The recording has a ``curvature_1_m`` column with a turn in it (a run-data CSV of a
+    turning run): its replay runs the coupled two-side model."""
 
 
 def _pick(
@@ -93,7 +96,9 @@ def recording_from_columns(
             raise InputError(source, name, f"row {row}: value is not a finite number")
     assert cycle.drive_torque_nm is not None
     omega = np.column_stack([columns[speed[0]], columns[speed[1]]])
-    return Recording(cycle.t_s, cycle.slope_deg, cycle.drive_torque_nm, omega)
+    curvature = columns.get("curvature_1_m")
+    turning = curvature is not None and bool(np.any(np.nan_to_num(curvature) != 0.0))
+    return Recording(cycle.t_s, cycle.slope_deg, cycle.drive_torque_nm, omega, turning)
 
 
 def parse_recorded(source: str, data: bytes, sample_rate_hz: float = 500.0) -> Recording:

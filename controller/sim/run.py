@@ -148,6 +148,7 @@ class BatchSimulator:
         chunk_samples: int = DEFAULT_CHUNK,
         mu_exclusion_nm: float = MU_EXCLUSION_NM,
         resolution: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0),
+        steer: bool | None = None,
     ) -> None:
         if abs(cycle.sample_time_s - bench.sample_time_s) > 1e-6:
             raise InputError(cycle.name, "t_s", f"sample rate must be {bench.sample_rate_hz:g} Hz")
@@ -155,12 +156,12 @@ class BatchSimulator:
         self.chunk_samples = chunk_samples
         self.mu_exclusion_nm = mu_exclusion_nm
         check_turns(cycle, profile.steering.tread_m if profile.steering else None)
+        # a turning replay (a recorded turn's drive torques) asks for the coupled model itself
+        turning = cycle.turns if steer is None else steer
         self.cp: Record = controller_params(
-            profile, bench, law, paper_literal_eri=paper_literal_eri, steer=cycle.turns
+            profile, bench, law, paper_literal_eri=paper_literal_eri, steer=turning
         )
-        self.load = LoadModel.from_profile(
-            profile, paper_literal=paper_literal_eri, steer=cycle.turns
-        )
+        self.load = LoadModel.from_profile(profile, paper_literal=paper_literal_eri, steer=turning)
         self.h = bench.sample_time_s
         self.n = cycle.n_samples
         self.replay = cycle.drive_torque_nm is not None
@@ -305,13 +306,16 @@ def simulate(
     keep_rows: bool = True,
     settings: AnalysisSettings | None = None,
     resolution: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0),
+    steer: bool | None = None,
 ) -> SimRun:
     """Run ``cycle`` on the bench and analyse it as it goes.
 
     Every chunk of ``RUN_COLUMNS`` rows goes to ``sink``; with ``keep_rows=False`` nothing
     grows with the run's length (a 1 h run costs the same memory as a 1 min run).
     ``resolution`` models the CAN signals' steps (torque sensor, speed sensor, command,
-    demand); zeros (the default) leave the values exact.
+    demand); zeros (the default) leave the values exact. ``steer`` overrides whether the
+    coupled two-side model runs (default: when the cycle turns); a replay of a recorded turn
+    sets it.
     """
     settings = settings or AnalysisSettings(exclusion_nm=MU_EXCLUSION_NM)
     sim = BatchSimulator(
@@ -324,6 +328,7 @@ def simulate(
         chunk_samples=chunk_samples,
         mu_exclusion_nm=settings.exclusion_nm,
         resolution=resolution,
+        steer=steer,
     )
     analyser = RunAnalyser(profile, bench, settings)
     kept: FloatArray | None = np.empty((cycle.n_samples, len(RUN_COLUMNS))) if keep_rows else None

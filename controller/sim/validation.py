@@ -72,8 +72,10 @@ def validate_model(
     omega_recorded_rad_s: FloatArray,
     law: str = "speed-tracking",
     source: str = "recorded data",
+    turning: bool = False,
 ) -> ModelValidation:
-    """Replay ``drive_torque_nm`` (n, 2) and compare with ``omega_recorded_rad_s`` (n, 2)."""
+    """Replay ``drive_torque_nm`` (n, 2) and compare with ``omega_recorded_rad_s`` (n, 2);
+    ``turning``: the recording turned, so the replay runs the coupled two-side model."""
     cycle = validate_cycle(
         source,
         {
@@ -84,7 +86,8 @@ def validate_model(
         },
         bench.sample_rate_hz,
     )
-    return replay(profile, bench, cycle, np.asarray(omega_recorded_rad_s, dtype=np.float64), law)
+    recorded = np.asarray(omega_recorded_rad_s, dtype=np.float64)
+    return replay(profile, bench, cycle, recorded, law, turning)
 
 
 def replay(
@@ -93,6 +96,7 @@ def replay(
     cycle: Cycle,
     omega_recorded_rad_s: FloatArray,
     law: str = "speed-tracking",
+    turning: bool = False,
 ) -> ModelValidation:
     """The replay itself: ``cycle`` (a replay: its drive torques ``T_d_l_Nm``,
     ``T_d_r_Nm``) on the bench model, its speeds compared with ``omega_recorded_rad_s``
@@ -116,7 +120,16 @@ def replay(
         speeds[filled : filled + m] = rows[:, _SPEED_COLUMNS]
         filled += m
 
-    run = simulate(profile, bench, cycle, law, initial_speed_kmh=v0_kmh, sink=keep, keep_rows=False)
+    run = simulate(
+        profile,
+        bench,
+        cycle,
+        law,
+        initial_speed_kmh=v0_kmh,
+        sink=keep,
+        keep_rows=False,
+        steer=turning and profile.steering is not None,
+    )
     sim, rec = speeds[:filled], omega_recorded_rad_s[:filled]
     return ModelValidation(
         status=run.status,

@@ -73,7 +73,9 @@ def validate_run(
         replay (``InputError``, a ValueError: non-finite values, uneven time steps).
     """
     phased = "run_state" in columns
-    data = read_columns(chunks, columns, (*INPUT_COLUMNS, "run_state") if phased else INPUT_COLUMNS)
+    curved = "curvature_1_m" in columns
+    extra = ("run_state",) * phased + ("curvature_1_m",) * curved
+    data = read_columns(chunks, columns, (*INPUT_COLUMNS, *extra))
     if phased:
         # the emulation part only: once the run stops, the bench ramps its dynamometers to
         # the safe state, which the emulation model does not describe
@@ -98,4 +100,6 @@ def validate_run(
         bench.sample_rate_hz,
     )
     recorded = np.column_stack([data.pop("omega_meas_l_rad_s"), data.pop("omega_meas_r_rad_s")])
-    return replay(profile, bench, cycle, recorded, law)
+    # a run that turned is replayed on the coupled two-side model (docs/physics.md §16.5)
+    turning = bool(curved and np.any(np.nan_to_num(data.pop("curvature_1_m")) != 0.0))
+    return replay(profile, bench, cycle, recorded, law, turning)

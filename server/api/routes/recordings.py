@@ -84,7 +84,14 @@ def _validate(
     profile: VehicleProfile, bench: BenchConfig, rec: Recording, name: str
 ) -> ModelValidation:
     return validate_model(
-        profile, bench, rec.t_s, rec.slope_deg, rec.drive_torque_nm, rec.omega_rad_s, source=name
+        profile,
+        bench,
+        rec.t_s,
+        rec.slope_deg,
+        rec.drive_torque_nm,
+        rec.omega_rad_s,
+        source=name,
+        turning=rec.turning,
     )
 
 

@@ -15,7 +15,7 @@ from controller.sim.experiments import BenchIdentification, identify_bench
 # the combined bench's truth, from its JSON: J_t = 491.10 + 42.60 + 7.95 = 541.65 kg m^2,
 # 5 % more in truth; B 27 + 10 N m s/rad; 200 N m Coulomb; 2 samples of delay; tau 1 ms
 COMBINED_TRUTH = (541.65 * 1.05, 37.0, 200.0, 2, 0.001)
-OTHER = {
+OTHER: dict[str, dict[str, float]] = {
     "nonideal": {
         "coulomb_friction_nm": 350,
         "viscous_friction_nm_s_rad": 4,

@@ -98,3 +98,18 @@ def test_the_pdf_has_the_steering_page(
     left = record.summary["mu"]["per_side"]["left"]["filtered"]["within_2pct"]
     assert f"{100 * left:.2f} %" in text
     assert "0.0-16.0 s left" in text
+
+
+def test_a_turning_runs_model_validation_replays_the_coupled_model(
+    turning_run: tuple[RunRecord, FloatArray],
+) -> None:
+    """Section 6.2 on a turn: replayed on the straight model the two sides would share one
+    reference and miss the recorded 15 m turn by the speed difference of the tracks
+    (v kappa B / 2 = 0.236 km/h per side); on the coupled model they follow it."""
+    from server.reports.validation import validate_run
+
+    record = turning_run[0]
+    profile, bench = load_profile("20t"), load_bench("paper")
+    v = validate_run(profile, bench, record.chunks, record.columns).as_dict()
+    for side in ("left", "right"):
+        assert v[side]["rmse_kmh"] < 0.01
