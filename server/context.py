@@ -43,6 +43,7 @@ class AppContext:
         self.local_bench: LocalBench | None = None
         self.signin_secret: str | None = None
         self._analysis = ThreadPoolExecutor(max_workers=1, thread_name_prefix="ddtv-analysis")
+        self._jobs = ThreadPoolExecutor(max_workers=1, thread_name_prefix="ddtv-jobs")
         self._pending: set[Future[None]] = set()
 
     def prepare(self) -> None:
@@ -83,7 +84,17 @@ class AppContext:
             except Exception:
                 log.exception("post-run analysis did not finish")
         self._analysis.shutdown(wait=True)
+        self._jobs.shutdown(wait=True)
         self.engine.dispose()
+
+    def submit_job(self, job_id: int) -> None:
+        """Run the bench job ``job_id`` (identification, verification) in the background,
+        after the ones before it (one at a time, after the commit that queued it)."""
+        from server.jobs import run_job
+
+        fut = self._jobs.submit(run_job, self.sessions, job_id)
+        self._pending.add(fut)
+        fut.add_done_callback(self._pending.discard)
 
     def after_run(self, run_id: int) -> None:
         """Compute the run's model validation (Section 6.2) in the background."""

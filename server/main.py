@@ -10,6 +10,7 @@ from fastapi import FastAPI
 from controller import __version__
 from server.api.routes import (
     auth,
+    bench_jobs,
     benches,
     cycles,
     profiles,
@@ -44,7 +45,18 @@ def create_app(settings: Settings, ctx: AppContext | None = None) -> FastAPI:
         lifespan=lifespan,
     )
     app.state.ctx = context
-    for module in (auth, profiles, cycles, benches, schedules, runs, reports, recordings, ws):
+    for module in (
+        auth,
+        profiles,
+        cycles,
+        benches,
+        bench_jobs,
+        schedules,
+        runs,
+        reports,
+        recordings,
+        ws,
+    ):
         app.include_router(module.router)
     from server.frontend import mount_frontend
 

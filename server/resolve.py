@@ -19,7 +19,14 @@ from sqlalchemy.orm import Session
 from controller.data.bench import BenchConfig
 from controller.data.builtin import bench_names, load_bench
 from controller.data.errors import InputError, from_validation_error
-from server.db.models import Bench, Cycle, Profile, Schedule
+from server.db.models import (
+    Bench,
+    BenchParameterSet,
+    BenchParameterVersion,
+    Cycle,
+    Profile,
+    Schedule,
+)
 from server.errors import from_input_error, not_found, unprocessable
 
 DEFAULT_BENCH = "combined"
@@ -63,19 +70,41 @@ def _merge(base: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+def stored_bench(db: Session, name: str) -> BenchConfig | None:
+    """The current version of the stored bench parameter set ``name`` (None: no such set)."""
+    row = db.scalars(select(BenchParameterSet).where(BenchParameterSet.name == name)).first()
+    if row is None:
+        return None
+    version = db.scalars(
+        select(BenchParameterVersion).where(
+            BenchParameterVersion.set_id == row.id,
+            BenchParameterVersion.version == row.current_version,
+        )
+    ).one()
+    return BenchConfig.model_validate(version.data)
+
+
 def bench_config(
-    parameters: str | dict[str, Any] | None, field: str = "bench_parameters"
+    parameters: str | dict[str, Any] | None,
+    field: str = "bench_parameters",
+    db: Session | None = None,
 ) -> BenchConfig:
-    """The bench configuration for ``parameters`` (see the module docstring); 422 naming
-    the field for anything wrong."""
+    """The bench configuration for ``parameters`` (see the module docstring); a name is a
+    built-in bench or, with ``db``, a stored bench parameter set (an identified model); 422
+    naming the field for anything wrong."""
     if parameters is None:
         parameters = DEFAULT_BENCH
     if isinstance(parameters, str):
-        if parameters not in bench_names():
+        if parameters in bench_names():
+            return load_bench(parameters)
+        stored = stored_bench(db, parameters) if db is not None else None
+        if stored is None:
             raise unprocessable(
-                field, f"no built-in bench {parameters!r} (built-in: {', '.join(bench_names())})"
+                field,
+                f"no built-in bench or stored parameter set {parameters!r}"
+                f" (built-in: {', '.join(bench_names())})",
             )
-        return load_bench(parameters)
+        return stored
     doc = dict(parameters)
     base_name = doc.pop("base", None)
     if base_name is not None or "name" not in doc:

@@ -151,7 +151,7 @@ def create_run(db: Session, body: RunCreate, created_by: str, connected: set[int
     profile = by_ref(db, Profile, body.profile, "profile", field="profile")
     cycle = by_ref(db, Cycle, body.cycle, "cycle", field="cycle")
     bench = pick_bench(db, body.bench, connected)
-    config = bench_config(body.bench_parameters)
+    config = bench_config(body.bench_parameters, db=db)
     check_controller(body.controller)
     return new_run(
         db,
@@ -187,7 +187,9 @@ def start_schedule(
             )
     picked = [(i, g) for i, g in enumerate(schedule.groups) if only is None or i + 1 in only]
     bench = pick_bench(db, bench_ref, connected)
-    configs = [bench_config(g.bench_parameters, f"groups.{i}.bench_parameters") for i, g in picked]
+    configs = [
+        bench_config(g.bench_parameters, f"groups.{i}.bench_parameters", db) for i, g in picked
+    ]
     campaign = Campaign(
         schedule_id=schedule.id,
         schedule_name=schedule.name,

@@ -236,6 +236,7 @@ class CanBackend(BenchBackend):
             "bus_load_warning": load > BUS_LOAD_WARNING,
             "paces": [str(p) for p in self.paces],
             "sides": 2,
+            "resolution": list(self.resolution),
         }
 
     def open(self, setup: RunSetup) -> Readings:

@@ -312,3 +312,60 @@ class Recording(Base):
     created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
 
     profile_version: Mapped[ProfileVersion] = relationship()
+
+
+JOB_KINDS = ("identify", "verify")
+JOB_STATES = ("queued", "running", "completed", "failed")
+
+
+class BenchParameterSet(Base):
+    """A stored bench parameter set (a bench JSON), versioned like profiles: an identified
+    model is saved as one (issue 12). Runs name it in ``bench_parameters``."""
+
+    __tablename__ = "bench_parameter_sets"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    name: Mapped[str] = mapped_column(String(128), unique=True)
+    current_version: Mapped[int] = mapped_column(Integer, default=1)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
+    updated_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
+
+    versions: Mapped[list[BenchParameterVersion]] = relationship(
+        back_populates="parameter_set", order_by="BenchParameterVersion.version"
+    )
+
+
+class BenchParameterVersion(Base):
+    __tablename__ = "bench_parameter_versions"
+    __table_args__ = (UniqueConstraint("set_id", "version", name="uq_bench_parameter_versions"),)
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    set_id: Mapped[int] = mapped_column(ForeignKey("bench_parameter_sets.id", ondelete="CASCADE"))
+    version: Mapped[int] = mapped_column(Integer)
+    data: Mapped[dict[str, Any]] = mapped_column(JSON)
+    """The bench JSON (``controller.data.bench.BenchConfig``), its ``model`` section included."""
+    source: Mapped[str] = mapped_column(Text, default="")
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
+
+    parameter_set: Mapped[BenchParameterSet] = relationship(back_populates="versions")
+
+
+class BenchJob(Base):
+    """An identification or verification on a bench: queued, run, its result stored."""
+
+    __tablename__ = "bench_jobs"
+    __table_args__ = (Index("ix_bench_jobs_bench_kind", "bench_id", "kind"),)
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    bench_id: Mapped[int] = mapped_column(ForeignKey("benches.id", ondelete="CASCADE"))
+    kind: Mapped[str] = mapped_column(String(16))
+    state: Mapped[str] = mapped_column(String(16), default="queued")
+    request: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
+    """What was asked: bench parameters, profile, controller, daily."""
+    result: Mapped[dict[str, Any] | None] = mapped_column(JSON)
+    passed: Mapped[bool | None] = mapped_column(Boolean)
+    detail: Mapped[str] = mapped_column(Text, default="")
+    created_by: Mapped[str] = mapped_column(String(128), default="")
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
+    started_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
+    ended_at: Mapped[datetime | None] = mapped_column(UTCDateTime)

@@ -89,8 +89,9 @@ def health() -> dict[str, str]:
 
 
 @router.get("/api/meta")
-def meta(_: Viewer) -> dict[str, Any]:
-    """What forms offer: built-in bench parameter sets (their JSON), controller laws,
+def meta(_: Viewer, db: DbDep) -> dict[str, Any]:
+    """What forms offer: bench parameter sets (their JSON; the built-ins, then the stored
+    ones such as identified models), controller laws,
     acceptance-criteria metrics and operators, paces, roles, the server's version; and the
     run vocabulary the console shows: run states (those of an active run too), phases, end
     reasons and the run-state codes of run files and series (``controller.vocabulary``)."""
@@ -98,10 +99,17 @@ def meta(_: Viewer) -> dict[str, Any]:
     from controller.control.records import LAWS
     from controller.data.builtin import bench_names, load_bench
     from server.criteria import KNOWN_METRICS
+    from server.db.models import BenchParameterSet
+    from server.resolve import stored_bench
 
+    sets = {n: load_bench(n).model_dump(mode="json") for n in bench_names()}
+    for row in db.scalars(select(BenchParameterSet).order_by(BenchParameterSet.id)):
+        stored = stored_bench(db, row.name)
+        if stored is not None:
+            sets[row.name] = stored.model_dump(mode="json")
     return {
         "software_version": __version__,
-        "bench_parameters": {n: load_bench(n).model_dump(mode="json") for n in bench_names()},
+        "bench_parameters": sets,
         "default_bench_parameters": "combined",
         "controllers": list(LAWS),
         "metrics": list(KNOWN_METRICS),

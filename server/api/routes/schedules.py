@@ -112,7 +112,7 @@ def _groups(db: DbDep, body: ScheduleIn) -> list[ScheduleGroup]:
     for i, g in enumerate(body.groups):
         profile = by_ref(db, Profile, g.profile, "profile", field=f"groups.{i}.profile")
         cycle = by_ref(db, Cycle, g.cycle, "cycle", field=f"groups.{i}.cycle")
-        bench_config(g.bench_parameters, f"groups.{i}.bench_parameters")
+        bench_config(g.bench_parameters, f"groups.{i}.bench_parameters", db)
         check_controller(g.controller, f"groups.{i}.controller")
         out.append(
             ScheduleGroup(

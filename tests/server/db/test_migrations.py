@@ -17,7 +17,7 @@ def test_migrated_schema_matches_the_models(settings: Settings) -> None:
     try:
         assert current_revision(engine) is None
         upgrade(engine)
-        assert current_revision(engine) == "0001"
+        assert current_revision(engine) == "0002"
         upgrade(engine)  # idempotent: a second start migrates nothing
         with engine.connect() as conn:
             diff = compare_metadata(
@@ -26,6 +26,37 @@ def test_migrated_schema_matches_the_models(settings: Settings) -> None:
         assert diff == []
         tables = set(inspect(engine).get_table_names())
         assert {"runs", "run_chunks", "profiles", "profile_versions", "users", "tokens"} <= tables
+        assert {"bench_parameter_sets", "bench_parameter_versions", "bench_jobs"} <= tables
+    finally:
+        engine.dispose()
+
+
+def test_a_database_at_0001_upgrades_to_0002_keeping_its_data(settings: Settings) -> None:
+    """A database from before issue 12 (revision 0001, with a profile in it) gains the bench
+    parameter sets and jobs on the next start, its rows kept."""
+    from alembic import command
+
+    from server.db.migrate import alembic_config
+
+    settings.data_dir.mkdir(parents=True)
+    engine = make_engine(settings.sqlalchemy_url)
+    try:
+        cfg = alembic_config(engine.url.render_as_string(hide_password=False))
+        with engine.begin() as conn:
+            cfg.attributes["connection"] = conn
+            command.upgrade(cfg, "0001")
+        with engine.begin() as conn:
+            conn.exec_driver_sql(
+                "INSERT INTO profiles (name, current_version, builtin, created_at, updated_at)"
+                " VALUES ('old', 1, false, CURRENT_TIMESTAMP, CURRENT_TIMESTAMP)"
+            )
+        assert current_revision(engine) == "0001"
+        upgrade(engine)
+        assert current_revision(engine) == "0002"
+        with engine.connect() as conn:
+            names = [r[0] for r in conn.exec_driver_sql("SELECT name FROM profiles")]
+        assert names == ["old"]
+        assert "bench_jobs" in set(inspect(engine).get_table_names())
     finally:
         engine.dispose()
 

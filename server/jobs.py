@@ -1,0 +1,195 @@
+"""Identification and verification jobs on a bench (issue 12): queued, run one at a time in a
+thread of their own, their results stored (``BenchJob``); an identification's model saved as
+a new version of a stored bench parameter set.
+
+The jobs run on the simulated bench at pace fast (``controller.sim.experiments``,
+``controller.sim.verification``), with the bench parameters the job names as its plant: a
+local simulated bench is a simulation of exactly that. Identification on real hardware
+needs the worker to run the open-loop experiments, which is not built yet
+(docs/physics.md §17.1): a job for a bench that reported itself not simulated fails and
+says so.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+import traceback
+from datetime import timedelta
+from typing import Any
+
+import numpy as np
+from sqlalchemy import select
+from sqlalchemy.orm import Session, sessionmaker
+
+from controller import __version__
+from controller.data.builtin import load_profile
+from controller.data.profile import VehicleProfile
+from controller.jsonsafe import json_safe
+from controller.sim.experiments import BenchIdentification, identify_bench
+from controller.sim.verification import verify_bench
+from server.db.base import transaction
+from server.db.models import (
+    Bench,
+    BenchJob,
+    BenchParameterSet,
+    BenchParameterVersion,
+    Profile,
+    ProfileVersion,
+    utcnow,
+)
+from server.resolve import bench_config
+
+log = logging.getLogger("ddtv.jobs")
+
+DAILY_DUE = timedelta(days=1)
+"""A daily check is due a day after the last one passed (40 CFR 1066.275)."""
+FULL_DUE = timedelta(days=30)
+"""A full verification is due 30 days after the last one passed (a lab's schedule; the rule
+ties 1066.250-270 to calibration intervals, our default)."""
+JOB_COMMIT_WAIT_S = 10.0
+"""How long a job waits for the request that queued it to commit (s)."""
+PLOT_POINTS = 600
+"""Points per curve of an experiment's measured-against-fitted plot."""
+
+
+def identified_set_name(bench: Bench) -> str:
+    return f"{bench.name}-identified"
+
+
+def _thin(values: np.ndarray[Any, Any], points: int = PLOT_POINTS) -> list[float]:
+    step = max(1, values.shape[0] // points)
+    return [float(v) for v in values[::step]]
+
+
+def identification_result(ident: BenchIdentification) -> dict[str, Any]:
+    """The stored result: ``ddtv bench identify --json``'s document, plus per experiment and
+    side the measured and the fitted speed (thinned) for the plots."""
+    doc = ident.as_dict()
+    plots = []
+    for i, rec in enumerate(ident.records):
+        h = rec.sample_time_s
+        t = np.arange(rec.command_nm.shape[0]) * h
+        entry: dict[str, Any] = {"name": rec.name, "t_s": _thin(t)}
+        for j, side in enumerate(("left", "right")):
+            fitted = ident.side(j).shaft.simulated_rad_s[i]
+            entry[side] = {
+                "measured_rad_s": _thin(rec.speed_rad_s[:, j]),
+                "fitted_rad_s": _thin(fitted),
+            }
+        plots.append(entry)
+    doc["plots"] = plots
+    return doc
+
+
+def _profile(db: Session, ref: str) -> VehicleProfile:
+    row = db.scalars(select(Profile).where(Profile.name == ref)).first()
+    if row is None:
+        return load_profile(ref)
+    version = db.scalars(
+        select(ProfileVersion).where(
+            ProfileVersion.profile_id == row.id, ProfileVersion.version == row.current_version
+        )
+    ).one()
+    return VehicleProfile.model_validate(version.data)
+
+
+def _save_model(db: Session, bench: Bench, data: dict[str, Any], source: str) -> dict[str, Any]:
+    name = identified_set_name(bench)
+    row = db.scalars(select(BenchParameterSet).where(BenchParameterSet.name == name)).first()
+    if row is None:
+        row = BenchParameterSet(name=name, current_version=0)
+        db.add(row)
+        db.flush()
+    row.current_version += 1
+    row.updated_at = utcnow()
+    data = {**data, "name": name}
+    db.add(
+        BenchParameterVersion(set_id=row.id, version=row.current_version, data=data, source=source)
+    )
+    return {"name": name, "version": row.current_version}
+
+
+def run_job(sessions: sessionmaker[Session], job_id: int) -> None:
+    """Run the queued job ``job_id`` and store what came of it (never raises)."""
+    deadline = time.monotonic() + JOB_COMMIT_WAIT_S
+    while True:  # the request that queued the job commits it as it answers
+        with transaction(sessions) as db:
+            job = db.get(BenchJob, job_id)
+            if job is not None:
+                if job.state != "queued":
+                    return
+                job.state, job.started_at = "running", utcnow()
+                request, kind, bench_id = dict(job.request), job.kind, job.bench_id
+                break
+        if time.monotonic() > deadline:
+            log.warning("job %s was never committed", job_id)
+            return
+        time.sleep(0.05)
+    try:
+        with transaction(sessions) as db:
+            bench_row = db.get(Bench, bench_id)
+            assert bench_row is not None
+            caps = bench_row.capabilities
+            if caps and not caps.get("simulated"):
+                raise RuntimeError(
+                    "identification and verification run on a simulated bench only for now"
+                )
+            config = bench_config(request.get("bench_parameters"), db=db)
+            resolution = _resolution(caps)
+            profile = _profile(db, request["profile"]) if kind == "verify" else None
+        if kind == "identify":
+            ident = identify_bench(config, resolution)
+            result = identification_result(ident)
+            stamp = utcnow().strftime("%Y-%m-%dT%H:%M:%SZ")
+            with transaction(sessions) as db:
+                bench_row = db.get(Bench, bench_id)
+                assert bench_row is not None
+                source = (
+                    f"identified {stamp} by ddtv {__version__} (job {job_id}, bench"
+                    f" {bench_row.name}, plant {config.name})"
+                )
+                data = config.model_dump(mode="json")
+                data["model"] = ident.model_section(source)
+                result["saved_as"] = _save_model(db, bench_row, data, source)
+                _finish(db, job_id, "completed", json_safe(result), None, "")
+        else:
+            assert profile is not None
+            doc = verify_bench(
+                profile,
+                config,
+                str(request.get("controller", "speed-tracking")),
+                resolution,
+                daily_only=bool(request.get("daily")),
+            )
+            doc["bench_parameters"] = config.name
+            doc["model_source"] = config.controller_model().source
+            with transaction(sessions) as db:
+                _finish(db, job_id, "completed", json_safe(doc), bool(doc["passed"]), "")
+    except Exception as err:  # a job ends failed and says why, whatever went wrong
+        log.warning("job %s failed: %s", job_id, err)
+        log.debug("%s", traceback.format_exc())
+        with transaction(sessions) as db:
+            _finish(db, job_id, "failed", None, None, f"{type(err).__name__}: {err}")
+
+
+def _resolution(capabilities: dict[str, Any]) -> tuple[float, float, float, float]:
+    """The CAN signals' steps the bench reported (exact values when it reported none)."""
+    steps = capabilities.get("resolution")
+    if isinstance(steps, list) and len(steps) == 4:
+        return (float(steps[0]), float(steps[1]), float(steps[2]), float(steps[3]))
+    return (0.0, 0.0, 0.0, 0.0)
+
+
+def _finish(
+    db: Session,
+    job_id: int,
+    state: str,
+    result: dict[str, Any] | None,
+    passed: bool | None,
+    detail: str,
+) -> None:
+    job = db.get(BenchJob, job_id)
+    assert job is not None
+    job.state, job.result, job.passed, job.detail = state, result, passed, detail
+    job.ended_at = utcnow()

@@ -1,0 +1,96 @@
+"""Identification and verification as jobs on a bench (issue 12): queued through the API,
+run, stored; the identified model saved as a versioned bench parameter set a run can use."""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import pytest
+
+from tests.server.conftest import Api
+from tests.server.test_api import register_bench
+
+
+def wait_job(api: Api, job_id: int, timeout_s: float = 120.0) -> dict[str, Any]:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        job: dict[str, Any] = api.get(f"/api/jobs/{job_id}").json()
+        if job["state"] in ("completed", "failed"):
+            return job
+        time.sleep(0.2)
+    raise AssertionError(f"job {job_id} did not end within {timeout_s} s")
+
+
+def test_identify_then_verify_a_bench_through_the_api(api: Api) -> None:
+    register_bench(api, "sim-a")
+    r = api.post("/api/benches/sim-a/identify", json={"bench_parameters": "combined"})
+    assert r.status_code == 201, r.text
+    job = wait_job(api, r.json()["job_id"])
+    assert job["state"] == "completed", job["detail"]
+    left = job["result"]["identified"]["left"]
+    assert left["inertia_kg_m2"]["value"] == pytest.approx(541.65 * 1.05, rel=0.01)
+    assert left["command_delay_samples"]["value"] == 2
+    saved = job["result"]["saved_as"]
+    assert saved == {"name": "sim-a-identified", "version": 1}
+    plot = job["result"]["plots"][0]
+    assert plot["name"] == "torque steps"
+    assert (
+        len(plot["t_s"]) == len(plot["left"]["measured_rad_s"]) == len(plot["left"]["fitted_rad_s"])
+    )
+
+    sets = api.get("/api/bench-parameters").json()
+    assert [(s["name"], s["current_version"]) for s in sets] == [("sim-a-identified", 1)]
+    model = sets[0]["versions"][0]["data"]["model"]
+    assert model["source"].startswith("identified ")
+    assert "sim-a-identified" in api.get("/api/meta").json()["bench_parameters"]
+
+    # verified with and without the identified model: the unknown friction fails the
+    # parasitic-loss check, the identified model passes every check
+    plain = api.post("/api/benches/sim-a/verify", json={"profile": "30t"})
+    modelled = api.post(
+        "/api/benches/sim-a/verify", json={"profile": "30t", "bench_parameters": "sim-a-identified"}
+    )
+    assert plain.status_code == modelled.status_code == 201
+    plain_job = wait_job(api, plain.json()["job_id"])
+    modelled_job = wait_job(api, modelled.json()["job_id"])
+    assert plain_job["passed"] is False
+    failed = [c["name"] for c in plain_job["result"]["checks"] if not c["passed"]]
+    assert failed == ["parasitic loss"]
+    assert modelled_job["passed"] is True, modelled_job["result"]["checks"]
+
+    history = api.get("/api/benches/sim-a/verifications").json()
+    assert [v["id"] for v in history["verifications"]] == [
+        modelled.json()["job_id"],
+        plain.json()["job_id"],
+    ]
+    assert history["daily_due_at"] is not None and history["full_due_at"] is not None
+    assert history["identifications"][0]["id"] == job["id"]
+
+    # a run can use the identified set, and records it
+    run = api.post(
+        "/api/runs",
+        json={
+            "profile": "30t",
+            "cycle": "straight",
+            "bench": "sim-a",
+            "bench_parameters": "sim-a-identified",
+        },
+    )
+    assert run.status_code == 201, run.text
+    assert run.json()["reproduction"]["bench_parameters"]["name"] == "sim-a-identified"
+
+
+def test_bad_job_requests_are_refused_naming_the_field(api: Api) -> None:
+    register_bench(api, "sim-b")
+    for url, body, field in (
+        ("/api/benches/sim-b/verify", {"profile": "nope"}, "profile"),
+        ("/api/benches/sim-b/verify", {"profile": "20t", "controller": "x"}, "controller"),
+        ("/api/benches/sim-b/identify", {"bench_parameters": "nope"}, "bench_parameters"),
+    ):
+        r = api.post(url, json=body)
+        assert r.status_code == 422, (url, body)
+        assert r.json()["detail"][0]["loc"][-1] == field
+    assert api.post("/api/benches/nope/identify", json={}).status_code == 404
+    assert api.post("/api/benches/sim-b/identify", role="viewer", json={}).status_code == 403
+    assert api.get("/api/benches/sim-b/verifications").json()["verifications"] == []
