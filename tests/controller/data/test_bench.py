@@ -143,7 +143,7 @@ def test_only_the_name_is_required(tmp_path: Path) -> None:
         ({"sample_rate_hz": 50000}, "sample_rate_hz", "less than or equal to 20000"),
         ({"substeps": 0}, "substeps", "greater than or equal to 1"),
         ({"seed": -1}, "seed", "greater than or equal to 0"),
-        ({"delays": {"command_samples": 51}}, "delays.command_samples", "less than or equal"),
+        ({"delays": {"command_samples": 501}}, "delays.command_samples", "less than or equal"),
         ({"delays": {"measurement_samples": -1}}, "delays.measurement_samples", "greater than"),
         ({"gains": {"kp_nm_s_rad": -1}}, "gains.kp_nm_s_rad", "greater than or equal to 0"),
         ({"gains": {"bandwidth_rad_s": 0}}, "gains.bandwidth_rad_s", "greater than 0"),
