@@ -153,20 +153,12 @@ def _imd_side(
 
 
 @jit
-def _imd_turning(
-    s: Record,
-    p: Record,
-    omega_l_rad_s: float,
-    omega_r_rad_s: float,
-    slope_rad: float,
-    dt_s: float,
+def _side_loads(
+    p: Record, omega_l_rad_s: float, omega_r_rad_s: float, slope_rad: float
 ) -> tuple[float, float]:
-    """IMD (eq. 16) per side in a turn, with the cross-coupling of the 2 x 2 inertia:
-    T_D*,j = (J alpha)_j - J_t alpha_j - B omega_j + T_L,j(omega_l, omega_r) with the
-    measured speeds and their backward differences (docs/physics.md §16.8)."""
-    accel_l = (omega_l_rad_s - s.prev_omega_rad_s[0]) / dt_s
-    accel_r = (omega_r_rad_s - s.prev_omega_rad_s[1]) / dt_s
-    load_l, load_r = side_load_torques_nm(
+    """The emulated vehicle's side loads (T_L,l, T_L,r) in N m at these sprocket speeds
+    (docs/physics.md §16.2), with the profile's steering as ``p`` has it."""
+    return side_load_torques_nm(
         omega_l_rad_s,
         omega_r_rad_s,
         slope_rad,
@@ -182,6 +174,23 @@ def _imd_turning(
         p.lateral_resistance_max,
         p.high_speed != 0,
     )
+
+
+@jit
+def _imd_turning(
+    s: Record,
+    p: Record,
+    omega_l_rad_s: float,
+    omega_r_rad_s: float,
+    slope_rad: float,
+    dt_s: float,
+) -> tuple[float, float]:
+    """IMD (eq. 16) per side in a turn, with the cross-coupling of the 2 x 2 inertia:
+    T_D*,j = (J alpha)_j - J_t alpha_j - B omega_j + T_L,j(omega_l, omega_r) with the
+    measured speeds and their backward differences (docs/physics.md §16.8)."""
+    accel_l = (omega_l_rad_s - s.prev_omega_rad_s[0]) / dt_s
+    accel_r = (omega_r_rad_s - s.prev_omega_rad_s[1]) / dt_s
+    load_l, load_r = _side_loads(p, omega_l_rad_s, omega_r_rad_s, slope_rad)
     own, cross, j_t, b = p.j_own_kg_m2, p.j_cross_kg_m2, p.j_bench_kg_m2, p.damping_nm_s_rad
     c = p.coulomb_nm
     un_l = (own - j_t[0]) * accel_l + cross * accel_r - b[0] * omega_l_rad_s + load_l
@@ -252,22 +261,7 @@ def _coupled_reference(
 ) -> tuple[float, float]:
     """The two sides' reference accelerations (rad/s^2) in a turn: J [alpha_l, alpha_r] =
     [T_l - T_L,l, T_r - T_L,r] with the 2 x 2 inertia (docs/physics.md §16.1-§16.2)."""
-    load_l, load_r = side_load_torques_nm(
-        s.omega_ref_side_rad_s[0],
-        s.omega_ref_side_rad_s[1],
-        slope_rad,
-        p.mass_kg,
-        p.radius_m,
-        p.rolling_resistance,
-        p.drag_area_m2,
-        p.air_density_kg_m3,
-        p.gravity_m_s2,
-        p.sign_speed_m_s,
-        p.tread_m,
-        p.contact_length_m,
-        p.lateral_resistance_max,
-        p.high_speed != 0,
-    )
+    load_l, load_r = _side_loads(p, s.omega_ref_side_rad_s[0], s.omega_ref_side_rad_s[1], slope_rad)
     s.road_load_nm = load_l + load_r
     net_l, net_r = torque_l_nm - load_l, torque_r_nm - load_r
     own, cross = p.j_own_kg_m2, p.j_cross_kg_m2

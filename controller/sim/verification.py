@@ -106,11 +106,12 @@ class Verifier:
             raise _UnstableError(f"the run went {run.status}")
         return rows
 
-    def _side_road_load_nm(self, omega_rad_s: FloatArray) -> FloatArray:
+    def _flat_road_force_n(self, speed_m_s: Any) -> Any:
+        """F_R (N) of the profile on the flat at ``speed_m_s`` (a number or an array)."""
         p = self.profile
-        force = road_load_force_n(
-            self.r * omega_rad_s,
-            np.zeros_like(omega_rad_s),
+        return road_load_force_n(
+            speed_m_s,
+            0.0,
             p.mass_kg,
             p.rolling_resistance,
             p.drag_area_m2,
@@ -118,7 +119,9 @@ class Verifier:
             GRAVITY_M_S2,
             SIGN_SPEED_M_S,
         )
-        return np.asarray(force * self.r / 2.0)
+
+    def _side_road_load_nm(self, omega_rad_s: FloatArray) -> FloatArray:
+        return np.asarray(self._flat_road_force_n(self.r * omega_rad_s) * self.r / 2.0)
 
     # --- checks ------------------------------------------------------------------------
 
@@ -290,20 +293,9 @@ class Verifier:
 
     def _analytic_s(self, hi_kmh: float, lo_kmh: float, m_e: float) -> float:
         """The profile's coastdown time from hi to lo: int m_e dv / F_R(v) (flat road)."""
-        p = self.profile
 
         def inverse_force(v: float) -> float:
-            f = road_load_force_n(
-                v,
-                0.0,
-                p.mass_kg,
-                p.rolling_resistance,
-                p.drag_area_m2,
-                p.air_density_kg_m3,
-                GRAVITY_M_S2,
-                SIGN_SPEED_M_S,
-            )
-            return m_e / float(f)
+            return m_e / float(self._flat_road_force_n(v))
 
         value, _ = quad(inverse_force, lo_kmh / 3.6, hi_kmh / 3.6, limit=200)
         return float(value)
