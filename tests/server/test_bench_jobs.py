@@ -3,9 +3,12 @@ run, stored; the identified model saved as a versioned bench parameter set a run
 
 from __future__ import annotations
 
+import io
+import re
 import time
 from typing import Any
 
+import pypdf
 import pytest
 
 from tests.server.conftest import Api
@@ -94,3 +97,54 @@ def test_bad_job_requests_are_refused_naming_the_field(api: Api) -> None:
     assert api.post("/api/benches/nope/identify", json={}).status_code == 404
     assert api.post("/api/benches/sim-b/identify", role="viewer", json={}).status_code == 403
     assert api.get("/api/benches/sim-b/verifications").json()["verifications"] == []
+
+
+def pdf_text(data: bytes) -> str:
+    """The certificate's text, whitespace-insensitive (table cells wrap)."""
+    reader = pypdf.PdfReader(io.BytesIO(data))
+    return re.sub(r"\s+", " ", "\n".join(page.extract_text() for page in reader.pages))
+
+
+def test_a_completed_verification_has_a_pdf_certificate(api: Api) -> None:
+    register_bench(api, "sim-cert")
+    assert api.get("/api/jobs/999999/certificate.pdf").status_code == 404
+    r = api.post("/api/benches/sim-cert/verify", json={"profile": "30t"})
+    assert r.status_code == 201, r.text
+    job_id = r.json()["job_id"]
+    early = api.get(f"/api/jobs/{job_id}/certificate.pdf")  # queued or running: not yet
+    job = wait_job(api, job_id)
+    assert early.status_code in (200, 409)
+    if early.status_code == 409:
+        assert "completed verification" in early.json()["detail"]
+    assert job["state"] == "completed", job["detail"]
+
+    pdf = api.get(f"/api/jobs/{job_id}/certificate.pdf", role="viewer")
+    assert pdf.status_code == 200, pdf.text
+    assert pdf.headers["content-type"] == "application/pdf"
+    text = pdf_text(pdf.content)
+    assert "sim-cert" in text
+    assert "Bench verification certificate: sim-cert" in text
+    assert "combined" in text  # the bench parameter set
+    assert job["result"]["model_source"] in text
+    assert "30t" in text and "speed-tracking" in text
+    from controller import __version__
+
+    assert f"DDTV Bench {__version__}" in text
+    checks = job["result"]["checks"]
+    assert len(checks) == 7
+    for check in checks:
+        # the name, its measured value and its verdict, in that order in its table row
+        verdict = "PASS" if check["passed"] else "FAIL"
+        row = re.escape(check["name"]) + r" .{0,80}?" + verdict
+        assert re.search(row, text), (check["name"], verdict)
+    # combined's controller does not know the bench's friction: parasitic loss fails
+    assert re.search(r"parasitic loss [^|]{0,40}? FAIL", text)
+    assert re.search(r"speed accuracy [^|]{0,40}? PASS", text)
+    assert text.count("FAIL") >= 2  # the check's row and the overall verdict
+
+    ident = api.post("/api/benches/sim-cert/identify", json={})
+    assert ident.status_code == 201
+    refused = api.get(f"/api/jobs/{ident.json()['job_id']}/certificate.pdf")
+    assert refused.status_code == 409
+    assert "identify job" in refused.json()["detail"]
+    wait_job(api, ident.json()["job_id"])  # not left running past the test

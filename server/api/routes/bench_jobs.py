@@ -5,7 +5,8 @@
 the job's id; ``GET /api/jobs/{id}`` is the job (its result once done),
 ``GET /api/benches/{ref}/verifications`` the bench's verification history with when the
 next daily check and full verification are due, ``GET /api/bench-parameters`` the stored
-parameter sets (an identification's model among them) with their versions.
+parameter sets (an identification's model among them) with their versions,
+``GET /api/jobs/{id}/certificate.pdf`` a completed verification's certificate.
 """
 
 from __future__ import annotations
@@ -14,14 +15,16 @@ from datetime import datetime
 from typing import Annotated, Any
 
 from fastapi import APIRouter
+from fastapi.responses import FileResponse
 from pydantic import BaseModel, ConfigDict, Field
 from sqlalchemy import select
 
 from controller.control.records import LAWS
 from server.api.deps import CtxDep, DbDep, Operator, Viewer
+from server.api.routes.reports import written_file
 from server.db.models import Bench, BenchJob, BenchParameterSet, BenchParameterVersion
 from server.db.runstore import iso
-from server.errors import not_found, unprocessable
+from server.errors import conflict, not_found, unprocessable
 from server.jobs import DAILY_DUE, FULL_DUE
 from server.resolve import bench_config, by_ref
 
@@ -104,6 +107,49 @@ def read_job(job_id: int, _: Viewer, db: DbDep) -> dict[str, Any]:
     if job is None:
         raise not_found("job", str(job_id))
     return job_public(job)
+
+
+@router.get("/jobs/{job_id}/certificate.pdf")
+def certificate_pdf(job_id: int, _: Viewer, ctx: CtxDep, db: DbDep) -> FileResponse:
+    """The certificate of a completed verification (PDF): its checks against their
+    tolerances, the verdict, and the bench and software it was made with; 409 for any other
+    job."""
+    from controller import __version__
+    from server.reports.pdf_certificate import Certificate, write_certificate_pdf
+
+    job = db.get(BenchJob, job_id)
+    if job is None:
+        raise not_found("job", str(job_id))
+    if job.kind != "verify" or job.state != "completed" or not job.result:
+        raise conflict(
+            f"job {job_id} is {'an' if job.kind == 'identify' else 'a'} {job.kind} job"
+            f" ({job.state}): only a completed verification has a certificate"
+        )
+    bench = db.get(Bench, job.bench_id)
+    assert bench is not None
+    result, request = job.result, job.request
+    cert = Certificate(
+        job_id=job.id,
+        bench=bench.name,
+        passed=job.passed,
+        checks=list(result.get("checks") or []),
+        bench_parameters=str(result.get("bench_parameters") or ""),
+        model_source=str(result.get("model_source") or ""),
+        software_version=__version__,
+        profile=str(request.get("profile") or ""),
+        controller=str(request.get("controller") or "speed-tracking"),
+        daily=bool(request.get("daily")),
+        created_by=job.created_by,
+        created_at=iso(job.created_at),
+        started_at=iso(job.started_at),
+        ended_at=iso(job.ended_at),
+    )
+    return written_file(
+        ctx,
+        f"verification-{bench.name}-{job.id}.pdf",
+        "application/pdf",
+        lambda p: write_certificate_pdf(cert, p),
+    )
 
 
 def _due(last: datetime | None, interval: Any) -> str | None:
