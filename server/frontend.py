@@ -19,6 +19,7 @@ PAGES = (
     "cycles",
     "schedules",
     "benches",
+    "benches/{bench_name}",
     "compare",
     "validation",
     "signin-form",

@@ -17,6 +17,7 @@ route(/^\/profiles\/?$/, page("profiles"), "Vehicle profiles");
 route(/^\/cycles\/?$/, page("cycles"), "Driving cycles");
 route(/^\/schedules\/?$/, page("schedules"), "Schedules");
 route(/^\/benches\/?$/, page("benches"), "Benches");
+route(/^\/benches\/([^/]+)\/?$/, page("benches"), "Bench");
 route(/^\/compare\/?$/, page("compare"), "Compare runs");
 route(/^\/validation\/?$/, page("validation"), "Model validation");
 route(/^\/signin-form\/?$/, page("signin"), "Sign in");
