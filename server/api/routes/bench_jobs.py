@@ -20,7 +20,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from sqlalchemy import select
 
 from controller.control.records import LAWS
-from server.api.deps import CtxDep, DbDep, Operator, Viewer
+from server.api.deps import CtxDep, DbDep, Operator, RowId, Viewer
 from server.api.routes.reports import written_file
 from server.db.models import Bench, BenchJob, BenchParameterSet, BenchParameterVersion
 from server.db.runstore import iso
@@ -102,7 +102,7 @@ def verify(ref: str, body: VerifyIn, user: Operator, ctx: CtxDep, db: DbDep) -> 
 
 
 @router.get("/jobs/{job_id}")
-def read_job(job_id: int, _: Viewer, db: DbDep) -> dict[str, Any]:
+def read_job(job_id: RowId, _: Viewer, db: DbDep) -> dict[str, Any]:
     job = db.get(BenchJob, job_id)
     if job is None:
         raise not_found("job", str(job_id))
@@ -110,7 +110,7 @@ def read_job(job_id: int, _: Viewer, db: DbDep) -> dict[str, Any]:
 
 
 @router.get("/jobs/{job_id}/certificate.pdf")
-def certificate_pdf(job_id: int, _: Viewer, ctx: CtxDep, db: DbDep) -> FileResponse:
+def certificate_pdf(job_id: RowId, _: Viewer, ctx: CtxDep, db: DbDep) -> FileResponse:
     """The certificate of a completed verification (PDF): its checks against their
     tolerances, the verdict, and the bench and software it was made with; 409 for any other
     job."""
