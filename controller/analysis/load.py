@@ -29,7 +29,7 @@ import numpy.typing as npt
 from controller.data.profile import VehicleProfile
 from controller.physics.constants import GRAVITY_M_S2, SIGN_SPEED_M_S
 from controller.physics.eri import eri_breakdown
-from controller.physics.road_load import road_load_torque_nm
+from controller.physics.road_load import road_load_torque_nm, road_terms
 from controller.physics.steering import side_inertia_of, side_load_torques_many_nm
 
 FloatArray = npt.NDArray[np.float64]
@@ -61,6 +61,8 @@ class LoadModel:
     gravity_m_s2: float = GRAVITY_M_S2
     sign_speed_m_s: float = SIGN_SPEED_M_S
     turning: TurningLoad | None = None
+    linear_n_s_m: float = 0.0
+    """A coastdown's B (N s/m; docs/physics.md §2.5), 0 for the physical parameters."""
     """The skid-steering side loads and 2 x 2 inertia of a turning run; None straight."""
 
     @classmethod
@@ -82,12 +84,14 @@ class LoadModel:
                 j_cross_kg_m2=j.cross_kg_m2,
                 high_speed=st.high_speed_correction,
             )
+        road = road_terms(profile)
         return cls(
             mass_kg=profile.mass_kg,
             radius_m=profile.drive_wheel_radius_m,
-            rolling_resistance=profile.rolling_resistance,
-            drag_area_m2=profile.drag_area_m2,
-            air_density_kg_m3=profile.air_density_kg_m3,
+            rolling_resistance=road.rolling_resistance,
+            drag_area_m2=road.drag_area_m2,
+            air_density_kg_m3=road.air_density_kg_m3,
+            linear_n_s_m=road.linear_n_s_m,
             j_total_kg_m2=eri_breakdown(profile, paper_literal=paper_literal).total,
             turning=turning,
         )
@@ -118,6 +122,7 @@ class LoadModel:
                 t.contact_length_m,
                 t.lateral_resistance_max,
                 t.high_speed,
+                self.linear_n_s_m,
             )
         )
 
@@ -146,6 +151,7 @@ class LoadModel:
             self.air_density_kg_m3,
             self.gravity_m_s2,
             self.sign_speed_m_s,
+            self.linear_n_s_m,
         )
 
     def reference_load_nm(

@@ -32,6 +32,7 @@ from controller.data.cycle import Cycle
 from controller.data.profile import VehicleProfile
 from controller.data.rundata import COL
 from controller.physics.eri import eri_breakdown
+from controller.physics.road_load import road_terms
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -128,11 +129,14 @@ class RunAnalyser:
         self._lowpass = ZeroPhaseLowpass(fs, cut, width=len(self._load_columns))
         self._sides = [TrackingAccumulator(R, bench.sample_time_s) for _ in range(2)]
         self._windows = WindowAccumulator(
-            self.settings.windows, profile.mass_kg, R, profile.rolling_resistance
+            self.settings.windows, profile.mass_kg, R, road_terms(profile).rolling_resistance
         )
         self._side_windows = [
             WindowAccumulator(
-                self.settings.windows, profile.mass_kg / 2, R, profile.rolling_resistance
+                self.settings.windows,
+                profile.mass_kg / 2,
+                R,
+                road_terms(profile).rolling_resistance,
             )
             for _ in "lr"
         ]

@@ -37,6 +37,7 @@ CONTROLLER_PARAMS_DTYPE = np.dtype(
         ("air_density_kg_m3", np.float64),
         ("gravity_m_s2", np.float64),
         ("sign_speed_m_s", np.float64),
+        ("road_linear_n_s_m", np.float64),  # a coastdown's B (N s/m); 0 for eq. (2)
         # the bench as the controller knows it, per side (eqs. 21-22; the bench JSON's
         # ``model``, docs/physics.md §17): inertia, total viscous damping, Coulomb friction,
         # and how far ahead the drive torque is predicted (command delay + dynamometer lag,

@@ -19,6 +19,7 @@ from controller.data.profile import VehicleProfile
 from controller.physics.constants import GRAVITY_M_S2, SIGN_SPEED_M_S
 from controller.physics.eri import eri_breakdown
 from controller.physics.plant import COULOMB_SPEED_RAD_S
+from controller.physics.road_load import road_terms
 from controller.physics.steering import side_inertia_of
 
 
@@ -54,9 +55,11 @@ def controller_params(
     p["delta"] = delta
     p["mass_kg"] = profile.mass_kg
     p["radius_m"] = profile.drive_wheel_radius_m
-    p["rolling_resistance"] = profile.rolling_resistance
-    p["drag_area_m2"] = profile.drag_area_m2
-    p["air_density_kg_m3"] = profile.air_density_kg_m3
+    road = road_terms(profile)
+    p["rolling_resistance"] = road.rolling_resistance
+    p["drag_area_m2"] = road.drag_area_m2
+    p["air_density_kg_m3"] = road.air_density_kg_m3
+    p["road_linear_n_s_m"] = road.linear_n_s_m
     p["gravity_m_s2"] = GRAVITY_M_S2
     p["sign_speed_m_s"] = SIGN_SPEED_M_S
     model = bench.controller_model()

@@ -71,6 +71,7 @@ def vehicle_road_load_nm(p: Record, omega_rad_s: float, slope_rad: float) -> flo
         p.air_density_kg_m3,
         p.gravity_m_s2,
         p.sign_speed_m_s,
+        p.road_linear_n_s_m,
     )
 
 
@@ -173,6 +174,7 @@ def _side_loads(
         p.contact_length_m,
         p.lateral_resistance_max,
         p.high_speed != 0,
+        p.road_linear_n_s_m,
     )
 
 

@@ -76,6 +76,18 @@ class Steering(_Strict):
     """Wong's high-speed factor on the turning moment (docs/physics.md §16.2): off by default."""
 
 
+class RoadLoad(_Strict):
+    """The road load as coastdown coefficients (issue 12; docs/physics.md §2.5):
+    F = A sgn(v) cos(theta) + B v + C v |v| + m g sin(theta), the signs of eq. (2)."""
+
+    a_n: NonNegative
+    """A (N): the constant part (rolling resistance on the flat)."""
+    b_n_s_m: NonNegative
+    """B (N s/m): the part proportional to speed."""
+    c_n_s2_m2: NonNegative
+    """C (N s^2/m^2): the part proportional to the speed squared (aerodynamic)."""
+
+
 class VehicleProfile(_Strict):
     """Parameters of the emulated vehicle (Table 1). Units in the field names."""
 
@@ -92,6 +104,9 @@ class VehicleProfile(_Strict):
     track: TrackMasses
     roadwheels: RoadWheels
     steering: Steering | None = None
+    road_load: RoadLoad | None = None
+    """Coastdown coefficients used instead of ``rolling_resistance`` and the drag fields for
+    the road load (those stay validated, and unused for it)."""
 
     @field_validator("approach_angle_deg", "departure_angle_deg")
     @classmethod

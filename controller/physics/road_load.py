@@ -12,17 +12,24 @@ Corrections to the printed equation (docs/physics.md §2.2, §2.3):
   ``v |v|``. Braking to rest and reversing therefore work, and going downhill gives a negative
   road load (gravity drives the vehicle).
 
+A profile may give its road load as coastdown coefficients instead (``road_load``:
+F = A sgn(v) cos(theta) + B v + C v |v| + m g sin(theta)); :func:`road_terms` turns either
+form into the terms these functions take (docs/physics.md §2.5).
+
 The functions are compiled with numba and accept floats or numpy arrays alike.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import TypeVar
 
 import numpy as np
 import numpy.typing as npt
 
+from controller.data.profile import VehicleProfile
 from controller.jit import jit
+from controller.physics.constants import GRAVITY_M_S2
 
 FloatOrArray = TypeVar("FloatOrArray", float, npt.NDArray[np.float64])
 
@@ -37,15 +44,19 @@ def road_load_force_n(
     air_density_kg_m3: float,
     gravity_m_s2: float,
     sign_speed_m_s: float,
+    linear_n_s_m: float = 0.0,
 ) -> FloatOrArray:
     """Total road resistance force F_R (N), eq. (2), positive when it opposes forward motion.
 
-    ``drag_area_m2`` is C_D * A. ``slope_rad`` is positive uphill.
+    ``drag_area_m2`` is C_D * A. ``slope_rad`` is positive uphill. ``linear_n_s_m`` is a
+    coastdown's B term (B v; 0 for the physical parameters, docs/physics.md §2.5).
     """
     sgn = np.tanh(speed_m_s / sign_speed_m_s)
     rolling = mass_kg * gravity_m_s2 * rolling_resistance * np.cos(slope_rad) * sgn
     grade = mass_kg * gravity_m_s2 * np.sin(slope_rad)
     aero = 0.5 * air_density_kg_m3 * drag_area_m2 * speed_m_s * np.abs(speed_m_s)
+    if linear_n_s_m != 0.0:
+        return rolling + grade + aero + linear_n_s_m * speed_m_s  # type: ignore[no-any-return]
     return rolling + grade + aero  # type: ignore[no-any-return]
 
 
@@ -60,6 +71,7 @@ def road_load_torque_nm(
     air_density_kg_m3: float,
     gravity_m_s2: float,
     sign_speed_m_s: float,
+    linear_n_s_m: float = 0.0,
 ) -> FloatOrArray:
     """Road-load torque T_R (N m) at both drive wheels together, eqs. (2)-(3): T_R = F_R R.
 
@@ -74,5 +86,30 @@ def road_load_torque_nm(
         air_density_kg_m3,
         gravity_m_s2,
         sign_speed_m_s,
+        linear_n_s_m,
     )
     return force * radius_m
+
+
+@dataclass(frozen=True)
+class RoadTerms:
+    """What eq. (2) is computed with for a profile (docs/physics.md §2.5)."""
+
+    rolling_resistance: float
+    """f (from a coastdown: A / (m g))."""
+    drag_area_m2: float
+    """C_D A (from a coastdown: C, with ``air_density_kg_m3`` 2, so 1/2 rho C_D A = C)."""
+    air_density_kg_m3: float
+    linear_n_s_m: float
+    """B (0 for the physical parameters)."""
+
+
+def road_terms(profile: VehicleProfile, gravity_m_s2: float = GRAVITY_M_S2) -> RoadTerms:
+    """The profile's road-load terms: its ``road_load`` coefficients when it has them,
+    otherwise its physical parameters."""
+    rl = profile.road_load
+    if rl is None:
+        return RoadTerms(
+            profile.rolling_resistance, profile.drag_area_m2, profile.air_density_kg_m3, 0.0
+        )
+    return RoadTerms(rl.a_n / (profile.mass_kg * gravity_m_s2), rl.c_n_s2_m2, 2.0, rl.b_n_s_m)

@@ -149,11 +149,13 @@ def side_load_torques_nm(
     contact_length_m: float,
     lateral_resistance_max: float,
     high_speed: bool = False,
+    linear_n_s_m: float = 0.0,
 ) -> tuple[float, float]:
     """(T_L,l, T_L,r) in N m at the sprocket speeds (omega_l, omega_r): each track's rolling
     resistance by its own direction, grade and aero at the centre split equally, and the
     turning moment moved from the inner to the outer side (docs/physics.md §16.2);
-    ``high_speed``: with Wong's high-speed factor on the moment."""
+    ``high_speed``: with Wong's high-speed factor on the moment; ``linear_n_s_m``: a
+    coastdown's B, shared by the tracks at their own speeds (B v_j / 2 each)."""
     speed = radius_m * (omega_l_rad_s + omega_r_rad_s) / 2.0
     yaw = radius_m * (omega_r_rad_s - omega_l_rad_s) / tread_m
     weight = mass_kg * gravity_m_s2
@@ -161,6 +163,9 @@ def side_load_torques_nm(
     per_track = rolling_resistance * normal / 2.0
     rolling_l = per_track * math.tanh(radius_m * omega_l_rad_s / sign_speed_m_s)
     rolling_r = per_track * math.tanh(radius_m * omega_r_rad_s / sign_speed_m_s)
+    if linear_n_s_m != 0.0:
+        rolling_l += 0.5 * linear_n_s_m * radius_m * omega_l_rad_s
+        rolling_r += 0.5 * linear_n_s_m * radius_m * omega_r_rad_s
     centre = weight * math.sin(slope_rad) + 0.5 * air_density_kg_m3 * drag_area_m2 * speed * abs(
         speed
     )
@@ -196,6 +201,7 @@ def side_load_torques_many_nm(
     contact_length_m: float,
     lateral_resistance_max: float,
     high_speed: bool = False,
+    linear_n_s_m: float = 0.0,
 ) -> FloatArray:
     """:func:`side_load_torques_nm` per sample: an (n, 2) array of (T_L,l, T_L,r) in N m."""
     n = omega_l_rad_s.shape[0]
@@ -216,6 +222,7 @@ def side_load_torques_many_nm(
             contact_length_m,
             lateral_resistance_max,
             high_speed,
+            linear_n_s_m,
         )
         out[i, 0] = left
         out[i, 1] = right
@@ -347,6 +354,7 @@ def steady_turn(
     slope_rad: float = 0.0,
     gravity_m_s2: float = GRAVITY_M_S2,
     high_speed: bool = False,
+    linear_n_s_m: float = 0.0,
 ) -> SteadyTurn:
     """T_outer,inner = R (f W cos(theta) / 2 + W sin(theta) / 2 + F_aero / 2 +- M_r / B), at
     low lateral acceleration, both tracks moving forward (R_turn > B / 2)."""
@@ -360,7 +368,7 @@ def steady_turn(
         )
     aero_n = 0.5 * air_density_kg_m3 * drag_area_m2 * speed_m_s * speed_m_s
     straight = rolling_resistance * normal_n / 2.0 + weight_n * math.sin(slope_rad) / 2.0
-    straight += aero_n / 2.0
+    straight += aero_n / 2.0 + linear_n_s_m * speed_m_s / 2.0
     half = tread_m / (2.0 * turn_radius_m)
     return SteadyTurn(
         outer_nm=radius_m * (straight + moment / tread_m),

@@ -25,7 +25,7 @@ from controller.data.profile import VehicleProfile
 from controller.data.rundata import COL
 from controller.physics.constants import GRAVITY_M_S2, SIGN_SPEED_M_S
 from controller.physics.eri import eri_breakdown
-from controller.physics.road_load import road_load_force_n
+from controller.physics.road_load import road_load_force_n, road_terms
 from controller.sim.experiments import Experiment, run_experiment
 from controller.sim.run import simulate
 
@@ -108,16 +108,17 @@ class Verifier:
 
     def _flat_road_force_n(self, speed_m_s: Any) -> Any:
         """F_R (N) of the profile on the flat at ``speed_m_s`` (a number or an array)."""
-        p = self.profile
+        road = road_terms(self.profile)
         return road_load_force_n(
             speed_m_s,
             0.0,
-            p.mass_kg,
-            p.rolling_resistance,
-            p.drag_area_m2,
-            p.air_density_kg_m3,
+            self.profile.mass_kg,
+            road.rolling_resistance,
+            road.drag_area_m2,
+            road.air_density_kg_m3,
             GRAVITY_M_S2,
             SIGN_SPEED_M_S,
+            road.linear_n_s_m,
         )
 
     def _side_road_load_nm(self, omega_rad_s: FloatArray) -> FloatArray:

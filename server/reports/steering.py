@@ -25,6 +25,7 @@ import numpy as np
 from controller.analysis.load import SIDE_EXCLUSION_SHARE
 from controller.analysis.mu import EXCLUSION_NM
 from controller.data.profile import VehicleProfile
+from controller.physics.road_load import road_terms
 from controller.physics.steering import steady_turn
 from server.reports.columns import iter_columns
 from server.reports.decimate import MinMaxBuckets
@@ -209,12 +210,13 @@ class _SteadyTurns:
         outer, inner = (t_r, t_l) if left else (t_l, t_r)
         w_out, w_in = (w_r, w_l) if left else (w_l, w_r)
         p = self.profile
+        road = road_terms(p)
         closed = steady_turn(
             p.mass_kg,
             p.drive_wheel_radius_m,
-            p.rolling_resistance,
-            p.drag_area_m2,
-            p.air_density_kg_m3,
+            road.rolling_resistance,
+            road.drag_area_m2,
+            road.air_density_kg_m3,
             st.track_contact_length_m,
             st.tread_m,
             st.lateral_resistance_max,
@@ -222,6 +224,7 @@ class _SteadyTurns:
             radius,
             math.radians(slope_deg),
             high_speed=st.high_speed_correction,
+            linear_n_s_m=road.linear_n_s_m,
         )
         self.rows.append(
             SteadyTurnRow(

@@ -61,3 +61,38 @@ def test_create_a_profile_and_see_its_eri(console: Console) -> None:
     page.get_by_label("Mass (kg)").fill("26000")
     page.get_by_role("button", name="Save as version 2").click()
     expect(page.get_by_role("heading", name=re.compile(r"^e2e-25t \(version 2"))).to_be_visible()
+
+
+def test_a_profile_with_coastdown_coefficients(console: Console) -> None:
+    """The road load as coastdown coefficients (A, B, C): a refused value at its field,
+    saved as the profile's ``road_load``, shown again when reopened; all empty: no section."""
+    page, guard = console.page("operator")
+    guard.allowed_statuses.add(422)
+    page.goto("/profiles")
+    page.get_by_role("button", name="New profile").click()
+    page.get_by_label("Name").fill("e2e-coastdown")
+    road = page.get_by_test_id("road-load-fields")
+    road.get_by_label(re.compile("Coastdown A")).fill("-1")
+    message = page.locator("#p-road_load-a_n-error")
+    expect(message).to_contain_text("greater than or equal to 0")
+    road.get_by_label(re.compile("Coastdown A")).fill("9810")
+    road.get_by_label(re.compile("Coastdown B")).fill("120")
+    road.get_by_label(re.compile("Coastdown C")).fill("2.95")
+    expect(message).to_be_hidden()
+    page.get_by_role("button", name="Create profile").click()
+    expect(
+        page.get_by_role("heading", name=re.compile(r"^e2e-coastdown \(version 1"))
+    ).to_be_visible()
+    api = console.api()
+    saved = api("GET", "/api/profiles/e2e-coastdown").json()["data"]
+    assert saved["road_load"] == {"a_n": 9810, "b_n_s_m": 120, "c_n_s2_m2": 2.95}
+    page.reload()
+    expect(road.get_by_label(re.compile("Coastdown B"))).to_have_value("120")
+    # a copy without coefficients has no road_load section
+    page.get_by_role("button", name="New profile").click()
+    page.get_by_label("Name").fill("e2e-physical")
+    page.get_by_role("button", name="Create profile").click()
+    expect(
+        page.get_by_role("heading", name=re.compile(r"^e2e-physical \(version 1"))
+    ).to_be_visible()
+    assert api("GET", "/api/profiles/e2e-physical").json()["data"].get("road_load") is None

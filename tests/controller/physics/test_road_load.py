@@ -103,3 +103,59 @@ def test_table3_slopes_within_2pct(
     # load only, here at the cycle's 12 km/h.
     t = torque(profile_30t, 12 / 3.6 / 0.286, slope_deg)
     assert abs(t - paper_reference_nm) / paper_reference_nm < 0.02
+
+
+# --- coastdown coefficients (issue 12, docs/physics.md §2.5) ------------------------------
+
+
+def test_coastdown_coefficients_give_a_plus_b_v_plus_c_v_squared() -> None:
+    from controller.data.builtin import load_profile
+    from controller.physics.road_load import road_load_force_n, road_terms
+
+    a, b, c = 9000.0, 120.0, 2.5
+    base = load_profile("20t")
+    coefficients = {"a_n": a, "b_n_s_m": b, "c_n_s2_m2": c}
+    profile = base.model_validate({**base.model_dump(), "road_load": coefficients})
+    t = road_terms(profile)
+    for v, slope_deg in ((10.0, 0.0), (4.0, 8.0), (-3.0, 0.0)):
+        th = math.radians(slope_deg)
+        f = road_load_force_n(
+            v,
+            th,
+            profile.mass_kg,
+            t.rolling_resistance,
+            t.drag_area_m2,
+            t.air_density_kg_m3,
+            9.81,
+            0.1,
+            t.linear_n_s_m,
+        )
+        # by hand: A sgn(v) cos(theta) + B v + C v |v| + m g sin(theta)
+        expect = (
+            a * math.tanh(v / 0.1) * math.cos(th)
+            + b * v
+            + c * v * abs(v)
+            + 20_000 * 9.81 * math.sin(th)
+        )
+        assert f == pytest.approx(expect, rel=1e-12)
+    # the physical parameters are B = 0 and the printed eq. (2)
+    plain = road_terms(base)
+    assert (
+        plain.rolling_resistance,
+        plain.drag_area_m2,
+        plain.air_density_kg_m3,
+        plain.linear_n_s_m,
+    ) == (0.05, 4.84, 1.22, 0.0)
+
+
+def test_bad_coastdown_coefficients_are_named() -> None:
+    import json
+
+    from controller.data.builtin import load_profile, parse_json_model
+    from controller.data.errors import InputError
+    from controller.data.profile import VehicleProfile
+
+    doc = load_profile("20t").model_dump()
+    doc["road_load"] = {"a_n": -1.0, "b_n_s_m": 0.0, "c_n_s2_m2": 1.0}
+    with pytest.raises(InputError, match=r"road_load\.a_n"):
+        parse_json_model("p.json", json.dumps(doc).encode(), VehicleProfile)

@@ -469,3 +469,46 @@ def test_the_high_speed_correction_is_a_profile_option() -> None:
         assert last[:, COL["T_d_l_Nm"]].mean() == pytest.approx(inner, rel=0.01)
         # the analysis' per-side reference has the same model: mu per side holds
         assert last[:, COL["T_ref_r_Nm"]].mean() == pytest.approx(outer, rel=0.005)
+
+
+def test_a_profile_with_coastdown_coefficients_emulates_them() -> None:
+    """``road_load`` instead of the physical parameters (docs/physics.md §2.5). The
+    coefficients of the 20t profile itself (A = f m g, B = 0, C = rho C_D A / 2) drive the
+    same run to rounding; with a B term the emulated vehicle coasts as m_e dv/dt =
+    -(A + B v + C v^2), m_e = J_total / R^2, checked by hand at 40, 30 and 20 km/h."""
+    base = load_profile("20t")
+    a, c = 0.05 * 20_000 * 9.81, 0.5 * 1.22 * 4.84
+    same = base.model_validate(
+        {**base.model_dump(), "road_load": {"a_n": a, "b_n_s_m": 0.0, "c_n_s2_m2": c}}
+    )
+    np.testing.assert_allclose(
+        rows_of(same, load_bench("paper"), "slopes"),
+        rows_of(base, load_bench("paper"), "slopes"),
+        rtol=1e-9,
+        atol=1e-6,
+    )
+    b = 300.0
+    viscous = base.model_validate(
+        {**base.model_dump(), "road_load": {"a_n": a, "b_n_s_m": b, "c_n_s2_m2": c}}
+    )
+    n = 30 * 500 + 1
+    coast = validate_cycle(
+        "coast",
+        {
+            "t_s": np.arange(n, dtype=np.float64) * 0.002,
+            "slope_deg": np.zeros(n),
+            "T_d_l_Nm": np.zeros(n),
+            "T_d_r_Nm": np.zeros(n),
+        },
+    )
+    chunks: list[np.ndarray] = []
+    simulate(viscous, load_bench("paper"), coast, initial_speed_kmh=50.0, sink=chunks.append)
+    rows = np.vstack(chunks)
+    r = 0.286
+    v = r * rows[:, COL["omega_act_l_rad_s"]]
+    m_e = 1959.29 / r**2  # J_total of 20t (README) over R^2
+    for kmh in (40.0, 30.0, 20.0):
+        k = int(np.argmin(np.abs(v - kmh / 3.6)))
+        decel = -(v[k + 50] - v[k - 50]) / (100 * 0.002)
+        hand = (a + b * v[k] + c * v[k] ** 2) / m_e
+        assert decel == pytest.approx(hand, rel=0.005)

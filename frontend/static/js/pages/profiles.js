@@ -44,6 +44,14 @@ const STEERING = [
   ["steering.yaw_inertia_kg_m2", "Yaw inertia I_z", "kg·m²", "empty: default m((1.6 L)² + B²)/12"],
 ];
 
+// Road load from a coastdown (docs/physics.md §2.5): optional; all three empty leaves the
+// section out and the road load comes from the physical parameters above.
+const ROAD_LOAD = [
+  ["road_load.a_n", "Coastdown A", "N", "F = A + B v + C v², instead of f and C_D A"],
+  ["road_load.b_n_s_m", "Coastdown B", "N·s/m", ""],
+  ["road_load.c_n_s2_m2", "Coastdown C", "N·s²/m²", ""],
+];
+
 export async function render(main) {
   let profiles = await get("/api/profiles");
   const listEl = h("div", { class: "table-wrap" });
@@ -163,6 +171,15 @@ function profileEditor(profile, profiles, onSaved) {
     ),
   );
   fieldsets.push(steeringSet);
+  fieldsets.push(
+    h(
+      "fieldset",
+      { class: "road-load", "data-testid": "road-load-fields" },
+      h("legend", {}, "Road load from a coastdown (optional)"),
+      h("p", { class: "hint" }, "Coefficients of a recorded coastdown (ddtv coastdown-fit). Leave all empty to use the rolling resistance and drag above."),
+      h("div", { class: "fields" }, ROAD_LOAD.map(([path, label, unit, hint]) => field(label, makeInput(path, false), { path, unit, hint }))),
+    ),
+  );
   const totalEl = h("p", { class: "eri-total", "data-testid": "eri-total", "aria-live": "polite" });
   const chartEl = h("div", { class: "plot plot-eri", "data-testid": "eri-chart" });
   const eriError = h("p", { class: "muted", "data-testid": "eri-state" });
@@ -197,6 +214,7 @@ function profileEditor(profile, profiles, onSaved) {
     // no steering value given: no section (an empty yaw inertia alone is the default)
     if (out.steering && Object.values(out.steering).every((v) => v === null)) delete out.steering;
     else if (out.steering) out.steering.high_speed_correction = highSpeed.checked;
+    if (out.road_load && Object.values(out.road_load).every((v) => v === null)) delete out.road_load;
     return out;
   };
 
