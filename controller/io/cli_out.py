@@ -41,6 +41,13 @@ def print_summary(s: dict[str, Any], out: TextIO) -> None:
         f"  ({mu['filter']}; samples with |T_ref| < {mu['exclusion_nm']:g} N m excluded: "
         f"{mu['raw']['n_excluded']})\n"
     )
+    for side, m in mu.get("per_side", {}).items():
+        f = m["filtered"]
+        out.write(
+            f"  mu {side:<8} filtered within +-2 %: {100 * f['within_2pct']:7.3f} %   "
+            f"+-5 %: {100 * f['within_5pct']:7.3f} %   RMS {f['rms_pct']:.4f} %"
+            f"   (|T_ref,j| < {m['exclusion_nm']:g} N m excluded)\n"
+        )
     for side, t in s["tracking"].items():
         out.write(
             f"  tracking {side:<5} RMS {t['rms_kmh']:.6f} km/h   max {t['max_abs_kmh']:.5f} "

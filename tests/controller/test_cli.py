@@ -270,6 +270,9 @@ def test_simulate_text_summary(capsys: pytest.CaptureFixture[str], tmp_path: Pat
     first = out.splitlines()[0]
     assert first == f"20t on paper, cycle {cycle}, speed-tracking: completed (1.0 s, 501 samples)"
     assert "mu raw" in out and "mu filtered" in out and "tracking left" in out
+    # each side's mu, with its own exclusion threshold (half the vehicle's)
+    sides = [line for line in out.splitlines() if line.startswith(("  mu left", "  mu right"))]
+    assert len(sides) == 2 and all("(|T_ref,j| < 500 N m excluded)" in line for line in sides)
 
 
 def test_simulate_windows_option(capsys: pytest.CaptureFixture[str]) -> None:
