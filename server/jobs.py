@@ -35,10 +35,9 @@ from server.db.models import (
     BenchParameterSet,
     BenchParameterVersion,
     Profile,
-    ProfileVersion,
     utcnow,
 )
-from server.resolve import bench_config
+from server.resolve import bench_config, current_profile_version
 
 log = logging.getLogger("ddtv.jobs")
 
@@ -86,12 +85,7 @@ def _profile(db: Session, ref: str) -> VehicleProfile:
     row = db.scalars(select(Profile).where(Profile.name == ref)).first()
     if row is None:
         return load_profile(ref)
-    version = db.scalars(
-        select(ProfileVersion).where(
-            ProfileVersion.profile_id == row.id, ProfileVersion.version == row.current_version
-        )
-    ).one()
-    return VehicleProfile.model_validate(version.data)
+    return VehicleProfile.model_validate(current_profile_version(db, row).data)
 
 
 def _save_model(db: Session, bench: Bench, data: dict[str, Any], source: str) -> dict[str, Any]:

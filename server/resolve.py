@@ -25,6 +25,7 @@ from server.db.models import (
     BenchParameterVersion,
     Cycle,
     Profile,
+    ProfileVersion,
     Schedule,
 )
 from server.errors import from_input_error, not_found, unprocessable
@@ -68,6 +69,16 @@ def _merge(base: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
         else:
             out[key] = value
     return out
+
+
+def current_profile_version(db: Session, profile: Profile) -> ProfileVersion:
+    """The version of ``profile`` that new runs and jobs use: its current one."""
+    return db.scalars(
+        select(ProfileVersion).where(
+            ProfileVersion.profile_id == profile.id,
+            ProfileVersion.version == profile.current_version,
+        )
+    ).one()
 
 
 def stored_bench(db: Session, name: str) -> BenchConfig | None:

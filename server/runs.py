@@ -26,7 +26,6 @@ from server.db.models import (
     Campaign,
     Cycle,
     Profile,
-    ProfileVersion,
     Run,
     RunEvent,
     Schedule,
@@ -34,7 +33,7 @@ from server.db.models import (
 from server.db.runstore import iso, iter_rows
 from server.errors import unprocessable
 from server.reports.record import CampaignRecord, RunRecord
-from server.resolve import bench_config, by_ref
+from server.resolve import bench_config, by_ref, current_profile_version
 
 log = logging.getLogger("ddtv.runs")
 PACE_PATTERN = f"^({'|'.join(Pace)})$"
@@ -102,12 +101,7 @@ def new_run(
     group_name: str | None = None,
     repetition: int | None = None,
 ) -> Run:
-    version = db.scalars(
-        select(ProfileVersion).where(
-            ProfileVersion.profile_id == profile.id,
-            ProfileVersion.version == profile.current_version,
-        )
-    ).one()
+    version = current_profile_version(db, profile)
     check_turns_fit(VehicleProfile.model_validate(version.data), cycle)
     run = Run(
         wire_id="pending",

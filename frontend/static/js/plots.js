@@ -136,43 +136,7 @@ export function runFigure(d, { muNote = "", stopFrom = null } = {}) {
     { type: "scatter", mode: "markers", name: "μ", x: x("mu"), y: d.mu, yaxis: "y3", showlegend: false, marker: { color: COLORS.left, size: 3.5 } },
     line("slope", x("slope"), d.slope, COLORS.slope, { yaxis: "y4", showlegend: false, line: { color: COLORS.slope, width: 1.6, shape: "hv" } }),
   ];
-  const base = layout("", "", { hoversubplots: "axis", showlegend: true });
-  const lay = {
-    ...base,
-    // the top margin keeps row (a)'s title and legend clear of plotly's mode bar
-    margin: { l: Math.round(64 * k), r: Math.round(20 * k), t: Math.round(40 * k), b: Math.round(44 * k) },
-    xaxis: { ...base.xaxis, anchor: "y4" },
-    shapes: muBands("y3"),
-    annotations: [],
-  };
-  const legendAt = (row) => ({ orientation: "h", x: 1, xanchor: "right", y: row.domain[1], yanchor: "bottom", bgcolor: "rgba(255,255,255,0)", font: { size: Math.round(12 * k) } });
-  RUN_ROWS.forEach((row, i) => {
-    const axis = { ...AXIS, title: { text: row.unit }, domain: row.domain, anchor: "x", zerolinecolor: "#c5cad1" };
-    if (row.key === "mu") Object.assign(axis, { range: [-8, 8], zeroline: true });
-    lay[i ? `yaxis${i + 1}` : "yaxis"] = axis;
-    lay.annotations.push({
-      xref: "paper",
-      yref: "paper",
-      x: 0,
-      y: row.domain[1],
-      xanchor: "left",
-      yanchor: "bottom",
-      showarrow: false,
-      text: row.key === "mu" ? row.title + muNote : row.title,
-      font: { size: Math.round(14 * k) },
-    });
-  });
-  const tEnd = d.t?.length ? d.t[d.t.length - 1] : null;
-  if (stopFrom !== null && tEnd !== null && tEnd > stopFrom) {
-    lay.shapes.push({ type: "rect", xref: "x", yref: "paper", x0: stopFrom, x1: tEnd, y0: 0, y1: RUN_ROWS[0].domain[1], fillcolor: "rgba(107, 114, 128, 0.12)", line: { width: 0 }, layer: "below" });
-    lay.annotations.push({ xref: "x", yref: "paper", x: stopFrom, y: 0.99 * RUN_ROWS[0].domain[1], xanchor: "left", yanchor: "top", showarrow: false, text: "stop: ramp to the safe state (not emulation)", font: { size: Math.round(11 * k), color: "#4b5563" } });
-  }
-  lay.legend = legendAt(RUN_ROWS[0]);
-  lay.legend2 = legendAt(RUN_ROWS[1]);
-  for (const y of [2, 5]) {
-    lay.annotations.push({ xref: "paper", yref: "y3", x: 1, y, text: `±${y} %`, showarrow: false, xanchor: "right", yanchor: "bottom", font: { size: Math.round(11 * k) } });
-  }
-  return { data, layout: lay };
+  return { data, layout: stackedLayout(RUN_ROWS, d, k, { muNote, stopFrom, legends: 2, stopLabel: true }) };
 }
 
 /** The rows of the per-side figure (issue 11: skid steering loads the sides differently). */
@@ -209,16 +173,25 @@ export function sideFigure(d, { muNote = "", stopFrom = null } = {}) {
     { type: "scatter", mode: "markers", name: "μ right", x: x("muR"), y: d.muR, yaxis: "y3", legend: "legend3", marker: { color: COLORS.right, size: 3.5 } },
     line("curvature", x("kappa"), d.kappa, COLORS.slope, { yaxis: "y4", showlegend: false }),
   ];
+  return { data, layout: stackedLayout(SIDE_ROWS, d, k, { muNote, stopFrom, legends: 3, stopLabel: false }) };
+}
+
+/** The layout of a figure of stacked rows on one shared time axis (runFigure, sideFigure):
+ * a y axis and a title per row (the mu row with ``muNote``, its +-2/+-5 % bands and their
+ * labels), a legend above each of the first ``legends`` rows, and the stop ramp after
+ * ``stopFrom`` shaded (labelled with ``stopLabel``). */
+function stackedLayout(rows, d, k, { muNote, stopFrom, legends, stopLabel }) {
   const base = layout("", "", { hoversubplots: "axis", showlegend: true });
   const lay = {
     ...base,
+    // the top margin keeps the first row's title and legend clear of plotly's mode bar
     margin: { l: Math.round(64 * k), r: Math.round(20 * k), t: Math.round(40 * k), b: Math.round(44 * k) },
-    xaxis: { ...base.xaxis, anchor: "y4" },
+    xaxis: { ...base.xaxis, anchor: `y${rows.length}` },
     shapes: muBands("y3"),
     annotations: [],
   };
   const legendAt = (row) => ({ orientation: "h", x: 1, xanchor: "right", y: row.domain[1], yanchor: "bottom", bgcolor: "rgba(255,255,255,0)", font: { size: Math.round(12 * k) } });
-  SIDE_ROWS.forEach((row, i) => {
+  rows.forEach((row, i) => {
     const axis = { ...AXIS, title: { text: row.unit }, domain: row.domain, anchor: "x", zerolinecolor: "#c5cad1" };
     if (row.key === "mu") Object.assign(axis, { range: [-8, 8], zeroline: true });
     lay[i ? `yaxis${i + 1}` : "yaxis"] = axis;
@@ -226,15 +199,16 @@ export function sideFigure(d, { muNote = "", stopFrom = null } = {}) {
   });
   const tEnd = d.t?.length ? d.t[d.t.length - 1] : null;
   if (stopFrom !== null && tEnd !== null && tEnd > stopFrom) {
-    lay.shapes.push({ type: "rect", xref: "x", yref: "paper", x0: stopFrom, x1: tEnd, y0: 0, y1: SIDE_ROWS[0].domain[1], fillcolor: "rgba(107, 114, 128, 0.12)", line: { width: 0 }, layer: "below" });
+    lay.shapes.push({ type: "rect", xref: "x", yref: "paper", x0: stopFrom, x1: tEnd, y0: 0, y1: rows[0].domain[1], fillcolor: "rgba(107, 114, 128, 0.12)", line: { width: 0 }, layer: "below" });
+    if (stopLabel) {
+      lay.annotations.push({ xref: "x", yref: "paper", x: stopFrom, y: 0.99 * rows[0].domain[1], xanchor: "left", yanchor: "top", showarrow: false, text: "stop: ramp to the safe state (not emulation)", font: { size: Math.round(11 * k), color: "#4b5563" } });
+    }
   }
-  lay.legend = legendAt(SIDE_ROWS[0]);
-  lay.legend2 = legendAt(SIDE_ROWS[1]);
-  lay.legend3 = legendAt(SIDE_ROWS[2]);
+  for (let i = 0; i < legends; i++) lay[i ? `legend${i + 1}` : "legend"] = legendAt(rows[i]);
   for (const y of [2, 5]) {
     lay.annotations.push({ xref: "paper", yref: "y3", x: 1, y, text: `±${y} %`, showarrow: false, xanchor: "right", yanchor: "bottom", font: { size: Math.round(11 * k) } });
   }
-  return { data, layout: lay };
+  return lay;
 }
 
 /** Column arrays (km/h for speeds) from rows of the run-file columns. */

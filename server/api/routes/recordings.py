@@ -20,13 +20,13 @@ from controller.data.recorded import Recording, parse_recorded, recording_from_c
 from controller.sim.validation import ModelValidation, validate_model
 from server.api.deps import CtxDep, DbDep, Operator, RowId, Viewer
 from server.api.routes.reports import validation_curves, written_file
-from server.db.models import Profile, ProfileVersion
+from server.db.models import Profile
 from server.db.models import Recording as RecordingRow
 from server.db.rundata import decode_chunk, encode_chunk
 from server.db.runstore import iso
 from server.errors import from_input_error, not_found, unprocessable
 from server.reports.record import RunRecord
-from server.resolve import bench_config, by_ref
+from server.resolve import bench_config, by_ref, current_profile_version
 
 router = APIRouter(prefix="/api", tags=["validation"])
 MAX_UPLOAD_BYTES = 512 * 2**20
@@ -141,11 +141,7 @@ async def upload_recording(
     bench = bench_config(params)
     label = name or file.filename or "recording"
     rec = _parse(label, file.filename or label, data)
-    version = db.scalars(
-        select(ProfileVersion).where(
-            ProfileVersion.profile_id == prof.id, ProfileVersion.version == prof.current_version
-        )
-    ).one()
+    version = current_profile_version(db, prof)
     result = _validate(VehicleProfile.model_validate(version.data), bench, rec, label)
     block = np.column_stack([rec.t_s, rec.slope_deg, rec.drive_torque_nm, rec.omega_rad_s])
     row = RecordingRow(

@@ -246,6 +246,17 @@ def turn_cycle(seconds: float = 30.0, radius_m: float = 15.0, v_kmh: float = 10.
     )
 
 
+def assert_worked_example_turn(last: np.ndarray) -> None:
+    """STEERING.md's 15 m left turn at 10 km/h (20 t) over the rows ``last``: mean drive
+    torque per side within 1 % of the closed form (inner, left, -6,264 N m; outer, right,
+    9,077 N m), track speed ratio within 0.2 % of (1 - kappa B / 2) / (1 + kappa B / 2)."""
+    assert last[:, COL["T_d_l_Nm"]].mean() == pytest.approx(-6264, rel=0.01)
+    assert last[:, COL["T_d_r_Nm"]].mean() == pytest.approx(9077, rel=0.01)
+    ratio = last[:, COL["omega_act_l_rad_s"]].mean() / last[:, COL["omega_act_r_rad_s"]].mean()
+    half = 2.55 / 2 / 15.0
+    assert ratio == pytest.approx((1 - half) / (1 + half), rel=0.002)
+
+
 @pytest.mark.parametrize("bench", ["paper", "combined"])
 def test_a_steady_turn_takes_the_closed_form_torques(bench: str) -> None:
     """STEERING.md's worked example driven on the bench: 20 t, 15 m to the left at 10 km/h.
@@ -256,11 +267,7 @@ def test_a_steady_turn_takes_the_closed_form_torques(bench: str) -> None:
     run = simulate(load_profile("20t"), load_bench(bench), turn_cycle(), sink=chunks.append)
     assert run.status == "completed"
     last = np.vstack(chunks)[-2500:]
-    assert last[:, COL["T_d_l_Nm"]].mean() == pytest.approx(-6264, rel=0.01)
-    assert last[:, COL["T_d_r_Nm"]].mean() == pytest.approx(9077, rel=0.01)
-    ratio = last[:, COL["omega_act_l_rad_s"]].mean() / last[:, COL["omega_act_r_rad_s"]].mean()
-    half = 2.55 / 2 / 15.0
-    assert ratio == pytest.approx((1 - half) / (1 + half), rel=0.002)
+    assert_worked_example_turn(last)
     # the road's load per side, from the bench speeds, is the closed form's too
     assert last[:, COL["T_ref_l_Nm"]].mean() == pytest.approx(-6264, rel=0.01)
     assert last[:, COL["T_ref_r_Nm"]].mean() == pytest.approx(9077, rel=0.01)
@@ -352,11 +359,7 @@ def test_imd_in_a_steady_turn_takes_the_closed_form_torques() -> None:
     )
     assert run.status == "completed"
     last = np.vstack(chunks)[-2500:]
-    assert last[:, COL["T_d_l_Nm"]].mean() == pytest.approx(-6264, rel=0.01)
-    assert last[:, COL["T_d_r_Nm"]].mean() == pytest.approx(9077, rel=0.01)
-    ratio = last[:, COL["omega_act_l_rad_s"]].mean() / last[:, COL["omega_act_r_rad_s"]].mean()
-    half = 2.55 / 2 / 15.0
-    assert ratio == pytest.approx((1 - half) / (1 + half), rel=0.002)
+    assert_worked_example_turn(last)
     s = summarise(run)
     for side in ("left", "right"):
         assert s["mu"]["per_side"][side]["filtered"]["within_2pct"] >= 0.99
