@@ -26,11 +26,11 @@ from controller.hw.counter import AliveCounter
 from controller.hw.dbc import FrameError, can_resolution, frame_id
 from controller.hw.interface import (
     COUNTER_MOD,
-    DRIVE_OFF,
     SIDES,
     BenchBackend,
     Readings,
     RunSetup,
+    side_safe,
 )
 from controller.vocabulary import Pace
 
@@ -38,8 +38,6 @@ log = logging.getLogger("ddtv.hw")
 
 DEFAULT_BITRATE = 1_000_000
 LOG_QUEUE_FRAMES = 200_000
-REST_RAD_S = 0.05
-"""Below this (rad/s) a shaft counts as at rest for the survivor's stop path."""
 SAFE_STATE_PERIOD_S = 0.002
 
 # what a received frame is to the controller (the dispatch on its id, :func:`_receivers`)
@@ -307,11 +305,13 @@ class CanBackend(BenchBackend):
 
     def bring_to_safe_state(self, timeout_s: float) -> bool:
         """On a bus of its own: e-stop, zero demand and torque off every 2 ms until both
-        drives report off at rest (``DriveFeedback``), or ``timeout_s`` passes."""
+        drives report off at rest with their torque gone (``DriveFeedback``,
+        :func:`~controller.hw.interface.side_safe`), or ``timeout_s`` passes."""
         bus = self._make_bus()
         estop = AliveCounter.for_signal("BenchEStop", "Counter")
         status = [-1, -1]
         speed = [float("inf"), float("inf")]
+        torque = [float("inf"), float("inf")]
         deadline = time.monotonic() + timeout_s
         k = 0
         try:
@@ -354,8 +354,9 @@ class CanBackend(BenchBackend):
                         i = SIDES.index(name[-1])
                         status[i] = int(sig["DriveStatus"])
                         speed[i] = float(sig["ActualSpeed"])
-                if all(s == DRIVE_OFF for s in status) and all(abs(w) < REST_RAD_S for w in speed):
-                    log.warning("survivor stop path: drives off at rest")
+                        torque[i] = float(sig["ActualTorque"])
+                if all(side_safe(status[i], speed[i], torque[i]) for i in (0, 1)):
+                    log.warning("survivor stop path: drives off at rest, torque gone")
                     return True
             log.error("survivor stop path: drives not confirmed off within %.1f s", timeout_s)
             return False

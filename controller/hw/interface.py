@@ -43,6 +43,19 @@ COUNTER_MOD = 16
 """Frame counters run modulo 16 (the DBC's 4-bit ``Counter`` signals)."""
 SIDES = ("L", "R")
 """Message name suffixes of the two sides (index 0 left, 1 right)."""
+REST_RAD_S = 0.05
+"""Shaft speed (rad/s) below which a side counts as at rest."""
+TORQUE_GONE_NM = 1.0
+"""A drive's reported torque (N m) below which its torque counts as gone: with its status
+off and its shaft at rest, the side is in its safe state (the dynamometer's own lag takes
+its torque down after the drive turns off, so *off* alone is not yet *no torque*)."""
+
+
+def side_safe(status: int, speed_rad_s: float, torque_nm: float) -> bool:
+    """One side's safe state from its drive's feedback: off, at rest, no torque."""
+    return status == DRIVE_OFF and abs(speed_rad_s) < REST_RAD_S and abs(torque_nm) < TORQUE_GONE_NM
+
+
 FrameSink = Callable[[float, Sequence[tuple[int, bytes]], bool], None]
 """``sink(timestamp_s, [(arbitration_id, data), ...], received)``: where a backend reports the
 frames it sends and receives, a batch at a time, for the run's CAN log."""

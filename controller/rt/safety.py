@@ -9,11 +9,9 @@ import math
 from dataclasses import dataclass
 
 from controller.data.bench import BenchConfig
-from controller.hw.interface import DRIVE_OFF, Readings
+from controller.hw.interface import REST_RAD_S, Readings, side_safe
 from controller.rt.limits import Violation, check_limits, worst_level
 
-REST_RAD_S = 0.05
-"""Shaft speed (rad/s) below which a side counts as at rest."""
 REST_TORQUE_NM = 100.0
 """Drive torque (N m) below which a side at rest counts as unloaded."""
 STOP_SOFTENING_S = 0.2
@@ -68,9 +66,10 @@ class RampToRest:
 
 
 def drives_at_rest(r: Readings) -> bool:
-    """Both drives report off and their shafts are at rest (the safe state)."""
+    """Both drives report off, their shafts at rest and their torque gone (the safe state,
+    :func:`~controller.hw.interface.side_safe`)."""
     speeds = r.drive_speed_rad_s if any(r.drive_speed_rad_s) else r.speed_rad_s
-    return all(s == DRIVE_OFF for s in r.drive_status) and all(abs(w) < REST_RAD_S for w in speeds)
+    return all(side_safe(r.drive_status[i], speeds[i], r.drive_torque_nm[i]) for i in (0, 1))
 
 
 @dataclass(frozen=True)

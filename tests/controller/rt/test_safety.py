@@ -69,6 +69,11 @@ def test_safe_state_needs_both_drives_off_at_rest() -> None:
     assert not drives_at_rest(one_on)
     turning = Readings(0, (0.0, 0.0), (0.0, 0.0), drive_speed_rad_s=(1.0, 0.0), drive_status=off)
     assert not drives_at_rest(turning)
+    # off and at rest, but the dynamometer's torque still decaying (its lag): not yet safe
+    decaying = Readings(0, (0.0, 0.0), (0.0, 0.0), drive_torque_nm=(7.97, 0.0), drive_status=off)
+    assert not drives_at_rest(decaying)
+    gone = Readings(0, (0.0, 0.0), (0.0, 0.0), drive_torque_nm=(0.99, -0.99), drive_status=off)
+    assert drives_at_rest(gone)
 
 
 def test_ramp_to_rest_brakes_then_settles_with_torque_off() -> None:
