@@ -10,9 +10,9 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from controller import __version__
 from controller.control.records import LAWS
@@ -21,8 +21,14 @@ from controller.data.errors import InputError
 from controller.io.cli_out import dump_json, print_summary
 from controller.physics.eri import eri_breakdown
 from controller.physics.steering import steering_breakdown
+from controller.vocabulary import Pace
 
-EXIT_OK, EXIT_INPUT, EXIT_UNSTABLE, EXIT_CHECK_FAILED = 0, 2, 3, 6
+if TYPE_CHECKING:
+    from controller.data.bench import BenchConfig
+    from controller.hw.interface import BenchBackend
+    from controller.sim.experiments import BenchIdentification, Experiment
+
+EXIT_OK, EXIT_INPUT, EXIT_UNSTABLE, EXIT_ABORTED, EXIT_CHECK_FAILED = 0, 2, 3, 4, 6
 
 
 class _Parser(argparse.ArgumentParser):
@@ -177,7 +183,7 @@ def build_parser() -> argparse.ArgumentParser:
         "controller",
         help="the controller worker: serve a server, or run one test (ddtv controller run ...)",
     )
-    from controller.rt.cli import add_backend_arguments, add_run_arguments
+    from controller.rt.cli import add_backend_arguments, add_can_arguments, add_run_arguments
 
     add_backend_arguments(ctl)
     ctl.add_argument("--server", help="campaign server websocket URL")
@@ -204,6 +210,19 @@ def build_parser() -> argparse.ArgumentParser:
         help="sim: the simulated bench (its plant is the bench JSON's); can: real hardware",
     )
     ident.add_argument(
+        "--pace",
+        choices=[str(p) for p in Pace],
+        default=None,
+        help="sim: fast (default: the simulated plant, no bus), lockstep or realtime (each "
+        "experiment a run of the 500 Hz loop over the bus); can: realtime (the default)",
+    )
+    ident.add_argument(
+        "--runs-dir",
+        default="runs",
+        help="where the experiments' run directories go, on a bus (default: runs)",
+    )
+    add_can_arguments(ident)
+    ident.add_argument(
         "--out", metavar="FILE", help="write the bench with its model section set to FILE"
     )
     ident.add_argument("--json", action="store_true", help="print the identification as JSON")
@@ -220,6 +239,21 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ver.add_argument("--json", action="store_true", help="print the checks as JSON")
     ver.set_defaults(func=cmd_bench_verify)
+
+    simb = sub.add_parser(
+        "sim-bench",
+        help="a simulated bench as a CAN node of its own on a ddtv_unix bus (until Ctrl-C)",
+    )
+    simb.add_argument(
+        "--channel", required=True, metavar="DIR", help="the ddtv_unix bus: a directory"
+    )
+    simb.add_argument(
+        "--bench", default="paper", help="its plant: built-in name or bench JSON (default paper)"
+    )
+    simb.add_argument(
+        "--profile", default="20t", help="the test object whose drives it simulates (default 20t)"
+    )
+    simb.set_defaults(func=cmd_sim_bench)
 
     val = sub.add_parser(
         "validate-model", help="Section 6.2: replay recorded drive torques and compare bench speeds"
@@ -308,24 +342,32 @@ def cmd_bench_identify(args: argparse.Namespace) -> int:
     import json
 
     from controller.hw.dbc import can_resolution
-    from controller.sim.experiments import Experiment, identify_bench
+    from controller.sim.experiments import identify_bench
 
     bench = load_bench(args.bench)
-    if args.backend == "can":
-        # the open-loop experiments need the real-time engine's experiment pacing, which is
-        # not built yet (docs/physics.md §17.1)
-        raise InputError(
-            "--backend", "can", "identification runs on the simulated bench only for now"
-        )
+    pace = Pace(args.pace) if args.pace else (Pace.REALTIME if args.backend == "can" else Pace.FAST)
+    if args.backend == "can" and pace != Pace.REALTIME:
+        raise InputError("--pace", str(pace), "a bench on CAN runs at realtime only")
 
     def progress(i: int, n: int, experiment: Experiment) -> None:
         print(f"identify: experiment {i}/{n}: {experiment.name}", file=sys.stderr, flush=True)
 
-    result = identify_bench(bench, can_resolution(), progress)
     stamp = dt.datetime.now(dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
+    if pace == Pace.FAST:
+        result = identify_bench(bench, can_resolution(), progress)
+    else:
+        from controller.rt.cli import exit_code
+        from controller.rt.experiments import ExperimentAbortedError
+
+        try:
+            result = _identify_on_bus(args, bench, pace, stamp, progress)
+        except ExperimentAbortedError as err:
+            # what was measured stays in the experiment's run directory; the bench is safe
+            print(f"ddtv bench identify: {err}", file=sys.stderr)
+            return exit_code(err.outcome) if err.outcome.reason is not None else EXIT_ABORTED
     source = (
         f"identified {stamp} by ddtv {__version__} bench identify"
-        f" (backend {args.backend}, bench {bench.name})"
+        f" (backend {args.backend}, pace {pace}, bench {bench.name})"
     )
     doc = result.as_dict()
     if args.out:
@@ -351,6 +393,59 @@ def cmd_bench_identify(args: argparse.Namespace) -> int:
             print(f"    {label:<27} {v['value']:.6g} +- {v['standard_error']:.2g} {unit}")
     if args.out:
         print(f"  written: {args.out} (model section; plant unchanged)")
+    return EXIT_OK
+
+
+def _identify_on_bus(
+    args: argparse.Namespace,
+    bench: BenchConfig,
+    pace: Pace,
+    stamp: str,
+    progress: Callable[[int, int, Experiment], None],
+) -> BenchIdentification:
+    """The experiments as runs of the 500 Hz loop on ``args.backend``, each in a directory
+    of ``RUNS_DIR/identify-STAMP/`` (run file, CAN log, loop statistics)."""
+    from controller.hw.interface import open_backend
+    from controller.rt.cli import can_options
+    from controller.rt.experiments import identify_on_bench
+
+    options = can_options(args) if args.backend == "can" else {}
+    try:
+        open_backend(args.backend, pace=pace, **options)  # the options are checked up front
+    except ValueError as err:
+        raise InputError("command line", "--backend", str(err)) from None
+    record = Path(args.runs_dir) / f"identify-{stamp.replace(':', '')}"
+
+    def make_backend(out_dir: Path) -> BenchBackend:
+        return open_backend(args.backend, pace=pace, log_path=out_dir / "can.blf", **options)
+
+    try:
+        result = identify_on_bench(make_backend, bench, record, pace, progress)
+    finally:
+        print(f"identify: the experiments' runs are in {record}", file=sys.stderr, flush=True)
+    return result
+
+
+def cmd_sim_bench(args: argparse.Namespace) -> int:
+    import logging
+
+    from controller.hw.sim_node import serve_standalone
+
+    bench, profile = load_bench(args.bench), load_profile(args.profile)
+    logging.basicConfig(level=logging.WARNING, format="%(asctime)s %(name)s: %(message)s")
+    print(
+        f"simulated bench {bench.name} ({profile.name}'s drives) on ddtv_unix {args.channel};"
+        " Ctrl-C ends it",
+        file=sys.stderr,
+        flush=True,
+    )
+    left = serve_standalone(args.channel, profile, bench)
+    print(
+        f"simulated bench ended: shaft speeds {left.omega_rad_s[0]:.4g}, "
+        f"{left.omega_rad_s[1]:.4g} rad/s, dynamometer torque {left.dyno_torque_nm[0]:.4g}, "
+        f"{left.dyno_torque_nm[1]:.4g} N m, drive status {left.status}, e-stop {left.estop}",
+        file=sys.stderr,
+    )
     return EXIT_OK
 
 

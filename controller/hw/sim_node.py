@@ -20,6 +20,13 @@ on the bus (the worker) brings the vehicle's drive to zero demand.
 
 The node ends when its owner says so (``stop`` on the control pipe, or SIGTERM), or when its
 owner is gone and the drives are off at rest (or :data:`ORPHAN_LIMIT_S` later).
+
+:func:`serve_standalone` (``ddtv sim-bench``) runs the node on its own, with no owner, on a
+``ddtv_unix`` bus directory: a bench to address as hardware (``--bench can`` /
+``--backend can`` with ``--can-interface ddtv_unix --can-channel DIR``), for rehearsing
+the CAN path and the identification without a bench. It starts at rest, keeps its state
+from run to run as hardware does, and ends on SIGINT or SIGTERM; an e-stop it received stays
+latched until it is restarted (as a bench's e-stop needs a reset by hand).
 """
 
 from __future__ import annotations
@@ -38,11 +45,13 @@ import numpy as np
 
 from controller.clock.pacer import Pacer
 from controller.clock.sched import try_realtime
+from controller.data.bench import BenchConfig
+from controller.data.profile import VehicleProfile
 from controller.data.signals import DEMAND_ZERO, quantise
 from controller.hw import codec
 from controller.hw.can_backend import FramePort
 from controller.hw.counter import AliveCounter
-from controller.hw.dbc import FrameError
+from controller.hw.dbc import FrameError, can_resolution
 from controller.hw.interface import (
     COUNTER_MOD,
     DRIVE_OFF,
@@ -464,6 +473,42 @@ def _alive(pid: int) -> bool:
     except PermissionError:
         return True
     return True
+
+
+def serve_standalone(
+    channel: str, profile: VehicleProfile, bench: BenchConfig, *, realtime: bool = True
+) -> NodeSnapshot:
+    """The simulated bench as a node of its own on the ``ddtv_unix`` bus ``channel``, at
+    rest, its test object ``profile``'s drive, until SIGINT or SIGTERM; how it was left.
+    ``realtime``: SCHED_FIFO where the system allows (logged where not)."""
+    setup = RunSetup(profile, bench, 0.0, (0.0, 0.0), False, Pace.REALTIME)
+    config = NodeConfig(
+        channel=channel,
+        setup=setup,
+        watchdog_s=bench.safety.drive_watchdog_s,
+        resolution=can_resolution(),
+    )
+    node: SimBench | None = None
+
+    def on_signal(_signum: int, _frame: Any) -> None:
+        if node is not None:
+            node.running = False
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    bus = can.Bus(interface=INTERFACE, channel=channel)
+    try:
+        node = SimBench(config, bus, None)
+        if realtime:
+            cpus = sorted(os.sched_getaffinity(0))
+            try_realtime(priority=SIM_PRIORITY, cpu=cpus[0] if len(cpus) > 1 else None)
+            node.note_priority()
+        log.warning("simulated bench %s on %s %s: up", bench.name, INTERFACE, channel)
+        node.run()
+        return node.snapshot()
+    finally:
+        bus.shutdown()
+        for s, handler in previous.items():
+            signal.signal(s, handler)
 
 
 def node_main(config: NodeConfig, control: Connection) -> None:

@@ -36,6 +36,11 @@ def add_backend_arguments(p: argparse.ArgumentParser) -> None:
         choices=list(BACKENDS),
         help="bench backend: sim (simulated bench on a virtual CAN bus) or can",
     )
+    add_can_arguments(p)
+
+
+def add_can_arguments(p: argparse.ArgumentParser) -> None:
+    """The ``can`` backend's options (python-can's interface, channel, bitrate, config)."""
     p.add_argument("--can-interface", help="python-can interface (socketcan, pcan, ...)")
     p.add_argument("--can-channel", help="python-can channel (can0, PCAN_USBBUS1, ...)")
     p.add_argument("--can-bitrate", type=int, default=1_000_000)
@@ -46,15 +51,22 @@ def backend_options(args: argparse.Namespace, pace: str, log_path: Path | None) 
     """Options of ``open_backend`` from the command line (CAN options only for ``can``)."""
     options: dict[str, Any] = {"pace": pace, "log_path": log_path}
     if args.bench == "can":
-        for key, attr in (
-            ("interface", "can_interface"),
-            ("channel", "can_channel"),
-            ("bitrate", "can_bitrate"),
-            ("config_file", "can_config"),
-        ):
-            value = getattr(args, attr, None)
-            if value is not None:
-                options[key] = value
+        options.update(can_options(args))
+    return options
+
+
+def can_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The ``can`` backend's options given on the command line (:func:`add_can_arguments`)."""
+    options: dict[str, Any] = {}
+    for key, attr in (
+        ("interface", "can_interface"),
+        ("channel", "can_channel"),
+        ("bitrate", "can_bitrate"),
+        ("config_file", "can_config"),
+    ):
+        value = getattr(args, attr, None)
+        if value is not None:
+            options[key] = value
     return options
 
 

@@ -133,6 +133,9 @@ class RunEngine:
     ``loop_in``: ``"process"`` (the default: the loop alone in its process) or
     ``"thread"`` (the same loop in a thread of this process, for tests that inject faults
     into its code; without the real-time properties).
+
+    ``open_loop_nm``: an open-loop experiment's dynamometer commands instead of the control
+    law (:class:`~controller.rt.loop.ControlLoop`; the bench identification's).
     """
 
     def __init__(
@@ -149,6 +152,7 @@ class RunEngine:
         on_rows: Callable[[FloatArray], None] | None = None,
         on_event: Callable[[str, dict[str, Any]], None] | None = None,
         loop_in: str = "process",
+        open_loop_nm: FloatArray | None = None,
     ) -> None:
         if law not in LAWS:
             raise ValueError(f"unknown controller {law!r}")
@@ -160,6 +164,11 @@ class RunEngine:
             raise ValueError(
                 f"pace {self.pace}: this bench runs at {', '.join(map(str, backend.paces))}"
             )
+        if open_loop_nm is not None and self.pace == Pace.FAST:
+            raise ValueError(
+                "an open-loop experiment runs on the bench (pace realtime or lockstep), not fast"
+            )
+        self.open_loop_nm = open_loop_nm
         self.h = bench.sample_time_s
         self.load = LoadModel.from_profile(profile, steer=cycle.turns)
         self.stats = LoopStats()
@@ -285,6 +294,7 @@ class RunEngine:
             setup,
             str(ring.path),
             str(frames.path) if frames is not None else None,
+            self.open_loop_nm,
         )
         result: LoopResult | None = None
         failure: str | None = None

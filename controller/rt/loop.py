@@ -32,6 +32,7 @@ from multiprocessing.connection import Connection
 from typing import Any, ClassVar
 
 import numpy as np
+import numpy.typing as npt
 
 from controller.clock.pacer import make_pacer
 from controller.control.setup import controller_params, controller_start
@@ -51,6 +52,8 @@ from controller.rt.stats import TIMING_COLUMNS, OverrunBurst
 from controller.vocabulary import Pace, Phase, Reason, RunStateCode
 
 log = logging.getLogger("ddtv.rt")
+
+FloatArray = npt.NDArray[np.float64]
 
 HEARTBEAT_TICKS = 5
 """The controller's heartbeat goes out every this many ticks (10 ms)."""
@@ -157,7 +160,14 @@ class LoopResult:
 
 
 class ControlLoop:
-    """Runs ``cycle`` on an opened ``backend``, rows into ``ring``, talk on ``conn``."""
+    """Runs ``cycle`` on an opened ``backend``, rows into ``ring``, talk on ``conn``.
+
+    ``open_loop_nm`` ((n, 2), N m, the cycle's length): an open-loop experiment (the bench
+    identification's, :mod:`controller.rt.experiments`): while running, the dynamometers are
+    commanded this schedule instead of the control law's output, and there is no reference
+    speed to track (the ``omega_ref`` columns are NaN, the tracking-error limit is not
+    checked). Every other limit, phase and stop path is the same.
+    """
 
     pending_signal: ClassVar[tuple[str, str, str] | None] = None
     """A request a signal handler left for the loop (the handler may not do more)."""
@@ -172,6 +182,7 @@ class ControlLoop:
         pace: Pace,
         ring: RowRing,
         conn: Connection | None,
+        open_loop_nm: FloatArray | None = None,
     ) -> None:
         self.backend, self.profile, self.bench, self.cycle = backend, profile, bench, cycle
         self.pace = pace
@@ -218,6 +229,14 @@ class ControlLoop:
             if cycle.drive_torque_nm is not None
             else None
         )
+        self._open_loop: list[tuple[float, float]] | None = None
+        if open_loop_nm is not None:
+            if open_loop_nm.shape != (cycle.n_samples, 2):
+                raise ValueError(
+                    f"open_loop_nm: shape {open_loop_nm.shape}, the cycle needs"
+                    f" ({cycle.n_samples}, 2)"
+                )
+            self._open_loop = [(float(a), float(b)) for a, b in open_loop_nm]
         self._step = backend.resolution[R_COMMAND]
         self._limit_checker = LimitChecker(bench)
         self._poller = select.poll()
@@ -335,13 +354,19 @@ class ControlLoop:
                     )
                 latest = backend.latest()
             side_ref = cs["omega_ref_side_rad_s"]
-            omega_ref_side = (float(side_ref[0]), float(side_ref[1]))
+            omega_ref_side = (
+                (float(side_ref[0]), float(side_ref[1]))
+                if self._open_loop is None
+                else (math.nan, math.nan)
+            )
             slope_k = self._slope[kk]
             dt = self.h if lockstep else tick.elapsed_s
             enable = True
             cmd: tuple[float, float]
             action = ACTION[self.phase]
-            if action == Action.CONTROL and latest is not None:
+            if action == Action.CONTROL and self._open_loop is not None:
+                cmd = self._open_loop[kk]
+            elif action == Action.CONTROL and latest is not None:
                 cmd = controller_step(
                     cs,
                     self.cp,
@@ -458,9 +483,8 @@ class ControlLoop:
     def _limits(
         self, r: Readings, cmd: tuple[float, float], omega_ref: tuple[float, float], dt: float
     ) -> None:
-        check = self._limit_checker.check(
-            r, cmd, self._prev_cmd, omega_ref, dt, self.phase == Phase.RUNNING
-        )
+        tracking = self.phase == Phase.RUNNING and self._open_loop is None
+        check = self._limit_checker.check(r, cmd, self._prev_cmd, omega_ref, dt, tracking)
         if check.level is None:
             return
         for v in check.violations:

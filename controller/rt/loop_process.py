@@ -56,6 +56,8 @@ class LoopJob:
     setup: RunSetup
     ring_path: str
     frames_path: str | None
+    open_loop_nm: Any = None
+    """An open-loop experiment's dynamometer commands ((n, 2) N m array), or None."""
 
 
 def run_job(job: LoopJob, conn: Connection, *, own_process: bool) -> None:
@@ -71,7 +73,15 @@ def run_job(job: LoopJob, conn: Connection, *, own_process: bool) -> None:
         try:
             first = backend.open(job.setup)
             loop = ControlLoop(
-                backend, job.profile, job.bench, job.cycle, job.law, job.pace, ring, conn
+                backend,
+                job.profile,
+                job.bench,
+                job.cycle,
+                job.law,
+                job.pace,
+                ring,
+                conn,
+                open_loop_nm=job.open_loop_nm,
             )
         except Exception as err:
             log.exception("the bench could not be opened")

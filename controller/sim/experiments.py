@@ -190,14 +190,10 @@ class BenchIdentification:
         }
 
 
-def identify_bench(
-    bench: BenchConfig,
-    resolution: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0),
-    progress: Callable[[int, int, Experiment], None] | None = None,
-) -> BenchIdentification:
-    """Run the experiments on the simulated bench and fit each side (the nominal plant values
-    are the fits' start)."""
-    records = run_experiments(bench, resolution, progress)
+def identify_records(bench: BenchConfig, records: list[ExperimentRecord]) -> BenchIdentification:
+    """Fit each side from the experiments' records, wherever they ran (here on the simulated
+    plant, or on a bench through the run engine: :mod:`controller.rt.experiments`); the
+    nominal plant values are the fits' start."""
     start = (bench.inertia.total_kg_m2, bench.damping_nm_s_rad, 0.0)
     sides = [
         identify_side(
@@ -208,3 +204,12 @@ def identify_bench(
         for i in range(2)
     ]
     return BenchIdentification(sides[0], sides[1], records)
+
+
+def identify_bench(
+    bench: BenchConfig,
+    resolution: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0),
+    progress: Callable[[int, int, Experiment], None] | None = None,
+) -> BenchIdentification:
+    """Run the experiments on the simulated bench and fit each side."""
+    return identify_records(bench, run_experiments(bench, resolution, progress))

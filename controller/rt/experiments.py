@@ -1,0 +1,135 @@
+"""The identification experiments on a bench through the run engine (issue 12;
+docs/physics.md §17.1): ``ddtv bench identify --backend can`` (real hardware) and
+``--backend sim --pace realtime|lockstep`` (the simulated bench's process over its bus).
+
+Each experiment (:data:`~controller.sim.experiments.EXPERIMENTS`) is one run of its own,
+from rest: the 500 Hz loop commands the experiment's dynamometer torque schedule open loop
+(:class:`~controller.rt.loop.ControlLoop`'s ``open_loop_nm``) while the test object's drives
+are asked for 0 N m, and records per sample and side the command sent, the torque the
+drives report (``DriveFeedback.ActualTorque``) and the speed sensor's reading. The run has
+every limit (but the tracking error: there is no reference) and every stop path of a test
+run, and ends with the controlled stop to rest and the torque off; its directory (run file,
+CAN log, loop statistics) is kept. An experiment that did not complete, or a bench that was
+not at rest when it started, stops the identification (:class:`ExperimentAbortedError`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+
+from controller.data.bench import BenchConfig
+from controller.data.builtin import load_profile
+from controller.data.cycle import Cycle
+from controller.data.rundata import COL
+from controller.hw.interface import REST_RAD_S, BenchBackend
+from controller.rt.engine import Outcome, RunEngine
+from controller.sim.experiments import (
+    EXPERIMENTS,
+    BenchIdentification,
+    Experiment,
+    ExperimentRecord,
+    identify_records,
+)
+from controller.vocabulary import Pace
+
+FloatArray = npt.NDArray[np.float64]
+
+BackendFactory = Callable[[Path], BenchBackend]
+"""A fresh backend for one experiment, given the experiment's run directory (its CAN log)."""
+
+
+class ExperimentAbortedError(RuntimeError):
+    """An experiment did not give a usable record; ``outcome`` is its run's (its directory
+    holds what was measured)."""
+
+    def __init__(self, experiment: str, detail: str, outcome: Outcome) -> None:
+        super().__init__(f"experiment {experiment!r}: {detail}")
+        self.experiment, self.detail, self.outcome = experiment, detail, outcome
+
+
+def experiment_cycle(experiment: Experiment, bench: BenchConfig) -> Cycle:
+    """The run's cycle: level ground, the test object's drive torque 0 N m throughout (a
+    torque replay of zeros), the experiment's length."""
+    n = experiment.commands_nm(bench.sample_rate_hz).shape[0]
+    return Cycle(
+        name=f"identification: {experiment.name}",
+        t_s=np.arange(n, dtype=np.float64) * bench.sample_time_s,
+        slope_deg=np.zeros(n),
+        drive_torque_nm=np.zeros((n, 2)),
+    )
+
+
+def slug(name: str) -> str:
+    return name.replace(" ", "-")
+
+
+def run_experiment_on_bench(
+    make_backend: BackendFactory,
+    bench: BenchConfig,
+    experiment: Experiment,
+    out_dir: Path,
+    pace: Pace = Pace.REALTIME,
+) -> ExperimentRecord:
+    """``experiment`` as one run on the bench, recorded in ``out_dir``."""
+    commands = experiment.commands_nm(bench.sample_rate_hz)
+    n = commands.shape[0]
+    schedule = np.column_stack([commands, commands])
+    blocks: list[FloatArray] = []
+    engine = RunEngine(
+        make_backend(out_dir),
+        load_profile("20t"),  # the test object is off: which vehicle it is does not matter
+        bench,
+        experiment_cycle(experiment, bench),
+        out_dir,
+        pace=pace,
+        on_rows=lambda rows: blocks.append(np.array(rows)),
+        open_loop_nm=schedule,
+    )
+    outcome = engine.run()
+    if outcome.reason is not None or outcome.cycle_samples < n:
+        raise ExperimentAbortedError(
+            experiment.name,
+            f"{outcome.label} after {outcome.cycle_samples} of {n} samples: {outcome.detail}",
+            outcome,
+        )
+    rows = np.concatenate(blocks)[:n]
+    speed = rows[:, [COL["omega_meas_l_rad_s"], COL["omega_meas_r_rad_s"]]]
+    if np.any(np.abs(speed[0]) >= REST_RAD_S):
+        raise ExperimentAbortedError(
+            experiment.name,
+            f"the bench was not at rest when it started (shaft speeds {speed[0].tolist()} rad/s)",
+            outcome,
+        )
+    return ExperimentRecord(
+        experiment.name,
+        experiment.description,
+        rows[:, [COL["T_D_cmd_l_Nm"], COL["T_D_cmd_r_Nm"]]],
+        rows[:, [COL["T_D_l_Nm"], COL["T_D_r_Nm"]]],
+        speed,
+        bench.sample_time_s,
+    )
+
+
+def identify_on_bench(
+    make_backend: BackendFactory,
+    bench: BenchConfig,
+    out_dir: Path,
+    pace: Pace = Pace.REALTIME,
+    progress: Callable[[int, int, Experiment], None] | None = None,
+) -> BenchIdentification:
+    """Every experiment on the bench in turn (``out_dir/<experiment>/`` each), then the fits
+    of :func:`~controller.sim.experiments.identify_records`."""
+    records = []
+    for i, experiment in enumerate(EXPERIMENTS):
+        if progress is not None:
+            progress(i + 1, len(EXPERIMENTS), experiment)
+        records.append(
+            run_experiment_on_bench(
+                make_backend, bench, experiment, out_dir / slug(experiment.name), pace
+            )
+        )
+    return identify_records(bench, records)
