@@ -6,8 +6,15 @@ dynamometer reports T_D, and the speed-sensor reading omega, with the drive torq
 fits, per side:
 
 1. **Dynamometer: command delay d and time constant tau.** Eq. (23) with a ZOH command is
-   exactly T_D[k+1] - T_D*[k-d] = a (T_D[k] - T_D*[k-d]), a = exp(-h / tau). For every d
-   in 0..``max_delay`` (100) the least-squares a and its residual; the d of the smallest residual
+   exactly T_D[k+1] - T_D*[k-d] = a (T_D[k] - T_D*[k-d]), a = exp(-h / tau). Step by step
+   where the record has steps of command (three or more): each step's delay is where the
+   reported torque first moves, its a the least-squares a of its own response; d is the
+   (low) median of the steps' delays and tau the median of their time constants, with the
+   steps' spread as its standard error. On a bus whose clocks are not locked (real drives,
+   the simulated bench at realtime) a step now and then reaches the drive a sample late;
+   the medians see that step as late, where one fit over the whole record would see a
+   slower dynamometer. Without steps: for every d in 0..``max_delay`` (100) the
+   least-squares a over the whole record and its residual; the d of the smallest residual
    wins, tau = -h / ln a.
 2. **Shaft: inertia J, total viscous damping B, Coulomb friction T_c.** Output error: eq.
    (21) J omega' = -T_D - B omega - T_c tanh(omega / omega_c) is simulated with the
@@ -25,6 +32,7 @@ Output-error residuals are correlated from sample to sample, so these are lower 
 from __future__ import annotations
 
 import math
+import statistics
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,6 +46,12 @@ FloatArray = npt.NDArray[np.float64]
 
 MAX_DELAY_SAMPLES = 100
 """The longest command or measurement delay the search considers (samples)."""
+MIN_STEPS = 3
+"""Fewer steps of command than this: the dynamometer fit runs over the whole record."""
+STEP_MIN_SHARE = 0.05
+"""A change of command counts as a step when it is this share of the largest |command|."""
+MOVE_SHARE = 0.01
+"""The reported torque has moved when it is this share of the step away from before it."""
 
 
 @dataclass(frozen=True)
@@ -69,6 +83,44 @@ class ShaftFit:
     """The fitted model's speed per segment (for the measured-against-fitted plots)."""
 
 
+def _time_constant(a: float, se_a: float, sample_time_s: float) -> Estimate:
+    """tau = -h / ln a, and its standard error from a's."""
+    if a <= 1e-12:  # the torque follows its command within a sample
+        return Estimate(0.0, sample_time_s * se_a)
+    a = min(a, 1.0 - 1e-12)
+    return Estimate(-sample_time_s / math.log(a), sample_time_s * se_a / (a * math.log(a) ** 2))
+
+
+def step_responses(
+    command_nm: FloatArray, reported_nm: FloatArray, max_delay: int = MAX_DELAY_SAMPLES
+) -> list[tuple[int, float]]:
+    """Per step of command: (its delay in samples, its a = exp(-h / tau)), from the
+    reported torque until the next step (module docstring, fit 1)."""
+    c, t = command_nm, reported_nm
+    n = c.shape[0]
+    big = float(np.max(np.abs(c))) if n else 0.0
+    if big <= 0.0:
+        return []
+    changes = np.flatnonzero(np.abs(np.diff(c)) >= STEP_MIN_SHARE * big) + 1
+    ends = [*changes[1:].tolist(), n]
+    out = []
+    for s, e in zip(changes.tolist(), ends, strict=True):
+        new, jump = float(c[s]), float(c[s] - c[s - 1])
+        moved = np.flatnonzero(np.abs(t[s:e] - t[s - 1]) > MOVE_SHARE * abs(jump))
+        if moved.size == 0:
+            continue
+        first = s + int(moved[0])
+        delay = first - s - 1
+        if not 0 <= delay <= max_delay or first + 1 >= e:
+            continue
+        x = t[first - 1 : e - 1] - new
+        y = t[first:e] - new
+        sxx = float(np.dot(x, x))
+        if sxx > 0.0:
+            out.append((delay, float(np.dot(x, y)) / sxx))
+    return out
+
+
 def fit_dynamometer(
     command_nm: FloatArray,
     reported_nm: FloatArray,
@@ -79,6 +131,17 @@ def fit_dynamometer(
     c = np.asarray(command_nm, dtype=np.float64)
     t = np.asarray(reported_nm, dtype=np.float64)
     n = c.shape[0]
+    steps = step_responses(c, t, max_delay)
+    if len(steps) >= MIN_STEPS:
+        d = int(statistics.median_low([delay for delay, _ in steps]))
+        taus = np.array([_time_constant(a, 0.0, sample_time_s).value for _, a in steps])
+        # the median's standard error, sqrt(pi / 2) sigma / sqrt(n) for a normal spread
+        se = math.sqrt(math.pi / 2.0) * float(np.std(taus, ddof=1)) / math.sqrt(taus.size)
+        tau = Estimate(float(np.median(taus)), se)
+        a = math.exp(-sample_time_s / tau.value) if tau.value > 0 else 0.0
+        applied = c[: n - 1 - d]
+        r = (t[d + 1 : n] - applied) - a * (t[d : n - 1] - applied)
+        return DynamometerFit(d, tau, math.sqrt(float(np.dot(r, r)) / max(r.shape[0], 1)))
     best: tuple[float, int, float, float, int] | None = None  # rss, d, a, se_a, m
     for d in range(min(max_delay, n - 3) + 1):
         applied = c[: n - 1 - d]  # T_D*[k - d] for k = d .. n - 2
@@ -96,12 +159,7 @@ def fit_dynamometer(
     if best is None:
         raise ValueError("command_nm: the record has no change of command to fit")
     rss, d, a, se_a, m = best
-    if a <= 1e-12:  # the torque follows its command within a sample
-        tau = Estimate(0.0, sample_time_s * se_a)
-    else:
-        value = -sample_time_s / math.log(a)
-        tau = Estimate(value, sample_time_s * se_a / (a * math.log(a) ** 2))
-    return DynamometerFit(d, tau, math.sqrt(rss / m))
+    return DynamometerFit(d, _time_constant(a, se_a, sample_time_s), math.sqrt(rss / m))
 
 
 @jit

@@ -30,6 +30,26 @@ def test_the_dynamometers_delay_and_lag_come_back(delay: int, tau_s: float) -> N
     assert fit.time_constant_s.value == pytest.approx(tau_s, rel=1e-9)
 
 
+def test_a_step_that_reaches_the_drive_a_sample_late_is_seen_as_late() -> None:
+    """Unlocked clocks: two of eight steps reach the drive one sample late (delay 3 where
+    the path has 2). Step by step, each step's own response says 1 ms, and the delay is the
+    steps' median; one regression over the whole record would call the dynamometer slower."""
+    levels = [0.0, -6000.0, -2000.0, 0.0, 3000.0, 1500.0, 0.0, -1500.0, 0.0]
+    command = np.repeat(levels, 250)
+    late = {2, 5}  # the 2nd and 5th steps
+    applied = command.copy()
+    for i in late:
+        applied[i * 250 : i * 250 + 1] = levels[i - 1]  # the old command one sample longer
+    reported = lagged(applied, 2, 0.001)
+    fit = fit_dynamometer(command, reported, H)
+    assert fit.command_delay_samples == 2
+    assert fit.time_constant_s.value == pytest.approx(0.001, rel=1e-9)
+    from controller.analysis.identify import step_responses
+
+    delays = [d for d, _ in step_responses(command, reported)]
+    assert delays == [2, 3, 2, 2, 3, 2, 2, 2]
+
+
 def test_a_record_without_a_command_change_is_refused() -> None:
     with pytest.raises(ValueError, match="command_nm"):
         fit_dynamometer(np.zeros(100), np.zeros(100), H)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import pytest
 
 from controller.analysis.summary import summarise
@@ -35,13 +37,24 @@ def combined() -> BenchIdentification:
 
 
 def check(ident: BenchIdentification, truth: tuple[float, float, float, int, float]) -> None:
+    check_identified(ident.as_dict()["identified"], truth)
+
+
+def check_identified(
+    identified: dict[str, Any],
+    truth: tuple[float, float, float, int, float],
+    path_delays: tuple[int, ...] = (),
+) -> None:
+    """``identified`` (``ddtv bench identify --json``'s) within the issue's targets of
+    ``truth`` (inertia, total damping, Coulomb friction, delay, time constant), per side;
+    ``path_delays``: what the command path adds to the plant's delay (samples)."""
     inertia, damping, coulomb, delay, tau = truth
     for side in ("left", "right"):
-        v = {k: e["value"] for k, e in ident.as_dict()["identified"][side].items()}
+        v = {k: e["value"] for k, e in identified[side].items()}
         assert v["inertia_kg_m2"] == pytest.approx(inertia, rel=0.01)
         assert v["coulomb_friction_nm"] == pytest.approx(coulomb, rel=0.10)
         assert v["viscous_damping_nm_s_rad"] == pytest.approx(damping, rel=0.15)
-        assert v["command_delay_samples"] == delay
+        assert v["command_delay_samples"] in {delay + extra for extra in (0, *path_delays)}
         assert v["dynamometer_time_constant_s"] == pytest.approx(tau, rel=0.20)
 
 

@@ -1,0 +1,175 @@
+"""The identification experiments on a bench through the run engine (issue 12): over the
+simulated bench's bus in lockstep (frame for frame the plant's own experiment), on a
+standalone simulated bench addressed as CAN hardware (``ddtv sim-bench`` and ``ddtv bench
+identify --backend can``: real processes, a real python-can bus, the 500 Hz clock), and an
+experiment a limit stops (the bench safe, what was measured kept, the identification
+refused)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import can
+import numpy as np
+import pytest
+
+from controller.data.bench import BenchConfig
+from controller.data.builtin import load_bench
+from controller.hw import codec
+from controller.hw.dbc import can_resolution
+from controller.hw.interface import BenchBackend, open_backend
+from controller.hw.unixbus import INTERFACE
+from controller.rt.experiments import (
+    ExperimentAbortedError,
+    identify_on_bench,
+    run_experiment_on_bench,
+)
+from controller.sim.experiments import EXPERIMENTS, run_experiment
+from controller.vocabulary import Pace
+from tests.controller.sim.test_experiments import COMBINED_TRUTH, check_identified
+
+DDTV = Path(sys.executable).with_name("ddtv")
+
+
+def sim_lockstep(out_dir: Path) -> BenchBackend:
+    return open_backend("sim", pace=Pace.LOCKSTEP, log_path=out_dir / "can.blf")
+
+
+def test_lockstep_over_the_bus_records_what_the_plant_does(tmp_path: Path) -> None:
+    """The torque-steps experiment as a lockstep run over the simulated bench's bus records
+    the same command, reported torque and speed as the plant run directly: the engine's
+    rows are aligned sample for sample with the experiment's schedule."""
+    bench = load_bench("combined")
+    steps = EXPERIMENTS[0]
+    direct = run_experiment(bench, steps, can_resolution())
+    on_bus = run_experiment_on_bench(sim_lockstep, bench, steps, tmp_path, Pace.LOCKSTEP)
+    np.testing.assert_allclose(on_bus.command_nm, direct.command_nm, atol=0.5)
+    np.testing.assert_allclose(on_bus.reported_nm, direct.reported_nm, atol=0.01)
+    np.testing.assert_allclose(on_bus.speed_rad_s, direct.speed_rad_s, atol=1e-3)
+    # the run ended as every run does: stopped to rest, torque off, its directory kept
+    meta = json.loads((tmp_path / "meta.json").read_text())
+    assert meta["status"] == "completed" and meta["safe_state"] is True
+    rows = np.genfromtxt(tmp_path / "run.csv", delimiter=",", names=True)
+    assert rows["run_state"][-1] == 0
+    assert np.isnan(rows["omega_ref_l_rad_s"][: steps.commands_nm(500.0).shape[0]]).all()
+
+
+def test_a_limit_stops_an_experiment_and_the_identification(tmp_path: Path) -> None:
+    """The coastdown spins the shafts up to about 40 rad/s; a bench whose shaft-speed stop
+    limit is 25 rad/s stops it in a controlled way. The identification refuses to fit, the
+    bench ends at rest with its torque off, and what was measured up to the stop is in the
+    experiment's run directory."""
+    doc = load_bench("combined").model_dump()
+    doc["limits"]["shaft_speed_rad_s"] = {"warn": 20.0, "stop": 25.0, "estop": 60.0}
+    bench = BenchConfig.model_validate(doc)
+    with pytest.raises(ExperimentAbortedError) as caught:
+        identify_on_bench(sim_lockstep, bench, tmp_path, Pace.LOCKSTEP)
+    err = caught.value
+    assert err.experiment == "coastdown"
+    assert err.outcome.label == "aborted (limit)" and err.outcome.safe_state
+    assert "shaft_speed_rad_s" in err.outcome.detail
+    coastdown = tmp_path / "coastdown"
+    rows = np.genfromtxt(coastdown / "run.csv", delimiter=",", names=True)
+    assert rows.shape[0] == err.outcome.samples
+    running = rows[rows["run_state"] == 1]
+    assert 20.0 < np.abs(running["omega_meas_l_rad_s"]).max() < 30.0
+    assert rows["run_state"][-1] == 0
+    assert abs(rows["omega_meas_l_rad_s"][-1]) < 0.05
+    # the first experiment completed and is kept too
+    assert json.loads((tmp_path / "torque-steps" / "meta.json").read_text())["safe_state"]
+
+
+def test_identify_on_can_hardware_a_standalone_simulated_bench(tmp_path: Path) -> None:
+    """``ddtv sim-bench`` is the combined bench as a CAN node of its own; ``ddtv bench
+    identify --backend can`` finds it on the ddtv_unix bus as it would a real bench and
+    identifies it within the issue's targets, at 500 Hz on the clock."""
+    channel = tmp_path / "bus"
+    node = subprocess.Popen(
+        [str(DDTV), "sim-bench", "--channel", str(channel), "--bench", "combined"],
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert node.stderr is not None
+        assert "Ctrl-C ends it" in node.stderr.readline()
+        model = tmp_path / "identified.json"
+        proc = subprocess.run(
+            [
+                str(DDTV),
+                "bench",
+                "identify",
+                "--bench",
+                "combined",
+                "--backend",
+                "can",
+                "--can-interface",
+                INTERFACE,
+                "--can-channel",
+                str(channel),
+                "--runs-dir",
+                str(tmp_path / "runs"),
+                "--out",
+                str(model),
+                "--json",
+            ],
+            capture_output=True,
+            text=True,
+            timeout=300,
+            check=False,
+        )
+        assert proc.returncode == 0, proc.stderr
+        assert "identify: experiment 2/2: coastdown" in proc.stderr
+    finally:
+        os.kill(node.pid, signal.SIGINT)
+        _, left = node.communicate(timeout=30)
+    assert node.returncode == 0, left
+    # the bench as it was left: drives off, no e-stop needed
+    assert "drive status (0, 0), e-stop False" in left
+    identified = json.loads(proc.stdout)["identified"]
+    # the bench's clock is not the loop's: where its sample falls just before the loop's
+    # commands arrive, the command path is a sample longer than the plant's 2 (a real
+    # property of this bus, which the controller then compensates); every other value is
+    # the plant's within the issue's targets
+    check_identified(identified, COMBINED_TRUTH, path_delays=(1,))
+    written = load_bench(str(model))  # the same bench, its model section the identified one
+    assert written.model is not None and "backend can" in written.model.source
+    assert written.model.left.inertia_kg_m2 == pytest.approx(
+        identified["left"]["inertia_kg_m2"]["value"]
+    )
+    assert written.nonideal == load_bench("combined").nonideal
+    # each experiment's run directory: safe state reached, a CAN log python-can reads
+    (runs,) = (tmp_path / "runs").iterdir()
+    for name in ("torque-steps", "coastdown"):
+        meta = json.loads((runs / name / "meta.json").read_text())
+        assert meta["status"] == "completed" and meta["safe_state"] is True
+        assert meta["backend"]["backend"] == "can"
+        with can.LogReader(str(runs / name / "can.blf")) as reader:
+            first = next(iter(reader))
+        assert codec.decode(first.arbitration_id, bytes(first.data))[0]
+
+
+def test_identify_on_can_refuses_a_pace_other_than_realtime(tmp_path: Path) -> None:
+    proc = subprocess.run(
+        [
+            str(DDTV),
+            "bench",
+            "identify",
+            "--bench",
+            "combined",
+            "--backend",
+            "can",
+            "--pace",
+            "lockstep",
+        ],
+        capture_output=True,
+        text=True,
+        check=False,
+        cwd=tmp_path,
+    )
+    assert proc.returncode == 2
+    assert "--pace" in proc.stderr and "realtime" in proc.stderr
