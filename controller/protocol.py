@@ -41,7 +41,9 @@ Messages, server -> worker
     ============  ==============================================================================
     start         run_id, profile (profile JSON), bench (bench JSON), cycle ({"builtin": name}
                   or {"csv": text, "name": optional}), controller, pace (realtime, fast),
-                  initial_speed_kmh (null: the cycle's first target speed)
+                  initial_speed_kmh (null: the cycle's first target speed), open_loop (null,
+                  or an identification experiment's name: the run is that experiment, its
+                  dynamometer torque schedule commanded open loop; protocol version 2)
     stop          run_id, reason (default operator), detail: controlled stop
     estop         run_id (null: whatever runs), reason (default e-stop), detail
     ack           run_id, seq: the highest seq such that the server has stored 0..seq (-1:
@@ -94,9 +96,11 @@ from pydantic import (
 from controller import vocabulary
 from controller.control.records import LAWS
 from controller.data.errors import first_problem
+from controller.sim.experiments import EXPERIMENTS
 from controller.vocabulary import Pace
 
-PROTOCOL_VERSION = 1
+PROTOCOL_VERSION = 2
+"""2: ``start`` has ``open_loop`` (an identification experiment run on the bench)."""
 
 REASONS = tuple(vocabulary.Reason)
 """Why a run stopped early (the engine's ``ABORT_REASONS``)."""
@@ -237,6 +241,17 @@ class Start(_Message):
     controller: str = "speed-tracking"
     pace: Annotated[Pace, Field(strict=False)] = Pace.REALTIME
     initial_speed_kmh: Annotated[float, Field(ge=-150, le=150, allow_inf_nan=False)] | None = None
+    open_loop: str | None = None
+    """An identification experiment's name: the run commands its dynamometer torque
+    schedule open loop (the cycle is the experiment's), not the control law's."""
+
+    @field_validator("open_loop")
+    @classmethod
+    def _known_experiment(cls, value: str | None) -> str | None:
+        names = [e.name for e in EXPERIMENTS]
+        if value is not None and value not in names:
+            raise ValueError(f"unknown experiment (known: {', '.join(names)})")
+        return value
 
     @field_validator("controller")
     @classmethod

@@ -2,12 +2,13 @@
 thread of their own, their results stored (``BenchJob``); an identification's model saved as
 a new version of a stored bench parameter set.
 
-The jobs run on the simulated bench at pace fast (``controller.sim.experiments``,
+On a simulated bench the jobs run at pace fast (``controller.sim.experiments``,
 ``controller.sim.verification``), with the bench parameters the job names as its plant: a
-local simulated bench is a simulation of exactly that. Identification on real hardware
-needs the worker to run the open-loop experiments, which is not built yet
-(docs/physics.md §17.1): a job for a bench that reported itself not simulated fails and
-says so.
+local simulated bench is a simulation of exactly that. On a bench that reported itself not
+simulated (real hardware on CAN), an identification runs its experiments on the bench, each
+a run of its own (:mod:`server.experiment_runs`); the verification checks there are not
+built (their closed-loop runs start at speed, and the speed check needs a reference the
+run file does not have): such a job fails and says so.
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ from server.db.models import (
     Profile,
     utcnow,
 )
+from server.experiment_runs import identify_with_runs
 from server.resolve import bench_config, current_profile_version
 
 log = logging.getLogger("ddtv.jobs")
@@ -125,23 +127,41 @@ def run_job(sessions: sessionmaker[Session], job_id: int) -> None:
             bench_row = db.get(Bench, bench_id)
             assert bench_row is not None
             caps = bench_row.capabilities
-            if caps and not caps.get("simulated"):
+            on_bench = bool(caps) and not caps.get("simulated")
+            if on_bench and kind == "verify":
                 raise RuntimeError(
-                    "identification and verification run on a simulated bench only for now"
+                    "verification runs on a simulated bench only for now (identification runs"
+                    " on this bench)"
                 )
             config = bench_config(request.get("bench_parameters"), db=db)
             resolution = _resolution(caps)
             profile = _profile(db, request["profile"]) if kind == "verify" else None
         if kind == "identify":
-            ident = identify_bench(config, resolution)
+            run_ids: list[int] = []
+            if on_bench:
+                ident, run_ids = identify_with_runs(
+                    sessions,
+                    job_id,
+                    bench_id,
+                    config,
+                    lambda text: _progress(sessions, job_id, text),
+                )
+            else:
+                ident = identify_bench(config, resolution)
             result = identification_result(ident)
+            result["runs"] = run_ids
             stamp = utcnow().strftime("%Y-%m-%dT%H:%M:%SZ")
             with transaction(sessions) as db:
                 bench_row = db.get(Bench, bench_id)
                 assert bench_row is not None
+                origin = (
+                    f"experiment runs {', '.join(map(str, run_ids))}"
+                    if on_bench
+                    else f"plant {config.name}"
+                )
                 source = (
                     f"identified {stamp} by ddtv {__version__} (job {job_id}, bench"
-                    f" {bench_row.name}, plant {config.name})"
+                    f" {bench_row.name}, {origin})"
                 )
                 data = config.model_dump(mode="json")
                 data["model"] = ident.model_section(source)
@@ -165,6 +185,14 @@ def run_job(sessions: sessionmaker[Session], job_id: int) -> None:
         log.debug("%s", traceback.format_exc())
         with transaction(sessions) as db:
             _finish(db, job_id, "failed", None, None, f"{type(err).__name__}: {err}")
+
+
+def _progress(sessions: sessionmaker[Session], job_id: int, text: str) -> None:
+    """Where a running job is (its ``detail`` until it ends)."""
+    with transaction(sessions) as db:
+        job = db.get(BenchJob, job_id)
+        if job is not None:
+            job.detail = text
 
 
 def _resolution(capabilities: dict[str, Any]) -> tuple[float, float, float, float]:

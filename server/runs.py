@@ -100,6 +100,7 @@ def new_run(
     group_id: int | None = None,
     group_name: str | None = None,
     repetition: int | None = None,
+    open_loop: str | None = None,
 ) -> Run:
     version = current_profile_version(db, profile)
     check_turns_fit(VehicleProfile.model_validate(version.data), cycle)
@@ -114,6 +115,7 @@ def new_run(
         controller=controller,
         pace=pace,
         initial_speed_kmh=initial_speed_kmh,
+        open_loop=open_loop,
         seed=bench_parameters.seed,
         campaign_id=campaign.id if campaign is not None else None,
         group_id=group_id,
@@ -248,6 +250,7 @@ def run_public(run: Run, phase: str | None = None, full: bool = True) -> dict[st
         "duration_s": run.cycle.duration_s,
         "controller": run.controller,
         "pace": run.pace,
+        "open_loop": run.open_loop,
         "seed": run.seed,
         "campaign_id": run.campaign_id,
         "schedule": run.campaign.schedule_name if run.campaign is not None else None,
@@ -286,6 +289,7 @@ def reproduction(run: Run) -> dict[str, Any]:
         "controller": run.controller,
         "pace": run.pace,
         "initial_speed_kmh": run.initial_speed_kmh,
+        "open_loop": run.open_loop,
         "seed": run.seed,
         "server_software_version": run.server_software_version,
         "worker_software_version": run.worker_software_version,

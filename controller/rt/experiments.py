@@ -23,15 +23,15 @@ import numpy.typing as npt
 
 from controller.data.bench import BenchConfig
 from controller.data.builtin import load_profile
-from controller.data.cycle import Cycle
 from controller.data.rundata import COL
-from controller.hw.interface import REST_RAD_S, BenchBackend
+from controller.hw.interface import BenchBackend
 from controller.rt.engine import Outcome, RunEngine
 from controller.sim.experiments import (
     EXPERIMENTS,
     BenchIdentification,
     Experiment,
     ExperimentRecord,
+    experiment_cycle,
     identify_records,
 )
 from controller.vocabulary import Pace
@@ -49,18 +49,6 @@ class ExperimentAbortedError(RuntimeError):
     def __init__(self, experiment: str, detail: str, outcome: Outcome) -> None:
         super().__init__(f"experiment {experiment!r}: {detail}")
         self.experiment, self.detail, self.outcome = experiment, detail, outcome
-
-
-def experiment_cycle(experiment: Experiment, bench: BenchConfig) -> Cycle:
-    """The run's cycle: level ground, the test object's drive torque 0 N m throughout (a
-    torque replay of zeros), the experiment's length."""
-    n = experiment.commands_nm(bench.sample_rate_hz).shape[0]
-    return Cycle(
-        name=f"identification: {experiment.name}",
-        t_s=np.arange(n, dtype=np.float64) * bench.sample_time_s,
-        slope_deg=np.zeros(n),
-        drive_torque_nm=np.zeros((n, 2)),
-    )
 
 
 def slug(name: str) -> str:
@@ -83,7 +71,7 @@ def run_experiment_on_bench(
         make_backend(out_dir),
         load_profile("20t"),  # the test object is off: which vehicle it is does not matter
         bench,
-        experiment_cycle(experiment, bench),
+        experiment_cycle(experiment, bench.sample_rate_hz),
         out_dir,
         pace=pace,
         on_rows=lambda rows: blocks.append(np.array(rows)),
@@ -97,21 +85,22 @@ def run_experiment_on_bench(
             outcome,
         )
     rows = np.concatenate(blocks)[:n]
-    speed = rows[:, [COL["omega_meas_l_rad_s"], COL["omega_meas_r_rad_s"]]]
-    if np.any(np.abs(speed[0]) >= REST_RAD_S):
-        raise ExperimentAbortedError(
-            experiment.name,
-            f"the bench was not at rest when it started (shaft speeds {speed[0].tolist()} rad/s)",
-            outcome,
-        )
-    return ExperimentRecord(
+    record = ExperimentRecord(
         experiment.name,
         experiment.description,
         rows[:, [COL["T_D_cmd_l_Nm"], COL["T_D_cmd_r_Nm"]]],
         rows[:, [COL["T_D_l_Nm"], COL["T_D_r_Nm"]]],
-        speed,
+        rows[:, [COL["omega_meas_l_rad_s"], COL["omega_meas_r_rad_s"]]],
         bench.sample_time_s,
     )
+    if not record.started_at_rest:
+        raise ExperimentAbortedError(
+            experiment.name,
+            "the bench was not at rest when it started"
+            f" (shaft speeds {record.speed_rad_s[0].tolist()} rad/s)",
+            outcome,
+        )
+    return record
 
 
 def identify_on_bench(

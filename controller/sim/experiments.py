@@ -29,6 +29,7 @@ import numpy.typing as npt
 from controller.analysis.identify import SideIdentification, identify_side
 from controller.data.bench import BenchConfig
 from controller.data.builtin import load_profile
+from controller.data.cycle import Cycle, parse_cycle_csv
 from controller.data.signals import DEMAND_TORQUE
 from controller.physics.plant import DYNO_TORQUE
 from controller.sim.hardware import build_hardware
@@ -49,6 +50,8 @@ TORQUE_STEPS: Schedule = (
     (1.0, -1500.0),
     (1.0, 0.0),
 )
+START_REST_RAD_S = 0.05
+"""An experiment on a bench starts with both shafts below this (rad/s), or is refused."""
 COASTDOWN: Schedule = ((0.5, 0.0), (3.0, -8000.0), (25.0, 0.0))
 
 
@@ -78,6 +81,38 @@ EXPERIMENTS = (
 )
 
 
+def experiment_named(name: str) -> Experiment:
+    """The identification experiment ``name`` (KeyError naming the known ones if none)."""
+    for experiment in EXPERIMENTS:
+        if experiment.name == name:
+            return experiment
+    raise KeyError(f"no experiment {name!r} (known: {', '.join(e.name for e in EXPERIMENTS)})")
+
+
+def experiment_cycle_name(experiment: Experiment) -> str:
+    """The name of the experiment's cycle (a run of it on a bench: ``identification-...``)."""
+    return "identification-" + experiment.name.replace(" ", "-")
+
+
+def experiment_cycle_csv(experiment: Experiment, sample_rate_hz: float) -> bytes:
+    """The experiment's cycle as a cycle CSV: level ground, the test object's drive torque
+    0 N m throughout (a torque replay of zeros), the experiment's length. A run of it with
+    the experiment's schedule open loop is the experiment on a bench."""
+    n = experiment.commands_nm(sample_rate_hz).shape[0]
+    lines = ["t_s,slope_deg,T_d_l_Nm,T_d_r_Nm"]
+    lines += [f"{k / sample_rate_hz:.6f},0,0,0" for k in range(n)]
+    return ("\n".join(lines) + "\n").encode("ascii")
+
+
+def experiment_cycle(experiment: Experiment, sample_rate_hz: float) -> Cycle:
+    """:func:`experiment_cycle_csv`, parsed."""
+    return parse_cycle_csv(
+        experiment_cycle_name(experiment),
+        experiment_cycle_csv(experiment, sample_rate_hz),
+        sample_rate_hz,
+    )
+
+
 @dataclass(frozen=True)
 class ExperimentRecord:
     """One experiment's record, (n, 2) per quantity: left, right."""
@@ -92,6 +127,11 @@ class ExperimentRecord:
     @property
     def duration_s(self) -> float:
         return int(self.command_nm.shape[0]) * self.sample_time_s
+
+    @property
+    def started_at_rest(self) -> bool:
+        """Both shafts at rest at the first sample (the fits simulate from rest)."""
+        return bool(np.all(np.abs(self.speed_rad_s[0]) < START_REST_RAD_S))
 
 
 def run_experiment(

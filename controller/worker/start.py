@@ -20,6 +20,8 @@ from controller.data.profile import VehicleProfile
 from controller.hw.interface import BenchBackend
 from controller.protocol import Start
 from controller.rt.engine import RunEngine
+from controller.sim.experiments import experiment_named
+from controller.vocabulary import Pace
 
 FloatArray = npt.NDArray[np.float64]
 BackendFactory = Callable[[str, Path | None], BenchBackend]
@@ -51,6 +53,7 @@ def engine_for(
     cycle = _cycle(msg, bench.sample_rate_hz)
     if isinstance(paces, list) and msg.pace not in paces:
         raise InputError("start", "pace", f"this bench runs at pace {', '.join(paces)}")
+    open_loop = _open_loop(msg, cycle, bench)
     log_path = out_dir / can_log_name if can_log_name else None
     backend = backend_factory(msg.pace, log_path)
     try:
@@ -65,10 +68,29 @@ def engine_for(
             initial_speed_kmh=msg.initial_speed_kmh,
             on_rows=on_rows,
             on_event=on_event,
+            open_loop_nm=open_loop,
         )
     except Exception:
         backend.close()
         raise
+
+
+def _open_loop(msg: Start, cycle: Cycle, bench: BenchConfig) -> FloatArray | None:
+    """The experiment's dynamometer commands per side ((n, 2) N m) of an ``open_loop`` run,
+    checked against its cycle; None for a run of the control law."""
+    if msg.open_loop is None:
+        return None
+    if msg.pace == Pace.FAST:
+        raise InputError("start", "open_loop", "an experiment runs on the bench: pace realtime")
+    commands = experiment_named(msg.open_loop).commands_nm(bench.sample_rate_hz)
+    if commands.shape[0] != cycle.n_samples or cycle.kind != "replay":
+        raise InputError(
+            "start",
+            "open_loop",
+            f"experiment {msg.open_loop!r} has {commands.shape[0]} samples; its cycle must be"
+            f" a torque replay of as many (this one: {cycle.kind}, {cycle.n_samples})",
+        )
+    return np.column_stack([commands, commands])
 
 
 def _cycle(msg: Start, sample_rate_hz: float) -> Cycle:

@@ -228,6 +228,9 @@ class Run(Base):
     controller: Mapped[str] = mapped_column(String(32))
     pace: Mapped[str] = mapped_column(String(16))
     initial_speed_kmh: Mapped[float | None] = mapped_column(Float)
+    open_loop: Mapped[str | None] = mapped_column(String(32))
+    """An identification experiment's name: the run is that experiment (its dynamometer
+    torque schedule open loop, protocol ``start.open_loop``); None: a run of the control law."""
     seed: Mapped[int] = mapped_column(Integer, default=0)
     campaign_id: Mapped[int | None] = mapped_column(
         ForeignKey("campaigns.id", ondelete="SET NULL"), index=True

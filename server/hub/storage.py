@@ -104,6 +104,7 @@ class HubStore:
                 controller=run.controller,
                 pace=Pace(run.pace),
                 initial_speed_kmh=run.initial_speed_kmh,
+                open_loop=run.open_loop,
             )
             run.server_software_version = __version__
             return msg, StoredRun.of(run)

@@ -110,9 +110,21 @@ def test_round_trip(msg: p.Message) -> None:
     assert err.value.field == "type"
 
 
+def test_start_open_loop_names_a_known_experiment() -> None:
+    spec = p.CycleSpec(builtin="straight")
+    start = p.Start(run_id="r", profile={}, bench={}, cycle=spec, open_loop="coastdown")
+    assert p.decode_from_server(p.encode(start)) == start
+    assert p.Start(run_id="r", profile={}, bench={}, cycle=spec).open_loop is None
+    text = p.encode(start).replace('"coastdown"', '"spin it fast"')
+    with pytest.raises(p.ProtocolError) as err:
+        p.decode_from_server(text)
+    assert err.value.field == "start.open_loop" and "torque steps" in str(err.value)
+
+
 def test_defaults_and_version() -> None:
     hello = p.Hello(bench="b", software_version="0.1.0")
-    assert p.PROTOCOL_VERSION == 1 and hello.protocol_version == 1
+    # 2: start.open_loop (issue 12: identification experiments as runs on a bench)
+    assert p.PROTOCOL_VERSION == 2 and hello.protocol_version == 2
     assert p.Stop(run_id="r").reason == "operator"
     assert p.EStop().reason == "e-stop" and p.EStop().run_id is None
     assert p.Start(

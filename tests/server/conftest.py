@@ -192,10 +192,20 @@ def sim_factory(pace: str, log_path: Path | None) -> BenchBackend:
 
 
 class WorkerThread:
-    """The real controller worker (simulated bench) serving ``url`` from a thread."""
+    """The real controller worker serving ``url`` from a thread, on the simulated bench (or
+    on the backends ``factory`` makes)."""
 
-    def __init__(self, url: str, token: str, name: str, runs_dir: Path, **options: Any) -> None:
+    def __init__(
+        self,
+        url: str,
+        token: str,
+        name: str,
+        runs_dir: Path,
+        factory: Callable[[str, Path | None], BenchBackend] = sim_factory,
+        **options: Any,
+    ) -> None:
         self.worker = Worker(runs_dir, **options)
+        self.factory = factory
         self.url, self.token, self.name = url, token, name
         self.loop: asyncio.AbstractEventLoop | None = None
         self.task: asyncio.Task[None] | None = None
@@ -206,7 +216,7 @@ class WorkerThread:
             self.loop = asyncio.get_running_loop()
             self.task = asyncio.current_task()
             with contextlib.suppress(asyncio.CancelledError):
-                await self.worker.serve(self.url, self.token, self.name, sim_factory)
+                await self.worker.serve(self.url, self.token, self.name, self.factory)
 
         asyncio.run(main())
 

@@ -5,14 +5,23 @@ from __future__ import annotations
 
 import io
 import re
+import signal
+import subprocess
+import sys
 import time
+from pathlib import Path
 from typing import Any
 
 import pypdf
 import pytest
 
-from tests.server.conftest import Api
+from controller.hw.interface import BenchBackend, open_backend
+from controller.hw.unixbus import INTERFACE
+from tests.controller.sim.test_experiments import COMBINED_TRUTH, check_identified
+from tests.server.conftest import Api, LiveServer, WorkerThread, wait_for
 from tests.server.test_api import register_bench
+
+DDTV = Path(sys.executable).with_name("ddtv")
 
 
 def wait_job(api: Api, job_id: int, timeout_s: float = 120.0) -> dict[str, Any]:
@@ -148,3 +157,81 @@ def test_a_completed_verification_has_a_pdf_certificate(api: Api) -> None:
     assert refused.status_code == 409
     assert "identify job" in refused.json()["detail"]
     wait_job(api, ident.json()["job_id"])  # not left running past the test
+
+
+def test_identification_on_a_bench_on_can_runs_its_experiments_as_runs(
+    live: LiveServer, tmp_path: Path
+) -> None:
+    """A bench that is not simulated (the worker on the ``can`` backend, the bench a
+    standalone ``ddtv sim-bench`` on a ddtv_unix bus: real processes, 500 Hz): the
+    identification job queues each experiment as a run of its own on the bench, waits for
+    its data to be stored, and fits them; the runs are ordinary runs (stored, safe state,
+    their experiment named). Verification on such a bench is refused, saying why."""
+    channel = tmp_path / "bus"
+    node = subprocess.Popen(
+        [str(DDTV), "sim-bench", "--channel", str(channel), "--bench", "combined"],
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+    def on_can(pace: str, log_path: Path | None) -> BenchBackend:
+        return open_backend(
+            "can", interface=INTERFACE, channel=str(channel), pace=pace, log_path=log_path
+        )
+
+    worker = WorkerThread(
+        live.ws_url, live.bench_token("can-1"), "can-1", tmp_path / "runs", factory=on_can
+    )
+    try:
+        assert node.stderr is not None and "Ctrl-C ends it" in node.stderr.readline()
+        worker.start()
+        wait_for(lambda: live.ctx.hub.links, "the worker to connect")
+        hdr = live.headers()
+        r = live.http.post(
+            "/api/benches/can-1/identify", headers=hdr, json={"bench_parameters": "combined"}
+        )
+        assert r.status_code == 201, r.text
+        job = wait_live_job(live, r.json()["job_id"], timeout_s=240.0)
+        assert job["state"] == "completed", job["detail"]
+        check_identified(job["result"]["identified"], COMBINED_TRUTH, path_delays=(1,))
+        assert job["result"]["saved_as"] == {"name": "can-1-identified", "version": 1}
+        runs = job["result"]["runs"]
+        assert len(runs) == 2
+        for run_id, experiment, cycle in zip(
+            runs,
+            ("torque steps", "coastdown"),
+            ("identification-torque-steps", "identification-coastdown"),
+            strict=True,
+        ):
+            run = live.http.get(f"/api/runs/{run_id}", headers=hdr).json()
+            assert run["state"] == "completed" and run["safe_state"] is True, run
+            assert (run["open_loop"], run["cycle"], run["pace"]) == (experiment, cycle, "realtime")
+            assert run["stored_rows"] == run["samples"]
+        sets = live.http.get("/api/bench-parameters", headers=hdr).json()
+        (stored,) = [s for s in sets if s["name"] == "can-1-identified"]
+        source = stored["versions"][-1]["data"]["model"]["source"]
+        assert f"experiment runs {runs[0]}, {runs[1]}" in source
+
+        r = live.http.post("/api/benches/can-1/verify", headers=hdr, json={"profile": "30t"})
+        assert r.status_code == 201, r.text
+        refused = wait_live_job(live, r.json()["job_id"])
+        assert refused["state"] == "failed"
+        assert "verification runs on a simulated bench only" in refused["detail"]
+    finally:
+        worker.stop()
+        node.send_signal(signal.SIGINT)
+        _, left = node.communicate(timeout=30)
+    assert node.returncode == 0, left
+    assert "drive status (0, 0), e-stop False" in left
+
+
+def wait_live_job(live: LiveServer, job_id: int, timeout_s: float = 120.0) -> dict[str, Any]:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        job: dict[str, Any] = live.http.get(
+            f"/api/jobs/{job_id}", headers=live.headers("viewer")
+        ).json()
+        if job["state"] in ("completed", "failed"):
+            return job
+        time.sleep(0.5)
+    raise AssertionError(f"job {job_id} did not end within {timeout_s} s")
