@@ -28,7 +28,14 @@ if TYPE_CHECKING:
     from controller.hw.interface import BenchBackend
     from controller.sim.experiments import BenchIdentification, Experiment
 
-EXIT_OK, EXIT_INPUT, EXIT_UNSTABLE, EXIT_ABORTED, EXIT_CHECK_FAILED = 0, 2, 3, 4, 6
+EXIT_OK, EXIT_INPUT, EXIT_UNSTABLE, EXIT_ABORTED, EXIT_UNREACHED, EXIT_CHECK_FAILED = (
+    0,
+    2,
+    3,
+    4,
+    5,
+    6,
+)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -365,6 +372,9 @@ def cmd_bench_identify(args: argparse.Namespace) -> int:
             # what was measured stays in the experiment's run directory; the bench is safe
             print(f"ddtv bench identify: {err}", file=sys.stderr)
             return exit_code(err.outcome) if err.outcome.reason is not None else EXIT_ABORTED
+        except ConnectionError as err:  # the loop's process could not open the bench
+            print(f"ddtv bench identify: the bench could not be opened: {err}", file=sys.stderr)
+            return EXIT_UNREACHED
     source = (
         f"identified {stamp} by ddtv {__version__} bench identify"
         f" (backend {args.backend}, pace {pace}, bench {bench.name})"

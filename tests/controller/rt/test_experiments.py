@@ -151,25 +151,3 @@ def test_identify_on_can_hardware_a_standalone_simulated_bench(tmp_path: Path) -
         with can.LogReader(str(runs / name / "can.blf")) as reader:
             first = next(iter(reader))
         assert codec.decode(first.arbitration_id, bytes(first.data))[0]
-
-
-def test_identify_on_can_refuses_a_pace_other_than_realtime(tmp_path: Path) -> None:
-    proc = subprocess.run(
-        [
-            str(DDTV),
-            "bench",
-            "identify",
-            "--bench",
-            "combined",
-            "--backend",
-            "can",
-            "--pace",
-            "lockstep",
-        ],
-        capture_output=True,
-        text=True,
-        check=False,
-        cwd=tmp_path,
-    )
-    assert proc.returncode == 2
-    assert "--pace" in proc.stderr and "realtime" in proc.stderr

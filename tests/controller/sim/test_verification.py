@@ -99,6 +99,33 @@ def test_identify_then_verify_the_combined_bench(
     assert "all checks passed" in capsys.readouterr().out
 
 
-def test_the_can_backend_is_refused_for_now(capsys: pytest.CaptureFixture[str]) -> None:
-    assert cli_main(["bench", "identify", "--bench", "paper", "--backend", "can"]) == 2
-    assert "--backend" in capsys.readouterr().err
+def test_a_can_bench_that_cannot_be_opened_ends_the_identification(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    """``--backend can`` on a channel where python-can finds no such interface: nothing
+    runs, nothing is fitted, and the message says why (exit 5: the bench was not reached)."""
+    code = cli_main(
+        [
+            "bench",
+            "identify",
+            "--bench",
+            "paper",
+            "--backend",
+            "can",
+            "--can-interface",
+            "no-such-interface",
+            "--can-channel",
+            "can0",
+            "--runs-dir",
+            str(tmp_path),
+        ]
+    )
+    err = capsys.readouterr().err
+    assert code == 5, err
+    assert "could not be opened" in err and "no-such-interface" in err
+
+
+def test_the_can_backend_runs_at_realtime_only(capsys: pytest.CaptureFixture[str]) -> None:
+    code = cli_main(["bench", "identify", "--bench", "paper", "--backend", "can", "--pace", "fast"])
+    assert code == 2
+    assert "--pace" in capsys.readouterr().err

@@ -17,7 +17,7 @@ def test_migrated_schema_matches_the_models(settings: Settings) -> None:
     try:
         assert current_revision(engine) is None
         upgrade(engine)
-        assert current_revision(engine) == "0002"
+        assert current_revision(engine) == "0003"
         upgrade(engine)  # idempotent: a second start migrates nothing
         with engine.connect() as conn:
             diff = compare_metadata(
@@ -31,9 +31,10 @@ def test_migrated_schema_matches_the_models(settings: Settings) -> None:
         engine.dispose()
 
 
-def test_a_database_at_0001_upgrades_to_0002_keeping_its_data(settings: Settings) -> None:
+def test_a_database_at_0001_upgrades_to_the_head_keeping_its_data(settings: Settings) -> None:
     """A database from before issue 12 (revision 0001, with a profile in it) gains the bench
-    parameter sets and jobs on the next start, its rows kept."""
+    parameter sets and jobs (0002) and the runs' ``open_loop`` (0003) on the next start, its
+    rows kept."""
     from alembic import command
 
     from server.db.migrate import alembic_config
@@ -52,11 +53,12 @@ def test_a_database_at_0001_upgrades_to_0002_keeping_its_data(settings: Settings
             )
         assert current_revision(engine) == "0001"
         upgrade(engine)
-        assert current_revision(engine) == "0002"
+        assert current_revision(engine) == "0003"
         with engine.connect() as conn:
             names = [r[0] for r in conn.exec_driver_sql("SELECT name FROM profiles")]
         assert names == ["old"]
         assert "bench_jobs" in set(inspect(engine).get_table_names())
+        assert "open_loop" in {c["name"] for c in inspect(engine).get_columns("runs")}
     finally:
         engine.dispose()
 

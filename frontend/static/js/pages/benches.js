@@ -162,6 +162,8 @@ async function benchPage(main, name) {
         `${what} (job ${job.id}): `,
         h("span", { class: `badge state-${job.state}` }, job.state),
         job.state === "running" && job.started_at ? ` since ${ago(job.started_at)}` : null,
+        // on a bench on CAN: which experiment runs, as a run of its own (its live page)
+        job.state === "running" && job.detail ? h("span", { class: "muted", "data-testid": "job-progress" }, ` · ${job.detail}`) : null,
         job.state === "completed" && job.kind === "verify" ? [" ", verdictBadge(job.passed)] : null,
         job.state === "failed" ? h("span", { class: "form-error" }, ` ${job.detail}`) : null,
       ),
