@@ -373,8 +373,8 @@ def compute_validation(sessions: sessionmaker[Session], run_id: int) -> None:
 
     with sessions() as db:
         run = db.get(Run, run_id)
-        if run is None or run.stored_rows < 2 or run.columns is None:
-            return
+        if run is None or run.stored_rows < 2 or run.columns is None or run.open_loop:
+            return  # an identification experiment replays no drive torque through a model
         profile = VehicleProfile.model_validate(run.profile_version.data)
         bench = BenchConfig.model_validate(run.bench_parameters)
         columns = list(run.columns)

@@ -136,12 +136,19 @@ export async function renderReport(el, run) {
     h("p", {}, h("a", { href: `/validation?run=${run.id}` }, "Figs. 14–15: simulated vs measured speed")),
   );
   drawValidation(run.validation);
-  if (!run.validation && run.stored_rows) waitValidation(run.id, validation, drawValidation);
+  if (!run.validation && run.stored_rows && !run.open_loop) waitValidation(run.id, validation, drawValidation);
   const events = h("section", { class: "card" }, h("h2", {}, "Events"), h("p", { class: "muted" }, "loading…"));
   mount(
     el,
     h("h2", { class: "report-title" }, `Report: ${run.state}${run.reason ? ` (${run.reason})` : ""}, ended ${when(run.ended_at)}`),
-    h("div", { class: "grid2" }, verdict, downloads, muCard, sideMu, steering, tracking, windows, sideWindows, energy, eriCard, validation, events),
+    h(
+      "div",
+      { class: "grid2" },
+      // an identification experiment is no emulation: none of the load-emulation figures apply
+      run.open_loop
+        ? [downloads, experimentCard(run), events]
+        : [verdict, downloads, muCard, sideMu, steering, tracking, windows, sideWindows, energy, eriCard, validation, events],
+    ),
     h("details", { class: "card" }, h("summary", {}, "Reproduction record"), h("pre", {}, JSON.stringify(run.reproduction, null, 2))),
   );
   try {
@@ -243,6 +250,22 @@ function perSideWindows(ws) {
         { "data-testid": "window-side-table" },
       ),
     ),
+  );
+}
+
+/** What an identification experiment's run is, and where its fit is. */
+function experimentCard(run) {
+  return h(
+    "section",
+    { class: "card", "data-testid": "report-experiment" },
+    h("h2", {}, `Identification experiment: ${run.open_loop}`),
+    h(
+      "p",
+      {},
+      "The dynamometers were commanded the experiment's torque schedule open loop, the test object's drives at 0 N·m. " +
+        "The load reference, μ, speed tracking and model validation do not apply to it; its record (command, reported torque, speed) is what the identification fits.",
+    ),
+    run.bench ? h("p", {}, h("a", { href: `/benches/${encodeURIComponent(run.bench)}` }, `The identification on bench ${run.bench}`)) : null,
   );
 }
 

@@ -138,7 +138,7 @@ function skeleton(run) {
         { class: "actions" },
         ui.stop,
         h("a", { class: "button secondary", href: `/compare?runs=${run.id}` }, "Compare…"),
-        h("a", { class: "button secondary", href: `/validation?run=${run.id}` }, "Model validation"),
+        run.open_loop ? null : h("a", { class: "button secondary", href: `/validation?run=${run.id}` }, "Model validation"),
       ),
     ),
     ui.detail,
