@@ -34,9 +34,9 @@ from controller.sim.experiments import (
     experiment_cycle_name,
     identify_records,
 )
-from controller.vocabulary import Pace
+from controller.vocabulary import EndStatus, Pace, Reason
 from server.db.base import transaction
-from server.db.models import Bench, Cycle, Profile, Run
+from server.db.models import Bench, Cycle, Profile, Run, utcnow
 from server.db.runstore import read_rows
 from server.runs import new_run
 from server.seed import cycle_row
@@ -123,16 +123,28 @@ def _wait(sessions: sessionmaker[Session], run_id: int, seconds: float) -> Run:
                 return run
         now = time.monotonic()
         if state == "queued":
-            if now > queued_until:
+            if now > queued_until and _take_off_queue(sessions, run_id):
                 raise RuntimeError(
-                    f"run {run_id} did not start within {QUEUE_WAIT_S:.0f} s"
-                    " (the bench busy or offline); it stays queued"
+                    f"run {run_id} did not start within {QUEUE_WAIT_S:.0f} s (the bench busy or"
+                    " offline); taken off the queue"
                 )
         elif deadline is None:
             deadline = now + seconds + END_MARGIN_S
         elif now > deadline:
             raise RuntimeError(f"run {run_id} did not end and store its data in time ({state})")
         time.sleep(POLL_S)
+
+
+def _take_off_queue(sessions: sessionmaker[Session], run_id: int) -> bool:
+    """Abort the run if it is still queued (an experiment must not start unattended after
+    its job gave up); whether it was."""
+    with transaction(sessions) as db:
+        run = db.get(Run, run_id, with_for_update=True)
+        if run is None or run.state != "queued":
+            return False
+        run.state, run.reason, run.ended_at = EndStatus.ABORTED, Reason.OPERATOR, utcnow()
+        run.detail = f"not started within {QUEUE_WAIT_S:.0f} s: its identification job gave up"
+        return True
 
 
 def _record(

@@ -235,3 +235,29 @@ def wait_live_job(live: LiveServer, job_id: int, timeout_s: float = 120.0) -> di
             return job
         time.sleep(0.5)
     raise AssertionError(f"job {job_id} did not end within {timeout_s} s")
+
+
+def test_an_experiment_run_a_bench_never_starts_is_taken_off_the_queue(
+    api: Api, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A bench on CAN that is offline (its capabilities from its last connection): the
+    identification queues its first experiment run, waits, gives up and takes the run off
+    the queue, so that no open-loop experiment starts unattended when the bench returns."""
+    import server.experiment_runs as experiment_runs
+    from server.db.base import transaction
+    from server.db.models import Bench
+
+    monkeypatch.setattr(experiment_runs, "QUEUE_WAIT_S", 1.0)
+    bench_id = register_bench(api, "rig-off")["id"]
+    with transaction(api.ctx.sessions) as db:
+        row = db.get(Bench, bench_id)
+        assert row is not None
+        row.capabilities = {"backend": "can", "paces": ["realtime"], "sides": 2}
+    r = api.post("/api/benches/rig-off/identify", json={"bench_parameters": "combined"})
+    assert r.status_code == 201, r.text
+    job = wait_job(api, r.json()["job_id"], timeout_s=60.0)
+    assert job["state"] == "failed"
+    assert "did not start within 1 s" in job["detail"] and "taken off the queue" in job["detail"]
+    (run,) = [x for x in api.get("/api/runs").json() if x.get("open_loop") == "torque steps"]
+    assert run["state"] == "aborted" and run["reason"] == "operator"
+    assert "identification job gave up" in run["detail"]
