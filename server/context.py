@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import threading
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from datetime import timedelta
@@ -44,6 +45,8 @@ class AppContext:
         self.signin_secret: str | None = None
         self._analysis = ThreadPoolExecutor(max_workers=1, thread_name_prefix="ddtv-analysis")
         self._jobs = ThreadPoolExecutor(max_workers=1, thread_name_prefix="ddtv-jobs")
+        self.stopping = threading.Event()
+        """Set when the server shuts down: a job waiting on a bench gives up (server.jobs)."""
         self._pending: set[Future[None]] = set()
 
     def prepare(self) -> None:
@@ -75,6 +78,7 @@ class AppContext:
             await self.local_bench.start()
 
     async def shutdown(self) -> None:
+        self.stopping.set()
         if self.local_bench is not None:
             await self.local_bench.stop()
         await self.hub.stop()
@@ -92,7 +96,7 @@ class AppContext:
         after the ones before it (one at a time, after the commit that queued it)."""
         from server.jobs import run_job
 
-        fut = self._jobs.submit(run_job, self.sessions, job_id)
+        fut = self._jobs.submit(run_job, self.sessions, job_id, self.stopping)
         self._pending.add(fut)
         fut.add_done_callback(self._pending.discard)
 

@@ -15,6 +15,7 @@ complete ends the job, failed, with that run's reason.
 from __future__ import annotations
 
 import logging
+import threading
 import time
 from collections.abc import Callable
 
@@ -109,8 +110,11 @@ def _queue(
         return run.id
 
 
-def _wait(sessions: sessionmaker[Session], run_id: int, seconds: float) -> Run:
-    """The run once it has ended and every sample it reported is stored."""
+def _wait(
+    sessions: sessionmaker[Session], run_id: int, seconds: float, stopping: threading.Event
+) -> Run:
+    """The run once it has ended and every sample it reported is stored; a run still
+    queued when the server shuts down is taken off the queue."""
     queued_until = time.monotonic() + QUEUE_WAIT_S
     deadline: float | None = None
     while True:
@@ -122,6 +126,9 @@ def _wait(sessions: sessionmaker[Session], run_id: int, seconds: float) -> Run:
                 db.expunge(run)
                 return run
         now = time.monotonic()
+        if stopping.is_set():
+            _take_off_queue(sessions, run_id)
+            raise RuntimeError(f"the server shut down while run {run_id} was {state}")
         if state == "queued":
             if now > queued_until and _take_off_queue(sessions, run_id):
                 raise RuntimeError(
@@ -132,7 +139,7 @@ def _wait(sessions: sessionmaker[Session], run_id: int, seconds: float) -> Run:
             deadline = now + seconds + END_MARGIN_S
         elif now > deadline:
             raise RuntimeError(f"run {run_id} did not end and store its data in time ({state})")
-        time.sleep(POLL_S)
+        stopping.wait(POLL_S)
 
 
 def _take_off_queue(sessions: sessionmaker[Session], run_id: int) -> bool:
@@ -182,6 +189,7 @@ def identify_with_runs(
     bench_id: int,
     config: BenchConfig,
     progress: Progress,
+    stopping: threading.Event,
 ) -> tuple[BenchIdentification, list[int]]:
     """Every experiment as a run on the bench, in turn, then the fits; and the runs' ids."""
     records, run_ids = [], []
@@ -190,7 +198,7 @@ def identify_with_runs(
         run_ids.append(run_id)
         progress(f"experiment {i + 1}/{len(EXPERIMENTS)}: {experiment.name} (run {run_id})")
         seconds = experiment.commands_nm(config.sample_rate_hz).shape[0] * config.sample_time_s
-        run = _wait(sessions, run_id, seconds)
+        run = _wait(sessions, run_id, seconds, stopping)
         if run.state != "completed":
             raise RuntimeError(
                 f"experiment {experiment.name!r}: run {run_id} {run.state}"

@@ -14,6 +14,7 @@ run file does not have): such a job fails and says so.
 from __future__ import annotations
 
 import logging
+import threading
 import time
 import traceback
 from datetime import timedelta
@@ -106,8 +107,11 @@ def _save_model(db: Session, bench: Bench, data: dict[str, Any], source: str) ->
     return {"name": name, "version": row.current_version}
 
 
-def run_job(sessions: sessionmaker[Session], job_id: int) -> None:
-    """Run the queued job ``job_id`` and store what came of it (never raises)."""
+def run_job(
+    sessions: sessionmaker[Session], job_id: int, stopping: threading.Event | None = None
+) -> None:
+    """Run the queued job ``job_id`` and store what came of it (never raises); ``stopping``
+    set: the server shuts down, and a job waiting on a bench gives up."""
     deadline = time.monotonic() + JOB_COMMIT_WAIT_S
     while True:  # the request that queued the job commits it as it answers
         with transaction(sessions) as db:
@@ -145,6 +149,7 @@ def run_job(sessions: sessionmaker[Session], job_id: int) -> None:
                     bench_id,
                     config,
                     lambda text: _progress(sessions, job_id, text),
+                    stopping or threading.Event(),
                 )
             else:
                 ident = identify_bench(config, resolution)

@@ -17,8 +17,9 @@ import pytest
 
 from controller.hw.interface import BenchBackend, open_backend
 from controller.hw.unixbus import INTERFACE
+from server.settings import Settings
 from tests.controller.sim.test_experiments import COMBINED_TRUTH, check_identified
-from tests.server.conftest import Api, LiveServer, WorkerThread, wait_for
+from tests.server.conftest import Api, LiveServer, WorkerThread, make_api, wait_for
 from tests.server.test_api import register_bench
 
 DDTV = Path(sys.executable).with_name("ddtv")
@@ -261,3 +262,40 @@ def test_an_experiment_run_a_bench_never_starts_is_taken_off_the_queue(
     (run,) = [x for x in api.get("/api/runs").json() if x.get("open_loop") == "torque steps"]
     assert run["state"] == "aborted" and run["reason"] == "operator"
     assert "identification job gave up" in run["detail"]
+
+
+def test_a_server_shutdown_ends_a_job_waiting_on_a_bench(settings: Settings) -> None:
+    """The server stops while an identification waits for an offline CAN bench: the
+    shutdown does not wait out the job's patience, the job ends failed, and its experiment
+    run is taken off the queue."""
+    from sqlalchemy.orm import sessionmaker
+
+    from server.db.base import make_engine, transaction
+    from server.db.models import Bench, BenchJob, Run
+
+    gen = make_api(settings)
+    api = next(gen)
+    bench_id = register_bench(api, "rig-gone")["id"]
+    with transaction(api.ctx.sessions) as db:
+        row = db.get(Bench, bench_id)
+        assert row is not None
+        row.capabilities = {"backend": "can", "paces": ["realtime"], "sides": 2}
+    r = api.post("/api/benches/rig-gone/identify", json={"bench_parameters": "combined"})
+    assert r.status_code == 201, r.text
+    job_id = r.json()["job_id"]
+    wait_for(lambda: api.get(f"/api/jobs/{job_id}").json()["state"] == "running", "the job")
+    wait_for(lambda: api.get("/api/runs").json(), "its experiment run")
+    t0 = time.monotonic()
+    with pytest.raises(StopIteration):
+        next(gen)  # the app shuts down
+    assert time.monotonic() - t0 < 10.0
+    engine = make_engine(settings.sqlalchemy_url)  # the app's engine is disposed of
+    try:
+        with transaction(sessionmaker(engine)) as db:
+            job = db.get(BenchJob, job_id)
+            assert job is not None and job.state == "failed"
+            assert "the server shut down" in job.detail
+            (run,) = db.query(Run).all()
+            assert run.state == "aborted" and run.open_loop == "torque steps"
+    finally:
+        engine.dispose()
