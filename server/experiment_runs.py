@@ -19,7 +19,6 @@ import threading
 import time
 from collections.abc import Callable
 
-import numpy as np
 from sqlalchemy import select
 from sqlalchemy.orm import Session, sessionmaker
 
@@ -52,7 +51,7 @@ END_MARGIN_S = 300.0
 """Beyond its cycle, how long an experiment run may take to end and be stored (s)."""
 POLL_S = 0.25
 """How often the job looks at its run."""
-ENDED = ("completed", "aborted", "failed")
+ENDED = tuple(str(s) for s in EndStatus)
 
 Progress = Callable[[str], None]
 
@@ -159,22 +158,10 @@ def _record(
 ) -> ExperimentRecord:
     columns = list(run.columns or RUN_COLUMNS)
     rows = read_rows(sessions, run.id, len(columns))
-    n = experiment.commands_nm(config.sample_rate_hz).shape[0]
-    if rows.shape[0] < n:
-        raise RuntimeError(f"run {run.id} stored {rows.shape[0]} of its {n} experiment samples")
-    rows = rows[:n]
-
-    def pair(left: str, right: str) -> np.ndarray:
-        return np.column_stack([rows[:, columns.index(left)], rows[:, columns.index(right)]])
-
-    record = ExperimentRecord(
-        experiment.name,
-        experiment.description,
-        pair("T_D_cmd_l_Nm", "T_D_cmd_r_Nm"),
-        pair("T_D_l_Nm", "T_D_r_Nm"),
-        pair("omega_meas_l_rad_s", "omega_meas_r_rad_s"),
-        config.sample_time_s,
-    )
+    try:
+        record = ExperimentRecord.from_run_rows(experiment, rows, columns, config.sample_time_s)
+    except ValueError as err:
+        raise RuntimeError(f"run {run.id} stored too few samples ({err})") from None
     if not record.started_at_rest:
         raise RuntimeError(
             f"run {run.id}: the bench was not at rest when the experiment started"

@@ -107,9 +107,7 @@ def _save_model(db: Session, bench: Bench, data: dict[str, Any], source: str) ->
     return {"name": name, "version": row.current_version}
 
 
-def run_job(
-    sessions: sessionmaker[Session], job_id: int, stopping: threading.Event | None = None
-) -> None:
+def run_job(sessions: sessionmaker[Session], job_id: int, stopping: threading.Event) -> None:
     """Run the queued job ``job_id`` and store what came of it (never raises); ``stopping``
     set: the server shuts down, and a job waiting on a bench gives up."""
     deadline = time.monotonic() + JOB_COMMIT_WAIT_S
@@ -149,7 +147,7 @@ def run_job(
                     bench_id,
                     config,
                     lambda text: _progress(sessions, job_id, text),
-                    stopping or threading.Event(),
+                    stopping,
                 )
             else:
                 ident = identify_bench(config, resolution)

@@ -310,8 +310,11 @@ class SimBench:
             if safe or time.monotonic() - self._orphaned_at > ORPHAN_LIMIT_S:
                 self.running = False
 
-    def note_priority(self) -> None:
-        """Read back the process's scheduling (after it asked for real time)."""
+    def take_realtime(self) -> None:
+        """Drives and sensors answer by themselves: SCHED_FIFO one step below the loop, on a
+        CPU that is not the loop's (where there are two or more), where the system allows."""
+        cpus = sorted(os.sched_getaffinity(0))
+        try_realtime(priority=SIM_PRIORITY, cpu=cpus[0] if len(cpus) > 1 else None)
         self._priority = (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)
 
     def snapshot(self) -> NodeSnapshot:
@@ -499,9 +502,7 @@ def serve_standalone(
     try:
         node = SimBench(config, bus, None)
         if realtime:
-            cpus = sorted(os.sched_getaffinity(0))
-            try_realtime(priority=SIM_PRIORITY, cpu=cpus[0] if len(cpus) > 1 else None)
-            node.note_priority()
+            node.take_realtime()
         log.warning("simulated bench %s on %s %s: up", bench.name, INTERFACE, channel)
         node.run()
         return node.snapshot()
@@ -526,11 +527,7 @@ def node_main(config: NodeConfig, control: Connection) -> None:
     try:
         bench = SimBench(config, bus, control)
         if config.setup.pace == Pace.REALTIME:
-            # drives and sensors answer by themselves: SCHED_FIFO one step below the loop,
-            # on a CPU that is not the loop's (where there are two or more)
-            cpus = sorted(os.sched_getaffinity(0))
-            try_realtime(priority=SIM_PRIORITY, cpu=cpus[0] if len(cpus) > 1 else None)
-            bench.note_priority()
+            bench.take_realtime()
         control.send("ready")
         bench.run()
     except BaseException:  # the hardware falls silent; the controller sees it

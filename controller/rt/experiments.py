@@ -23,7 +23,7 @@ import numpy.typing as npt
 
 from controller.data.bench import BenchConfig
 from controller.data.builtin import load_profile
-from controller.data.rundata import COL
+from controller.data.rundata import RUN_FILE_COLUMNS
 from controller.hw.interface import BenchBackend
 from controller.rt.engine import Outcome, RunEngine
 from controller.sim.experiments import (
@@ -51,10 +51,6 @@ class ExperimentAbortedError(RuntimeError):
         self.experiment, self.detail, self.outcome = experiment, detail, outcome
 
 
-def slug(name: str) -> str:
-    return name.replace(" ", "-")
-
-
 def run_experiment_on_bench(
     make_backend: BackendFactory,
     bench: BenchConfig,
@@ -63,9 +59,8 @@ def run_experiment_on_bench(
     pace: Pace = Pace.REALTIME,
 ) -> ExperimentRecord:
     """``experiment`` as one run on the bench, recorded in ``out_dir``."""
-    commands = experiment.commands_nm(bench.sample_rate_hz)
-    n = commands.shape[0]
-    schedule = np.column_stack([commands, commands])
+    schedule = experiment.side_commands_nm(bench.sample_rate_hz)
+    n = schedule.shape[0]
     blocks: list[FloatArray] = []
     engine = RunEngine(
         make_backend(out_dir),
@@ -84,14 +79,8 @@ def run_experiment_on_bench(
             f"{outcome.label} after {outcome.cycle_samples} of {n} samples: {outcome.detail}",
             outcome,
         )
-    rows = np.concatenate(blocks)[:n]
-    record = ExperimentRecord(
-        experiment.name,
-        experiment.description,
-        rows[:, [COL["T_D_cmd_l_Nm"], COL["T_D_cmd_r_Nm"]]],
-        rows[:, [COL["T_D_l_Nm"], COL["T_D_r_Nm"]]],
-        rows[:, [COL["omega_meas_l_rad_s"], COL["omega_meas_r_rad_s"]]],
-        bench.sample_time_s,
+    record = ExperimentRecord.from_run_rows(
+        experiment, np.concatenate(blocks), RUN_FILE_COLUMNS, bench.sample_time_s
     )
     if not record.started_at_rest:
         raise ExperimentAbortedError(
@@ -118,7 +107,7 @@ def identify_on_bench(
             progress(i + 1, len(EXPERIMENTS), experiment)
         records.append(
             run_experiment_on_bench(
-                make_backend, bench, experiment, out_dir / slug(experiment.name), pace
+                make_backend, bench, experiment, out_dir / experiment.slug, pace
             )
         )
     return identify_records(bench, records)

@@ -23,6 +23,9 @@ from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from typing import Any
 
+import numpy as np
+import numpy.typing as npt
+
 from controller.clock.sched import lock_memory, restore, try_realtime
 from controller.data.bench import BenchConfig
 from controller.data.cycle import Cycle
@@ -34,6 +37,8 @@ from controller.rt.ring import FrameRing, RowRing
 from controller.vocabulary import Pace, Reason
 
 log = logging.getLogger("ddtv.rt")
+
+FloatArray = npt.NDArray[np.float64]
 
 LOOP_PRIORITY = 50
 """SCHED_FIFO priority of the loop (the simulated bench has 49)."""
@@ -56,8 +61,8 @@ class LoopJob:
     setup: RunSetup
     ring_path: str
     frames_path: str | None
-    open_loop_nm: Any = None
-    """An open-loop experiment's dynamometer commands ((n, 2) N m array), or None."""
+    open_loop_nm: FloatArray | None = None
+    """An open-loop experiment's dynamometer commands ((n, 2) N m), or None."""
 
 
 def run_job(job: LoopJob, conn: Connection, *, own_process: bool) -> None:

@@ -19,7 +19,7 @@ measure one is not run (docs/physics.md §17.1).
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -66,6 +66,16 @@ class Experiment:
             [np.full(round(s * sample_rate_hz), torque) for s, torque in self.schedule]
         )
 
+    def side_commands_nm(self, sample_rate_hz: float) -> FloatArray:
+        """The schedule per side, (n, 2): both sides get the same command."""
+        commands = self.commands_nm(sample_rate_hz)
+        return np.column_stack([commands, commands])
+
+    @property
+    def slug(self) -> str:
+        """The name as a file or cycle name part (``torque-steps``)."""
+        return self.name.replace(" ", "-")
+
 
 EXPERIMENTS = (
     Experiment(
@@ -91,7 +101,7 @@ def experiment_named(name: str) -> Experiment:
 
 def experiment_cycle_name(experiment: Experiment) -> str:
     """The name of the experiment's cycle (a run of it on a bench: ``identification-...``)."""
-    return "identification-" + experiment.name.replace(" ", "-")
+    return "identification-" + experiment.slug
 
 
 def experiment_cycle_csv(experiment: Experiment, sample_rate_hz: float) -> bytes:
@@ -128,6 +138,30 @@ class ExperimentRecord:
     def duration_s(self) -> float:
         return int(self.command_nm.shape[0]) * self.sample_time_s
 
+    @classmethod
+    def from_run_rows(
+        cls, experiment: Experiment, rows: FloatArray, columns: Sequence[str], sample_time_s: float
+    ) -> ExperimentRecord:
+        """The record in a run of ``experiment`` on a bench: of its rows (``columns``: the
+        run file's names) the schedule's samples, the command sent (``T_D_cmd``), the
+        drives' reported torque (``T_D``) and the speed sensor (``omega_meas``)."""
+        n = experiment.commands_nm(1.0 / sample_time_s).shape[0]
+        if rows.shape[0] < n:
+            raise ValueError(f"rows: {rows.shape[0]} of the experiment's {n} samples")
+        index = {name: i for i, name in enumerate(columns)}
+
+        def pair(quantity: str, unit: str) -> FloatArray:
+            return rows[:n, [index[f"{quantity}_l_{unit}"], index[f"{quantity}_r_{unit}"]]]
+
+        return cls(
+            experiment.name,
+            experiment.description,
+            pair("T_D_cmd", "Nm"),
+            pair("T_D", "Nm"),
+            pair("omega_meas", "rad_s"),
+            sample_time_s,
+        )
+
     @property
     def started_at_rest(self) -> bool:
         """Both shafts at rest at the first sample (the fits simulate from rest)."""
@@ -156,9 +190,13 @@ def run_experiment(
         reported[k] = hw.x[:, DYNO_TORQUE]
         cmd = float(commands[k]) if step <= 0 else round(float(commands[k]) / step) * step
         hw.actuate(k, cmd, cmd)
-    both = np.column_stack([commands, commands])
     return ExperimentRecord(
-        experiment.name, experiment.description, both, reported, speed, bench.sample_time_s
+        experiment.name,
+        experiment.description,
+        experiment.side_commands_nm(bench.sample_rate_hz),
+        reported,
+        speed,
+        bench.sample_time_s,
     )
 
 

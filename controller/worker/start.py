@@ -82,7 +82,7 @@ def _open_loop(msg: Start, cycle: Cycle, bench: BenchConfig) -> FloatArray | Non
         return None
     if msg.pace == Pace.FAST:
         raise InputError("start", "open_loop", "an experiment runs on the bench: pace realtime")
-    commands = experiment_named(msg.open_loop).commands_nm(bench.sample_rate_hz)
+    commands = experiment_named(msg.open_loop).side_commands_nm(bench.sample_rate_hz)
     if commands.shape[0] != cycle.n_samples or cycle.kind != "replay":
         raise InputError(
             "start",
@@ -90,7 +90,7 @@ def _open_loop(msg: Start, cycle: Cycle, bench: BenchConfig) -> FloatArray | Non
             f"experiment {msg.open_loop!r} has {commands.shape[0]} samples; its cycle must be"
             f" a torque replay of as many (this one: {cycle.kind}, {cycle.n_samples})",
         )
-    return np.column_stack([commands, commands])
+    return commands
 
 
 def _cycle(msg: Start, sample_rate_hz: float) -> Cycle:

@@ -238,6 +238,18 @@ def wait_live_job(live: LiveServer, job_id: int, timeout_s: float = 120.0) -> di
     raise AssertionError(f"job {job_id} did not end within {timeout_s} s")
 
 
+def offline_can_bench(api: Api, name: str) -> None:
+    """A registered bench whose last connection said it is on CAN (not simulated)."""
+    from server.db.base import transaction
+    from server.db.models import Bench
+
+    bench_id = register_bench(api, name)["id"]
+    with transaction(api.ctx.sessions) as db:
+        row = db.get(Bench, bench_id)
+        assert row is not None
+        row.capabilities = {"backend": "can", "paces": ["realtime"], "sides": 2}
+
+
 def test_an_experiment_run_a_bench_never_starts_is_taken_off_the_queue(
     api: Api, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -245,15 +257,9 @@ def test_an_experiment_run_a_bench_never_starts_is_taken_off_the_queue(
     identification queues its first experiment run, waits, gives up and takes the run off
     the queue, so that no open-loop experiment starts unattended when the bench returns."""
     import server.experiment_runs as experiment_runs
-    from server.db.base import transaction
-    from server.db.models import Bench
 
     monkeypatch.setattr(experiment_runs, "QUEUE_WAIT_S", 1.0)
-    bench_id = register_bench(api, "rig-off")["id"]
-    with transaction(api.ctx.sessions) as db:
-        row = db.get(Bench, bench_id)
-        assert row is not None
-        row.capabilities = {"backend": "can", "paces": ["realtime"], "sides": 2}
+    offline_can_bench(api, "rig-off")
     r = api.post("/api/benches/rig-off/identify", json={"bench_parameters": "combined"})
     assert r.status_code == 201, r.text
     job = wait_job(api, r.json()["job_id"], timeout_s=60.0)
@@ -271,15 +277,11 @@ def test_a_server_shutdown_ends_a_job_waiting_on_a_bench(settings: Settings) -> 
     from sqlalchemy.orm import sessionmaker
 
     from server.db.base import make_engine, transaction
-    from server.db.models import Bench, BenchJob, Run
+    from server.db.models import BenchJob, Run
 
     gen = make_api(settings)
     api = next(gen)
-    bench_id = register_bench(api, "rig-gone")["id"]
-    with transaction(api.ctx.sessions) as db:
-        row = db.get(Bench, bench_id)
-        assert row is not None
-        row.capabilities = {"backend": "can", "paces": ["realtime"], "sides": 2}
+    offline_can_bench(api, "rig-gone")
     r = api.post("/api/benches/rig-gone/identify", json={"bench_parameters": "combined"})
     assert r.status_code == 201, r.text
     job_id = r.json()["job_id"]
