@@ -91,9 +91,15 @@ async def started(ws: Socket) -> Start:
     return start
 
 
-def run_hub(settings: Settings, db: BenchDb, body: Callable[[Hub], Awaitable[None]]) -> list[int]:
-    """Run ``body`` with a started hub on ``db``; the runs it handed on as ended."""
-    ended: list[int] = []
+def run_hub(
+    settings: Settings,
+    db: BenchDb,
+    body: Callable[[Hub], Awaitable[None]],
+    ended: list[int] | None = None,
+) -> list[int]:
+    """Run ``body`` with a started hub on ``db``; the runs it handed on as ended (into
+    ``ended`` as they end, for a body that waits for one)."""
+    ended = [] if ended is None else ended
 
     async def main() -> None:
         hub = Hub(settings, db.store, after_run=ended.append)
@@ -186,6 +192,7 @@ def test_a_hello_of_another_protocol_is_refused(
 def test_a_bench_away_too_long_loses_its_run(sqlite_settings: Settings, sqlite_db: BenchDb) -> None:
     settings = sqlite_settings.model_copy(update={"lost_link_s": 0.3, "chunk_flush_s": 0.1})
     run_id, wire = sqlite_db.queue_run()
+    ended: list[int] = []
 
     async def body(hub: Hub) -> None:
         ws, session = connect(hub, sqlite_db)
@@ -196,8 +203,11 @@ def test_a_bench_away_too_long_loses_its_run(sqlite_settings: Settings, sqlite_d
         ws.drop()
         await session
         await until(lambda: state_of(sqlite_db, run_id) == "aborted", "the lost link")
+        # the abort is stored before the hub hands the run on: stopping the hub in between
+        # would cancel that (a race of this test, seen once under CI load)
+        await until(lambda: ended, "the run handed on as ended")
 
-    assert run_hub(settings, sqlite_db, body) == [run_id]
+    assert run_hub(settings, sqlite_db, body, ended) == [run_id]
     with sqlite_db.sessions() as s:
         run = s.get(Run, run_id)
         assert run is not None
