@@ -30,6 +30,9 @@ class Pace(StrEnum):
 class Phase(StrEnum):
     """The control loop's phase (``run_state`` messages carry these, plus the end states)."""
 
+    SPIN_UP = "spin-up"
+    """Before a run that starts at speed: the dynamometers bring the shafts to it
+    (:mod:`controller.rt.spinup`); the loop's own phase, the server sees the run running."""
     RUNNING = "running"
     STOPPING = "stopping"
     ESTOP = "estop"
@@ -63,6 +66,8 @@ class RunStateCode(IntEnum):
     STOPPING = 2
     ESTOP = 3
     FAULT = 4
+    SPIN_UP = 5
+    """The spin-up before the cycle (rows with negative ``t_s``)."""
 
 
 MU_EXCLUSION_NM = 1000.0

@@ -13,6 +13,7 @@ that did not prepare does both (a bench on a desk: tests, ``bench identify``).
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import logging
 import os
 import shutil
@@ -49,7 +50,10 @@ class SimBackend(CanBackend):
     Options: ``pace`` (``realtime``, ``lockstep`` or ``fast``; at ``fast`` the worker runs
     the batch simulator and the bus is not used), ``log_path``, ``watchdog_s`` (the drives'
     command timeout; default: the bench's safety.drive_watchdog_s), ``faults``
-    (:class:`Faults`). Any other option is an error.
+    (:class:`Faults`), ``start_at_rest`` (the simulated bench starts at rest whatever the
+    run's start speed, as a real one does: the loop spins it up first,
+    :mod:`controller.rt.spinup`; default: it starts at the run's start speed). Any other
+    option is an error.
     """
 
     name = "sim"
@@ -62,12 +66,14 @@ class SimBackend(CanBackend):
         log_path: Path | None = None,
         watchdog_s: float | None = None,
         faults: Faults | None = None,
+        start_at_rest: bool = False,
     ) -> None:
         super().__init__(interface=INTERFACE, pace=pace, log_path=log_path)
         self.config.pop("bitrate", None)
         self.directory: Path | None = None  # the bus: made when the bench is prepared
         self.watchdog_s = watchdog_s
         self.faults = faults or Faults()
+        self.start_at_rest = start_at_rest
         self._node: Any = None  # multiprocessing Process, in the process that started it
         self._control: Connection | None = None
         self._prepared = False
@@ -97,6 +103,10 @@ class SimBackend(CanBackend):
         ctx = process_context()
         self.directory = Path(tempfile.mkdtemp(prefix="ddtv-bus-"))
         self.config["channel"] = str(self.directory)
+        if self.start_at_rest:
+            setup = dataclasses.replace(
+                setup, initial_speed_rad_s=0.0, initial_drive_torque_nm=(0.0, 0.0)
+            )
         ours, theirs = ctx.Pipe()
         config = NodeConfig(
             channel=str(self.directory),

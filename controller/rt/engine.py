@@ -413,7 +413,7 @@ class RunEngine:
         while ring.available >= BLOCK_TICKS or (final and ring.available):
             rows = ring.take(BLOCK_TICKS)
             self.stats.record_timing(rows[:, n_file:])
-            self.k = int(rows[-1, len(RUN_COLUMNS)]) + 1
+            self.k = max(int(rows[-1, len(RUN_COLUMNS)]) + 1, 0)  # < 0: the spin-up
             recorder.put(np.ascontiguousarray(rows[:, :n_file]))
 
     def _check_control_files(self) -> None:

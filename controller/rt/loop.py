@@ -14,7 +14,9 @@ Nothing else happens here: the recorder, the analysis, telemetry and the server 
 the worker's, in another process, reading the ring. Requests (stop, e-stop) and events
 (phase changes, alarms) cross on a pipe that the loop only polls.
 
-Phases: ``running`` -> ``stopping`` (controlled stop: brake at the bench's
+Phases: [``spin-up``: a run that starts at speed on a bench that is not there yet, the
+dynamometers bring the shafts to it first, :mod:`controller.rt.spinup`] ``running`` ->
+``stopping`` (controlled stop: brake at the bench's
 ``safety.stop_deceleration_rad_s2``) or ``estop`` (``BenchEStop``: every drive brakes its
 shaft with its own speed loop) -> ``settling`` (torque off at rest for 50 ms, drives
 confirming off) -> ``safe``. What moves a run between them, and what each phase commands,
@@ -48,6 +50,7 @@ from controller.rt.limits import Violation
 from controller.rt.phases import ACTION, STATE_CODE, Action, Trigger, transition
 from controller.rt.ring import RowRing
 from controller.rt.safety import LimitChecker, drives_at_rest, stop_command
+from controller.rt.spinup import SpinUp, needed
 from controller.rt.stats import TIMING_COLUMNS, OverrunBurst
 from controller.vocabulary import Pace, Phase, Reason, RunStateCode
 
@@ -167,6 +170,14 @@ class ControlLoop:
     commanded this schedule instead of the control law's output, and there is no reference
     speed to track (the ``omega_ref`` columns are NaN, the tracking-error limit is not
     checked). Every other limit, phase and stop path is the same.
+
+    ``start_speed_rad_s`` (rad/s, the shafts' mean; in a turn each side's in the ratio of
+    the cycle's first target speeds): where the cycle starts. When the bench's shafts
+    are elsewhere (a bench at rest, a run that starts at 45 km/h), the run begins with a
+    spin-up (:class:`~controller.rt.spinup.SpinUp`): its rows have negative ``t_s`` and
+    ``k`` and ``run_state`` spin-up, and a spin-up that does not reach the start speed stops
+    the run (controlled stop) before the cycle's first sample. None: no spin-up (the bench
+    starts where it is; an open-loop experiment).
     """
 
     pending_signal: ClassVar[tuple[str, str, str] | None] = None
@@ -183,6 +194,7 @@ class ControlLoop:
         ring: RowRing,
         conn: Connection | None,
         open_loop_nm: FloatArray | None = None,
+        start_speed_rad_s: float | None = None,
     ) -> None:
         self.backend, self.profile, self.bench, self.cycle = backend, profile, bench, cycle
         self.pace = pace
@@ -196,6 +208,11 @@ class ControlLoop:
         self.detail = ""
         self.alarms: list[dict[str, Any]] = []
         self.k = 0
+        """The tick (from 0: frame counters, lockstep's samples)."""
+        self.k0 = 0
+        """Ticks before the cycle's first sample (the spin-up's): tick k is sample k - k0."""
+        self._spin: SpinUp | None = None
+        self._start_speed = start_speed_rad_s
         self.bench_gone = False
         self._prev_cmd = (0.0, 0.0)
         self._row = np.full(len(RING_COLUMNS), math.nan)
@@ -265,10 +282,25 @@ class ControlLoop:
             self.conn = None
             self._on(Trigger.WORKER_GONE, Reason.FAULT, "the worker's process is gone")
 
+    def _side_speeds(self, omega_rad_s: float) -> tuple[float, float]:
+        """Each side's start speed for a mean of ``omega_rad_s`` (rad/s)."""
+        if self._target is None:
+            return omega_rad_s, omega_rad_s
+        left, right = self._target[0]
+        mean = 0.5 * (left + right)
+        if abs(mean) < 1e-9:  # a pivot turn, or at rest: the cycle's own
+            return left, right
+        return omega_rad_s * left / mean, omega_rad_s * right / mean
+
+    @property
+    def sample(self) -> int:
+        """The cycle's sample of this tick (negative in the spin-up)."""
+        return self.k - self.k0
+
     def _event(self, kind: str, data: dict[str, Any]) -> None:
         if self.conn is not None:
             try:
-                self.conn.send(("event", kind, {"k": self.k, **data}))
+                self.conn.send(("event", kind, {"k": max(self.sample, 0), **data}))
             except (OSError, ValueError):
                 self.conn = None
 
@@ -280,7 +312,7 @@ class ControlLoop:
             self.reason = reason
         if step.phase is None:
             return
-        log.warning("%s at sample %d: %s", step.phase, self.k, detail)
+        log.warning("%s at sample %d: %s", step.phase, self.sample, detail)
         self.phase = step.phase
         self.detail = detail if not self.detail else f"{self.detail}; {detail}"
         self._event(
@@ -293,8 +325,8 @@ class ControlLoop:
         if any((a["quantity"], a["level"]) == key for a in self.alarms[-ALARM_MEMORY:]):
             return  # one alarm per quantity and level while it lasts
         alarm = {
-            "k": self.k,
-            "t_s": self.k * self.h,
+            "k": max(self.sample, 0),
+            "t_s": self.sample * self.h,
             "quantity": v.quantity,
             "level": v.level,
             "value": v.value,
@@ -316,6 +348,19 @@ class ControlLoop:
             self._slope[0],
         )
         self._prev_cmd = first.drive_torque_nm
+        start = None if self._start_speed is None else self._side_speeds(self._start_speed)
+        if start is not None and needed(first.speed_rad_s, start):
+            self._spin = SpinUp(self.bench, first.speed_rad_s, start)
+            self.k0 = self._spin.ticks
+            self.phase = Phase.SPIN_UP
+            log.warning(
+                "spin-up from %.2f/%.2f to %.2f/%.2f rad/s in %d ticks",
+                *first.speed_rad_s,
+                *start,
+                self.k0,
+            )
+            self._event("spin-up", {"ticks": self.k0, "targets_rad_s": list(start)})
+        spin = self._spin
         pacer = make_pacer(self.pace, self.h)
         safety = self.bench.safety
         feedback_timeout = safety.feedback_timeout_s
@@ -325,17 +370,18 @@ class ControlLoop:
         stop_started: float | None = None
         settle = 0
         latest: Readings | None = first
-        backend.send_demand(0, *self._demand(0, True))
+        backend.send_demand(0, *self._demand(-self.k0, self.phase == Phase.RUNNING))
         pacer.start()
         while self.phase != Phase.SAFE:
             tick = pacer.wait()
             t_work = time.perf_counter_ns()
             k = self.k
+            kc = k - self.k0
             self._take_requests()
-            if k == n:
+            if kc == n:
                 self._on(Trigger.CYCLE_END, None, "cycle complete")
             running = self.phase == Phase.RUNNING
-            kk = min(k, n - 1)
+            kk = min(max(kc, 0), n - 1)
             controlling = ACTION[self.phase] in (Action.CONTROL, Action.CONTROLLED_STOP)
             wait = 0.0
             if lockstep:  # in an e-stop the sensors may be silent
@@ -353,18 +399,42 @@ class ControlLoop:
                         f"lost CAN feedback: no sensor frame for {(now - last_fresh) / 1e6:.0f} ms",
                     )
                 latest = backend.latest()
+            if kc == 0 and spin is not None and running and latest is not None:
+                # after the spin-up the emulation starts where the bench is (bumpless)
+                cs = controller_start(
+                    self.cp,
+                    (*latest.torque_nm, *latest.speed_rad_s),
+                    latest.drive_torque_nm,
+                    self._slope[0],
+                )
             side_ref = cs["omega_ref_side_rad_s"]
             omega_ref_side = (
                 (float(side_ref[0]), float(side_ref[1]))
                 if self._open_loop is None
                 else (math.nan, math.nan)
             )
+            if spin is not None and kc < 0:
+                omega_ref_side = (spin.reference(k, 0)[0], spin.reference(k, 1)[0])
             slope_k = self._slope[kk]
             dt = self.h if lockstep else tick.elapsed_s
             enable = True
             cmd: tuple[float, float]
             action = ACTION[self.phase]
-            if action == Action.CONTROL and self._open_loop is not None:
+            if action == Action.SPEED_HOLD and spin is not None and latest is not None:
+                cmd = spin.command(k, latest.speed_rad_s)
+                if kc == -1:  # the spin-up's last tick: hand over, or stop
+                    if spin.reached(latest.speed_rad_s):
+                        log.warning("spin-up done at %.2f/%.2f rad/s", *latest.speed_rad_s)
+                        self.phase = Phase.RUNNING
+                    else:
+                        self._on(
+                            Trigger.SPIN_UP_FAILED,
+                            Reason.FAULT,
+                            "the spin-up did not reach the start speed: shafts at"
+                            f" {latest.speed_rad_s[0]:.3f}/{latest.speed_rad_s[1]:.3f} rad/s,"
+                            f" start speed {spin.targets[0]:.3f}/{spin.targets[1]:.3f} rad/s",
+                        )
+            elif action == Action.CONTROL and self._open_loop is not None:
                 cmd = self._open_loop[kk]
             elif action == Action.CONTROL and latest is not None:
                 cmd = controller_step(
@@ -422,7 +492,7 @@ class ControlLoop:
             cmd = (quantise(cmd[0], self._step), quantise(cmd[1], self._step))
             # one batch: the commands of k and the demand of k + 1 (what the vehicle's drive
             # applies at its next sample), the heartbeat every 5th tick
-            mode, value = self._demand(k + 1, self.phase == Phase.RUNNING)
+            mode, value = self._demand(kc + 1, self.phase == Phase.RUNNING)
             backend.send_tick(
                 k,
                 cmd,
@@ -433,7 +503,13 @@ class ControlLoop:
                 estop,
             )
             self._prev_cmd = cmd
-            self._fill_row(k, latest, omega_ref_side, cmd, running and self.phase == Phase.RUNNING)
+            if running and self.phase == Phase.RUNNING:
+                state = RunStateCode.RUNNING
+            elif self.phase == Phase.RUNNING:  # the spin-up's last tick, handing over
+                state = RunStateCode.SPIN_UP
+            else:
+                state = STATE_CODE[self.phase]
+            self._fill_row(kc, latest, omega_ref_side, cmd, state)
             if k % RING_CHECK_TICKS == 0 and self.ring.fill() >= RING_STOP_FILL:
                 self._on(
                     Trigger.RING_NEAR_FULL,
@@ -473,7 +549,7 @@ class ControlLoop:
     def _demand(self, k: int, running: bool) -> tuple[tuple[int, int], tuple[float, float]]:
         """The vehicle drive's demand of sample k: the cycle's while running, else zero."""
         n = self.cycle.n_samples
-        if running and k < n:
+        if running and 0 <= k < n:
             if self._target is not None:
                 return (DEMAND_SPEED, DEMAND_SPEED), self._target[k]
             if self._replay is not None:
@@ -500,12 +576,13 @@ class ControlLoop:
         r: Readings | None,
         omega_ref: tuple[float, float],
         cmd: tuple[float, float],
-        running: bool,
+        state: RunStateCode,
     ) -> None:
-        kk = min(k, self.cycle.n_samples - 1)
+        """Sample ``k``'s row (negative in the spin-up) into the ring's row buffer."""
+        kk = min(max(k, 0), self.cycle.n_samples - 1)
+        running = state == RunStateCode.RUNNING
         v_target = self._v_target[kk] if self._v_target is not None and running else math.nan
         curvature = self._curvature[kk] if self._curvature is not None and running else math.nan
-        state = RunStateCode.RUNNING if running else STATE_CODE[self.phase]
         self._row[:_N_FILE] = run_file_row(
             k, k * self.h, self._slope_deg[kk], v_target, curvature, omega_ref, r, cmd, state
         )
@@ -525,7 +602,9 @@ class ControlLoop:
                 )
                 self.backend.send_command(self.k, (0.0, 0.0), False)
                 latest = r if r is not None else self.backend.latest()
-                self._fill_row(self.k, latest, (math.nan, math.nan), (0.0, 0.0), False)
+                self._fill_row(
+                    self.sample, latest, (math.nan, math.nan), (0.0, 0.0), STATE_CODE[self.phase]
+                )
                 self._row[_N_FILE:] = math.nan
                 self.ring.push(self._row)
                 if settle < 0 and latest is not None and drives_at_rest(latest):

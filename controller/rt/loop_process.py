@@ -87,6 +87,10 @@ def run_job(job: LoopJob, conn: Connection, *, own_process: bool) -> None:
                 ring,
                 conn,
                 open_loop_nm=job.open_loop_nm,
+                # an open-loop experiment starts where the bench is (it must be at rest)
+                start_speed_rad_s=(
+                    job.setup.initial_speed_rad_s if job.open_loop_nm is None else None
+                ),
             )
         except Exception as err:
             log.exception("the bench could not be opened")

@@ -3,19 +3,21 @@ bench is commanded in each phase, and how a run that ended is counted. No bus, c
 process: the control loop (:mod:`controller.rt.loop`) and the worker's run engine
 (:mod:`controller.rt.engine`) act on these, tests check them alone.
 
-Phases (:class:`~controller.vocabulary.Phase`): ``running`` -> ``stopping`` (controlled stop)
-or ``estop`` -> ``settling`` (torque off at rest) -> ``safe``. A trigger either moves the run
-to another phase, or only gives the run its reason (the first reason a run is given stays:
-it is why the run ended), or does nothing:
+Phases (:class:`~controller.vocabulary.Phase`): [``spin-up`` ->] ``running`` -> ``stopping``
+(controlled stop) or ``estop`` -> ``settling`` (torque off at rest) -> ``safe``. A trigger
+either moves the run to another phase, or only gives the run its reason (the first reason a
+run is given stays: it is why the run ended), or does nothing:
 
-- a controlled stop (stop request, cycle end, limit ``stop``, overrun burst) acts only on a
-  running run; once it stops or e-stops, the stop is under way already;
+- a controlled stop (stop request, cycle end, limit ``stop``, overrun burst, a spin-up that
+  did not reach the start speed) acts only on a running run or one spinning up; once it
+  stops or e-stops, the stop is under way already;
 - an e-stop (request, signal, limit ``estop``, lost bench or worker, exception in the loop)
   acts in any phase: it interrupts a controlled stop; a run in an e-stop already, settling or
   safe (at rest with torque off) keeps its phase and takes the reason;
 - a row ring about to overflow asks for a controlled stop in any phase (a settling run takes
   its reason: its rows are at risk);
-- lost feedback e-stops a run only while the loop controls the shafts (running, stopping):
+- lost feedback e-stops a run only while the loop controls the shafts (spin-up, running,
+  stopping):
   in an e-stop the sensors may be silent; a controlled stop that times out e-stops;
 - the worker's own findings (the loop's process died; the batch simulation went unstable)
   make the worker's view of the run an e-stop whatever the loop last said: nobody controls
@@ -59,6 +61,8 @@ class Trigger(StrEnum):
     """No sensor frame within the bench's feedback timeout."""
     STOP_TIMEOUT = "stop timeout"
     """The controlled stop did not reach rest within the bench's stop timeout."""
+    SPIN_UP_FAILED = "spin-up failed"
+    """The spin-up's last tick found a shaft off its start speed (:mod:`controller.rt.spinup`)."""
     LOOP_EXCEPTION = "loop exception"
     """An exception in the loop's code."""
     LOOP_DIED = "loop died"
@@ -80,8 +84,8 @@ _STAY = Transition(None, keeps_reason=False)
 _REASON_ONLY = Transition(None, keeps_reason=True)
 
 _ANY = frozenset(Phase)
-_RUNNING = frozenset({Phase.RUNNING})
-_CONTROLLING = frozenset({Phase.RUNNING, Phase.STOPPING})
+_RUNNING = frozenset({Phase.SPIN_UP, Phase.RUNNING})
+_CONTROLLING = frozenset({Phase.SPIN_UP, Phase.RUNNING, Phase.STOPPING})
 _AT_REST = frozenset({Phase.SETTLING, Phase.SAFE})
 
 # per trigger: the phase it asks for, and the phases in which it is heard at all
@@ -90,7 +94,8 @@ _ASKS: Mapping[Trigger, tuple[Phase, frozenset[Phase]]] = {
     Trigger.ESTOP: (Phase.ESTOP, _ANY),
     Trigger.BENCH_LOST: (Phase.ESTOP, _ANY),
     Trigger.WORKER_GONE: (Phase.ESTOP, _ANY),
-    Trigger.CYCLE_END: (Phase.STOPPING, _RUNNING),
+    Trigger.CYCLE_END: (Phase.STOPPING, frozenset({Phase.RUNNING})),
+    Trigger.SPIN_UP_FAILED: (Phase.STOPPING, frozenset({Phase.SPIN_UP})),
     Trigger.LIMIT_STOP: (Phase.STOPPING, _RUNNING),
     Trigger.LIMIT_ESTOP: (Phase.ESTOP, _ANY),
     Trigger.OVERRUN_BURST: (Phase.STOPPING, _RUNNING),
@@ -111,7 +116,7 @@ def transition(phase: Phase, trigger: Trigger) -> Transition:
         return _STAY
     if phase in _AT_REST or (asked == Phase.ESTOP and phase == Phase.ESTOP):
         return _REASON_ONLY
-    if asked == Phase.ESTOP or phase == Phase.RUNNING:
+    if asked == Phase.ESTOP or phase in _RUNNING:
         return Transition(asked, keeps_reason=True)
     return _STAY  # a controlled stop asked for while stopping or in an e-stop
 
@@ -119,6 +124,9 @@ def transition(phase: Phase, trigger: Trigger) -> Transition:
 class Action(StrEnum):
     """What the loop commands the bench in a phase."""
 
+    SPEED_HOLD = "speed hold"
+    """The spin-up's speed loop (:class:`~controller.rt.spinup.SpinUp`), drives enabled, the
+    test object's drives asked for nothing."""
     CONTROL = "control"
     """The control law's torques, drives enabled."""
     CONTROLLED_STOP = "controlled stop"
@@ -132,6 +140,7 @@ class Action(StrEnum):
 
 
 ACTION: Mapping[Phase, Action] = {
+    Phase.SPIN_UP: Action.SPEED_HOLD,
     Phase.RUNNING: Action.CONTROL,
     Phase.STOPPING: Action.CONTROLLED_STOP,
     Phase.ESTOP: Action.ESTOP,
@@ -141,6 +150,7 @@ ACTION: Mapping[Phase, Action] = {
 """The bench's command in each phase."""
 
 STATE_CODE: Mapping[Phase, RunStateCode] = {
+    Phase.SPIN_UP: RunStateCode.SPIN_UP,
     Phase.RUNNING: RunStateCode.RUNNING,
     Phase.STOPPING: RunStateCode.STOPPING,
     Phase.ESTOP: RunStateCode.ESTOP,

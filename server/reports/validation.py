@@ -55,7 +55,8 @@ def validate_run(
     chunks, columns
         The run's rows (a :data:`~server.reports.record.ChunkSource`) and their column names;
         only :data:`INPUT_COLUMNS` are read, and ``run_state`` when there is one: then only
-        the leading samples while the run was running (1) are replayed.
+        the cycle's samples while the run was running (1) are replayed (not a spin-up
+        before them, nor the stop after them).
     law
         Controller law of the model (``speed-tracking``, ``speed-tracking-paper``, ``imd``).
 
@@ -80,9 +81,11 @@ def validate_run(
         # the emulation part only: once the run stops, the bench ramps its dynamometers to
         # the safe state, which the emulation model does not describe
         state = data.pop("run_state")
-        other = np.flatnonzero(state != RunStateCode.RUNNING)
-        keep_n = int(other[0]) if other.size else state.shape[0]
-        data = {name: values[:keep_n] for name, values in data.items()}
+        spun = np.flatnonzero(state == RunStateCode.SPIN_UP)
+        first = int(spun[-1]) + 1 if spun.size else 0  # the spin-up comes first
+        other = np.flatnonzero(state[first:] != RunStateCode.RUNNING)
+        keep_n = first + int(other[0]) if other.size else state.shape[0]
+        data = {name: values[first:keep_n] for name, values in data.items()}
     n = data["t_s"].shape[0]
     if n < 2:
         raise ValueError(

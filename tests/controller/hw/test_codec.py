@@ -111,7 +111,7 @@ def test_negative_values_are_twos_complement() -> None:
         ("DynoTorqueCmd_L", {"TorqueCmd": 0.0, "DriveEnable": 1, "Counter": 0, "Typo": 1}),
         ("DynoTorqueCmd_L", {"TorqueCmd": 0.0, "DriveEnable": 1, "Counter": 0, "Checksum": 0}),
         ("Heartbeat_Ctrl", {"AliveCounter": 256, "RunState": 0}),
-        ("Heartbeat_Ctrl", {"AliveCounter": 0, "RunState": 5}),
+        ("Heartbeat_Ctrl", {"AliveCounter": 0, "RunState": 6}),
         ("DriveFeedback_L", feedback(torque=83886.08)),
         ("DriveFeedback_L", {**feedback(), "FaultCode": 32}),
         ("TorqueSensor_L", {"Torque": 100000.01, "Counter": 0, "SensorStatus": 0}),

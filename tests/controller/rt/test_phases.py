@@ -16,29 +16,30 @@ from controller.rt.phases import (
 )
 from controller.vocabulary import EndStatus, Phase, Reason, RunStateCode
 
-PHASES = (Phase.RUNNING, Phase.STOPPING, Phase.ESTOP, Phase.SETTLING, Phase.SAFE)
+PHASES = (Phase.SPIN_UP, Phase.RUNNING, Phase.STOPPING, Phase.ESTOP, Phase.SETTLING, Phase.SAFE)
 
 STOPS = Transition(Phase.STOPPING, keeps_reason=True)
 ESTOPS = Transition(Phase.ESTOP, keeps_reason=True)
 REASON = Transition(None, keeps_reason=True)  # the phase stays, the reason counts
 STAYS = Transition(None, keeps_reason=False)  # nothing happens
 
-# per trigger, what it does in:  running  stopping  estop   settling  safe
+# per trigger, what it does in:  spin-up  running  stopping  estop   settling  safe
 EXPECTED: dict[Trigger, tuple[Transition, ...]] = {
-    Trigger.STOP:           (STOPS,  STAYS,  STAYS,  STAYS,  STAYS),
-    Trigger.CYCLE_END:      (STOPS,  STAYS,  STAYS,  STAYS,  STAYS),
-    Trigger.LIMIT_STOP:     (STOPS,  STAYS,  STAYS,  STAYS,  STAYS),
-    Trigger.OVERRUN_BURST:  (STOPS,  STAYS,  STAYS,  STAYS,  STAYS),
-    Trigger.RING_NEAR_FULL: (STOPS,  STAYS,  STAYS,  REASON, REASON),
-    Trigger.ESTOP:          (ESTOPS, ESTOPS, REASON, REASON, REASON),
-    Trigger.BENCH_LOST:     (ESTOPS, ESTOPS, REASON, REASON, REASON),
-    Trigger.WORKER_GONE:    (ESTOPS, ESTOPS, REASON, REASON, REASON),
-    Trigger.LIMIT_ESTOP:    (ESTOPS, ESTOPS, REASON, REASON, REASON),
-    Trigger.LOOP_EXCEPTION: (ESTOPS, ESTOPS, REASON, REASON, REASON),
-    Trigger.FEEDBACK_LOST:  (ESTOPS, ESTOPS, STAYS,  STAYS,  STAYS),
-    Trigger.STOP_TIMEOUT:   (STAYS,  ESTOPS, STAYS,  STAYS,  STAYS),
-    Trigger.LOOP_DIED:      (ESTOPS, ESTOPS, ESTOPS, ESTOPS, ESTOPS),
-    Trigger.UNSTABLE:       (ESTOPS, ESTOPS, ESTOPS, ESTOPS, ESTOPS),
+    Trigger.STOP:           (STOPS,  STOPS,  STAYS,  STAYS,  STAYS,  STAYS),
+    Trigger.CYCLE_END:      (STAYS,  STOPS,  STAYS,  STAYS,  STAYS,  STAYS),
+    Trigger.SPIN_UP_FAILED: (STOPS,  STAYS,  STAYS,  STAYS,  STAYS,  STAYS),
+    Trigger.LIMIT_STOP:     (STOPS,  STOPS,  STAYS,  STAYS,  STAYS,  STAYS),
+    Trigger.OVERRUN_BURST:  (STOPS,  STOPS,  STAYS,  STAYS,  STAYS,  STAYS),
+    Trigger.RING_NEAR_FULL: (STOPS,  STOPS,  STAYS,  STAYS,  REASON, REASON),
+    Trigger.ESTOP:          (ESTOPS, ESTOPS, ESTOPS, REASON, REASON, REASON),
+    Trigger.BENCH_LOST:     (ESTOPS, ESTOPS, ESTOPS, REASON, REASON, REASON),
+    Trigger.WORKER_GONE:    (ESTOPS, ESTOPS, ESTOPS, REASON, REASON, REASON),
+    Trigger.LIMIT_ESTOP:    (ESTOPS, ESTOPS, ESTOPS, REASON, REASON, REASON),
+    Trigger.LOOP_EXCEPTION: (ESTOPS, ESTOPS, ESTOPS, REASON, REASON, REASON),
+    Trigger.FEEDBACK_LOST:  (ESTOPS, ESTOPS, ESTOPS, STAYS,  STAYS,  STAYS),
+    Trigger.STOP_TIMEOUT:   (STAYS,  STAYS,  ESTOPS, STAYS,  STAYS,  STAYS),
+    Trigger.LOOP_DIED:      (ESTOPS, ESTOPS, ESTOPS, ESTOPS, ESTOPS, ESTOPS),
+    Trigger.UNSTABLE:       (ESTOPS, ESTOPS, ESTOPS, ESTOPS, ESTOPS, ESTOPS),
 }  # fmt: skip
 
 
@@ -97,6 +98,7 @@ def test_a_completed_cycle_stays_completed_unless_an_estop_comes() -> None:
 
 def test_each_phase_commands_its_safety_action() -> None:
     assert dict(ACTION) == {
+        Phase.SPIN_UP: Action.SPEED_HOLD,
         Phase.RUNNING: Action.CONTROL,
         Phase.STOPPING: Action.CONTROLLED_STOP,
         Phase.ESTOP: Action.ESTOP,
@@ -106,8 +108,9 @@ def test_each_phase_commands_its_safety_action() -> None:
 
 
 def test_run_state_codes() -> None:
-    # the run file's and the DBC's table: 0 idle, 1 running, 2 stopping, 3 estop
+    # the run file's and the DBC's table: 0 idle, 1 running, 2 stopping, 3 estop, 5 spin-up
     assert {phase: int(STATE_CODE[phase]) for phase in PHASES} == {
+        Phase.SPIN_UP: 5,
         Phase.RUNNING: 1,
         Phase.STOPPING: 2,
         Phase.ESTOP: 3,
