@@ -62,7 +62,7 @@ def test_dbc_nodes_units_and_value_tables() -> None:
         assert db.get_message_by_name(msg).get_signal_by_name(sig).unit == unit
     states = {0: "idle", 1: "running", 2: "stopping", 3: "estop", 4: "fault"}
     for msg, sig, table in [
-        ("Heartbeat_Ctrl", "RunState", states),
+        ("Heartbeat_Ctrl", "RunState", {**states, 5: "spin_up"}),  # the controller's own
         ("Heartbeat_Bench", "BenchState", states),
         (
             "DriveFeedback_L",
