@@ -244,6 +244,26 @@ def build_parser() -> argparse.ArgumentParser:
     ver.add_argument(
         "--daily", action="store_true", help="the daily check only (one short coastdown)"
     )
+    ver.add_argument(
+        "--backend",
+        default="sim",
+        choices=["sim", "can"],
+        help="sim: the simulated bench (its plant is the bench JSON's); can: real hardware",
+    )
+    ver.add_argument(
+        "--pace",
+        choices=[str(p) for p in Pace],
+        default=None,
+        help="sim: fast (default: batch simulations, no bus), lockstep or realtime (each "
+        "check's runs on the 500 Hz loop over the bus, the bench starting at rest); can: "
+        "realtime (the default)",
+    )
+    ver.add_argument(
+        "--runs-dir",
+        default="runs",
+        help="where the checks' run directories go, on a bus (default: runs)",
+    )
+    add_can_arguments(ver)
     ver.add_argument("--json", action="store_true", help="print the checks as JSON")
     ver.set_defaults(func=cmd_bench_verify)
 
@@ -352,9 +372,7 @@ def cmd_bench_identify(args: argparse.Namespace) -> int:
     from controller.sim.experiments import identify_bench
 
     bench = load_bench(args.bench)
-    pace = Pace(args.pace) if args.pace else (Pace.REALTIME if args.backend == "can" else Pace.FAST)
-    if args.backend == "can" and pace != Pace.REALTIME:
-        raise InputError("--pace", str(pace), "a bench on CAN runs at realtime only")
+    pace = _bench_pace(args)
 
     def progress(i: int, n: int, experiment: Experiment) -> None:
         print(f"identify: experiment {i}/{n}: {experiment.name}", file=sys.stderr, flush=True)
@@ -415,20 +433,10 @@ def _identify_on_bus(
 ) -> BenchIdentification:
     """The experiments as runs of the 500 Hz loop on ``args.backend``, each in a directory
     of ``RUNS_DIR/identify-STAMP/`` (run file, CAN log, loop statistics)."""
-    from controller.hw.interface import open_backend
-    from controller.rt.cli import can_options
     from controller.rt.experiments import identify_on_bench
 
-    options = can_options(args) if args.backend == "can" else {}
-    try:
-        open_backend(args.backend, pace=pace, **options)  # the options are checked up front
-    except ValueError as err:
-        raise InputError("command line", "--backend", str(err)) from None
+    make_backend = _backend_factory(args, pace)
     record = Path(args.runs_dir) / f"identify-{stamp.replace(':', '')}"
-
-    def make_backend(out_dir: Path) -> BenchBackend:
-        return open_backend(args.backend, pace=pace, log_path=out_dir / "can.blf", **options)
-
     try:
         result = identify_on_bench(make_backend, bench, record, pace, progress)
     finally:
@@ -459,18 +467,77 @@ def cmd_sim_bench(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _bench_pace(args: argparse.Namespace) -> Pace:
+    """``--pace`` of ``bench identify|verify``: fast on the simulated bench by default, a bench
+    on CAN at realtime only."""
+    pace = Pace(args.pace) if args.pace else (Pace.REALTIME if args.backend == "can" else Pace.FAST)
+    if args.backend == "can" and pace != Pace.REALTIME:
+        raise InputError("--pace", str(pace), "a bench on CAN runs at realtime only")
+    return pace
+
+
+def _backend_factory(
+    args: argparse.Namespace, pace: Pace, **extra: Any
+) -> Callable[[Path], BenchBackend]:
+    """A fresh ``args.backend`` per run (its CAN log in the run's directory); the options are
+    checked up front."""
+    from controller.hw.interface import open_backend
+    from controller.rt.cli import can_options
+
+    options = {**(can_options(args) if args.backend == "can" else {}), **extra}
+    try:
+        open_backend(args.backend, pace=pace, **options)
+    except ValueError as err:
+        raise InputError("command line", "--backend", str(err)) from None
+
+    def make_backend(out_dir: Path) -> BenchBackend:
+        return open_backend(args.backend, pace=pace, log_path=out_dir / "can.blf", **options)
+
+    return make_backend
+
+
 def cmd_bench_verify(args: argparse.Namespace) -> int:
+    import datetime as dt
+
     from controller.hw.dbc import can_resolution
     from controller.sim.verification import verify_bench
 
     bench, profile = load_bench(args.bench), load_profile(args.profile)
+    pace = _bench_pace(args)
 
     def progress(i: int, n: int, name: str) -> None:
         print(f"verify: check {i}/{n}: {name}", file=sys.stderr, flush=True)
 
-    doc = verify_bench(
-        profile, bench, args.controller, can_resolution(), progress, daily_only=args.daily
-    )
+    if pace == Pace.FAST:
+        doc = verify_bench(
+            profile, bench, args.controller, can_resolution(), progress, daily_only=args.daily
+        )
+    else:
+        from controller.rt.experiments import BenchRuns
+
+        # the simulated bench starts each run at rest, as a real one: the spin-ups run too
+        extra = {"start_at_rest": True} if args.backend == "sim" else {}
+        stamp = dt.datetime.now(dt.UTC).strftime("%Y-%m-%dT%H%M%SZ")
+        record = Path(args.runs_dir) / f"verify-{stamp}"
+        runs = BenchRuns(
+            _backend_factory(args, pace, **extra), profile, bench, args.controller, record, pace
+        )
+        try:
+            doc = verify_bench(
+                profile,
+                bench,
+                args.controller,
+                can_resolution(),
+                progress,
+                daily_only=args.daily,
+                runs=runs,
+            )
+        except ConnectionError as err:  # the loop's process could not open the bench
+            print(f"ddtv bench verify: the bench could not be opened: {err}", file=sys.stderr)
+            return EXIT_UNREACHED
+        finally:
+            print(f"verify: the checks' runs are in {record}", file=sys.stderr, flush=True)
+        doc["runs"] = [str(path) for path in runs.runs]
     if args.json:
         dump_json(doc, sys.stdout)
     else:
@@ -481,7 +548,11 @@ def cmd_bench_verify(args: argparse.Namespace) -> int:
                 f"  {verdict}  {c['name']:<36} {c['measured']:.4g} {c['unit']}"
                 f" (tolerance {c['tolerance']:g})"
             )
+        if "stopped" in doc:
+            print(f"the verification stopped: {doc['stopped']}")
         print("all checks passed" if doc["passed"] else "a check failed")
+    if "stopped" in doc:  # what was measured stays in the runs' directories
+        return EXIT_ABORTED if doc["safe_state"] else EXIT_UNREACHED
     return EXIT_OK if doc["passed"] else EXIT_CHECK_FAILED
 
 

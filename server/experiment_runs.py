@@ -1,5 +1,6 @@
-"""Identification on a bench that is not simulated (issue 12): each experiment is a run of
-its own on the bench, queued like every run.
+"""Identification and verification on a bench that is not simulated (issue 12): each
+experiment, and each run a verification check needs, is a run of its own on the bench,
+queued like every run (:class:`QueuedRuns`).
 
 The run's cycle is the experiment's (``identification-<experiment>``, a torque replay of
 zeros: the test object's drives off), its ``open_loop`` the experiment's name: the worker's
@@ -10,6 +11,15 @@ sample is stored, the command sent, the torque the drives reported and the speed
 reading of the experiment's samples are the record the fits take
 (:func:`~controller.sim.experiments.identify_records`). An experiment run that does not
 complete ends the job, failed, with that run's reason.
+
+A verification check's run is an ordinary run of the check's cycle (``verification-<check>-
+<sha256 prefix>``, stored like the experiments' cycles) with the verified profile, control
+law and start speed: a run that starts at speed begins with the worker's spin-up. Its cycle's
+samples, with the drives' reported speeds as the independent speed reference, are what the
+check measures (:func:`~controller.sim.verification.cycle_samples`). A check run that does
+not complete stops the verification (:class:`~controller.sim.verification.
+VerificationStoppedError`): the job completes with what was measured, the rest marked not
+measured.
 """
 
 from __future__ import annotations
@@ -19,11 +29,14 @@ import threading
 import time
 from collections.abc import Callable
 
+import numpy as np
+import numpy.typing as npt
 from sqlalchemy import select
 from sqlalchemy.orm import Session, sessionmaker
 
 from controller.data.bench import BenchConfig
-from controller.data.cycle import parse_cycle_csv
+from controller.data.cycle import Cycle as CycleData
+from controller.data.cycle import cycle_csv, parse_cycle_csv
 from controller.data.rundata import RUN_COLUMNS
 from controller.sim.experiments import (
     EXPERIMENTS,
@@ -34,6 +47,7 @@ from controller.sim.experiments import (
     experiment_cycle_name,
     identify_records,
 )
+from controller.sim.verification import VerificationStoppedError, cycle_samples
 from controller.vocabulary import EndStatus, Pace, Reason
 from server.db.base import transaction
 from server.db.models import Bench, Cycle, Profile, Run, utcnow
@@ -47,6 +61,8 @@ EXPERIMENT_PROFILE = "20t"
 """The profile an experiment run names (the test object is off: any vehicle would do)."""
 QUEUE_WAIT_S = 600.0
 """An experiment run not started within this (the bench busy or offline) ends the job."""
+SPIN_UP_MARGIN_S = 60.0
+"""A check run's spin-up may take this long (s) before its cycle (s at 10 rad/s^2)."""
 END_MARGIN_S = 300.0
 """Beyond its cycle, how long an experiment run may take to end and be stored (s)."""
 POLL_S = 0.25
@@ -54,59 +70,56 @@ POLL_S = 0.25
 ENDED = tuple(str(s) for s in EndStatus)
 
 Progress = Callable[[str], None]
+FloatArray = npt.NDArray[np.float64]
 
 
-def experiment_cycle(db: Session, experiment: Experiment, sample_rate_hz: float) -> Cycle:
-    """The stored cycle of ``experiment`` at ``sample_rate_hz`` (added on first use)."""
-    data = experiment_cycle_csv(experiment, sample_rate_hz)
-    name = experiment_cycle_name(experiment)
-    if sample_rate_hz != 500.0:
-        name += f"-{sample_rate_hz:g}hz"
+def _stored_cycle(
+    db: Session, name: str, data: bytes, sample_rate_hz: float, description: str
+) -> Cycle:
+    """The stored cycle ``name`` of CSV ``data`` (added on first use)."""
     parsed = parse_cycle_csv(name, data, sample_rate_hz)
     row = db.scalars(select(Cycle).where(Cycle.name == name)).first()
     if row is not None and row.sha256 == parsed.sha256:
         return row
-    if row is not None:  # a cycle of that name that is not the experiment's: not ours to use
-        raise RuntimeError(f"cycle {name!r} exists and is not the experiment's cycle")
+    if row is not None:  # a cycle of that name that is not this one: not ours to use
+        raise RuntimeError(f"cycle {name!r} exists and is another cycle")
     row = cycle_row(
         name,
         data,
         parsed,
         builtin=False,  # sent as its CSV: the worker has no such built-in
-        description=f"Bench identification: {experiment.description} (run open loop)",
+        description=description,
     )
     db.add(row)
     db.flush()
     return row
 
 
-def _queue(
-    sessions: sessionmaker[Session],
-    bench_id: int,
-    config: BenchConfig,
-    experiment: Experiment,
-    job_id: int,
-) -> int:
-    with transaction(sessions) as db:
-        bench = db.get(Bench, bench_id)
-        assert bench is not None
-        profile = db.scalars(select(Profile).where(Profile.name == EXPERIMENT_PROFILE)).first()
-        if profile is None or profile.deleted_at is not None:
-            raise RuntimeError(
-                f"profile {EXPERIMENT_PROFILE!r}: not found (experiment runs name it)"
-            )
-        run = new_run(
-            db,
-            profile=profile,
-            cycle=experiment_cycle(db, experiment, config.sample_rate_hz),
-            bench=bench,
-            bench_parameters=config,
-            pace=str(Pace.REALTIME),
-            controller="speed-tracking",
-            created_by=f"identification job {job_id}",
-            open_loop=experiment.name,
-        )
-        return run.id
+def experiment_cycle(db: Session, experiment: Experiment, sample_rate_hz: float) -> Cycle:
+    """The stored cycle of ``experiment`` at ``sample_rate_hz`` (added on first use)."""
+    name = experiment_cycle_name(experiment)
+    if sample_rate_hz != 500.0:
+        name += f"-{sample_rate_hz:g}hz"
+    return _stored_cycle(
+        db,
+        name,
+        experiment_cycle_csv(experiment, sample_rate_hz),
+        sample_rate_hz,
+        f"Bench identification: {experiment.description} (run open loop)",
+    )
+
+
+def check_cycle(db: Session, label: str, cycle: CycleData, sample_rate_hz: float) -> Cycle:
+    """The stored cycle of a verification check's run (added on first use)."""
+    data = cycle_csv(cycle)
+    sha = parse_cycle_csv(label, data, sample_rate_hz).sha256
+    return _stored_cycle(
+        db,
+        f"verification-{label.replace(' ', '-')}-{sha[:10]}",
+        data,
+        sample_rate_hz,
+        f"Bench verification: a run of the {label} check",
+    )
 
 
 def _wait(
@@ -170,6 +183,97 @@ def _record(
     return record
 
 
+class QueuedRuns:
+    """A job's runs on a bench, queued like every run and waited for in turn: the
+    identification's experiments (:meth:`experiment`) and the verification's check runs
+    (:meth:`cycle`: a :class:`~controller.sim.verification.CheckRuns`). ``run_ids`` lists
+    them; ``stage`` (set by the job) prefixes the job's progress."""
+
+    def __init__(
+        self,
+        sessions: sessionmaker[Session],
+        job_id: int,
+        bench_id: int,
+        config: BenchConfig,
+        progress: Progress,
+        stopping: threading.Event,
+        *,
+        kind: str,
+        profile: str = EXPERIMENT_PROFILE,
+        law: str = "speed-tracking",
+    ) -> None:
+        self.sessions, self.job_id, self.bench_id, self.config = sessions, job_id, bench_id, config
+        self.progress, self.stopping = progress, stopping
+        self.kind, self.profile, self.law = kind, profile, law
+        self.run_ids: list[int] = []
+        self.stage = ""
+
+    def _queue(
+        self,
+        cycle: Callable[[Session], Cycle],
+        profile: str,
+        initial_speed_kmh: float | None = None,
+        open_loop: str | None = None,
+    ) -> int:
+        with transaction(self.sessions) as db:
+            bench = db.get(Bench, self.bench_id)
+            assert bench is not None
+            row = db.scalars(select(Profile).where(Profile.name == profile)).first()
+            if row is None or row.deleted_at is not None:
+                raise RuntimeError(f"profile {profile!r}: not found (the {self.kind} runs name it)")
+            run = new_run(
+                db,
+                profile=row,
+                cycle=cycle(db),
+                bench=bench,
+                bench_parameters=self.config,
+                pace=str(Pace.REALTIME),
+                controller=self.law if open_loop is None else "speed-tracking",
+                created_by=f"{self.kind} job {self.job_id}",
+                initial_speed_kmh=initial_speed_kmh,
+                open_loop=open_loop,
+            )
+            run_id = run.id
+        self.run_ids.append(run_id)
+        return run_id
+
+    def _completed(self, run_id: int, seconds: float, what: str, label: str) -> Run:
+        """The run ``run_id`` (``what``; ``label`` in the job's progress) once it ended and its
+        data are stored; one that did not complete:
+        :class:`~controller.sim.verification.VerificationStoppedError`."""
+        self.progress(f"{self.stage}{label} (run {run_id})")
+        run = _wait(self.sessions, run_id, seconds, self.stopping)
+        if run.state != "completed":
+            raise VerificationStoppedError(
+                f"{what}: run {run_id} {run.state} ({run.reason}): {run.detail}"
+            )
+        return run
+
+    def experiment(self, experiment: Experiment) -> ExperimentRecord:
+        rate = self.config.sample_rate_hz
+        run_id = self._queue(
+            lambda db: experiment_cycle(db, experiment, rate),
+            EXPERIMENT_PROFILE,
+            open_loop=experiment.name,
+        )
+        seconds = experiment.commands_nm(rate).shape[0] * self.config.sample_time_s
+        run = self._completed(run_id, seconds, f"experiment {experiment.name!r}", experiment.name)
+        record = _record(self.sessions, run, experiment, self.config)
+        log.info("job %s: experiment %s recorded (run %s)", self.job_id, experiment.name, run_id)
+        return record
+
+    def cycle(self, label: str, cycle: CycleData, initial_speed_kmh: float | None) -> FloatArray:
+        rate = self.config.sample_rate_hz
+        run_id = self._queue(
+            lambda db: check_cycle(db, label, cycle, rate), self.profile, initial_speed_kmh
+        )
+        run = self._completed(
+            run_id, cycle.duration_s + SPIN_UP_MARGIN_S, f"check {label!r}", f"{label} run"
+        )
+        columns = list(run.columns or RUN_COLUMNS)
+        return cycle_samples(read_rows(self.sessions, run.id, len(columns)), columns)
+
+
 def identify_with_runs(
     sessions: sessionmaker[Session],
     job_id: int,
@@ -178,19 +282,14 @@ def identify_with_runs(
     progress: Progress,
     stopping: threading.Event,
 ) -> tuple[BenchIdentification, list[int]]:
-    """Every experiment as a run on the bench, in turn, then the fits; and the runs' ids."""
-    records, run_ids = [], []
+    """Every experiment as a run on the bench, in turn, then the fits; and the runs' ids.
+    An experiment run that does not complete ends the job (a RuntimeError saying why)."""
+    runs = QueuedRuns(sessions, job_id, bench_id, config, progress, stopping, kind="identification")
+    records = []
     for i, experiment in enumerate(EXPERIMENTS):
-        run_id = _queue(sessions, bench_id, config, experiment, job_id)
-        run_ids.append(run_id)
-        progress(f"experiment {i + 1}/{len(EXPERIMENTS)}: {experiment.name} (run {run_id})")
-        seconds = experiment.commands_nm(config.sample_rate_hz).shape[0] * config.sample_time_s
-        run = _wait(sessions, run_id, seconds, stopping)
-        if run.state != "completed":
-            raise RuntimeError(
-                f"experiment {experiment.name!r}: run {run_id} {run.state}"
-                f" ({run.reason}): {run.detail}"
-            )
-        records.append(_record(sessions, run, experiment, config))
-        log.info("job %s: experiment %s recorded (run %s)", job_id, experiment.name, run_id)
-    return identify_records(config, records), run_ids
+        runs.stage = f"experiment {i + 1}/{len(EXPERIMENTS)}: "
+        try:
+            records.append(runs.experiment(experiment))
+        except VerificationStoppedError as err:
+            raise RuntimeError(str(err)) from None
+    return identify_records(config, records), runs.run_ids

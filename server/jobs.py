@@ -39,7 +39,7 @@ from server.db.models import (
     Profile,
     utcnow,
 )
-from server.experiment_runs import identify_with_runs
+from server.experiment_runs import QueuedRuns, identify_with_runs
 from server.resolve import bench_config, current_profile_version
 
 log = logging.getLogger("ddtv.jobs")
@@ -130,11 +130,6 @@ def run_job(sessions: sessionmaker[Session], job_id: int, stopping: threading.Ev
             assert bench_row is not None
             caps = bench_row.capabilities
             on_bench = bool(caps) and not caps.get("simulated")
-            if on_bench and kind == "verify":
-                raise RuntimeError(
-                    "verification runs on a simulated bench only for now (identification runs"
-                    " on this bench)"
-                )
             config = bench_config(request.get("bench_parameters"), db=db)
             resolution = _resolution(caps)
             profile = _profile(db, request["profile"]) if kind == "verify" else None
@@ -172,13 +167,36 @@ def run_job(sessions: sessionmaker[Session], job_id: int, stopping: threading.Ev
                 _finish(db, job_id, "completed", json_safe(result), None, "")
         else:
             assert profile is not None
+            law = str(request.get("controller", "speed-tracking"))
+            runs = None
+            if on_bench:
+                runs = QueuedRuns(
+                    sessions,
+                    job_id,
+                    bench_id,
+                    config,
+                    lambda text: _progress(sessions, job_id, text),
+                    stopping,
+                    kind="verification",
+                    profile=str(request["profile"]),
+                    law=law,
+                )
+
+            def progress(i: int, n: int, name: str) -> None:
+                if runs is not None:
+                    runs.stage = f"check {i}/{n}: {name}: "
+                _progress(sessions, job_id, f"check {i}/{n}: {name}")
+
             doc = verify_bench(
                 profile,
                 config,
-                str(request.get("controller", "speed-tracking")),
+                law,
                 resolution,
+                progress,
                 daily_only=bool(request.get("daily")),
+                runs=runs,
             )
+            doc["runs"] = runs.run_ids if runs is not None else []
             doc["bench_parameters"] = config.name
             doc["model_source"] = config.controller_model().source
             with transaction(sessions) as db:

@@ -161,6 +161,23 @@ def validate_cycle(
     return Cycle(source, t, columns["slope_deg"], drive_torque_nm=torque, sha256=sha256)
 
 
+def cycle_csv(cycle: Cycle) -> bytes:
+    """``cycle`` as a cycle CSV (the format :func:`parse_cycle_csv` reads; values to 12
+    significant digits)."""
+    columns: dict[str, FloatArray] = {"t_s": cycle.t_s, "slope_deg": cycle.slope_deg}
+    if cycle.v_target_kmh is not None:
+        columns["v_target_kmh"] = cycle.v_target_kmh
+        if cycle.curvature_1_m is not None:
+            columns["curvature_1_m"] = cycle.curvature_1_m
+    else:
+        assert cycle.drive_torque_nm is not None
+        columns["T_d_l_Nm"] = cycle.drive_torque_nm[:, 0]
+        columns["T_d_r_Nm"] = cycle.drive_torque_nm[:, 1]
+    lines = [",".join(columns)]
+    lines += [",".join(f"{v:.12g}" for v in row) for row in zip(*columns.values(), strict=True)]
+    return ("\n".join(lines) + "\n").encode("ascii")
+
+
 def _raise_for_header(source: str, names: tuple[str, ...]) -> None:
     expected = TARGET_COLUMNS if "v_target_kmh" in names else REPLAY_COLUMNS
     for name in names:

@@ -57,8 +57,18 @@ RUN_COLUMNS = (
 COL = {name: i for i, name in enumerate(RUN_COLUMNS)}
 """Column index by name."""
 
-EXTRA_COLUMNS = ("k", "run_state", "drive_status_l", "drive_status_r")
-"""Columns after ``RUN_COLUMNS`` in a worker's run file: sample index, run state (the
-heartbeat's value table: 1 running, 2 stopping, 3 e-stop), drives' status."""
+EXTRA_COLUMNS = (
+    "k",
+    "run_state",
+    "drive_status_l",
+    "drive_status_r",
+    "omega_drive_l_rad_s",
+    "omega_drive_r_rad_s",
+)
+"""Columns after ``RUN_COLUMNS`` in a worker's run file: sample index (negative in a
+spin-up), run state (the heartbeat's value table: 1 running, 2 stopping, 3 e-stop, 5
+spin-up, 0 safe), drives' status, and the shaft speed each drive reports
+(``DriveFeedback.ActualSpeed``, rad/s: its own encoder, a reference independent of the speed
+sensors; in a batch simulation the true speed)."""
 RUN_FILE_COLUMNS = RUN_COLUMNS + EXTRA_COLUMNS
 """Columns of a worker's ``run.csv``, of its telemetry and of a run stored by the server."""

@@ -1,6 +1,7 @@
-"""The identification experiments on a bench through the run engine (issue 12;
-docs/physics.md §17.1): ``ddtv bench identify --backend can`` (real hardware) and
-``--backend sim --pace realtime|lockstep`` (the simulated bench's process over its bus).
+"""The identification experiments and the verification's runs on a bench through the run
+engine (issue 12; docs/physics.md §17.1, §17.4): ``ddtv bench identify|verify --backend can``
+(real hardware) and ``--backend sim --pace realtime|lockstep`` (the simulated bench's
+process over its bus).
 
 Each experiment (:data:`~controller.sim.experiments.EXPERIMENTS`) is one run of its own,
 from rest: the 500 Hz loop commands the experiment's dynamometer torque schedule open loop
@@ -11,6 +12,10 @@ every limit (but the tracking error: there is no reference) and every stop path 
 run, and ends with the controlled stop to rest and the torque off; its directory (run file,
 CAN log, loop statistics) is kept. An experiment that did not complete, or a bench that was
 not at rest when it started, stops the identification (:class:`ExperimentAbortedError`).
+
+The verification's runs (:class:`BenchRuns`) are ordinary runs of the checks' cycles with
+the profile and control law verified; one that starts at speed begins with the spin-up
+(:mod:`controller.rt.spinup`). A run that does not complete stops the verification.
 """
 
 from __future__ import annotations
@@ -23,6 +28,8 @@ import numpy.typing as npt
 
 from controller.data.bench import BenchConfig
 from controller.data.builtin import load_profile
+from controller.data.cycle import Cycle
+from controller.data.profile import VehicleProfile
 from controller.data.rundata import RUN_FILE_COLUMNS
 from controller.hw.interface import BenchBackend
 from controller.rt.engine import Outcome, RunEngine
@@ -34,6 +41,7 @@ from controller.sim.experiments import (
     experiment_cycle,
     identify_records,
 )
+from controller.sim.verification import VerificationStoppedError, cycle_samples
 from controller.vocabulary import Pace
 
 FloatArray = npt.NDArray[np.float64]
@@ -111,3 +119,61 @@ def identify_on_bench(
             )
         )
     return identify_records(bench, records)
+
+
+class BenchRuns:
+    """The verification's runs (:class:`~controller.sim.verification.CheckRuns`) on a bench,
+    each through the run engine, recorded in ``out_dir/NN-<label>/`` (run file, CAN log, loop
+    statistics); ``runs`` lists the directories in order."""
+
+    def __init__(
+        self,
+        make_backend: BackendFactory,
+        profile: VehicleProfile,
+        bench: BenchConfig,
+        law: str,
+        out_dir: Path,
+        pace: Pace = Pace.REALTIME,
+    ) -> None:
+        self.make_backend, self.profile, self.bench, self.law = make_backend, profile, bench, law
+        self.out_dir, self.pace = out_dir, pace
+        self.runs: list[Path] = []
+
+    def _next_dir(self, label: str) -> Path:
+        path = self.out_dir / f"{len(self.runs) + 1:02d}-{label.replace(' ', '-')}"
+        self.runs.append(path)
+        return path
+
+    def cycle(self, label: str, cycle: Cycle, initial_speed_kmh: float | None) -> FloatArray:
+        out_dir = self._next_dir(label)
+        blocks: list[FloatArray] = []
+        engine = RunEngine(
+            self.make_backend(out_dir),
+            self.profile,
+            self.bench,
+            cycle,
+            out_dir,
+            law=self.law,
+            pace=self.pace,
+            initial_speed_kmh=initial_speed_kmh,
+            on_rows=lambda rows: blocks.append(np.array(rows)),
+        )
+        outcome = engine.run()
+        if outcome.reason is not None or outcome.cycle_samples < cycle.n_samples:
+            raise VerificationStoppedError(
+                f"run {out_dir.name} {outcome.label} after {outcome.cycle_samples} of"
+                f" {cycle.n_samples} samples: {outcome.detail}",
+                outcome.safe_state,
+            )
+        return cycle_samples(np.concatenate(blocks), RUN_FILE_COLUMNS)
+
+    def experiment(self, experiment: Experiment) -> ExperimentRecord:
+        out_dir = self._next_dir(experiment.slug)
+        try:
+            return run_experiment_on_bench(
+                self.make_backend, self.bench, experiment, out_dir, self.pace
+            )
+        except ExperimentAbortedError as err:
+            raise VerificationStoppedError(
+                f"run {out_dir.name}: {err.detail}", err.outcome.safe_state
+            ) from err

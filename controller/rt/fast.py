@@ -19,7 +19,7 @@ from controller.data.bench import BenchConfig
 from controller.data.rundata import COL, RUN_COLUMNS, RUN_FILE_COLUMNS
 from controller.data.signals import DEMAND_ZERO, quantise
 from controller.hw.interface import DRIVE_OFF, DRIVE_RUNNING, Readings
-from controller.physics.plant import DYNO_TORQUE
+from controller.physics.plant import DYNO_TORQUE, OMEGA
 from controller.rt.loop import SETTLE_TICKS, run_file_row
 from controller.rt.phases import STATE_CODE
 from controller.rt.safety import RampToRest
@@ -35,17 +35,19 @@ FAST_BLOCK_ROWS = 500
 def bench_rows(raw: FloatArray, k0: int) -> FloatArray:
     """The batch simulator's rows ``raw`` (``RUN_COLUMNS``, samples ``k0``, ``k0 + 1``, ...)
     as a bench's run file has them (``RUN_FILE_COLUMNS``): the speed and torque columns hold
-    the sensors' readings (``raw`` is changed so), then ``k``, ``run_state`` running and both
-    drives running."""
+    the sensors' readings (``raw`` is changed so), then ``k``, ``run_state`` running, both
+    drives running and the speed they report (the true one)."""
+    n_run = len(RUN_COLUMNS)
+    rows = np.empty((raw.shape[0], len(RUN_FILE_COLUMNS)))
+    rows[:, n_run + 4] = raw[:, COL["omega_act_l_rad_s"]]
+    rows[:, n_run + 5] = raw[:, COL["omega_act_r_rad_s"]]
     for side in "lr":
         raw[:, COL[f"omega_act_{side}_rad_s"]] = raw[:, COL[f"omega_meas_{side}_rad_s"]]
         raw[:, COL[f"T_d_{side}_Nm"]] = raw[:, COL[f"T_d_meas_{side}_Nm"]]
-    n_run = len(RUN_COLUMNS)
-    rows = np.empty((raw.shape[0], len(RUN_FILE_COLUMNS)))
     rows[:, :n_run] = raw
     rows[:, n_run] = np.arange(k0, k0 + raw.shape[0])
     rows[:, n_run + 1] = RunStateCode.RUNNING
-    rows[:, n_run + 2 :] = DRIVE_RUNNING
+    rows[:, n_run + 2 : n_run + 4] = DRIVE_RUNNING
     return rows
 
 
@@ -85,6 +87,7 @@ def stop_to_rest(
         cmd = (quantise(cmd[0], command_step_nm), quantise(cmd[1], command_step_nm))
         reported = r._replace(
             drive_torque_nm=(float(hw.x[0, DYNO_TORQUE]), float(hw.x[1, DYNO_TORQUE])),
+            drive_speed_rad_s=(float(hw.x[0, OMEGA]), float(hw.x[1, OMEGA])),
             drive_status=(DRIVE_OFF, DRIVE_OFF) if off else (DRIVE_RUNNING, DRIVE_RUNNING),
         )
         row_state = STATE_CODE[Phase.SAFE] if done else state

@@ -107,11 +107,12 @@ def run_file_row(
     if r is not None:
         (tl, tr), (wl, wr) = r.torque_nm, r.speed_rad_s
         (dl, dr), (sl, sr) = r.drive_torque_nm, r.drive_status
+        vl, vr = r.drive_speed_rad_s
     else:
-        tl = tr = wl = wr = dl = dr = sl = sr = nan
+        tl = tr = wl = wr = dl = dr = sl = sr = vl = vr = nan
     # t, slope, v_target, omega_ref, omega_act l r, omega_meas l r, T_d l r, T_d_meas l r,
     # T_D_cmd l r, T_D l r, T_ref_total, T_act_total, mu, curvature, omega_ref l r,
-    # T_ref l r, T_act l r, mu l r, k, state, drive status l r
+    # T_ref l r, T_act l r, mu l r, k, state, drive status l r, drive speed l r
     ref_l, ref_r = omega_ref_rad_s
     return (
         t_s,
@@ -146,6 +147,8 @@ def run_file_row(
         int(state),
         sl,
         sr,
+        vl,
+        vr,
     )
 
 

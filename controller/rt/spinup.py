@@ -10,10 +10,11 @@ side as feedforward:
 
     T_D* = -(J a_ref + B omega_ref + T_c sign(omega_ref)) - K_p e - K_i int e
 
-(e = omega_ref - omega; ``T_D`` positive braking, so a negative command drives the shaft; J, B, T_c the
-controller's model: the ``model`` section or the nominal plant, :meth:`BenchConfig.
-controller_model`), limited to the dynamometer's torque and power ratings. The gains place both
-closed-loop poles at ``-OMEGA_C_RAD_S`` for the model's inertia: K_p = 2 J w_c, K_i = J w_c^2.
+(e = omega_ref - omega; ``T_D`` positive braking, so a negative command drives the shaft;
+J, B, T_c the controller's model: the ``model`` section or the nominal plant,
+:meth:`~controller.data.bench.BenchConfig.controller_model`), limited to the dynamometer's
+torque and power ratings. The gains place both closed-loop poles at ``-OMEGA_C_RAD_S`` for
+the model's inertia: K_p = 2 J w_c, K_i = J w_c^2.
 
 The spin-up lasts a known number of ticks (:attr:`SpinUp.ticks`: ramp plus hold), so its
 rows carry negative times ``t_s`` before the cycle's 0. At its last tick the loop hands over

@@ -1,10 +1,16 @@
 """The verification checks a lab runs before it trusts a test (issue 12; 40 CFR 1066 subpart
-C as ``shared/spec/VERIFICATION.md`` summarises it; docs/physics.md §17.4), on the simulated
-bench at pace fast.
+C as ``shared/spec/VERIFICATION.md`` summarises it; docs/physics.md §17.4).
 
 Adapted to a sprocket bench, per side: roll speed -> R omega, roll force -> T / R. Each check
 gives ``{"name", "measured", "expected", "tolerance", "unit", "passed", "detail"}``; the
 worse side is the one reported.
+
+The checks are the same wherever their runs go (:class:`CheckRuns`): the batch simulation of
+the simulated bench (:class:`SimulatedRuns`, pace fast), or runs of the 500 Hz loop on a
+bench, real or simulated (:class:`controller.rt.experiments.BenchRuns`; the server's queued
+runs, :mod:`server.experiment_runs`), where the runs that start at speed begin with a spin-up
+(:mod:`controller.rt.spinup`) and the speed check's independent reference is the speed the
+drives report (``omega_drive``: their own encoders).
 """
 
 from __future__ import annotations
@@ -13,7 +19,7 @@ import itertools
 import math
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -22,11 +28,11 @@ from scipy.integrate import quad
 from controller.data.bench import BenchConfig
 from controller.data.cycle import Cycle, validate_cycle
 from controller.data.profile import VehicleProfile
-from controller.data.rundata import COL
+from controller.data.rundata import COL, RUN_COLUMNS
 from controller.physics.constants import GRAVITY_M_S2, SIGN_SPEED_M_S
 from controller.physics.eri import eri_breakdown
 from controller.physics.road_load import road_load_force_n, road_terms
-from controller.sim.experiments import Experiment, run_experiment
+from controller.sim.experiments import Experiment, ExperimentRecord, run_experiment
 from controller.sim.run import simulate
 
 FloatArray = npt.NDArray[np.float64]
@@ -73,8 +79,38 @@ def _target(name: str, t_s: FloatArray, v_kmh: FloatArray, rate_hz: float) -> Cy
     )
 
 
-class Verifier:
-    """The checks of one bench emulating one profile with one control law."""
+class CheckNotMeasuredError(Exception):
+    """A check's run gave nothing to measure (it went unstable; a bench run without the
+    independent speed reference): this check is not measured, the others go on."""
+
+
+class VerificationStoppedError(Exception):
+    """A check's run on a bench did not complete (operator stop, e-stop, limit, fault): the
+    verification stops there, this check and those after it are not measured.
+    ``safe_state``: whether that run ended with the bench in its safe state."""
+
+    def __init__(self, message: str, safe_state: bool = True) -> None:
+        super().__init__(message)
+        self.safe_state = safe_state
+
+
+class CheckRuns(Protocol):
+    """Where a verification's runs go."""
+
+    def cycle(self, label: str, cycle: Cycle, initial_speed_kmh: float | None) -> FloatArray:
+        """The cycle's samples of a run of ``cycle`` from ``initial_speed_kmh`` (km/h; None:
+        the cycle's first target speed), ``RUN_COLUMNS`` first, with ``omega_act`` the
+        independent speed reference; ``label`` names the check."""
+        ...
+
+    def experiment(self, experiment: Experiment) -> ExperimentRecord:
+        """``experiment`` (open loop, from rest) on the bench."""
+        ...
+
+
+class SimulatedRuns:
+    """The checks' runs as batch simulations of the simulated bench (pace fast):
+    ``omega_act`` is the simulated shaft's true speed."""
 
     def __init__(
         self,
@@ -84,12 +120,8 @@ class Verifier:
         resolution: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0),
     ) -> None:
         self.profile, self.bench, self.law, self.resolution = profile, bench, law, resolution
-        self.rate = bench.sample_rate_hz
-        self.h = bench.sample_time_s
-        self.r = profile.drive_wheel_radius_m
-        self.j_side = eri_breakdown(profile).total / 2.0  # what each side must emulate
 
-    def _rows(self, cycle: Cycle, initial_speed_kmh: float | None) -> FloatArray:
+    def cycle(self, label: str, cycle: Cycle, initial_speed_kmh: float | None) -> FloatArray:
         chunks: list[FloatArray] = []
         run = simulate(
             self.profile,
@@ -103,7 +135,58 @@ class Verifier:
         )
         rows = np.vstack(chunks)
         if run.status != "completed":
-            raise _UnstableError(f"the run went {run.status}")
+            raise CheckNotMeasuredError(f"the run went {run.status}")
+        return rows
+
+    def experiment(self, experiment: Experiment) -> ExperimentRecord:
+        return run_experiment(self.bench, experiment, self.resolution)
+
+
+def cycle_samples(rows: FloatArray, columns: list[str] | tuple[str, ...]) -> FloatArray:
+    """A bench run's rows (``columns``: a run file's) as a check reads them: the cycle's
+    samples (``run_state`` running), ``RUN_COLUMNS`` in order, ``omega_act`` the speed each
+    drive reported (``omega_drive``: the independent reference; NaN for a run recorded
+    without it)."""
+    index = {name: i for i, name in enumerate(columns)}
+    running = rows[:, index["run_state"]] == 1 if "run_state" in index else slice(None)
+    picked = rows[running]
+    out = np.full((picked.shape[0], len(RUN_COLUMNS)), math.nan)
+    for i, name in enumerate(RUN_COLUMNS):
+        if name in index:
+            out[:, i] = picked[:, index[name]]
+    for side in "lr":
+        reference = f"omega_drive_{side}_rad_s"
+        out[:, COL[f"omega_act_{side}_rad_s"]] = (
+            picked[:, index[reference]] if reference in index else math.nan
+        )
+    return out
+
+
+class Verifier:
+    """The checks of one bench emulating one profile with one control law; their runs go to
+    ``runs`` (default: :class:`SimulatedRuns`)."""
+
+    def __init__(
+        self,
+        profile: VehicleProfile,
+        bench: BenchConfig,
+        law: str = "speed-tracking",
+        resolution: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0),
+        runs: CheckRuns | None = None,
+    ) -> None:
+        self.profile, self.bench, self.law, self.resolution = profile, bench, law, resolution
+        self.runs: CheckRuns = runs or SimulatedRuns(profile, bench, law, resolution)
+        self.rate = bench.sample_rate_hz
+        self.h = bench.sample_time_s
+        self.r = profile.drive_wheel_radius_m
+        self.j_side = eri_breakdown(profile).total / 2.0  # what each side must emulate
+
+    def _rows(self, cycle: Cycle, initial_speed_kmh: float | None) -> FloatArray:
+        rows = self.runs.cycle(cycle.name, cycle, initial_speed_kmh)
+        if rows.shape[0] < cycle.n_samples:
+            raise CheckNotMeasuredError(
+                f"the run gave {rows.shape[0]} of the cycle's {cycle.n_samples} samples"
+            )
         return rows
 
     def _flat_road_force_n(self, speed_m_s: Any) -> Any:
@@ -127,8 +210,8 @@ class Verifier:
     # --- checks ------------------------------------------------------------------------
 
     def speed(self) -> Check:
-        """1066.235: steady speeds across the range, the speed sensor against the true shaft
-        speed (the simulation's independent reference)."""
+        """1066.235: steady speeds across the range, the speed sensor against an independent
+        reference (the simulation's true shaft speed; on a bench the drives' encoders)."""
         worst, detail = 0.0, []
         for v_kmh in (10.0, 30.0, 50.0):
             t = np.arange(round(4.0 * self.rate) + 1) / self.rate
@@ -139,6 +222,10 @@ class Verifier:
                     tail[:, COL[f"omega_meas_{side}_rad_s"]]
                     - tail[:, COL[f"omega_act_{side}_rad_s"]]
                 )
+                if not np.isfinite(err).all():
+                    raise CheckNotMeasuredError(
+                        "no independent speed reference (the run has no drive speeds)"
+                    )
                 worst = max(worst, float(np.max(np.abs(err))))
             detail.append(f"{v_kmh:g} km/h")
         return Check(
@@ -156,7 +243,7 @@ class Verifier:
         stays within +-10 % of the final value."""
         step_nm = -4000.0
         exp = Experiment("response", "torque step", ((0.1, 0.0), (0.5, step_nm)))
-        rec = run_experiment(self.bench, exp, self.resolution)
+        rec = self.runs.experiment(exp)
         k0 = round(0.1 * self.rate)
         worst = 0.0
         for side in (0, 1):
@@ -209,7 +296,7 @@ class Verifier:
         (B omega + T_c of its model); a point off by more than 9 N at the sprocket fails, and
         a negative loss."""
         exp = Experiment("parasitic", "spin-up, then coast", ((3.0, -8000.0), (20.0, 0.0)))
-        rec = run_experiment(self.bench, exp, self.resolution)
+        rec = self.runs.experiment(exp)
         model = self.bench.controller_model()
         k0 = round(3.5 * self.rate)
         half = round(0.25 * self.rate)
@@ -330,10 +417,6 @@ class Verifier:
         )
 
 
-class _UnstableError(Exception):
-    """A check's run did not complete (it went unstable): the check is not measured."""
-
-
 def _crossing(t: FloatArray, v: FloatArray, level: float) -> float:
     """The first time the falling ``v`` reaches ``level`` (linear interpolation)."""
     below = np.flatnonzero(v <= level)
@@ -361,18 +444,36 @@ def verify_bench(
     resolution: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0),
     progress: Callable[[int, int, str], None] | None = None,
     daily_only: bool = False,
+    runs: CheckRuns | None = None,
 ) -> dict[str, Any]:
-    """``ddtv bench verify --json``: every check (or the daily one), and whether all pass."""
-    v = Verifier(profile, bench, law, resolution)
+    """``ddtv bench verify --json``: every check (or the daily one), and whether all pass;
+    their runs go to ``runs`` (default: the batch simulation, :class:`SimulatedRuns`). A
+    verification that stopped (:class:`VerificationStoppedError`) says why in ``stopped``, and
+    whether its last run left the bench in the safe state in ``safe_state``."""
+    v = Verifier(profile, bench, law, resolution, runs)
     selected = [c for c in CHECKS if not daily_only or c[0] == "daily"]
     checks = []
+    stopped: str | None = None
+    safe_state = True
     for i, (label, run) in enumerate(selected):
         if progress is not None:
             progress(i + 1, len(selected), label)
+        if stopped is not None:
+            checks.append(_not_measured(label, f"the verification stopped: {stopped}"))
+            continue
         try:
             checks.append(run(v).as_dict())
-        except _UnstableError as err:
-            checks.append(
-                Check(label, math.nan, 0.0, math.nan, "", False, f"not measured: {err}").as_dict()
-            )
-    return {"checks": checks, "passed": all(c["passed"] for c in checks)}
+        except CheckNotMeasuredError as err:
+            checks.append(_not_measured(label, str(err)))
+        except VerificationStoppedError as err:
+            stopped, safe_state = str(err), err.safe_state
+            checks.append(_not_measured(label, stopped))
+    doc: dict[str, Any] = {"checks": checks, "passed": all(c["passed"] for c in checks)}
+    if stopped is not None:
+        doc["stopped"] = stopped
+        doc["safe_state"] = safe_state
+    return doc
+
+
+def _not_measured(label: str, why: str) -> dict[str, Any]:
+    return Check(label, math.nan, 0.0, math.nan, "", False, f"not measured: {why}").as_dict()

@@ -438,6 +438,7 @@ def test_session_probe_and_meta(api: Api) -> None:
         "stopping": 2,
         "estop": 3,
         "fault": 4,
+        "spin_up": 5,
     }
     assert api.client.get("/api/meta").status_code == 401
 

@@ -167,7 +167,9 @@ def test_identification_on_a_bench_on_can_runs_its_experiments_as_runs(
     standalone ``ddtv sim-bench`` on a ddtv_unix bus: real processes, 500 Hz): the
     identification job queues each experiment as a run of its own on the bench, waits for
     its data to be stored, and fits them; the runs are ordinary runs (stored, safe state,
-    their experiment named). Verification on such a bench is refused, saying why."""
+    their experiment named). Then the daily check with the identified model: its run starts
+    at 35 km/h, so the worker spins the bench (at rest) up first; the check measures the
+    cycle's samples of the stored run."""
     channel = tmp_path / "bus"
     node = subprocess.Popen(
         [str(DDTV), "sim-bench", "--channel", str(channel), "--bench", "combined"],
@@ -213,11 +215,46 @@ def test_identification_on_a_bench_on_can_runs_its_experiments_as_runs(
         source = stored["versions"][-1]["data"]["model"]["source"]
         assert f"experiment runs {runs[0]}, {runs[1]}" in source
 
-        r = live.http.post("/api/benches/can-1/verify", headers=hdr, json={"profile": "30t"})
+        r = live.http.post(
+            "/api/benches/can-1/verify",
+            headers=hdr,
+            json={"profile": "30t", "daily": True, "bench_parameters": "can-1-identified"},
+        )
         assert r.status_code == 201, r.text
-        refused = wait_live_job(live, r.json()["job_id"])
-        assert refused["state"] == "failed"
-        assert "verification runs on a simulated bench only" in refused["detail"]
+        job = wait_live_job(live, r.json()["job_id"], timeout_s=120.0)
+        assert job["state"] == "completed", job["detail"]
+        (check,) = job["result"]["checks"]
+        assert check["name"].startswith("daily check") and check["passed"], check
+        assert 0.0 <= check["measured"] <= 1.0  # the worst interval's error over its tolerance
+        assert job["passed"] is True
+        (run_id,) = job["result"]["runs"]
+        run = live.http.get(f"/api/runs/{run_id}", headers=hdr).json()
+        assert run["state"] == "completed" and run["safe_state"] is True, run
+        assert run["cycle"].startswith("verification-coastdown-")
+        assert run["profile"] == "30t" and run["reproduction"]["initial_speed_kmh"] == 35.0
+        assert run["stored_rows"] == run["samples"]
+        rows = live.http.get(
+            f"/api/runs/{run_id}/series",
+            headers=hdr,
+            params={
+                "columns": "t_s,run_state,omega_meas_l_rad_s,omega_drive_l_rad_s",
+                "points": 200_000,
+            },
+        )
+        assert rows.status_code == 200, rows.text
+        series = rows.json()["rows"]
+        assert series[0][1] == 5 and series[0][0] < 0  # the spin-up first, before t = 0
+        running = [r for r in series if r[1] == 1]
+        assert running[0][0] == 0.0
+        # the drives' own speeds (the check's independent reference) beside the sensors'
+        assert max(abs(r[2] - r[3]) for r in running) < 0.01
+        # a time window is the cycle's time, the spin-up's rows before it notwithstanding
+        window = live.http.get(
+            f"/api/runs/{run_id}/series",
+            headers=hdr,
+            params={"columns": "t_s", "t_from": 1.0, "t_to": 2.0, "points": 200_000},
+        ).json()["rows"]
+        assert [r[0] for r in window] == pytest.approx([k / 500 for k in range(500, 1001)])
     finally:
         worker.stop()
         node.send_signal(signal.SIGINT)

@@ -178,8 +178,8 @@ export function sideFigure(d, { muNote = "", stopFrom = null } = {}) {
 
 /** The layout of a figure of stacked rows on one shared time axis (runFigure, sideFigure):
  * a y axis and a title per row (the mu row with ``muNote``, its +-2/+-5 % bands and their
- * labels), a legend above each of the first ``legends`` rows, and the stop ramp after
- * ``stopFrom`` shaded (labelled with ``stopLabel``). */
+ * labels), a legend above each of the first ``legends`` rows, the stop ramp after
+ * ``stopFrom`` and a spin-up before 0 (negative times) shaded (labelled with ``stopLabel``). */
 function stackedLayout(rows, d, k, { muNote, stopFrom, legends, stopLabel }) {
   const base = layout("", "", { hoversubplots: "axis", showlegend: true });
   const lay = {
@@ -202,6 +202,14 @@ function stackedLayout(rows, d, k, { muNote, stopFrom, legends, stopLabel }) {
     lay.shapes.push({ type: "rect", xref: "x", yref: "paper", x0: stopFrom, x1: tEnd, y0: 0, y1: rows[0].domain[1], fillcolor: "rgba(107, 114, 128, 0.12)", line: { width: 0 }, layer: "below" });
     if (stopLabel) {
       lay.annotations.push({ xref: "x", yref: "paper", x: stopFrom, y: 0.99 * rows[0].domain[1], xanchor: "left", yanchor: "top", showarrow: false, text: "stop: ramp to the safe state (not emulation)", font: { size: Math.round(11 * k), color: "#4b5563" } });
+    }
+  }
+  // a spin-up before the cycle: its rows have negative times (docs/physics.md §17.5)
+  const tStart = d.t?.length ? d.t[0] : null;
+  if (tStart !== null && tStart < 0) {
+    lay.shapes.push({ type: "rect", xref: "x", yref: "paper", x0: tStart, x1: 0, y0: 0, y1: rows[0].domain[1], fillcolor: "rgba(37, 99, 235, 0.08)", line: { width: 0 }, layer: "below" });
+    if (stopLabel) {
+      lay.annotations.push({ xref: "x", yref: "paper", x: tStart, y: 0.99 * rows[0].domain[1], xanchor: "left", yanchor: "top", showarrow: false, text: "spin-up to the start speed (not emulation)", font: { size: Math.round(11 * k), color: "#1e40af" } });
     }
   }
   for (let i = 0; i < legends; i++) lay[i ? `legend${i + 1}` : "legend"] = legendAt(rows[i]);

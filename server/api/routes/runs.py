@@ -195,10 +195,16 @@ def run_series(
     idx = [have.index(c) for c in wanted]
     t_col = have.index("t_s")
     total = run.stored_rows
-    # rows are on the sample clock, t_s = k h: the range in samples, for the step and chunks
+    # rows are on the sample clock, t_s = (row - k0) h (k0: the rows of a spin-up before the
+    # cycle's 0, negative t_s): the range in rows, for the step and chunks
     h = 1.0 / float(run.bench_parameters.get("sample_rate_hz", 500.0))
-    k_from = 0 if t_from is None else max(0, math.floor(t_from / h) - 1)
-    k_to = None if t_to is None else max(k_from, math.ceil(t_to / h) + 2)
+    k0 = 0
+    if (t_from is not None or t_to is not None) and total:
+        head = next(iter_rows(ctx.sessions, run_id, 0, 1), None)
+        if head is not None and head.shape[0] and np.isfinite(head[0, t_col]):
+            k0 = max(0, -round(float(head[0, t_col]) / h))
+    k_from = 0 if t_from is None else max(0, math.floor(t_from / h) + k0 - 1)
+    k_to = None if t_to is None else max(k_from, math.ceil(t_to / h) + k0 + 2)
     in_range = max(0, min(total, total if k_to is None else k_to) - k_from)
     step = max(1, math.ceil(in_range / points))  # at most ``points`` rows
     out: list[np.ndarray] = []

@@ -6,6 +6,10 @@ import numpy as np
 
 from controller.data.builtin import load_cycle
 from controller.data.cycle import Cycle, validate_cycle
+from controller.data.rundata import RUN_FILE_COLUMNS
+
+K_COL = RUN_FILE_COLUMNS.index("k")
+"""The sample index column of a run's rows."""
 
 
 def part_of(name: str, seconds: float) -> Cycle:

@@ -151,3 +151,131 @@ def test_identify_on_can_hardware_a_standalone_simulated_bench(tmp_path: Path) -
         with can.LogReader(str(runs / name / "can.blf")) as reader:
             first = next(iter(reader))
         assert codec.decode(first.arbitration_id, bytes(first.data))[0]
+
+
+# --- the verification's runs on the loop --------------------------------------------------
+
+
+def ddtv_verify(*args: str, timeout_s: float = 600.0) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [str(DDTV), "bench", "verify", *args, "--json"],
+        capture_output=True,
+        text=True,
+        timeout=timeout_s,
+        check=False,
+    )
+
+
+def test_verify_through_the_loop_passes_on_the_paper_bench(tmp_path: Path) -> None:
+    """Every check as runs of the 500 Hz loop over the bus (lockstep), the simulated bench
+    at rest before each run as a real one is: the runs that start at speed spin it up first.
+    Every check passes, as in the batch verification, and the open-loop experiments measure
+    what the batch ones do."""
+    proc = ddtv_verify(
+        "--bench",
+        "paper",
+        "--profile",
+        "20t",
+        "--backend",
+        "sim",
+        "--pace",
+        "lockstep",
+        "--runs-dir",
+        str(tmp_path / "runs"),
+    )
+    assert proc.returncode == 0, proc.stderr + proc.stdout
+    doc = json.loads(proc.stdout)
+    assert doc["passed"] and "stopped" not in doc
+    batch = ddtv_verify("--bench", "paper", "--profile", "20t")
+    assert batch.returncode == 0, batch.stderr
+    fast = {c["name"]: c for c in json.loads(batch.stdout)["checks"]}
+    assert [c["name"] for c in doc["checks"]] == list(fast)
+    for check in doc["checks"]:
+        assert check["passed"], check
+        if "response" in check["name"] or "parasitic" in check["name"]:
+            assert check["measured"] == pytest.approx(fast[check["name"]]["measured"], rel=1e-6)
+    # one run directory per run; a run from 45 km/h began with its spin-up
+    assert len(doc["runs"]) == 3 + 1 + 6 + 1 + 2 + 1 + 1
+    braking = Path(doc["runs"][7])  # the first braking inertia run: from 45 km/h
+    rows = np.genfromtxt(braking / "run.csv", delimiter=",", names=True)
+    spin = rows["run_state"] == 5
+    assert spin[0] and spin.sum() > 0 and (rows["t_s"][spin] < 0).all()
+    assert json.loads((braking / "meta.json").read_text())["safe_state"] is True
+
+
+def test_a_run_that_does_not_complete_stops_the_verification(tmp_path: Path) -> None:
+    """Dynamometers rated 1000 N m cannot spin the bench up to the daily check's 35 km/h in
+    time: its run stops before its cycle, and the verification with it (exit 4: aborted,
+    the bench safe), the check not measured, saying why."""
+    weak = load_bench("paper").model_dump(mode="json")
+    weak["dynamometer"]["torque_limit_nm"] = 1000.0
+    path = tmp_path / "weak.json"
+    path.write_text(json.dumps(weak))
+    proc = ddtv_verify(
+        "--bench",
+        str(path),
+        "--profile",
+        "20t",
+        "--daily",
+        "--backend",
+        "sim",
+        "--pace",
+        "lockstep",
+        "--runs-dir",
+        str(tmp_path / "runs"),
+    )
+    assert proc.returncode == 4, proc.stderr + proc.stdout
+    doc = json.loads(proc.stdout)
+    assert doc["passed"] is False and doc["safe_state"] is True
+    assert "spin-up did not reach the start speed" in doc["stopped"]
+    (check,) = doc["checks"]
+    assert check["passed"] is False and check["detail"].startswith("not measured: run 01-")
+
+
+def test_verify_on_can_hardware_a_standalone_simulated_bench(tmp_path: Path) -> None:
+    """The daily check over ``--backend can`` against ``ddtv sim-bench`` (at rest, 500 Hz on
+    the clock): its run spins the bench up to 35 km/h, coasts, stops, and the check
+    passes; the bench is left at rest with its drives off."""
+    channel = tmp_path / "bus"
+    node = subprocess.Popen(
+        [str(DDTV), "sim-bench", "--channel", str(channel), "--bench", "paper"],
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert node.stderr is not None
+        assert "Ctrl-C ends it" in node.stderr.readline()
+        proc = ddtv_verify(
+            "--bench",
+            "paper",
+            "--profile",
+            "30t",
+            "--daily",
+            "--backend",
+            "can",
+            "--can-interface",
+            INTERFACE,
+            "--can-channel",
+            str(channel),
+            "--runs-dir",
+            str(tmp_path / "runs"),
+            timeout_s=300.0,
+        )
+    finally:
+        os.kill(node.pid, signal.SIGINT)
+        _, left = node.communicate(timeout=30)
+    assert proc.returncode == 0, proc.stderr + proc.stdout
+    assert "verify: check 1/1: daily" in proc.stderr
+    (check,) = json.loads(proc.stdout)["checks"]
+    assert check["passed"] and 0.0 <= check["measured"] <= 1.0, check
+    assert node.returncode == 0, left
+    assert "drive status (0, 0), e-stop False" in left
+    (run,) = json.loads(proc.stdout)["runs"]
+    rows = np.genfromtxt(Path(run) / "run.csv", delimiter=",", names=True)
+    assert rows["run_state"][0] == 5 and rows["omega_meas_l_rad_s"][0] == pytest.approx(0, abs=0.01)
+    # the drives' own speeds, the independent reference, are recorded beside the sensors'
+    running = rows["run_state"] == 1
+    assert (
+        np.abs(rows["omega_drive_l_rad_s"][running] - rows["omega_meas_l_rad_s"][running]).max()
+        < 0.01
+    )

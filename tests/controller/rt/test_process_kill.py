@@ -22,7 +22,7 @@ from controller.hw.interface import DRIVE_OFF
 from controller.hw.sim_backend import SimBackend
 from controller.rt.engine import Outcome, RunEngine
 from controller.vocabulary import Pace
-from tests.controller.rt.conftest import part_of
+from tests.controller.rt.conftest import K_COL, part_of
 
 KILL_AT_ROW = 1500  # 3 s into the run
 
@@ -34,10 +34,10 @@ def run_and_kill(
     killed: dict[str, int] = {}
 
     def on_rows(rows: np.ndarray) -> None:
-        if "at" not in killed and rows[-1, -4] >= KILL_AT_ROW:
+        if "at" not in killed and rows[-1, K_COL] >= KILL_AT_ROW:
             pid = engine.loop_pid if victim == "loop" else backend.node_pid
             assert pid is not None and pid != os.getpid()
-            killed["at"] = int(rows[-1, -4])
+            killed["at"] = int(rows[-1, K_COL])
             os.kill(pid, signal.SIGKILL)
 
     engine = RunEngine(

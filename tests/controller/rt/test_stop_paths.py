@@ -28,7 +28,7 @@ from controller.hw.sim_backend import Faults, SimBackend
 from controller.rt import loop as loop_module
 from controller.rt.engine import Outcome, RunEngine
 from controller.vocabulary import Pace
-from tests.controller.rt.conftest import part_of
+from tests.controller.rt.conftest import K_COL, part_of
 from tests.helpers import bench_with
 
 DDTV = Path(sys.executable).with_name("ddtv")
@@ -64,7 +64,7 @@ def run(
     holder: dict[str, Any] = {}
 
     def on_rows(rows: np.ndarray) -> None:
-        if at_row is not None and rows[-1, -4] >= at_row and not holder.get("done"):
+        if at_row is not None and rows[-1, K_COL] >= at_row and not holder.get("done"):
             holder["done"] = True
             getattr(holder["engine"], action)()
 
@@ -124,7 +124,7 @@ def test_estop_from_the_command_line(
     def on_rows(rows: np.ndarray) -> None:
         # early, on a long cycle: the command's process may take seconds to start on a
         # loaded machine, and the run must still be going when it arrives
-        if rows[-1, -4] >= 200 and not (tmp_path / "ESTOP").exists():
+        if rows[-1, K_COL] >= 200 and not (tmp_path / "ESTOP").exists():
             out = subprocess.run(
                 [str(DDTV), "controller", "estop", str(tmp_path)],
                 capture_output=True,
@@ -308,7 +308,7 @@ def test_run_file_is_flushed_while_running(
     sizes: list[int] = []
 
     def on_rows(rows: np.ndarray) -> None:
-        if rows[-1, -4] % 500 < 50:  # about once a second: what is on disk now
+        if rows[-1, K_COL] % 500 < 50:  # about once a second: what is on disk now
             sizes.append((tmp_path / "run.csv").read_text().count("\n") - 1)
 
     backend = SimBackend(pace="realtime")

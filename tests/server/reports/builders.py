@@ -11,7 +11,7 @@ from controller.analysis.summary import summarise
 from controller.data.bench import BenchConfig
 from controller.data.cycle import Cycle
 from controller.data.profile import VehicleProfile
-from controller.data.rundata import RUN_FILE_COLUMNS
+from controller.data.rundata import COL, RUN_FILE_COLUMNS
 from controller.data.synthetic import Segment, build_cycle
 from controller.jsonsafe import json_safe
 from controller.sim.run import simulate
@@ -31,9 +31,19 @@ def short_cycle(name: str = "short") -> Cycle:
 
 
 def run_file_rows(rows: FloatArray) -> FloatArray:
-    """Simulation rows with the worker's extra columns: k, run_state 1, drive statuses 0."""
+    """Simulation rows with the worker's extra columns: k, run_state 1, drive statuses 0,
+    drive speeds the true ones."""
     n = rows.shape[0]
-    extra = np.column_stack([np.arange(n, dtype=np.float64), np.ones(n), np.zeros(n), np.zeros(n)])
+    extra = np.column_stack(
+        [
+            np.arange(n, dtype=np.float64),
+            np.ones(n),
+            np.zeros(n),
+            np.zeros(n),
+            rows[:, COL["omega_act_l_rad_s"]],
+            rows[:, COL["omega_act_r_rad_s"]],
+        ]
+    )
     return np.hstack([rows, extra])
 
 

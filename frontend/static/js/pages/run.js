@@ -234,10 +234,17 @@ function startLive(ui, run, radiusM, { onEnd, onState }) {
     conn.className = `conn ${socketState.name === "open" ? (stale ? "warn" : "ok") : "warn"}`;
     conn.dataset.state = socketState.name;
     const t = figures.latest("t_s");
-    clock.textContent = Number.isNaN(t) ? "waiting for data" : `${num(t, 1)} / ${num(run.duration_s, 1)} s`;
+    // negative times: the spin-up to the cycle's start speed (docs/physics.md §17.5)
+    const spinning = !Number.isNaN(t) && t < 0;
+    clock.textContent = Number.isNaN(t)
+      ? "waiting for data"
+      : spinning
+        ? `spin-up: ${num(-t, 1)} s to the cycle's start`
+        : `${num(t, 1)} / ${num(run.duration_s, 1)} s`;
     const slope = figures.latest("slope_deg");
     slopeNow.textContent = Number.isNaN(slope) ? "—" : `${num(slope, 1)}°`;
-    phase.textContent = run.phase || run.state;
+    const state = run.phase || run.state;
+    phase.textContent = spinning && state === "running" ? "spin-up" : state;
     ui.strip.dataset.points = String(points);
   }
   const staleTimer = setInterval(updateStrip, 1000);
