@@ -73,7 +73,10 @@ def stop_to_rest(
     mode = np.full(2, DEMAND_ZERO, dtype=np.int64)
     value = np.zeros(2)
     state = STATE_CODE[Phase.ESTOP if estop else Phase.STOPPING]
-    ramp = RampToRest(bench, SETTLE_TICKS)
+    # from the dynamometers' present torque (about the emulation's last command)
+    ramp = RampToRest(
+        bench, SETTLE_TICKS, (float(hw.x[0, DYNO_TORQUE]), float(hw.x[1, DYNO_TORQUE]))
+    )
     block: list[tuple[float, ...]] = []
     k = k0
     for _ in range(round(bench.safety.stop_timeout_s / h)):

@@ -49,7 +49,7 @@ from controller.physics.steering import side_target_speeds_rad_s
 from controller.rt.limits import Violation
 from controller.rt.phases import ACTION, STATE_CODE, Action, Trigger, transition
 from controller.rt.ring import RowRing
-from controller.rt.safety import LimitChecker, drives_at_rest, stop_command
+from controller.rt.safety import LimitChecker, drives_at_rest, slew, stop_command, stop_step_nm
 from controller.rt.spinup import SpinUp, needed
 from controller.rt.stats import TIMING_COLUMNS, OverrunBurst
 from controller.vocabulary import Pace, Phase, Reason, RunStateCode
@@ -259,6 +259,7 @@ class ControlLoop:
             self._open_loop = [(float(a), float(b)) for a, b in open_loop_nm]
         self._step = backend.resolution[R_COMMAND]
         self._limit_checker = LimitChecker(bench)
+        self._stop_step = stop_step_nm(bench)
         self._poller = select.poll()
         if conn is not None:
             self._poller.register(conn.fileno(), select.POLLIN | select.POLLHUP)
@@ -424,7 +425,7 @@ class ControlLoop:
             cmd: tuple[float, float]
             action = ACTION[self.phase]
             if action == Action.SPEED_HOLD and spin is not None and latest is not None:
-                cmd = spin.command(k, latest.speed_rad_s)
+                cmd = slew(spin.command(k, latest.speed_rad_s), self._prev_cmd, self._stop_step)
                 if kc == -1:  # the spin-up's last tick: hand over, or stop
                     if spin.reached(latest.speed_rad_s):
                         log.warning("spin-up done at %.2f/%.2f rad/s", *latest.speed_rad_s)
@@ -454,6 +455,7 @@ class ControlLoop:
                 if stop_started is None:
                     stop_started = time.monotonic()
                 cmd, at_rest = stop_command(latest, self.bench)
+                cmd = slew(cmd, self._prev_cmd, self._stop_step)
                 if at_rest:
                     cmd, enable = (0.0, 0.0), False
                     self.phase, settle = Phase.SETTLING, 0

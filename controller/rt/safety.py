@@ -17,6 +17,28 @@ REST_TORQUE_NM = 100.0
 STOP_SOFTENING_S = 0.2
 """A controlled stop decelerates at most |omega| / this (rad/s^2): the last 0.2 s of the
 ramp taper off exponentially instead of braking through zero."""
+STOP_SLOPE_FRACTION = 0.5
+"""A controlled stop's command moves at most this fraction of the bench's lowest
+``command_slope_nm_s`` threshold: the step from the emulation's last command to the stop
+law's (a 9 kN m replay ending, say) must not itself cross the command-slope limit."""
+
+
+def stop_step_nm(bench: BenchConfig) -> float:
+    """How far (N m per sample) a controlled stop's command may move per sample: half the
+    lowest command-slope threshold (warn, stop or e-stop), unlimited without one."""
+    slope = bench.limits.command_slope_nm_s
+    given = [v for v in (slope.warn, slope.stop, slope.estop) if v is not None]
+    return STOP_SLOPE_FRACTION * min(given) * bench.sample_time_s if given else math.inf
+
+
+def slew(
+    cmd: tuple[float, float], prev: tuple[float, float], step_nm: float
+) -> tuple[float, float]:
+    """``cmd`` (N m per side) moved at most ``step_nm`` from ``prev``."""
+    return (
+        max(prev[0] - step_nm, min(prev[0] + step_nm, cmd[0])),
+        max(prev[1] - step_nm, min(prev[1] + step_nm, cmd[1])),
+    )
 
 
 def stop_command(r: Readings, bench: BenchConfig) -> tuple[tuple[float, float], bool]:
@@ -44,19 +66,25 @@ def stop_command(r: Readings, bench: BenchConfig) -> tuple[tuple[float, float], 
 
 class RampToRest:
     """A controlled stop to rest on the readings alone, tick by tick (pace fast's stop after
-    the cycle, on the simulated hardware): brake with :func:`stop_command` until both shafts
-    are at rest and unloaded, then torque off for ``settle_ticks`` ticks."""
+    the cycle, on the simulated hardware): brake with :func:`stop_command` (from ``prev_cmd``,
+    N m, at most :func:`stop_step_nm` a sample) until both shafts are at rest and unloaded,
+    then torque off for ``settle_ticks`` ticks."""
 
-    def __init__(self, bench: BenchConfig, settle_ticks: int) -> None:
+    def __init__(
+        self, bench: BenchConfig, settle_ticks: int, prev_cmd: tuple[float, float] = (0.0, 0.0)
+    ) -> None:
         self.bench = bench
         self.settle_ticks = settle_ticks
         self._settled = -1  # ticks with torque off at rest; -1: still braking
+        self._prev = prev_cmd
+        self._step = stop_step_nm(bench)
 
     def step(self, r: Readings) -> tuple[tuple[float, float], bool, bool]:
         """This tick's commands (N m), whether the torque is off, whether the stop is done."""
         cmd = (0.0, 0.0)
         if self._settled < 0:
             cmd, at_rest = stop_command(r, self.bench)
+            cmd = self._prev = slew(cmd, self._prev, self._step)
             if at_rest:
                 self._settled = 0
         if self._settled >= 0:

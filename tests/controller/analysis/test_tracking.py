@@ -14,7 +14,8 @@ R_M = 0.286
 
 
 def smooth(t: np.ndarray) -> np.ndarray:
-    return 10.0 + np.sin(2 * np.pi * 1.0 * t) + 0.5 * np.sin(2 * np.pi * 0.37 * t + 1.0)
+    out: np.ndarray = 10.0 + np.sin(2 * np.pi * 1.0 * t) + 0.5 * np.sin(2 * np.pi * 0.37 * t + 1.0)
+    return out
 
 
 @pytest.mark.parametrize("delay_ms", [7.3, 1.1, 2.0, 10.0, 51.7, 199.0])

@@ -2,11 +2,21 @@
 
 from __future__ import annotations
 
+import math
+
 import pytest
 
+from controller.data.bench import Threshold
 from controller.data.builtin import load_bench
 from controller.hw.interface import DRIVE_OFF, DRIVE_RUNNING, Readings
-from controller.rt.safety import LimitChecker, RampToRest, drives_at_rest, stop_command
+from controller.rt.safety import (
+    LimitChecker,
+    RampToRest,
+    drives_at_rest,
+    slew,
+    stop_command,
+    stop_step_nm,
+)
 
 READINGS = Readings(counter=0, torque_nm=(1000.0, 1000.0), speed_rad_s=(10.0, 10.0))
 
@@ -59,6 +69,23 @@ def test_controlled_stop_brakes_at_the_stop_deceleration() -> None:
     assert stop_command(still, bench)[1]
 
 
+def test_a_controlled_stop_moves_its_command_within_half_the_slope_limit() -> None:
+    """The default bench e-stops at 5e6 N m/s of command slope: at 500 Hz a stop's command
+    moves at most 5000 N m a sample (half of it), from the emulation's last command on."""
+    bench = load_bench("paper")
+    assert stop_step_nm(bench) == pytest.approx(0.5 * 5e6 / 500.0)
+    assert slew((5000.0, -300.0), (-5431.0, 0.0), 5000.0) == (-431.0, -300.0)
+    no_limit = bench.model_copy(
+        update={"limits": bench.limits.model_copy(update={"command_slope_nm_s": Threshold()})}
+    )
+    assert stop_step_nm(no_limit) == math.inf
+    # the ramp to rest starts from where the command was
+    ramp = RampToRest(bench, 25, prev_cmd=(-9000.0, -9000.0))
+    target = stop_command(READINGS, bench)[0][0]  # 6146.5 N m
+    steps = [ramp.step(READINGS)[0][0] for _ in range(4)]
+    assert steps == pytest.approx([-4000.0, 1000.0, 6000.0, target])
+
+
 def test_safe_state_needs_both_drives_off_at_rest() -> None:
     off = (DRIVE_OFF, DRIVE_OFF)
     rest = Readings(0, (0.0, 0.0), (0.0, 0.0), drive_speed_rad_s=(0.01, 0.0), drive_status=off)
@@ -80,8 +107,9 @@ def test_ramp_to_rest_brakes_then_settles_with_torque_off() -> None:
     """Braking (the controlled stop's command) until at rest and unloaded; from then torque
     off, and done after ``settle_ticks`` ticks of it."""
     bench = load_bench("paper")
-    ramp = RampToRest(bench, settle_ticks=3)
     moving = Readings(counter=0, torque_nm=(500.0, -500.0), speed_rad_s=(2.0, -2.0))
+    # a stop under way: its command is where the stop law has it
+    ramp = RampToRest(bench, settle_ticks=3, prev_cmd=stop_command(moving, bench)[0])
     still = Readings(counter=0, torque_nm=(10.0, 10.0), speed_rad_s=(0.01, 0.0))
     assert ramp.step(moving) == (stop_command(moving, bench)[0], False, False)
     assert ramp.step(moving) == (stop_command(moving, bench)[0], False, False)

@@ -21,6 +21,7 @@ import pytest
 from controller.control.step import controller_step as real_step
 from controller.data.bench import BenchConfig
 from controller.data.builtin import load_bench
+from controller.data.cycle import validate_cycle
 from controller.data.profile import VehicleProfile
 from controller.data.signals import DEMAND_ZERO
 from controller.hw.interface import DRIVE_OFF, DRIVE_WATCHDOG
@@ -88,6 +89,41 @@ def test_completed_run_ends_at_rest(
     backend, outcome, _ = run(tmp_path, profile_30t, paper_bench, seconds=8.0)
     assert outcome.label == "completed"
     assert_safe(backend, outcome, tmp_path)
+
+
+def test_the_stop_after_a_heavy_braking_replay_stays_within_the_slope_limit(
+    tmp_path: Path, profile_30t: VehicleProfile
+) -> None:
+    """A replay that ends braking with 9 kN m per side (the inertia check's hardest rate):
+    the controlled stop after it turns the dynamometers from about -5.4 kN m (driving) to
+    braking, more than the default 5e6 N m/s e-stop slope allows in one sample; the stop's
+    command ramps over (at most half that slope), so the run completes at rest."""
+    bench = load_bench("combined")
+    n = 3 * 500 + 1
+    cycle = validate_cycle(
+        "braking",
+        {
+            "t_s": np.arange(n) / 500.0,
+            "slope_deg": np.zeros(n),
+            "T_d_l_Nm": np.full(n, -9000.0),
+            "T_d_r_Nm": np.full(n, -9000.0),
+        },
+        500.0,
+    )
+    backend = SimBackend(pace=Pace.LOCKSTEP)
+    outcome = RunEngine(
+        backend,
+        profile_30t,
+        bench,
+        cycle,
+        tmp_path,
+        pace=Pace.LOCKSTEP,
+        initial_speed_kmh=45.0,
+    ).run()
+    assert outcome.label == "completed", outcome.detail
+    rows = assert_safe(backend, outcome, tmp_path)
+    step = np.abs(np.diff(rows["T_D_cmd_l_Nm"])).max()
+    assert 4000.0 < step <= 0.5 * 5e6 / 500.0 + 0.01
 
 
 def test_operator_stop(
