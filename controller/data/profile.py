@@ -88,16 +88,26 @@ class RoadLoad(_Strict):
     """C (N s^2/m^2): the part proportional to the speed squared (aerodynamic)."""
 
 
+PHYSICAL_ROAD_LOAD = (
+    "frontal_area_m2",
+    "drag_coefficient",
+    "air_density_kg_m3",
+    "rolling_resistance",
+)
+"""The profile fields eq. (2) takes the road load from when there is no ``road_load``."""
+
+
 class VehicleProfile(_Strict):
     """Parameters of the emulated vehicle (Table 1). Units in the field names."""
 
     name: Annotated[str, Field(min_length=1, max_length=64)]
     mass_kg: Positive
     drive_wheel_radius_m: Positive
-    frontal_area_m2: Positive
-    drag_coefficient: NonNegative
-    air_density_kg_m3: NonNegative
-    rolling_resistance: Annotated[float, Field(ge=0, le=1, allow_inf_nan=False)]
+    frontal_area_m2: Positive | None = None
+    """A (m^2); with the next three, required unless ``road_load`` is given."""
+    drag_coefficient: NonNegative | None = None
+    air_density_kg_m3: NonNegative | None = None
+    rolling_resistance: Annotated[float, Field(ge=0, le=1, allow_inf_nan=False)] | None = None
     approach_angle_deg: float
     departure_angle_deg: float
     wheel_reducer_ratio: Positive
@@ -106,7 +116,8 @@ class VehicleProfile(_Strict):
     steering: Steering | None = None
     road_load: RoadLoad | None = None
     """Coastdown coefficients used instead of ``rolling_resistance`` and the drag fields for
-    the road load (those stay validated, and unused for it)."""
+    the road load: with them those four may be left out (given, they stay validated, and
+    unused for the road load)."""
 
     @field_validator("approach_angle_deg", "departure_angle_deg")
     @classmethod
@@ -116,12 +127,25 @@ class VehicleProfile(_Strict):
         return value
 
     @model_validator(mode="after")
+    def _road_load_given(self) -> VehicleProfile:
+        if self.road_load is None:
+            missing = [name for name in PHYSICAL_ROAD_LOAD if getattr(self, name) is None]
+            if missing:
+                raise ValueError(
+                    f"{missing[0]}: required unless road_load gives the coastdown"
+                    f" coefficients (missing: {', '.join(missing)})"
+                )
+        return self
+
+    @model_validator(mode="after")
     def _body_mass_positive(self) -> VehicleProfile:
         if self.mass_kg <= 2.0 * self.track.total_kg:
             raise ValueError("mass_kg: must exceed the mass of both tracks (2 x track total)")
         return self
 
     @property
-    def drag_area_m2(self) -> float:
-        """C_D * A (m^2)."""
+    def drag_area_m2(self) -> float | None:
+        """C_D * A (m^2); None when the profile leaves them out (it has ``road_load``)."""
+        if self.drag_coefficient is None or self.frontal_area_m2 is None:
+            return None
         return self.drag_coefficient * self.frontal_area_m2

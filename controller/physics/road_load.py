@@ -109,7 +109,8 @@ def road_terms(profile: VehicleProfile, gravity_m_s2: float = GRAVITY_M_S2) -> R
     otherwise its physical parameters."""
     rl = profile.road_load
     if rl is None:
-        return RoadTerms(
-            profile.rolling_resistance, profile.drag_area_m2, profile.air_density_kg_m3, 0.0
-        )
+        # the profile's validator requires these without road_load
+        f, cda, rho = profile.rolling_resistance, profile.drag_area_m2, profile.air_density_kg_m3
+        assert f is not None and cda is not None and rho is not None
+        return RoadTerms(f, cda, rho, 0.0)
     return RoadTerms(rl.a_n / (profile.mass_kg * gravity_m_s2), rl.c_n_s2_m2, 2.0, rl.b_n_s_m)

@@ -54,6 +54,21 @@ def eri_values(record: RunRecord) -> dict[str, Any] | None:
         return None
 
 
+def road_load_pairs(road_load: Any) -> list[tuple[str, str]]:
+    """The coastdown coefficients row, when the profile gives its road load that way (then
+    the road load comes from them, not from f and C_D A)."""
+    if not isinstance(road_load, dict):
+        return []
+    return [
+        (
+            "road load F = A + B v + C v² (used instead of f, C_D A)",
+            f"A {sig(road_load.get('a_n'), 5, 'N')}, "
+            f"B {sig(road_load.get('b_n_s_m'), 5, 'N·s/m')}, "
+            f"C {sig(road_load.get('c_n_s2_m2'), 5, 'N·s²/m²')}",
+        )
+    ]
+
+
 def profile_section(record: RunRecord) -> list[Flowable]:
     p = record.profile
     out: list[Flowable] = [heading(f"Vehicle profile {text_of(p.get('name'))}")]
@@ -67,6 +82,7 @@ def profile_section(record: RunRecord) -> list[Flowable]:
         ),
         ("air density", sig(p.get("air_density_kg_m3"), 4, "kg/m³")),
         ("rolling resistance f", text_of(p.get("rolling_resistance"))),
+        *road_load_pairs(p.get("road_load")),
         (
             "approach / departure angle",
             f"{text_of(p.get('approach_angle_deg'))}° / {text_of(p.get('departure_angle_deg'))}°",

@@ -65,7 +65,9 @@ def test_create_a_profile_and_see_its_eri(console: Console) -> None:
 
 def test_a_profile_with_coastdown_coefficients(console: Console) -> None:
     """The road load as coastdown coefficients (A, B, C): a refused value at its field,
-    saved as the profile's ``road_load``, shown again when reopened; all empty: no section."""
+    saved as the profile's ``road_load``, shown again when reopened; all empty: no section.
+    With the coefficients the physical road-load fields may be left empty, without them the
+    first empty one is marked."""
     page, guard = console.page("operator")
     guard.allowed_statuses.add(422)
     page.goto("/profiles")
@@ -75,10 +77,17 @@ def test_a_profile_with_coastdown_coefficients(console: Console) -> None:
     road.get_by_label(re.compile("Coastdown A")).fill("-1")
     message = page.locator("#p-road_load-a_n-error")
     expect(message).to_contain_text("greater than or equal to 0")
+    road.get_by_label(re.compile("Coastdown A")).fill("")
+    # neither the physical road load nor coefficients: the first missing field says so
+    for label in ("Frontal area", "Drag coefficient", "Air density", "Rolling resistance"):
+        page.get_by_label(re.compile(f"^{label}")).fill("")
+    physical = page.locator("#p-frontal_area_m2-error")
+    expect(physical).to_contain_text("required unless road_load gives the coastdown")
     road.get_by_label(re.compile("Coastdown A")).fill("9810")
     road.get_by_label(re.compile("Coastdown B")).fill("120")
     road.get_by_label(re.compile("Coastdown C")).fill("2.95")
     expect(message).to_be_hidden()
+    expect(physical).to_be_hidden()
     page.get_by_role("button", name="Create profile").click()
     expect(
         page.get_by_role("heading", name=re.compile(r"^e2e-coastdown \(version 1"))
@@ -86,6 +95,8 @@ def test_a_profile_with_coastdown_coefficients(console: Console) -> None:
     api = console.api()
     saved = api("GET", "/api/profiles/e2e-coastdown").json()["data"]
     assert saved["road_load"] == {"a_n": 9810, "b_n_s_m": 120, "c_n_s2_m2": 2.95}
+    # the coefficients alone: the physical road-load fields stay empty
+    assert saved["frontal_area_m2"] is None and saved["rolling_resistance"] is None
     page.reload()
     expect(road.get_by_label(re.compile("Coastdown B"))).to_have_value("120")
     # a copy without coefficients has no road_load section

@@ -221,6 +221,25 @@ def test_bad_profile_is_422_naming_the_field_and_changes_nothing(api: Api) -> No
     assert api.get("/api/profiles").json() == before
 
 
+def test_a_profile_may_give_its_road_load_as_coastdown_coefficients_alone(api: Api) -> None:
+    """Without the physical road-load fields the coefficients are required, and the 422
+    names the first missing field; with them the profile is stored without those fields."""
+    before = api.get("/api/profiles").json()
+    alone = profile_doc("coast-only")
+    for name in ("frontal_area_m2", "drag_coefficient", "air_density_kg_m3", "rolling_resistance"):
+        del alone[name]
+    r = api.post("/api/profiles", json=alone)
+    assert r.status_code == 422
+    msg = r.json()["detail"][0]["msg"]
+    assert "frontal_area_m2: required unless road_load gives the coastdown coefficients" in msg
+    assert api.get("/api/profiles").json() == before
+    alone["road_load"] = {"a_n": 9810.0, "b_n_s_m": 0.0, "c_n_s2_m2": 2.9524}
+    r = api.post("/api/profiles", json=alone)
+    assert r.status_code == 201, r.text
+    data = api.get("/api/profiles/coast-only").json()["data"]
+    assert data["road_load"]["a_n"] == 9810.0 and data["frontal_area_m2"] is None
+
+
 def test_profile_name_clash_and_delete_rules(api: Api) -> None:
     r = api.post("/api/profiles", json=profile_doc("20t"))
     assert r.status_code == 422

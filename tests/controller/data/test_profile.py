@@ -163,6 +163,41 @@ def test_missing_field_is_named(tmp_path: Path, field: str) -> None:
     assert err.rule == "required field is missing"
 
 
+@pytest.mark.parametrize(
+    "field", ["frontal_area_m2", "drag_coefficient", "air_density_kg_m3", "rolling_resistance"]
+)
+def test_without_coastdown_coefficients_the_physical_road_load_is_required(
+    tmp_path: Path, field: str
+) -> None:
+    err = reject(write(tmp_path, edited({field: ...})))
+    assert err.field == field
+    assert err.rule.startswith("required unless road_load gives the coastdown coefficients")
+
+
+def test_every_missing_physical_road_load_field_is_listed(tmp_path: Path) -> None:
+    err = reject(write(tmp_path, edited({"drag_coefficient": ..., "rolling_resistance": ...})))
+    assert err.field == "drag_coefficient"
+    assert "missing: drag_coefficient, rolling_resistance" in err.rule
+
+
+def test_with_coastdown_coefficients_the_physical_road_load_may_be_left_out(
+    tmp_path: Path,
+) -> None:
+    """The issue's "instead of the physical parameters": A, B, C alone give the road load."""
+    doc = edited(
+        {
+            "frontal_area_m2": ...,
+            "drag_coefficient": ...,
+            "air_density_kg_m3": ...,
+            "rolling_resistance": ...,
+            "road_load": {"a_n": 14715.0, "b_n_s_m": 0.0, "c_n_s2_m2": 2.9524},
+        }
+    )
+    p = load_profile(str(write(tmp_path, doc)))
+    assert p.rolling_resistance is None and p.drag_area_m2 is None
+    assert p.road_load is not None and p.road_load.a_n == 14715.0
+
+
 @pytest.mark.parametrize("field", ["colour", "track.middle_kg", "roadwheels.width_m"])
 def test_unknown_field_is_named(tmp_path: Path, field: str) -> None:
     err = reject(write(tmp_path, edited({field: 1})))

@@ -13,6 +13,13 @@ from controller.physics.constants import GRAVITY_M_S2, SIGN_SPEED_M_S
 from controller.physics.road_load import road_load_force_n, road_load_torque_nm
 
 
+def physical(p: VehicleProfile) -> tuple[float, float, float]:
+    """f, C_D A (m^2), rho (kg/m^3) of a profile that gives them."""
+    f, cda, rho = p.rolling_resistance, p.drag_area_m2, p.air_density_kg_m3
+    assert f is not None and cda is not None and rho is not None
+    return f, cda, rho
+
+
 def torque(p: VehicleProfile, omega: float, slope_deg: float) -> float:
     return float(
         road_load_torque_nm(
@@ -20,9 +27,7 @@ def torque(p: VehicleProfile, omega: float, slope_deg: float) -> float:
             math.radians(slope_deg),
             p.mass_kg,
             p.drive_wheel_radius_m,
-            p.rolling_resistance,
-            p.drag_area_m2,
-            p.air_density_kg_m3,
+            *physical(p),
             GRAVITY_M_S2,
             SIGN_SPEED_M_S,
         )
@@ -75,9 +80,7 @@ def test_arrays_and_scalars_agree(profile_30t: VehicleProfile) -> None:
         slope,
         p.mass_kg,
         p.drive_wheel_radius_m,
-        p.rolling_resistance,
-        p.drag_area_m2,
-        p.air_density_kg_m3,
+        *physical(p),
         GRAVITY_M_S2,
         SIGN_SPEED_M_S,
     )

@@ -155,8 +155,10 @@ def test_straight_side_loads_are_half_todays_road_load() -> None:
     omega, slope = 8.0, math.radians(6.0)
     v = omega * profile.drive_wheel_radius_m
     weight = profile.mass_kg * G
+    cda = profile.drag_area_m2
+    assert cda is not None
     rolling = F * weight * math.cos(slope) / 2 * math.tanh(v / 0.1)
-    centre = weight * math.sin(slope) + 0.5 * RHO * profile.drag_area_m2 * v * abs(v)
+    centre = weight * math.sin(slope) + 0.5 * RHO * cda * v * abs(v)
     loads = side_loads_nm(rolling, rolling, centre, 0.0, profile.drive_wheel_radius_m, 2.7)
     total = road_load_torque_nm(
         omega,
@@ -164,7 +166,7 @@ def test_straight_side_loads_are_half_todays_road_load() -> None:
         profile.mass_kg,
         profile.drive_wheel_radius_m,
         F,
-        profile.drag_area_m2,
+        cda,
         RHO,
         G,
         0.1,

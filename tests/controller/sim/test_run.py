@@ -481,9 +481,11 @@ def test_a_profile_with_coastdown_coefficients_emulates_them() -> None:
     -(A + B v + C v^2), m_e = J_total / R^2, checked by hand at 40, 30 and 20 km/h."""
     base = load_profile("20t")
     a, c = 0.05 * 20_000 * 9.81, 0.5 * 1.22 * 4.84
-    same = base.model_validate(
-        {**base.model_dump(), "road_load": {"a_n": a, "b_n_s_m": 0.0, "c_n_s2_m2": c}}
-    )
+    # the coefficients alone: the physical road-load fields left out
+    physical = ("frontal_area_m2", "drag_coefficient", "air_density_kg_m3", "rolling_resistance")
+    alone = {k: v for k, v in base.model_dump().items() if k not in physical}
+    same = base.model_validate({**alone, "road_load": {"a_n": a, "b_n_s_m": 0.0, "c_n_s2_m2": c}})
+    assert same.drag_area_m2 is None
     np.testing.assert_allclose(
         rows_of(same, load_bench("paper"), "slopes"),
         rows_of(base, load_bench("paper"), "slopes"),

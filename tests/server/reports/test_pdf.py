@@ -15,6 +15,7 @@ from controller.sim.validation import ModelValidation
 from server.reports.pdf import write_campaign_pdf, write_run_pdf
 from server.reports.record import CampaignRecord, FloatArray, RunRecord
 from server.reports.validation import validate_run
+from tests.server.reports.builders import simulated_record
 
 
 def pdf_text(path: Path) -> tuple[str, int]:
@@ -151,6 +152,23 @@ def test_failed_run_report_says_why(failed_run: RunRecord, tmp_path: Path) -> No
     assert "No samples were recorded" in text
     assert "2777.25" in text  # ERI from the profile, the summary has none
     assert "n/a (no value)" in text
+
+
+def test_run_report_of_a_profile_with_coastdown_coefficients_lists_them(
+    p30: VehicleProfile, ideal_bench: BenchConfig, tmp_path: Path
+) -> None:
+    """A profile with ``road_load`` and without the physical road-load fields: the setup page
+    gives A, B, C, and the physical fields as not given."""
+    physical = ("frontal_area_m2", "drag_coefficient", "air_density_kg_m3", "rolling_resistance")
+    doc = {k: v for k, v in p30.model_dump().items() if k not in physical}
+    doc["road_load"] = {"a_n": 14715.0, "b_n_s_m": 12.5, "c_n_s2_m2": 2.9524}
+    record, _ = simulated_record(VehicleProfile.model_validate(doc), ideal_bench)
+    path = tmp_path / "coastdown.pdf"
+    write_run_pdf(record, path)
+    text = flat(pdf_text(path)[0])
+    assert "road load F = A + B v + C v² (used instead of f, C_D A)" in text
+    assert "A 14715 N, B 12.5 N·s/m, C 2.9524 N·s²/m²" in text
+    assert "rolling resistance f n/a" in text
 
 
 def test_campaign_report(

@@ -14,10 +14,10 @@ const FIELDS = [
     ["name", "Name", "", ""],
     ["mass_kg", "Mass", "kg", "whole vehicle, both tracks included"],
     ["drive_wheel_radius_m", "Drive-wheel radius", "m", ""],
-    ["frontal_area_m2", "Frontal area", "m²", ""],
-    ["drag_coefficient", "Drag coefficient", "", ""],
-    ["air_density_kg_m3", "Air density", "kg/m³", ""],
-    ["rolling_resistance", "Rolling resistance", "", "0 to 1"],
+    ["frontal_area_m2", "Frontal area", "m²", "not needed with coastdown A, B, C"],
+    ["drag_coefficient", "Drag coefficient", "", "not needed with coastdown A, B, C"],
+    ["air_density_kg_m3", "Air density", "kg/m³", "not needed with coastdown A, B, C"],
+    ["rolling_resistance", "Rolling resistance", "", "0 to 1; not needed with coastdown A, B, C"],
     ["approach_angle_deg", "Approach angle", "°", "between 0 and 90"],
     ["departure_angle_deg", "Departure angle", "°", "between 0 and 90"],
     ["wheel_reducer_ratio", "Wheel reducer ratio", "", ""],
@@ -35,6 +35,9 @@ const FIELDS = [
     ["roadwheels.inner_radius_m", "Inner radius r2", "m", "smaller than r1"],
   ]],
 ];
+// The road load's physical parameters: a profile with coastdown coefficients (ROAD_LOAD)
+// may leave them out (the server says which are missing when it has neither).
+const PHYSICAL_ROAD_LOAD = new Set(["frontal_area_m2", "drag_coefficient", "air_density_kg_m3", "rolling_resistance"]);
 // Skid steering (docs/physics.md §16): optional; all four empty leaves the section out
 // (the vehicle drives straight), an empty yaw inertia takes the documented default.
 const STEERING = [
@@ -166,7 +169,7 @@ function profileEditor(profile, profiles, onSaved) {
       h(
         "div",
         { class: "fields" },
-        fields.map(([path, label, unit, hint]) => field(label, makeInput(path, true), { path, unit, hint })),
+        fields.map(([path, label, unit, hint]) => field(label, makeInput(path, !PHYSICAL_ROAD_LOAD.has(path)), { path, unit, hint })),
       ),
     ),
   );
