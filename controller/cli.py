@@ -130,6 +130,34 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return EXIT_UNSTABLE if run.status == "unstable" else EXIT_OK
 
 
+def _add_bench_backend_arguments(
+    p: argparse.ArgumentParser, *, fast: str, runs: str, what: str
+) -> None:
+    """``ddtv bench identify``/``verify``: where the runs go (--backend, --pace, --runs-dir
+    and the CAN options); ``fast`` and ``runs`` say what pace fast and a bus pace do."""
+    from controller.rt.cli import add_can_arguments
+
+    p.add_argument(
+        "--backend",
+        default="sim",
+        choices=["sim", "can"],
+        help="sim: the simulated bench (its plant is the bench JSON's); can: real hardware",
+    )
+    p.add_argument(
+        "--pace",
+        choices=[str(pace) for pace in Pace],
+        default=None,
+        help=f"sim: fast (default: {fast}), lockstep or realtime ({runs}); can: realtime "
+        "(the default)",
+    )
+    p.add_argument(
+        "--runs-dir",
+        default="runs",
+        help=f"where the {what} run directories go, on a bus (default: runs)",
+    )
+    add_can_arguments(p)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="ddtv",
@@ -190,7 +218,7 @@ def build_parser() -> argparse.ArgumentParser:
         "controller",
         help="the controller worker: serve a server, or run one test (ddtv controller run ...)",
     )
-    from controller.rt.cli import add_backend_arguments, add_can_arguments, add_run_arguments
+    from controller.rt.cli import add_backend_arguments, add_run_arguments
 
     add_backend_arguments(ctl)
     ctl.add_argument("--server", help="campaign server websocket URL")
@@ -210,25 +238,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="run the identification experiments and fit the bench's model per side",
     )
     ident.add_argument("--bench", required=True, help="built-in name or bench JSON")
-    ident.add_argument(
-        "--backend",
-        default="sim",
-        choices=["sim", "can"],
-        help="sim: the simulated bench (its plant is the bench JSON's); can: real hardware",
+    _add_bench_backend_arguments(
+        ident,
+        fast="the simulated plant, no bus",
+        runs="each experiment a run of the 500 Hz loop over the bus",
+        what="experiments'",
     )
-    ident.add_argument(
-        "--pace",
-        choices=[str(p) for p in Pace],
-        default=None,
-        help="sim: fast (default: the simulated plant, no bus), lockstep or realtime (each "
-        "experiment a run of the 500 Hz loop over the bus); can: realtime (the default)",
-    )
-    ident.add_argument(
-        "--runs-dir",
-        default="runs",
-        help="where the experiments' run directories go, on a bus (default: runs)",
-    )
-    add_can_arguments(ident)
     ident.add_argument(
         "--out", metavar="FILE", help="write the bench with its model section set to FILE"
     )
@@ -244,26 +259,12 @@ def build_parser() -> argparse.ArgumentParser:
     ver.add_argument(
         "--daily", action="store_true", help="the daily check only (one short coastdown)"
     )
-    ver.add_argument(
-        "--backend",
-        default="sim",
-        choices=["sim", "can"],
-        help="sim: the simulated bench (its plant is the bench JSON's); can: real hardware",
+    _add_bench_backend_arguments(
+        ver,
+        fast="batch simulations, no bus",
+        runs="each check's runs on the 500 Hz loop over the bus, the bench starting at rest",
+        what="checks'",
     )
-    ver.add_argument(
-        "--pace",
-        choices=[str(p) for p in Pace],
-        default=None,
-        help="sim: fast (default: batch simulations, no bus), lockstep or realtime (each "
-        "check's runs on the 500 Hz loop over the bus, the bench starting at rest); can: "
-        "realtime (the default)",
-    )
-    ver.add_argument(
-        "--runs-dir",
-        default="runs",
-        help="where the checks' run directories go, on a bus (default: runs)",
-    )
-    add_can_arguments(ver)
     ver.add_argument("--json", action="store_true", help="print the checks as JSON")
     ver.set_defaults(func=cmd_bench_verify)
 
