@@ -96,11 +96,15 @@ from pydantic import (
 from controller import vocabulary
 from controller.control.records import LAWS
 from controller.data.errors import first_problem
-from controller.sim.experiments import EXPERIMENTS
+from controller.sim.experiments import OPEN_LOOP_EXPERIMENTS
 from controller.vocabulary import Pace
 
-PROTOCOL_VERSION = 2
-"""2: ``start`` has ``open_loop`` (an identification experiment run on the bench)."""
+PROTOCOL_VERSION = 3
+"""2: ``start`` has ``open_loop`` (an identification experiment run on the bench); 3: it may
+name a verification check's experiment (``response``, ``parasitic``), which a worker of
+version 2 refuses."""
+BENCH_SOCKET_PATH = "/ws/bench"
+"""Where on the server a worker connects (its websocket endpoint)."""
 
 REASONS = tuple(vocabulary.Reason)
 """Why a run stopped early (the engine's ``ABORT_REASONS``)."""
@@ -242,13 +246,14 @@ class Start(_Message):
     pace: Annotated[Pace, Field(strict=False)] = Pace.REALTIME
     initial_speed_kmh: Annotated[float, Field(ge=-150, le=150, allow_inf_nan=False)] | None = None
     open_loop: str | None = None
-    """An identification experiment's name: the run commands its dynamometer torque
-    schedule open loop (the cycle is the experiment's), not the control law's."""
+    """An open-loop experiment's name (an identification experiment, or a verification
+    check's): the run commands its dynamometer torque schedule open loop (the cycle is the
+    experiment's), not the control law's."""
 
     @field_validator("open_loop")
     @classmethod
     def _known_experiment(cls, value: str | None) -> str | None:
-        names = [e.name for e in EXPERIMENTS]
+        names = [e.name for e in OPEN_LOOP_EXPERIMENTS]
         if value is not None and value not in names:
             raise ValueError(f"unknown experiment (known: {', '.join(names)})")
         return value

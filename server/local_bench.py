@@ -21,6 +21,7 @@ from pathlib import Path
 from sqlalchemy import select, update
 from sqlalchemy.orm import Session, sessionmaker
 
+from controller.protocol import BENCH_SOCKET_PATH
 from server.auth import new_token, token_digest
 from server.db.base import transaction
 from server.db.models import Bench, Token
@@ -81,7 +82,7 @@ class LocalBench:
             "controller.cli",
             "controller",
             "--server",
-            f"ws://127.0.0.1:{port}/ws/bench",
+            f"ws://127.0.0.1:{port}{BENCH_SOCKET_PATH}",
             "--bench",
             "sim",
             "--name",

@@ -60,6 +60,8 @@ class Experiment:
     name: str
     description: str
     schedule: Schedule
+    purpose: str = "identification"
+    """What its runs are for: ``identification`` or ``verification`` (a check's open-loop run)."""
 
     def commands_nm(self, sample_rate_hz: float) -> FloatArray:
         return np.concatenate(
@@ -91,17 +93,37 @@ EXPERIMENTS = (
 )
 
 
+RESPONSE = Experiment(
+    "response",
+    "a step in the dynamometer's torque command from rest: the response-time check",
+    ((0.1, 0.0), (0.5, -4000.0)),
+    "verification",
+)
+PARASITIC = Experiment(
+    "parasitic",
+    "spun up, then the dynamometer torque off: the parasitic-loss check",
+    ((3.0, -8000.0), (20.0, 0.0)),
+    "verification",
+)
+CHECK_EXPERIMENTS = (RESPONSE, PARASITIC)
+"""The verification checks' open-loop runs (docs/physics.md §17.4)."""
+OPEN_LOOP_EXPERIMENTS = EXPERIMENTS + CHECK_EXPERIMENTS
+"""Every experiment a run may command open loop (protocol ``start.open_loop``)."""
+
+
 def experiment_named(name: str) -> Experiment:
-    """The identification experiment ``name`` (KeyError naming the known ones if none)."""
-    for experiment in EXPERIMENTS:
+    """The open-loop experiment ``name`` (KeyError naming the known ones if none)."""
+    for experiment in OPEN_LOOP_EXPERIMENTS:
         if experiment.name == name:
             return experiment
-    raise KeyError(f"no experiment {name!r} (known: {', '.join(e.name for e in EXPERIMENTS)})")
+    known = ", ".join(e.name for e in OPEN_LOOP_EXPERIMENTS)
+    raise KeyError(f"no experiment {name!r} (known: {known})")
 
 
 def experiment_cycle_name(experiment: Experiment) -> str:
-    """The name of the experiment's cycle (a run of it on a bench: ``identification-...``)."""
-    return "identification-" + experiment.slug
+    """The name of the experiment's cycle (a run of it on a bench: ``identification-...``,
+    ``verification-...``)."""
+    return f"{experiment.purpose}-{experiment.slug}"
 
 
 def experiment_cycle_csv(experiment: Experiment, sample_rate_hz: float) -> bytes:

@@ -32,7 +32,13 @@ from controller.data.rundata import COL, RUN_COLUMNS
 from controller.physics.constants import GRAVITY_M_S2, SIGN_SPEED_M_S
 from controller.physics.eri import eri_breakdown
 from controller.physics.road_load import road_load_force_n, road_terms
-from controller.sim.experiments import Experiment, ExperimentRecord, run_experiment
+from controller.sim.experiments import (
+    PARASITIC,
+    RESPONSE,
+    Experiment,
+    ExperimentRecord,
+    run_experiment,
+)
 from controller.sim.run import simulate
 
 FloatArray = npt.NDArray[np.float64]
@@ -241,10 +247,9 @@ class Verifier:
     def response(self) -> Check:
         """1066.245: a step in the dynamometer's torque command; the time until its torque
         stays within +-10 % of the final value."""
-        step_nm = -4000.0
-        exp = Experiment("response", "torque step", ((0.1, 0.0), (0.5, step_nm)))
-        rec = self.runs.experiment(exp)
-        k0 = round(0.1 * self.rate)
+        (lead_s, _), (_, step_nm) = RESPONSE.schedule
+        rec = self.runs.experiment(RESPONSE)
+        k0 = round(lead_s * self.rate)
         worst = 0.0
         for side in (0, 1):
             torque = rec.reported_nm[k0:, side]
@@ -295,10 +300,9 @@ class Verifier:
         off, -J dw/dt with the controller's inertia, against the loss the controller assumes
         (B omega + T_c of its model); a point off by more than 9 N at the sprocket fails, and
         a negative loss."""
-        exp = Experiment("parasitic", "spin-up, then coast", ((3.0, -8000.0), (20.0, 0.0)))
-        rec = self.runs.experiment(exp)
+        rec = self.runs.experiment(PARASITIC)
         model = self.bench.controller_model()
-        k0 = round(3.5 * self.rate)
+        k0 = round((PARASITIC.schedule[0][0] + 0.5) * self.rate)  # 0.5 s into the coast
         half = round(0.25 * self.rate)
         worst, negative = 0.0, False
         for side in (0, 1):

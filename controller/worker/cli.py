@@ -18,6 +18,7 @@ from websockets.uri import parse_uri
 
 from controller.data.errors import InputError
 from controller.hw.interface import BenchBackend, open_backend
+from controller.protocol import BENCH_SOCKET_PATH
 from controller.rt.cli import backend_options
 from controller.vocabulary import Pace
 from controller.worker.session import Worker
@@ -33,6 +34,18 @@ def _open_backend(args: argparse.Namespace, pace: str, log_path: Path | None) ->
     return open_backend(args.bench, **backend_options(args, pace, log_path))
 
 
+def bench_socket_url(server: str) -> str:
+    """The server's bench websocket: ``server`` as given, or with the server's ``/ws/bench``
+    when it names no path (``ws://host:8000``). An InputError for a URL that cannot work."""
+    try:
+        uri = parse_uri(server)
+    except InvalidURI as err:
+        raise InputError("command line", "--server", str(err)) from None
+    if uri.path in ("", "/") and not uri.query:
+        return server.rstrip("/") + BENCH_SOCKET_PATH
+    return server
+
+
 def run_controller(args: argparse.Namespace) -> int:
     """``ddtv controller --server URL --token T ...``: serve until SIGINT or SIGTERM."""
     server = getattr(args, "server", None)
@@ -41,10 +54,7 @@ def run_controller(args: argparse.Namespace) -> int:
         raise InputError("command line", "--server", "the server's websocket URL is required")
     if not token:
         raise InputError("command line", "--token", "required (or set DDTV_TOKEN)")
-    try:
-        parse_uri(server)
-    except InvalidURI as err:
-        raise InputError("command line", "--server", str(err)) from None
+    server = bench_socket_url(server)
     factory: BackendFactory = functools.partial(_open_backend, args)
     factory(Pace.REALTIME, None).close()  # bad backend options fail here, as InputError
     name = getattr(args, "name", None) or socket.gethostname()

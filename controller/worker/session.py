@@ -58,6 +58,8 @@ from controller.worker.start import BackendFactory
 
 log = logging.getLogger("ddtv.worker")
 
+REFUSED_HINT = "is the token this bench's, and the URL the server's ws://HOST:PORT/ws/bench?"
+"""What a refused connection (HTTP 403: an unknown token, or another path) most likely means."""
 BACKOFF_INITIAL_S = 0.5
 """First wait before reconnecting (s)."""
 BACKOFF_MAX_S = 5.0
@@ -188,7 +190,11 @@ class Worker:
                             if time.monotonic() - opened >= self.backoff_max_s:
                                 delay = self.backoff_initial_s  # it worked for a while
                 except InvalidStatus as err:
-                    log.error("server refused the connection: HTTP %s", err.response.status_code)
+                    log.error(
+                        "server refused the connection: HTTP %s (%s)",
+                        err.response.status_code,
+                        REFUSED_HINT,
+                    )
                 except (OSError, TimeoutError, WebSocketException) as err:
                     log.warning("server link: %s", err or type(err).__name__)
                 except Exception:

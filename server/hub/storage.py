@@ -8,20 +8,25 @@ a snapshot of how far its data and its end have got.
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+from pydantic import ValidationError
 from sqlalchemy import select, update
 from sqlalchemy.orm import Session, sessionmaker
 
 from controller import __version__
+from controller.data.errors import first_problem
 from controller.protocol import CycleSpec, Start
-from controller.vocabulary import Pace, Phase
+from controller.vocabulary import EndStatus, Pace, Phase, Reason
 from server.db.base import transaction
 from server.db.models import Bench, Run, utcnow
 from server.db.runstore import add_event, store_chunk
+
+log = logging.getLogger("ddtv.hub")
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -80,34 +85,58 @@ class HubStore:
 
     def next_start(self, *, bench_id: int) -> tuple[Start, StoredRun] | None:
         """The bench's oldest queued run as the ``start`` to send it; marks the run with this
-        server's software version."""
-        with transaction(self.sessions) as db:
-            run = db.scalars(
-                select(Run)
-                .where(Run.bench_id == bench_id, Run.state == "queued")
-                .order_by(Run.id)
-                .limit(1)
-            ).first()
-            if run is None:
-                return None
-            cycle = run.cycle
-            spec = (
-                CycleSpec(builtin=cycle.name)
-                if cycle.builtin
-                else CycleSpec(csv=cycle.csv.decode("utf-8"), name=cycle.name)
-            )
-            msg = Start(
-                run_id=run.wire_id,
-                profile=run.profile_version.data,
-                bench=run.bench_parameters,
-                cycle=spec,
-                controller=run.controller,
-                pace=Pace(run.pace),
-                initial_speed_kmh=run.initial_speed_kmh,
-                open_loop=run.open_loop,
-            )
-            run.server_software_version = __version__
-            return msg, StoredRun.of(run)
+        server's software version. A queued run that cannot be made a ``start`` (a request
+        this software no longer accepts) is failed, saying why, and the next one is taken:
+        it must not hold up the bench's queue."""
+        while True:
+            with transaction(self.sessions) as db:
+                run = db.scalars(
+                    select(Run)
+                    .where(Run.bench_id == bench_id, Run.state == "queued")
+                    .order_by(Run.id)
+                    .limit(1)
+                ).first()
+                if run is None:
+                    return None
+                cycle = run.cycle
+                spec = (
+                    CycleSpec(builtin=cycle.name)
+                    if cycle.builtin
+                    else CycleSpec(csv=cycle.csv.decode("utf-8"), name=cycle.name)
+                )
+                try:
+                    msg = Start(
+                        run_id=run.wire_id,
+                        profile=run.profile_version.data,
+                        bench=run.bench_parameters,
+                        cycle=spec,
+                        controller=run.controller,
+                        pace=Pace(run.pace),
+                        initial_speed_kmh=run.initial_speed_kmh,
+                        open_loop=run.open_loop,
+                    )
+                except ValidationError as err:
+                    field, rule = first_problem(err, "(start)")
+                    run.state, run.reason, run.ended_at = EndStatus.FAILED, Reason.FAULT, utcnow()
+                    run.detail = f"not started: its start message is refused: {field}: {rule}"
+                    # never sent to a worker: no end will come from one, this is the last word
+                    run.samples, run.end_received = 0, True
+                    add_event(
+                        db,
+                        run.id,
+                        "end",
+                        None,
+                        {
+                            "status": run.state,
+                            "reason": run.reason,
+                            "detail": run.detail,
+                            "from_worker": False,
+                        },
+                    )
+                    log.error("run %s: %s", run.id, run.detail)
+                    continue
+                run.server_software_version = __version__
+                return msg, StoredRun.of(run)
 
     def store_chunk(
         self,

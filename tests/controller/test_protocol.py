@@ -119,12 +119,16 @@ def test_start_open_loop_names_a_known_experiment() -> None:
     with pytest.raises(p.ProtocolError) as err:
         p.decode_from_server(text)
     assert err.value.field == "start.open_loop" and "torque steps" in str(err.value)
+    assert "parasitic" in str(err.value)  # the verification checks' experiments too (3)
+    for name in ("response", "parasitic"):
+        assert p.Start(run_id="r", profile={}, bench={}, cycle=spec, open_loop=name).open_loop
 
 
 def test_defaults_and_version() -> None:
     hello = p.Hello(bench="b", software_version="0.1.0")
-    # 2: start.open_loop (issue 12: identification experiments as runs on a bench)
-    assert p.PROTOCOL_VERSION == 2 and hello.protocol_version == 2
+    # 2: start.open_loop (issue 12: identification experiments as runs on a bench);
+    # 3: open_loop may name a verification check's experiment (a v2 worker refuses those)
+    assert p.PROTOCOL_VERSION == 3 and hello.protocol_version == 3
     assert p.Stop(run_id="r").reason == "operator"
     assert p.EStop().reason == "e-stop" and p.EStop().run_id is None
     assert p.Start(

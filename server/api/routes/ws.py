@@ -6,6 +6,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Query, WebSocket
 
+from controller.protocol import BENCH_SOCKET_PATH
 from server.api.deps import RowId, bearer, websocket_principal
 from server.auth import find_token
 from server.context import AppContext
@@ -19,7 +20,7 @@ def _ctx(ws: WebSocket) -> AppContext:
     return ctx
 
 
-@router.websocket("/ws/bench")
+@router.websocket(BENCH_SOCKET_PATH)
 async def bench_socket(ws: WebSocket) -> None:
     """A controller worker: ``Authorization: Bearer <bench token>``, then the protocol of
     ``controller.protocol``. A bad token is refused during the handshake (HTTP 403)."""

@@ -11,8 +11,16 @@ import pytest
 from controller.cli import main as cli_main
 from controller.data.bench import BenchConfig
 from controller.data.builtin import load_bench, load_profile
+from controller.data.profile import VehicleProfile
 from controller.hw.dbc import can_resolution
-from controller.sim.verification import verify_bench
+from controller.protocol import CycleSpec, Start
+from controller.sim.experiments import (
+    Experiment,
+    ExperimentRecord,
+    experiment_cycle_name,
+    experiment_named,
+)
+from controller.sim.verification import SimulatedRuns, verify_bench
 
 
 def bench_with(base: str, **sections: dict[str, object]) -> BenchConfig:
@@ -38,6 +46,38 @@ def test_the_paper_bench_passes_every_check(mass: str) -> None:
     for word in ("response", "inertia", "coastdown"):
         assert word in names
     assert len(doc["checks"]) == 7
+
+
+class RecordingRuns(SimulatedRuns):
+    """The batch runs, noting every open-loop experiment a check asks for."""
+
+    def __init__(self, profile: VehicleProfile, bench: BenchConfig) -> None:
+        super().__init__(profile, bench)
+        self.asked: list[Experiment] = []
+
+    def experiment(self, experiment: Experiment) -> ExperimentRecord:
+        self.asked.append(experiment)
+        return super().experiment(experiment)
+
+
+def test_every_open_loop_run_a_check_asks_for_can_be_sent_to_a_bench() -> None:
+    """A bench that is not simulated gets a check's open-loop run as a ``start`` naming the
+    experiment; its worker rebuilds the schedule from the name. Every experiment the full
+    verification asks for must pass the protocol and come back the same."""
+    profile, bench = load_profile("20t"), load_bench("paper")
+    runs = RecordingRuns(profile, bench)
+    assert verify_bench(profile, bench, runs=runs)["passed"] is True
+    assert {e.name for e in runs.asked} == {"response", "parasitic"}
+    for experiment in runs.asked:
+        start = Start(
+            run_id="r-1",
+            profile=profile.model_dump(mode="json"),
+            bench=bench.model_dump(mode="json"),
+            cycle=CycleSpec(builtin="straight"),
+            open_loop=experiment.name,
+        )
+        assert experiment_named(str(start.open_loop)) == experiment
+        assert experiment_cycle_name(experiment) == f"verification-{experiment.slug}"
 
 
 def test_120_ms_of_command_delay_fails_the_response_check() -> None:

@@ -15,7 +15,7 @@ from websockets.asyncio.server import serve
 from controller import protocol as p
 from controller.cli import build_parser
 from controller.data.errors import InputError
-from controller.worker.cli import run_controller, serve_until_signal
+from controller.worker.cli import bench_socket_url, run_controller, serve_until_signal
 from controller.worker.session import Worker
 from tests.controller.worker.conftest import (
     SCENARIO_TIMEOUT_S,
@@ -75,3 +75,24 @@ def test_run_controller_checks_its_options(tmp_path: Path, monkeypatch: pytest.M
     args = parser.parse_args(["controller", "--token", "t"])
     with pytest.raises(InputError, match="--server"):
         run_controller(args)
+
+
+@pytest.mark.parametrize(
+    ("given", "used"),
+    [
+        ("ws://127.0.0.1:8000", "ws://127.0.0.1:8000/ws/bench"),
+        ("ws://127.0.0.1:8000/", "ws://127.0.0.1:8000/ws/bench"),
+        ("wss://bench-server.lab", "wss://bench-server.lab/ws/bench"),
+        ("ws://127.0.0.1:8000/ws/bench", "ws://127.0.0.1:8000/ws/bench"),
+        ("ws://proxy:80/ddtv/ws/bench", "ws://proxy:80/ddtv/ws/bench"),
+        ("ws://h:1/?x=1", "ws://h:1/?x=1"),
+    ],
+)
+def test_a_server_url_without_a_path_means_its_bench_socket(given: str, used: str) -> None:
+    """``--server ws://HOST:PORT`` is the server; a URL with a path is taken as it is."""
+    assert bench_socket_url(given) == used
+
+
+def test_a_server_url_that_cannot_work_is_refused_naming_the_option() -> None:
+    with pytest.raises(InputError, match="--server"):
+        bench_socket_url("http://127.0.0.1:8000")

@@ -52,6 +52,27 @@ def test_next_start_is_the_oldest_queued_run_of_the_bench(db: BenchDb) -> None:
     assert db.store.next_start(bench_id=db.bench_id + 1) is None
 
 
+def test_a_queued_run_that_cannot_be_started_fails_and_the_next_one_goes(db: BenchDb) -> None:
+    """A stored request this software refuses as a ``start`` (here an open-loop experiment
+    it does not know) fails its run, saying why, instead of holding up the bench's queue."""
+    bad, _ = db.queue_run()
+    good, good_wire = db.queue_run()
+    with db.sessions() as s, s.begin():
+        run = s.get(Run, bad)
+        assert run is not None
+        run.open_loop = "no such experiment"
+    got = db.store.next_start(bench_id=db.bench_id)
+    assert got is not None and got[0].run_id == good_wire and got[1].run_id == good
+    failed = run_row(db, bad)
+    assert (failed.state, failed.reason) == ("failed", "fault")
+    assert failed.detail.startswith("not started: its start message is refused: open_loop:")
+    assert "unknown experiment" in failed.detail
+    assert failed.end_received and failed.samples == 0 and failed.ended_at is not None
+    kind, _, data = events(db, bad)[-1]
+    assert kind == "end" and data["status"] == "failed" and data["from_worker"] is False
+    assert db.store.next_start(bench_id=db.bench_id) is not None  # the good one, still queued
+
+
 def test_chunks_advance_the_stored_seq_and_must_follow_it(db: BenchDb) -> None:
     run_id, wire = db.queue_run()
     rows = np.column_stack([np.arange(30.0), np.arange(30.0) / 10])

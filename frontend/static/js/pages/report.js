@@ -253,19 +253,19 @@ function perSideWindows(ws) {
   );
 }
 
-/** What an identification experiment's run is, and where its fit is. */
+/** What an open-loop experiment's run is (identification or a verification check), and where its result is. */
 function experimentCard(run) {
   return h(
     "section",
     { class: "card", "data-testid": "report-experiment" },
-    h("h2", {}, `Identification experiment: ${run.open_loop}`),
+    h("h2", {}, `Open-loop experiment: ${run.open_loop}`),
     h(
       "p",
       {},
       "The dynamometers were commanded the experiment's torque schedule open loop, the test object's drives at 0 N·m. " +
-        "The load reference, μ, speed tracking and model validation do not apply to it; its record (command, reported torque, speed) is what the identification fits.",
+        "The load reference, μ, speed tracking and model validation do not apply to it; its record (command, reported torque, speed) is what the identification fits, or the verification check measures.",
     ),
-    run.bench ? h("p", {}, h("a", { href: `/benches/${encodeURIComponent(run.bench)}` }, `The identification on bench ${run.bench}`)) : null,
+    run.bench ? h("p", {}, h("a", { href: `/benches/${encodeURIComponent(run.bench)}` }, `Identification and verification of bench ${run.bench}`)) : null,
   );
 }
 

@@ -122,7 +122,7 @@ function skeleton(run) {
     ["Cycle", `${run.cycle} (${duration(run.duration_s)})`],
     ["Bench", run.bench || "—"],
     ["Pace", run.pace],
-    run.open_loop ? ["Experiment", `${run.open_loop} (identification: the dynamometer torque schedule, open loop)`] : ["Controller", run.controller],
+    run.open_loop ? ["Experiment", `${run.open_loop} (the dynamometer torque schedule of an identification experiment or a verification check, open loop)`] : ["Controller", run.controller],
     run.schedule ? ["Schedule", `${run.schedule} · ${run.group} · repetition ${run.repetition}`] : null,
     ["Created", `${when(run.created_at)} by ${run.created_by}`],
   ].filter(Boolean);
