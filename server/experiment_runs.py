@@ -47,7 +47,7 @@ from controller.sim.experiments import (
     experiment_cycle_name,
     identify_records,
 )
-from controller.sim.verification import VerificationStoppedError, cycle_samples
+from controller.sim.verification import DRIVE_SPEED, VerificationStoppedError, cycle_samples
 from controller.vocabulary import EndStatus, Pace, Reason
 from server.db.base import transaction
 from server.db.models import Bench, Cycle, Profile, Run, utcnow
@@ -188,6 +188,8 @@ class QueuedRuns:
     identification's experiments (:meth:`experiment`) and the verification's check runs
     (:meth:`cycle`: a :class:`~controller.sim.verification.CheckRuns`). ``run_ids`` lists
     them; ``stage`` (set by the job) prefixes the job's progress."""
+
+    speed_reference = DRIVE_SPEED
 
     def __init__(
         self,

@@ -41,7 +41,7 @@ from controller.sim.experiments import (
     experiment_cycle,
     identify_records,
 )
-from controller.sim.verification import VerificationStoppedError, cycle_samples
+from controller.sim.verification import DRIVE_SPEED, VerificationStoppedError, cycle_samples
 from controller.vocabulary import Pace
 
 FloatArray = npt.NDArray[np.float64]
@@ -125,6 +125,8 @@ class BenchRuns:
     """The verification's runs (:class:`~controller.sim.verification.CheckRuns`) on a bench,
     each through the run engine, recorded in ``out_dir/NN-<label>/`` (run file, CAN log, loop
     statistics); ``runs`` lists the directories in order."""
+
+    speed_reference = DRIVE_SPEED
 
     def __init__(
         self,

@@ -100,8 +100,16 @@ class VerificationStoppedError(Exception):
         self.safe_state = safe_state
 
 
+TRUE_SPEED = "the simulated shaft's true speed"
+DRIVE_SPEED = "the speed each drive reported (its own encoder)"
+
+
 class CheckRuns(Protocol):
     """Where a verification's runs go."""
+
+    speed_reference: str
+    """What ``omega_act`` of :meth:`cycle` is (:data:`TRUE_SPEED`, :data:`DRIVE_SPEED`): the
+    speed check's detail names it."""
 
     def cycle(self, label: str, cycle: Cycle, initial_speed_kmh: float | None) -> FloatArray:
         """The cycle's samples of a run of ``cycle`` from ``initial_speed_kmh`` (km/h; None:
@@ -117,6 +125,8 @@ class CheckRuns(Protocol):
 class SimulatedRuns:
     """The checks' runs as batch simulations of the simulated bench (pace fast):
     ``omega_act`` is the simulated shaft's true speed."""
+
+    speed_reference = TRUE_SPEED
 
     def __init__(
         self,
@@ -241,7 +251,8 @@ class Verifier:
             SPEED_TOLERANCE_M_S,
             "m/s",
             worst <= SPEED_TOLERANCE_M_S,
-            f"max |R (omega_meas - omega_true)| at {', '.join(detail)}, both sides",
+            f"max |R (omega_meas - omega_ref)| at {', '.join(detail)}, both sides;"
+            f" omega_ref {self.runs.speed_reference}",
         )
 
     def response(self) -> Check:

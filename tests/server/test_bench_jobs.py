@@ -167,8 +167,10 @@ def test_identification_on_a_bench_on_can_runs_its_experiments_as_runs(
     standalone ``ddtv sim-bench`` on a ddtv_unix bus: real processes, 500 Hz): the
     identification job queues each experiment as a run of its own on the bench, waits for
     its data to be stored, and fits them; the runs are ordinary runs (stored, safe state,
-    their experiment named). Then the daily check with the identified model: its run starts
-    at 35 km/h, so the worker spins the bench (at rest) up first; the check measures the
+    their experiment named). Then the full verification with the identified model, every
+    check's runs on the bench: the open-loop ones (response, parasitic loss) as named
+    experiments, the others as runs of the check's cycle; the daily check's run starts at
+    35 km/h, so the worker spins the bench (at rest) up first; the check measures the
     cycle's samples of the stored run."""
     channel = tmp_path / "bus"
     node = subprocess.Popen(
@@ -218,17 +220,31 @@ def test_identification_on_a_bench_on_can_runs_its_experiments_as_runs(
         r = live.http.post(
             "/api/benches/can-1/verify",
             headers=hdr,
-            json={"profile": "30t", "daily": True, "bench_parameters": "can-1-identified"},
+            json={"profile": "30t", "bench_parameters": "can-1-identified"},
         )
         assert r.status_code == 201, r.text
-        job = wait_live_job(live, r.json()["job_id"], timeout_s=120.0)
+        job = wait_live_job(live, r.json()["job_id"], timeout_s=600.0)
         assert job["state"] == "completed", job["detail"]
-        (check,) = job["result"]["checks"]
-        assert check["name"].startswith("daily check") and check["passed"], check
+        checks = job["result"]["checks"]
+        assert len(checks) == 7 and "stopped" not in job["result"]
+        assert [c["name"] for c in checks if not c["passed"]] == []
+        check = checks[-1]
+        assert check["name"].startswith("daily check")
         assert 0.0 <= check["measured"] <= 1.0  # the worst interval's error over its tolerance
         assert job["passed"] is True
-        (run_id,) = job["result"]["runs"]
-        run = live.http.get(f"/api/runs/{run_id}", headers=hdr).json()
+        check_runs = [
+            live.http.get(f"/api/runs/{i}", headers=hdr).json() for i in job["result"]["runs"]
+        ]
+        assert len(check_runs) == 3 + 1 + 6 + 1 + 2 + 1 + 1
+        open_loop = {(r["open_loop"], r["cycle"]) for r in check_runs if r["open_loop"]}
+        assert open_loop == {
+            ("response", "verification-response"),
+            ("parasitic", "verification-parasitic"),
+        }
+        for run in check_runs:
+            assert run["state"] == "completed" and run["safe_state"] is True, run
+        run_id = check_runs[-1]["id"]
+        run = check_runs[-1]
         assert run["state"] == "completed" and run["safe_state"] is True, run
         assert run["cycle"].startswith("verification-coastdown-")
         assert run["profile"] == "30t" and run["reproduction"]["initial_speed_kmh"] == 35.0
