@@ -4,9 +4,10 @@ against its tolerance.
 
 It holds the overall verdict, the identity (bench, bench parameter set, the controller's
 model source, the server's software version, profile, controller, whether it was the daily
-check only, the job's times), a table of the checks (measured, expected, tolerance, unit,
-PASS / FAIL, detail) and a bar chart of each check's error over its tolerance with the pass
-line at 1. It reads a :class:`Certificate` made from the stored job, nothing else.
+check only, the job's times, the runs it measured), a table of the checks (measured,
+expected, tolerance, unit, PASS / FAIL, detail) and a bar chart of each check's error over
+its tolerance with the pass line at 1. It reads a :class:`Certificate` made from the stored
+job, nothing else.
 """
 
 from __future__ import annotations
@@ -64,6 +65,10 @@ class Certificate:
     created_at: str | None
     started_at: str | None
     ended_at: str | None
+    runs: Sequence[int] = ()
+    """The runs the checks measured, stored on the server (none: batch simulations)."""
+    stopped: str = ""
+    """Why the verification stopped before its last check (empty: it did not)."""
     extra: Mapping[str, Any] = field(default_factory=dict)
 
 
@@ -143,6 +148,13 @@ def certificate_story(cert: Certificate) -> list[Flowable]:
                 ("Queued", cert.created_at),
                 ("Started", cert.started_at),
                 ("Ended", cert.ended_at),
+                (
+                    "Runs measured",
+                    f"runs {', '.join(map(str, cert.runs))} on the bench (stored with their data)"
+                    if cert.runs
+                    else "batch simulations of the simulated bench (no runs stored)",
+                ),
+                *([("Stopped", cert.stopped)] if cert.stopped else []),
                 *[(str(k), v) for k, v in cert.extra.items()],
             ]
         ),

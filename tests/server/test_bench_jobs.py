@@ -140,6 +140,7 @@ def test_a_completed_verification_has_a_pdf_certificate(api: Api) -> None:
     from controller import __version__
 
     assert f"DDTV Bench {__version__}" in text
+    assert "Runs measured batch simulations of the simulated bench (no runs stored)" in text
     checks = job["result"]["checks"]
     assert len(checks) == 7
     for check in checks:

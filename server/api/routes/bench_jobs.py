@@ -143,6 +143,8 @@ def certificate_pdf(job_id: RowId, _: Viewer, ctx: CtxDep, db: DbDep) -> FileRes
         created_at=iso(job.created_at),
         started_at=iso(job.started_at),
         ended_at=iso(job.ended_at),
+        runs=[int(i) for i in result.get("runs") or []],
+        stopped=str(result.get("stopped") or ""),
     )
     return written_file(
         ctx,

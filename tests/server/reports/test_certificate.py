@@ -67,6 +67,8 @@ def test_the_certificate_names_bench_software_and_every_check(tmp_path: Path) ->
         created_at="2024-05-02T08:00:00Z",
         started_at="2024-05-02T08:00:01Z",
         ended_at="2024-05-02T08:00:30Z",
+        runs=[101, 102, 103],
+        stopped="check 'coastdown': run 103 aborted (limit): shaft speed",
     )
     path = tmp_path / "cert.pdf"
     write_certificate_pdf(cert, path)
@@ -86,6 +88,8 @@ def test_the_certificate_names_bench_software_and_every_check(tmp_path: Path) ->
         "parasitic loss 1530 N 0 N ± 9 N FAIL",
         "not measured",
         "1 passed",
+        "Runs measured runs 101, 102, 103 on the bench (stored with their data)",
+        "Stopped check 'coastdown': run 103 aborted (limit): shaft speed",
     ):
         assert expected in text, expected
     assert re.search(r"emulated-vehicle coastdown not measured .{0,60}FAIL", text)
