@@ -43,6 +43,7 @@ from controller.sim.experiments import (
     BenchIdentification,
     Experiment,
     ExperimentRecord,
+    Purpose,
     experiment_cycle_csv,
     experiment_cycle_name,
     identify_records,
@@ -115,7 +116,7 @@ def check_cycle(db: Session, label: str, cycle: CycleData, sample_rate_hz: float
     sha = parse_cycle_csv(label, data, sample_rate_hz).sha256
     return _stored_cycle(
         db,
-        f"verification-{label.replace(' ', '-')}-{sha[:10]}",
+        f"{Purpose.VERIFICATION}-{label.replace(' ', '-')}-{sha[:10]}",
         data,
         sample_rate_hz,
         f"Bench verification: a run of the {label} check",
@@ -200,7 +201,7 @@ class QueuedRuns:
         progress: Progress,
         stopping: threading.Event,
         *,
-        kind: str,
+        kind: Purpose,
         profile: str = EXPERIMENT_PROFILE,
         law: str = "speed-tracking",
     ) -> None:
@@ -286,7 +287,9 @@ def identify_with_runs(
 ) -> tuple[BenchIdentification, list[int]]:
     """Every experiment as a run on the bench, in turn, then the fits; and the runs' ids.
     An experiment run that does not complete ends the job (a RuntimeError saying why)."""
-    runs = QueuedRuns(sessions, job_id, bench_id, config, progress, stopping, kind="identification")
+    runs = QueuedRuns(
+        sessions, job_id, bench_id, config, progress, stopping, kind=Purpose.IDENTIFICATION
+    )
     records = []
     for i, experiment in enumerate(EXPERIMENTS):
         runs.stage = f"experiment {i + 1}/{len(EXPERIMENTS)}: "

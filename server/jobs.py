@@ -28,7 +28,7 @@ from controller import __version__
 from controller.data.builtin import load_profile
 from controller.data.profile import VehicleProfile
 from controller.jsonsafe import json_safe
-from controller.sim.experiments import BenchIdentification, identify_bench
+from controller.sim.experiments import BenchIdentification, Purpose, identify_bench
 from controller.sim.verification import verify_bench
 from server.db.base import transaction
 from server.db.models import (
@@ -177,7 +177,7 @@ def run_job(sessions: sessionmaker[Session], job_id: int, stopping: threading.Ev
                     config,
                     lambda text: _progress(sessions, job_id, text),
                     stopping,
-                    kind="verification",
+                    kind=Purpose.VERIFICATION,
                     profile=str(request["profile"]),
                     law=law,
                 )

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from enum import StrEnum
 from typing import Any
 
 import numpy as np
@@ -55,13 +56,20 @@ START_REST_RAD_S = 0.05
 COASTDOWN: Schedule = ((0.5, 0.0), (3.0, -8000.0), (25.0, 0.0))
 
 
+class Purpose(StrEnum):
+    """What a job's runs on a bench are for (and their cycles' name prefix)."""
+
+    IDENTIFICATION = "identification"
+    VERIFICATION = "verification"
+
+
 @dataclass(frozen=True)
 class Experiment:
     name: str
     description: str
     schedule: Schedule
-    purpose: str = "identification"
-    """What its runs are for: ``identification`` or ``verification`` (a check's open-loop run)."""
+    purpose: Purpose = Purpose.IDENTIFICATION
+    """What its runs are for (a verification check's open-loop run, or identification)."""
 
     def commands_nm(self, sample_rate_hz: float) -> FloatArray:
         return np.concatenate(
@@ -97,13 +105,13 @@ RESPONSE = Experiment(
     "response",
     "a step in the dynamometer's torque command from rest: the response-time check",
     ((0.1, 0.0), (0.5, -4000.0)),
-    "verification",
+    Purpose.VERIFICATION,
 )
 PARASITIC = Experiment(
     "parasitic",
     "spun up, then the dynamometer torque off: the parasitic-loss check",
     ((3.0, -8000.0), (20.0, 0.0)),
-    "verification",
+    Purpose.VERIFICATION,
 )
 CHECK_EXPERIMENTS = (RESPONSE, PARASITIC)
 """The verification checks' open-loop runs (docs/physics.md §17.4)."""

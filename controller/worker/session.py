@@ -35,6 +35,7 @@ from controller.data.rundata import RUN_FILE_COLUMNS
 from controller.jsonsafe import json_safe
 from controller.procs import start_fork_server
 from controller.protocol import (
+    BENCH_SOCKET_PATH,
     Ack,
     EStop,
     Heartbeat,
@@ -58,7 +59,9 @@ from controller.worker.start import BackendFactory
 
 log = logging.getLogger("ddtv.worker")
 
-REFUSED_HINT = "is the token this bench's, and the URL the server's ws://HOST:PORT/ws/bench?"
+REFUSED_HINT = (
+    f"is the token this bench's, and the URL the server's ws://HOST:PORT{BENCH_SOCKET_PATH}?"
+)
 """What a refused connection (HTTP 403: an unknown token, or another path) most likely means."""
 BACKOFF_INITIAL_S = 0.5
 """First wait before reconnecting (s)."""

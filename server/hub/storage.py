@@ -62,6 +62,35 @@ class StoredRun:
         )
 
 
+def _end(
+    db: Session,
+    run: Run,
+    status: str,
+    reason: str | None,
+    detail: str,
+    samples: int,
+    from_worker: bool,
+    final: bool,
+    summary: dict[str, Any] | None = None,
+) -> None:
+    """Record the run's end and its ``end`` event; ``final``: no other end will come (a
+    worker's, or a run never sent to one). ``samples`` 0: the rows stored."""
+    run.state, run.reason, run.detail = status, reason, detail
+    if summary:
+        run.summary = summary
+    run.samples = samples or run.stored_rows
+    run.end_received = final
+    if run.ended_at is None or final:
+        run.ended_at = utcnow()
+    add_event(
+        db,
+        run.id,
+        "end",
+        None,
+        {"status": status, "reason": reason, "detail": detail, "from_worker": from_worker},
+    )
+
+
 class HubStore:
     """The hub's reads and writes on the database ``sessions`` open."""
 
@@ -117,23 +146,10 @@ class HubStore:
                     )
                 except ValidationError as err:
                     field, rule = first_problem(err, "(start)")
-                    run.state, run.reason, run.ended_at = EndStatus.FAILED, Reason.FAULT, utcnow()
-                    run.detail = f"not started: its start message is refused: {field}: {rule}"
+                    detail = f"not started: its start message is refused: {field}: {rule}"
                     # never sent to a worker: no end will come from one, this is the last word
-                    run.samples, run.end_received = 0, True
-                    add_event(
-                        db,
-                        run.id,
-                        "end",
-                        None,
-                        {
-                            "status": run.state,
-                            "reason": run.reason,
-                            "detail": run.detail,
-                            "from_worker": False,
-                        },
-                    )
-                    log.error("run %s: %s", run.id, run.detail)
+                    _end(db, run, EndStatus.FAILED, Reason.FAULT, detail, 0, False, final=True)
+                    log.error("run %s: %s", run.id, detail)
                     continue
                 run.server_software_version = __version__
                 return msg, StoredRun.of(run)
@@ -185,23 +201,8 @@ class HubStore:
             run = db.get(Run, run_id)
             if run is None:
                 return
-            run.state = status
-            run.reason = reason
-            run.detail = detail
-            if summary:
-                run.summary = summary
-            run.samples = samples or run.stored_rows
+            _end(db, run, status, reason, detail, samples, from_worker, from_worker, summary)
             run.safe_state = safe_state
-            run.end_received = from_worker
-            if run.ended_at is None or from_worker:
-                run.ended_at = utcnow()
-            add_event(
-                db,
-                run_id,
-                "end",
-                None,
-                {"status": status, "reason": reason, "detail": detail, "from_worker": from_worker},
-            )
 
     def add_event(self, *, run_id: int, kind: str, k: int | None, data: dict[str, Any]) -> None:
         with transaction(self.sessions) as db:

@@ -8,6 +8,7 @@ from typing import Any
 import pytest
 
 from controller.data.builtin import load_profile
+from controller.data.profile import PHYSICAL_ROAD_LOAD
 from controller.physics.eri import eri_breakdown
 from tests.server.conftest import Api, cycle_csv, upload_cycle
 
@@ -226,7 +227,7 @@ def test_a_profile_may_give_its_road_load_as_coastdown_coefficients_alone(api: A
     names the first missing field; with them the profile is stored without those fields."""
     before = api.get("/api/profiles").json()
     alone = profile_doc("coast-only")
-    for name in ("frontal_area_m2", "drag_coefficient", "air_density_kg_m3", "rolling_resistance"):
+    for name in PHYSICAL_ROAD_LOAD:
         del alone[name]
     r = api.post("/api/profiles", json=alone)
     assert r.status_code == 422

@@ -13,7 +13,7 @@ from controller.data.bench import BenchConfig
 from controller.data.builtin import load_bench, load_cycle, load_profile
 from controller.data.cycle import Cycle, validate_cycle
 from controller.data.errors import InputError
-from controller.data.profile import VehicleProfile
+from controller.data.profile import PHYSICAL_ROAD_LOAD, VehicleProfile
 from controller.data.synthetic import demanding_cycle
 from controller.sim import simulate
 from controller.sim.run import COL, SIM_COLUMNS
@@ -482,8 +482,7 @@ def test_a_profile_with_coastdown_coefficients_emulates_them() -> None:
     base = load_profile("20t")
     a, c = 0.05 * 20_000 * 9.81, 0.5 * 1.22 * 4.84
     # the coefficients alone: the physical road-load fields left out
-    physical = ("frontal_area_m2", "drag_coefficient", "air_density_kg_m3", "rolling_resistance")
-    alone = {k: v for k, v in base.model_dump().items() if k not in physical}
+    alone = {k: v for k, v in base.model_dump().items() if k not in PHYSICAL_ROAD_LOAD}
     same = base.model_validate({**alone, "road_load": {"a_n": a, "b_n_s_m": 0.0, "c_n_s2_m2": c}})
     assert same.drag_area_m2 is None
     np.testing.assert_allclose(

@@ -10,7 +10,7 @@ import pypdf
 import pytest
 
 from controller.data.bench import BenchConfig
-from controller.data.profile import VehicleProfile
+from controller.data.profile import PHYSICAL_ROAD_LOAD, VehicleProfile
 from controller.sim.validation import ModelValidation
 from server.reports.pdf import write_campaign_pdf, write_run_pdf
 from server.reports.record import CampaignRecord, FloatArray, RunRecord
@@ -159,8 +159,7 @@ def test_run_report_of_a_profile_with_coastdown_coefficients_lists_them(
 ) -> None:
     """A profile with ``road_load`` and without the physical road-load fields: the setup page
     gives A, B, C, and the physical fields as not given."""
-    physical = ("frontal_area_m2", "drag_coefficient", "air_density_kg_m3", "rolling_resistance")
-    doc = {k: v for k, v in p30.model_dump().items() if k not in physical}
+    doc = {k: v for k, v in p30.model_dump().items() if k not in PHYSICAL_ROAD_LOAD}
     doc["road_load"] = {"a_n": 14715.0, "b_n_s_m": 12.5, "c_n_s2_m2": 2.9524}
     record, _ = simulated_record(VehicleProfile.model_validate(doc), ideal_bench)
     path = tmp_path / "coastdown.pdf"
