@@ -61,7 +61,9 @@ LOCAL_HOST = "127.0.0.1"
 expect.set_options(timeout=15_000)
 
 
-@pytest.fixture(scope="session")
+# package scope: the server's and worker's websockets (in this process) ping with the
+# global `random`, which Hypothesis's tests elsewhere must see untouched while they draw
+@pytest.fixture(scope="package")
 def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
     """The campaign server with one connected simulated bench, ``sim-1``, and one user per
     role (password :data:`PASSWORD`)."""
@@ -87,7 +89,7 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
         live.stop()
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="package")
 def browser() -> Iterator[Browser]:
     if not CHROMIUM.exists():
         pytest.fail(
