@@ -7,8 +7,17 @@ import json
 import re
 from typing import Any
 
+import pytest
 from playwright.sync_api import Page, WebSocketRoute, expect
+from sqlalchemy import select
 
+from controller.sim.experiments import PARASITIC
+from controller.vocabulary import Pace
+from server.db.base import transaction
+from server.db.models import Bench, Profile
+from server.experiment_runs import experiment_cycle
+from server.resolve import bench_config
+from server.runs import new_run
 from tests.e2e.conftest import Console, shoot, trace_points, window_samples
 from tests.server.conftest import wait_for
 
@@ -239,3 +248,62 @@ def test_a_lost_history_is_filled_from_stored_data_and_stop_ends_the_run(
     expect(page.get_by_role("heading", name=re.compile(r"^Report: aborted"))).to_be_visible()
     done = call("GET", f"/api/runs/{run_id}").json()
     assert (done["state"], done["reason"]) == ("aborted", "operator")
+
+
+def test_an_open_loop_experiment_run_shows_the_dynamometer_command_and_its_torque(
+    console: Console,
+) -> None:
+    """An open-loop experiment's run (here the parasitic-loss check's, queued as a
+    verification job on a bench queues it) is no load emulation: live and from stored data
+    its figure is each dynamometer's command against the torque its drive reports, and the
+    shaft speeds; no load reference and no mu."""
+    server = console.server
+    with transaction(server.ctx.sessions) as db:
+        bench = db.scalars(select(Bench).where(Bench.name == "sim-1")).one()
+        profile = db.scalars(select(Profile).where(Profile.name == "20t")).one()
+        run = new_run(
+            db,
+            profile=profile,
+            cycle=experiment_cycle(db, PARASITIC, 500.0),
+            bench=bench,
+            bench_parameters=bench_config(COMBINED_BENCH),
+            pace=str(Pace.REALTIME),
+            controller="speed-tracking",
+            created_by="e2e",
+            open_loop=PARASITIC.name,
+        )
+        run_id = run.id
+    page, _ = console.page("operator")
+    page.goto(f"/runs/{run_id}")
+    expect(page.get_by_test_id("run-state")).to_have_text("running", timeout=20_000)
+    names = ("command left", "reported left", "command right", "reported right")
+    page.wait_for_function(
+        """(names) => { const d = document.querySelector("#plot-run").data;
+            return d && names.every((n) => { const t = d.find((x) => x.name === n);
+                return t && t.x.length > 20; }); }""",
+        arg=list(names),
+        timeout=20_000,
+    )
+    for name in ("μ", "load reference", "actual load"):
+        assert trace_points(page, name) == -1, name
+    expect(page.locator("#plot-run")).to_have_attribute("aria-label", re.compile("open-loop"))
+    expect(page.locator(".side-figure")).to_be_hidden()
+    shoot(page, "run-experiment-live")
+    # the schedule: 3 s at -8000 N m (driving the shafts forward), then torque off
+    expect(page.get_by_test_id("run-state")).to_have_text("completed", timeout=60_000)
+    expect(page.locator(".mode")).to_contain_text("from stored data", timeout=20_000)
+    expect(page.get_by_role("heading", name="Open-loop experiment: parasitic")).to_be_visible()
+    stored = page.evaluate(
+        """() => Object.fromEntries(document.querySelector("#plot-run").data
+            .map((t) => [t.name, t.y.filter((v) => v !== null)]))"""
+    )
+    assert "μ" not in stored and "load reference" not in stored
+    assert min(stored["command left"]) == pytest.approx(-8000.0)
+    # the drive reports the torque it was commanded (within its lag): about -8000 N m
+    assert -8100.0 < min(stored["reported left"]) < -7500.0
+    assert -8100.0 < min(stored["reported right"]) < -7500.0
+    # the shafts spun up under the command, then coasted down
+    assert max(stored["shaft left"]) > 20.0
+    expect(page.locator(".side-figure")).to_be_hidden()
+    expect(page.get_by_test_id("sides-not-recorded")).to_be_hidden()
+    shoot(page, "run-experiment-stored")

@@ -7,7 +7,7 @@
 // (min/max decimation: every peak stays), and the mu scatter keeps every step-th sample.
 // `make bench` (bench/console.py) measures the redraw rate during a 500 Hz run.
 
-import { draw, runFigure, sideFigure } from "./plots.js";
+import { draw, EXPERIMENT_COLUMNS, experimentFigure, runFigure, sideFigure } from "./plots.js";
 
 /** The columns the live figure keeps (and the page asks the stored series for). */
 export const SERIES = [
@@ -27,6 +27,8 @@ export const SERIES = [
   "mu_l_pct",
   "mu_r_pct",
   "curvature_1_m",
+  // an open-loop experiment's run draws these instead (experimentFigure)
+  ...EXPERIMENT_COLUMNS,
 ];
 /** The per-side columns: a row with any of them set shows the per-side figure. */
 const SIDE_SERIES = ["T_ref_l_Nm", "T_act_l_Nm", "T_ref_r_Nm", "T_act_r_Nm", "mu_l_pct", "mu_r_pct"];
@@ -44,6 +46,15 @@ const LINES = [
   ["T_ref_total_Nm", "tRef", false],
   ["T_act_total_Nm", "tAct", false],
   ["slope_deg", "slope", false],
+];
+// an open-loop experiment's lines: [column, experimentFigure's key]
+const EXPERIMENT_LINES = [
+  ["T_D_cmd_l_Nm", "cmdL"],
+  ["T_D_cmd_r_Nm", "cmdR"],
+  ["T_D_l_Nm", "tDL"],
+  ["T_D_r_Nm", "tDR"],
+  ["omega_meas_l_rad_s", "wL"],
+  ["omega_meas_r_rad_s", "wR"],
 ];
 const SIDE_LINES = [
   ["T_ref_l_Nm", "tRefL"],
@@ -165,9 +176,12 @@ export class LiveFigures {
    * @param {{run: HTMLElement, sides?: HTMLElement}} els the run figure's element and the
    *   per-side figure's (shown, by ``onSides``, once a row carries per-side values)
    * @param {number} radiusM drive-wheel radius (rad/s to km/h)
+   * @param {{experiment?: boolean}} options ``experiment``: the run is an open-loop
+   *   experiment (its figure is experimentFigure's; no per-side load figure)
    */
-  constructor(els, radiusM, { windowS = 60, hz = 50, onDraw = () => {}, onSides = () => {} } = {}) {
+  constructor(els, radiusM, { windowS = 60, hz = 50, experiment = false, onDraw = () => {}, onSides = () => {} } = {}) {
     this.els = els;
+    this.experiment = experiment;
     this.onSides = onSides;
     this.sides = false; // a row with a per-side value seen
     this.sideDraws = 0;
@@ -239,7 +253,7 @@ export class LiveFigures {
 
   /** Notes the first rows with a per-side value (a run from before issue 11 has none). */
   seeSides(columns, rows) {
-    if (this.sides || !this.els.sides) return;
+    if (this.sides || !this.els.sides || this.experiment) return;
     const idx = SIDE_SERIES.map((name) => columns.indexOf(name)).filter((i) => i >= 0);
     if (!idx.length) return;
     if (rows.some((row) => idx.some((i) => row[i] !== null && Number.isFinite(row[i])))) {
@@ -278,14 +292,23 @@ export class LiveFigures {
     const tFrom = Number.isNaN(tLast) ? 0 : tLast - this.windowS;
     const bucketS = this.windowS / LIVE_BUCKETS;
     const d = { x: {} }; // every series on times of its own (thinned on its own)
-    for (const [column, key, speed] of LINES) {
-      const line = this.ring.minMax(SERIES.indexOf(column), tFrom, bucketS, speed ? this.kmh : 1);
-      [d[key], d.x[key]] = [line.y, line.x];
+    let fig;
+    if (this.experiment) {
+      for (const [column, key] of EXPERIMENT_LINES) {
+        const line = this.ring.minMax(SERIES.indexOf(column), tFrom, bucketS);
+        [d[key], d.x[key]] = [line.y, line.x];
+      }
+      fig = experimentFigure(d);
+    } else {
+      for (const [column, key, speed] of LINES) {
+        const line = this.ring.minMax(SERIES.indexOf(column), tFrom, bucketS, speed ? this.kmh : 1);
+        [d[key], d.x[key]] = [line.y, line.x];
+      }
+      const step = Math.ceil((this.windowS * this.hz) / MAX_LIVE_MARKERS);
+      const mu = this.ring.thinned(SERIES.indexOf("mu_pct"), tFrom, step, this.hz);
+      [d.mu, d.x.mu] = [mu.y, mu.x];
+      fig = runFigure(d, { muNote: step > 1 ? ` — live: 1 sample in ${step}` : "" });
     }
-    const step = Math.ceil((this.windowS * this.hz) / MAX_LIVE_MARKERS);
-    const mu = this.ring.thinned(SERIES.indexOf("mu_pct"), tFrom, step, this.hz);
-    [d.mu, d.x.mu] = [mu.y, mu.x];
-    const fig = runFigure(d, { muNote: step > 1 ? ` — live: 1 sample in ${step}` : "" });
     const x0 = Math.max(0, tFrom);
     fig.layout.xaxis.range = [x0, x0 + this.windowS];
     fig.layout.xaxis.autorange = false;

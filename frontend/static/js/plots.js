@@ -1,5 +1,6 @@
 // Plotly figures: the paper's Fig. 11 views (speed, total load torque, mu scatter), slope,
-// the per-side views (load torque and mu per side, curvature), a cycle's x-y path, and the
+// the per-side views (load torque and mu per side, curvature), an open-loop experiment's
+// command and torque per side, a cycle's x-y path, and the
 // look shared by every plot. plotly.js comes from /static/vendor (no CDN).
 
 export const FONT = 'system-ui, -apple-system, "Segoe UI", Roboto, "Noto Sans", "Liberation Sans", Arial, sans-serif';
@@ -176,18 +177,52 @@ export function sideFigure(d, { muNote = "", stopFrom = null } = {}) {
   return { data, layout: stackedLayout(SIDE_ROWS, d, k, { muNote, stopFrom, legends: 3, stopLabel: false }) };
 }
 
+/** The rows of an open-loop experiment's figure (identification, or a verification check's
+ * open-loop run): no load emulation, so no reference load and no mu. */
+const EXPERIMENT_ROWS = [
+  { key: "left", y: "y", domain: [0.72, 0.97], title: "(a) Dynamometer torque, left side: command and reported (T_D, + braking)", unit: "T_D,l (N·m)" },
+  { key: "right", y: "y2", domain: [0.39, 0.64], title: "(b) Dynamometer torque, right side: command and reported", unit: "T_D,r (N·m)" },
+  { key: "speed", y: "y3", domain: [0, 0.31], title: "(c) Shaft speed per side (speed sensor)", unit: "ω (rad/s)" },
+];
+
+/** The columns of an open-loop experiment's figure: each dynamometer's command, the
+ * torque its drive reports and the shaft speed sensor per side (docs/physics.md §17.1). */
+export const EXPERIMENT_COLUMNS = ["T_D_cmd_l_Nm", "T_D_cmd_r_Nm", "T_D_l_Nm", "T_D_r_Nm", "omega_meas_l_rad_s", "omega_meas_r_rad_s"];
+
+/** The figure of an open-loop experiment's run on one shared time axis: per side the
+ * dynamometer's torque command against the torque it reports (what the identification
+ * fits and the response check times), and the shaft speeds. ``d`` holds {t, cmdL, cmdR,
+ * tDL, tDR, wL, wR} (speeds in rad/s) on the times ``t`` or on times of their own in
+ * ``d.x``; ``stopFrom`` as for :func:`runFigure` (the controlled stop after the schedule). */
+export function experimentFigure(d, { stopFrom = null } = {}) {
+  const k = fontScale();
+  const x = (key) => d.x?.[key] ?? d.t;
+  const dashed = (color) => ({ line: { color, width: 1.6, dash: "dash" } });
+  const data = [
+    line("command left", x("cmdL"), d.cmdL, COLORS.reference, { ...dashed(COLORS.reference), legend: "legend" }),
+    line("reported left", x("tDL"), d.tDL, COLORS.left, { legend: "legend" }),
+    line("command right", x("cmdR"), d.cmdR, COLORS.reference, { ...dashed(COLORS.reference), yaxis: "y2", legend: "legend2" }),
+    line("reported right", x("tDR"), d.tDR, COLORS.right, { yaxis: "y2", legend: "legend2" }),
+    line("shaft left", x("wL"), d.wL, COLORS.left, { yaxis: "y3", legend: "legend3" }),
+    line("shaft right", x("wR"), d.wR, COLORS.right, { yaxis: "y3", legend: "legend3" }),
+  ];
+  return { data, layout: stackedLayout(EXPERIMENT_ROWS, d, k, { muNote: "", stopFrom, legends: 3, stopLabel: false, stopText: "stop: ramp to the safe state (after the schedule)" }) };
+}
+
 /** The layout of a figure of stacked rows on one shared time axis (runFigure, sideFigure):
  * a y axis and a title per row (the mu row with ``muNote``, its +-2/+-5 % bands and their
  * labels), a legend above each of the first ``legends`` rows, the stop ramp after
- * ``stopFrom`` and a spin-up before 0 (negative times) shaded (labelled with ``stopLabel``). */
-function stackedLayout(rows, d, k, { muNote, stopFrom, legends, stopLabel }) {
+ * ``stopFrom`` (labelled ``stopText``, by default when ``stopLabel``) and a spin-up before 0
+ * (negative times) shaded (labelled when ``stopLabel``); the mu bands where a row is mu. */
+function stackedLayout(rows, d, k, { muNote, stopFrom, legends, stopLabel, stopText = stopLabel ? "stop: ramp to the safe state (not emulation)" : null }) {
+  const mu = rows.some((row) => row.key === "mu");
   const base = layout("", "", { hoversubplots: "axis", showlegend: true });
   const lay = {
     ...base,
     // the top margin keeps the first row's title and legend clear of plotly's mode bar
     margin: { l: Math.round(64 * k), r: Math.round(20 * k), t: Math.round(40 * k), b: Math.round(44 * k) },
     xaxis: { ...base.xaxis, anchor: `y${rows.length}` },
-    shapes: muBands("y3"),
+    shapes: mu ? muBands("y3") : [],
     annotations: [],
   };
   const legendAt = (row) => ({ orientation: "h", x: 1, xanchor: "right", y: row.domain[1], yanchor: "bottom", bgcolor: "rgba(255,255,255,0)", font: { size: Math.round(12 * k) } });
@@ -200,8 +235,11 @@ function stackedLayout(rows, d, k, { muNote, stopFrom, legends, stopLabel }) {
   const tEnd = d.t?.length ? d.t[d.t.length - 1] : null;
   if (stopFrom !== null && tEnd !== null && tEnd > stopFrom) {
     lay.shapes.push({ type: "rect", xref: "x", yref: "paper", x0: stopFrom, x1: tEnd, y0: 0, y1: rows[0].domain[1], fillcolor: "rgba(107, 114, 128, 0.12)", line: { width: 0 }, layer: "below" });
-    if (stopLabel) {
-      lay.annotations.push({ xref: "x", yref: "paper", x: stopFrom, y: 0.99 * rows[0].domain[1], xanchor: "left", yanchor: "top", showarrow: false, text: "stop: ramp to the safe state (not emulation)", font: { size: Math.round(11 * k), color: "#4b5563" } });
+    if (stopText) {
+      // plotly's autorange makes room for an annotation: a label running right from a stop
+      // near the end would widen the time axis past the data, so it runs left from there
+      const late = stopFrom > tStartOf(d) + 0.6 * (tEnd - tStartOf(d));
+      lay.annotations.push({ xref: "x", yref: "paper", x: stopFrom, y: 0.99 * rows[0].domain[1], xanchor: late ? "right" : "left", yanchor: "top", showarrow: false, text: stopText, bgcolor: "rgba(255, 255, 255, 0.75)", font: { size: Math.round(11 * k), color: "#4b5563" } });
     }
   }
   // a spin-up before the cycle: its rows have negative times (docs/physics.md §17.5)
@@ -213,10 +251,15 @@ function stackedLayout(rows, d, k, { muNote, stopFrom, legends, stopLabel }) {
     }
   }
   for (let i = 0; i < legends; i++) lay[i ? `legend${i + 1}` : "legend"] = legendAt(rows[i]);
-  for (const y of [2, 5]) {
+  for (const y of mu ? [2, 5] : []) {
     lay.annotations.push({ xref: "paper", yref: "y3", x: 1, y, text: `±${y} %`, showarrow: false, xanchor: "right", yanchor: "bottom", font: { size: Math.round(11 * k) } });
   }
   return lay;
+}
+
+/** The first time of ``d.t`` (0 when empty). */
+function tStartOf(d) {
+  return d.t?.length ? d.t[0] : 0;
 }
 
 /** Column arrays (km/h for speeds) from rows of the run-file columns. */
@@ -245,6 +288,13 @@ export function columnsFrom(columns, rows, radiusM) {
     muL: col("mu_l_pct"),
     muR: col("mu_r_pct"),
     kappa: col("curvature_1_m"),
+    // an open-loop experiment's (experimentFigure): the dynamometers' command and torque
+    cmdL: col("T_D_cmd_l_Nm"),
+    cmdR: col("T_D_cmd_r_Nm"),
+    tDL: col("T_D_l_Nm"),
+    tDR: col("T_D_r_Nm"),
+    wL: col("omega_meas_l_rad_s"),
+    wR: col("omega_meas_r_rad_s"),
   };
 }
 

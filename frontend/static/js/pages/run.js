@@ -6,7 +6,7 @@ import { get, post, runSeries } from "../api.js";
 import { ACTIVE, debounce, duration, h, mount, num, stateBadge, toast, verdictBadge, when } from "../dom.js";
 import { LiveFigures, SERIES } from "../livefig.js";
 import { describeSocket, LiveSocket } from "../live.js";
-import { columnsFrom, draw, hasSides, purge, runFigure, SIDE_COLUMNS, sideFigure } from "../plots.js";
+import { columnsFrom, draw, EXPERIMENT_COLUMNS, experimentFigure, hasSides, purge, runFigure, SIDE_COLUMNS, sideFigure } from "../plots.js";
 import { params, setParams } from "../router.js";
 import { can, markActive, meta } from "../store.js";
 import { renderReport } from "./report.js";
@@ -22,8 +22,10 @@ const LIMIT_LABELS = {
   command_slope_nm_s: ["Command slope", "N·m/s"],
 };
 const LEVELS = ["ok", "warn", "stop", "estop"];
-// the whole-vehicle columns every run has; the per-side ones (SIDE_COLUMNS) where it has them
-const BASE_COLUMNS = SERIES.filter((c) => !SIDE_COLUMNS.includes(c));
+// the whole-vehicle columns every run has; the per-side ones (SIDE_COLUMNS) where it has them;
+// an open-loop experiment's run is drawn from EXPERIMENT_COLUMNS (no load emulation)
+const BASE_COLUMNS = SERIES.filter((c) => !SIDE_COLUMNS.includes(c) && !EXPERIMENT_COLUMNS.includes(c));
+const EXPERIMENT_ARIA = "The open-loop experiment's run: dynamometer torque command and reported torque per side, shaft speed per side";
 const NOT_RECORDED = "Per-side load torque and μ were not recorded for this run (a run from before they were added).";
 
 export async function render(main, [idText]) {
@@ -101,7 +103,7 @@ export async function render(main, [idText]) {
 
 function skeleton(run) {
   const plots = {
-    run: h("div", { class: "plot plot-run", id: "plot-run", "data-testid": "plot-run", role: "img", "aria-label": "Fig. 11 views of the run: speed per side, total load torque, relative error mu, slope" }),
+    run: h("div", { class: "plot plot-run", id: "plot-run", "data-testid": "plot-run", role: "img", "aria-label": run.open_loop ? EXPERIMENT_ARIA : "Fig. 11 views of the run: speed per side, total load torque, relative error mu, slope" }),
     sides: h("div", { class: "plot plot-sides", id: "plot-sides", "data-testid": "plot-sides", role: "img", "aria-label": "Per-side views of the run: load torque left and right (reference and actual), relative error mu per side, path curvature" }),
   };
   const ui = {
@@ -176,6 +178,7 @@ function startLive(ui, run, radiusM, { onEnd, onState }) {
   const figures = new LiveFigures(ui.plots, radiusM, {
     windowS,
     hz: HZ,
+    experiment: Boolean(run.open_loop),
     onSides: () => {
       ui.plots.sides.closest("figure").hidden = false;
     },
@@ -200,7 +203,7 @@ function startLive(ui, run, radiusM, { onEnd, onState }) {
     if (first - from < 1) return; // the window is (nearly) all there
     backfilling = true;
     try {
-      const doc = await runSeries(run.id, BASE_COLUMNS, SIDE_COLUMNS, {
+      const doc = await runSeries(run.id, run.open_loop ? ["t_s", ...EXPERIMENT_COLUMNS] : BASE_COLUMNS, run.open_loop ? [] : SIDE_COLUMNS, {
         points: Math.max(10, Math.ceil((first - from) * HZ)),
         t_from: from,
         t_to: first,
@@ -320,7 +323,9 @@ async function showStored(ui, run, radiusM) {
   }
   const sideBox = ui.plots.sides.closest("figure");
   mount(ui.mode, `The whole run from stored data (${num(run.stored_rows, 0)} samples at 500 Hz, decimated for the plots).`);
-  const doc = await runSeries(run.id, [...BASE_COLUMNS, "run_state"], SIDE_COLUMNS, { points: 4000 });
+  const doc = run.open_loop
+    ? await runSeries(run.id, ["t_s", ...EXPERIMENT_COLUMNS, "run_state"], [], { points: 4000 })
+    : await runSeries(run.id, [...BASE_COLUMNS, "run_state"], SIDE_COLUMNS, { points: 4000 });
   // after the last row in the running (emulation) state the bench ramps to safe
   const running = (await meta()).run_state_codes.running;
   const stateAt = doc.columns.indexOf("run_state");
@@ -332,14 +337,15 @@ async function showStored(ui, run, radiusM) {
     }
   }
   const cols = columnsFrom(doc.columns, doc.rows, radiusM);
-  const fig = runFigure(cols, { stopFrom });
+  const fig = run.open_loop ? experimentFigure(cols, { stopFrom }) : runFigure(cols, { stopFrom });
   ui.plots.run.dataset.stopFrom = stopFrom === null ? "" : String(stopFrom);
   ui.strip.dataset.points = String(doc.rows.length);
   await draw(ui.plots.run, fig);
-  // per side: a run from before they were recorded has the columns absent or empty
-  const sides = hasSides(cols);
+  // per side: a run from before they were recorded has the columns absent or empty (an
+  // experiment's figure is per side already)
+  const sides = !run.open_loop && hasSides(cols);
   sideBox.hidden = !sides;
-  ui.sidesNote.hidden = sides;
+  ui.sidesNote.hidden = sides || Boolean(run.open_loop);
   if (sides) await draw(ui.plots.sides, sideFigure(cols, { stopFrom }));
   else purge(ui.plots.sides);
   renderLoop(ui.loop, run.loop_stats || run.summary?.loop_stats);
