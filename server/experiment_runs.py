@@ -71,6 +71,13 @@ POLL_S = 0.25
 ENDED = tuple(str(s) for s in EndStatus)
 
 Progress = Callable[[str], None]
+
+
+class JobRunError(RuntimeError):
+    """A job's run that could not be queued, started, ended or measured: its message says
+    why, and is the failed job's detail as it is."""
+
+
 FloatArray = npt.NDArray[np.float64]
 
 
@@ -83,7 +90,7 @@ def _stored_cycle(
     if row is not None and row.sha256 == parsed.sha256:
         return row
     if row is not None:  # a cycle of that name that is not this one: not ours to use
-        raise RuntimeError(f"cycle {name!r} exists and is another cycle")
+        raise JobRunError(f"cycle {name!r} exists and is another cycle")
     row = cycle_row(
         name,
         data,
@@ -141,17 +148,17 @@ def _wait(
         now = time.monotonic()
         if stopping.is_set():
             _take_off_queue(sessions, run_id)
-            raise RuntimeError(f"the server shut down while run {run_id} was {state}")
+            raise JobRunError(f"the server shut down while run {run_id} was {state}")
         if state == "queued":
             if now > queued_until and _take_off_queue(sessions, run_id):
-                raise RuntimeError(
+                raise JobRunError(
                     f"run {run_id} did not start within {QUEUE_WAIT_S:.0f} s (the bench busy or"
                     " offline); taken off the queue"
                 )
         elif deadline is None:
             deadline = now + seconds + END_MARGIN_S
         elif now > deadline:
-            raise RuntimeError(f"run {run_id} did not end and store its data in time ({state})")
+            raise JobRunError(f"run {run_id} did not end and store its data in time ({state})")
         stopping.wait(POLL_S)
 
 
@@ -175,9 +182,9 @@ def _record(
     try:
         record = ExperimentRecord.from_run_rows(experiment, rows, columns, config.sample_time_s)
     except ValueError as err:
-        raise RuntimeError(f"run {run.id} stored too few samples ({err})") from None
+        raise JobRunError(f"run {run.id} stored too few samples ({err})") from None
     if not record.started_at_rest:
-        raise RuntimeError(
+        raise JobRunError(
             f"run {run.id}: the bench was not at rest when the experiment started"
             f" (shaft speeds {record.speed_rad_s[0].tolist()} rad/s)"
         )
@@ -223,7 +230,7 @@ class QueuedRuns:
             assert bench is not None
             row = db.scalars(select(Profile).where(Profile.name == profile)).first()
             if row is None or row.deleted_at is not None:
-                raise RuntimeError(f"profile {profile!r}: not found (the {self.kind} runs name it)")
+                raise JobRunError(f"profile {profile!r}: not found (the {self.kind} runs name it)")
             run = new_run(
                 db,
                 profile=row,
@@ -286,7 +293,8 @@ def identify_with_runs(
     stopping: threading.Event,
 ) -> tuple[BenchIdentification, list[int]]:
     """Every experiment as a run on the bench, in turn, then the fits; and the runs' ids.
-    An experiment run that does not complete ends the job (a RuntimeError saying why)."""
+    An experiment run that does not complete ends the job (a :class:`JobRunError` saying
+    why)."""
     runs = QueuedRuns(
         sessions, job_id, bench_id, config, progress, stopping, kind=Purpose.IDENTIFICATION
     )
@@ -296,5 +304,5 @@ def identify_with_runs(
         try:
             records.append(runs.experiment(experiment))
         except VerificationStoppedError as err:
-            raise RuntimeError(str(err)) from None
+            raise JobRunError(str(err)) from None
     return identify_records(config, records), runs.run_ids

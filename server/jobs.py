@@ -5,10 +5,13 @@ a new version of a stored bench parameter set.
 On a simulated bench the jobs run at pace fast (``controller.sim.experiments``,
 ``controller.sim.verification``), with the bench parameters the job names as its plant: a
 local simulated bench is a simulation of exactly that. On a bench that reported itself not
-simulated (real hardware on CAN), an identification runs its experiments on the bench, each
-a run of its own (:mod:`server.experiment_runs`); the verification checks there are not
-built (their closed-loop runs start at speed, and the speed check needs a reference the
-run file does not have): such a job fails and says so.
+simulated (real hardware on CAN), the identification's experiments and the verification
+checks' runs are runs on the bench, each queued like any run and its stored data measured
+(:mod:`server.experiment_runs`).
+
+A job that cannot go on ends ``failed`` with why in its ``detail``: a run of its that could
+not be made, started, ended or measured says so as it is (:class:`JobRunError`); anything
+else is named with its exception type.
 """
 
 from __future__ import annotations
@@ -36,10 +39,12 @@ from server.db.models import (
     BenchJob,
     BenchParameterSet,
     BenchParameterVersion,
+    JobKind,
+    JobState,
     Profile,
     utcnow,
 )
-from server.experiment_runs import QueuedRuns, identify_with_runs
+from server.experiment_runs import JobRunError, QueuedRuns, identify_with_runs
 from server.resolve import bench_config, current_profile_version
 
 log = logging.getLogger("ddtv.jobs")
@@ -115,9 +120,9 @@ def run_job(sessions: sessionmaker[Session], job_id: int, stopping: threading.Ev
         with transaction(sessions) as db:
             job = db.get(BenchJob, job_id)
             if job is not None:
-                if job.state != "queued":
+                if job.state != JobState.QUEUED:
                     return
-                job.state, job.started_at = "running", utcnow()
+                job.state, job.started_at = JobState.RUNNING, utcnow()
                 request, kind, bench_id = dict(job.request), job.kind, job.bench_id
                 break
         if time.monotonic() > deadline:
@@ -132,8 +137,8 @@ def run_job(sessions: sessionmaker[Session], job_id: int, stopping: threading.Ev
             on_bench = bool(caps) and not caps.get("simulated")
             config = bench_config(request.get("bench_parameters"), db=db)
             resolution = _resolution(caps)
-            profile = _profile(db, request["profile"]) if kind == "verify" else None
-        if kind == "identify":
+            profile = _profile(db, request["profile"]) if kind == JobKind.VERIFY else None
+        if kind == JobKind.IDENTIFY:
             run_ids: list[int] = []
             if on_bench:
                 ident, run_ids = identify_with_runs(
@@ -164,7 +169,7 @@ def run_job(sessions: sessionmaker[Session], job_id: int, stopping: threading.Ev
                 data = config.model_dump(mode="json")
                 data["model"] = ident.model_section(source)
                 result["saved_as"] = _save_model(db, bench_row, data, source)
-                _finish(db, job_id, "completed", json_safe(result), None, "")
+                _finish(db, job_id, JobState.COMPLETED, json_safe(result), None, "")
         else:
             assert profile is not None
             law = str(request.get("controller", "speed-tracking"))
@@ -200,12 +205,13 @@ def run_job(sessions: sessionmaker[Session], job_id: int, stopping: threading.Ev
             doc["bench_parameters"] = config.name
             doc["model_source"] = config.controller_model().source
             with transaction(sessions) as db:
-                _finish(db, job_id, "completed", json_safe(doc), bool(doc["passed"]), "")
+                _finish(db, job_id, JobState.COMPLETED, json_safe(doc), bool(doc["passed"]), "")
     except Exception as err:  # a job ends failed and says why, whatever went wrong
         log.warning("job %s failed: %s", job_id, err)
         log.debug("%s", traceback.format_exc())
+        why = str(err) if isinstance(err, JobRunError) else f"{type(err).__name__}: {err}"
         with transaction(sessions) as db:
-            _finish(db, job_id, "failed", None, None, f"{type(err).__name__}: {err}")
+            _finish(db, job_id, JobState.FAILED, None, None, why)
 
 
 def _progress(sessions: sessionmaker[Session], job_id: int, text: str) -> None:
@@ -227,7 +233,7 @@ def _resolution(capabilities: dict[str, Any]) -> tuple[float, float, float, floa
 def _finish(
     db: Session,
     job_id: int,
-    state: str,
+    state: JobState,
     result: dict[str, Any] | None,
     passed: bool | None,
     detail: str,

@@ -4,6 +4,7 @@ them; a test checks that the migrated schema and these models agree."""
 from __future__ import annotations
 
 from datetime import UTC, datetime
+from enum import StrEnum
 from typing import Any
 
 from sqlalchemy import (
@@ -317,8 +318,20 @@ class Recording(Base):
     profile_version: Mapped[ProfileVersion] = relationship()
 
 
-JOB_KINDS = ("identify", "verify")
-JOB_STATES = ("queued", "running", "completed", "failed")
+class JobKind(StrEnum):
+    """What a bench job does (issue 12)."""
+
+    IDENTIFY = "identify"
+    VERIFY = "verify"
+
+
+class JobState(StrEnum):
+    """Where a bench job is: queued, running, then how it ended."""
+
+    QUEUED = "queued"
+    RUNNING = "running"
+    COMPLETED = "completed"
+    FAILED = "failed"
 
 
 class BenchParameterSet(Base):
@@ -362,7 +375,7 @@ class BenchJob(Base):
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
     bench_id: Mapped[int] = mapped_column(ForeignKey("benches.id", ondelete="CASCADE"))
     kind: Mapped[str] = mapped_column(String(16))
-    state: Mapped[str] = mapped_column(String(16), default="queued")
+    state: Mapped[str] = mapped_column(String(16), default=JobState.QUEUED)
     request: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
     """What was asked: bench parameters, profile, controller, daily."""
     result: Mapped[dict[str, Any] | None] = mapped_column(JSON)

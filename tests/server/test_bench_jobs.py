@@ -318,7 +318,9 @@ def test_an_experiment_run_a_bench_never_starts_is_taken_off_the_queue(
     assert r.status_code == 201, r.text
     job = wait_job(api, r.json()["job_id"], timeout_s=60.0)
     assert job["state"] == "failed"
-    assert "did not start within 1 s" in job["detail"] and "taken off the queue" in job["detail"]
+    # the detail is the reason as it is (no exception type in front)
+    assert job["detail"].startswith("run ") and "did not start within 1 s" in job["detail"]
+    assert "taken off the queue" in job["detail"]
     (run,) = [x for x in api.get("/api/runs").json() if x.get("open_loop") == "torque steps"]
     assert run["state"] == "aborted" and run["reason"] == "operator"
     assert "identification job gave up" in run["detail"]
@@ -350,7 +352,7 @@ def test_a_server_shutdown_ends_a_job_waiting_on_a_bench(settings: Settings) -> 
         with transaction(sessionmaker(engine)) as db:
             job = db.get(BenchJob, job_id)
             assert job is not None and job.state == "failed"
-            assert "the server shut down" in job.detail
+            assert job.detail.startswith("the server shut down while run")
             (run,) = db.query(Run).all()
             assert run.state == "aborted" and run.open_loop == "torque steps"
     finally:

@@ -22,7 +22,14 @@ from sqlalchemy import select
 from controller.control.records import LAWS
 from server.api.deps import CtxDep, DbDep, Operator, RowId, Viewer
 from server.api.routes.reports import written_file
-from server.db.models import Bench, BenchJob, BenchParameterSet, BenchParameterVersion
+from server.db.models import (
+    Bench,
+    BenchJob,
+    BenchParameterSet,
+    BenchParameterVersion,
+    JobKind,
+    JobState,
+)
 from server.db.runstore import iso
 from server.errors import conflict, not_found, unprocessable
 from server.jobs import DAILY_DUE, FULL_DUE
@@ -68,7 +75,7 @@ def job_public(job: BenchJob) -> dict[str, Any]:
 
 
 def _queue(
-    ctx: CtxDep, db: DbDep, bench: Bench, kind: str, request: dict[str, Any], who: str
+    ctx: CtxDep, db: DbDep, bench: Bench, kind: JobKind, request: dict[str, Any], who: str
 ) -> dict[str, Any]:
     job = BenchJob(bench_id=bench.id, kind=kind, request=request, created_by=who)
     db.add(job)
@@ -82,7 +89,7 @@ def identify(ref: str, body: IdentifyIn, user: Operator, ctx: CtxDep, db: DbDep)
     """Queue an identification of the bench (``ddtv bench identify`` as a job)."""
     bench = by_ref(db, Bench, ref, "bench")
     bench_config(body.bench_parameters, db=db)  # 422 now, not in the job
-    return _queue(ctx, db, bench, "identify", body.model_dump(mode="json"), user.name)
+    return _queue(ctx, db, bench, JobKind.IDENTIFY, body.model_dump(mode="json"), user.name)
 
 
 @router.post("/benches/{ref}/verify", status_code=201)
@@ -98,7 +105,7 @@ def verify(ref: str, body: VerifyIn, user: Operator, ctx: CtxDep, db: DbDep) -> 
     known = db.scalars(select(Profile).where(Profile.name == body.profile)).first()
     if known is None and body.profile not in profile_names():
         raise unprocessable("profile", f"no profile {body.profile!r}")
-    return _queue(ctx, db, bench, "verify", body.model_dump(mode="json"), user.name)
+    return _queue(ctx, db, bench, JobKind.VERIFY, body.model_dump(mode="json"), user.name)
 
 
 @router.get("/jobs/{job_id}")
@@ -120,9 +127,9 @@ def certificate_pdf(job_id: RowId, _: Viewer, ctx: CtxDep, db: DbDep) -> FileRes
     job = db.get(BenchJob, job_id)
     if job is None:
         raise not_found("job", str(job_id))
-    if job.kind != "verify" or job.state != "completed" or not job.result:
+    if job.kind != JobKind.VERIFY or job.state != JobState.COMPLETED or not job.result:
         raise conflict(
-            f"job {job_id} is {'an' if job.kind == 'identify' else 'a'} {job.kind} job"
+            f"job {job_id} is {'an' if job.kind == JobKind.IDENTIFY else 'a'} {job.kind} job"
             f" ({job.state}): only a completed verification has a certificate"
         )
     bench = db.get(Bench, job.bench_id)
@@ -165,7 +172,7 @@ def verifications(ref: str, _: Viewer, db: DbDep) -> dict[str, Any]:
     bench = by_ref(db, Bench, ref, "bench")
     jobs = db.scalars(
         select(BenchJob)
-        .where(BenchJob.bench_id == bench.id, BenchJob.kind == "verify")
+        .where(BenchJob.bench_id == bench.id, BenchJob.kind == JobKind.VERIFY)
         .order_by(BenchJob.id.desc())
     ).all()
     passed = [(j.ended_at, j) for j in jobs if j.passed and j.ended_at is not None]
@@ -173,7 +180,7 @@ def verifications(ref: str, _: Viewer, db: DbDep) -> dict[str, Any]:
     last_full = max((at for at, j in passed if not j.request.get("daily")), default=None)
     identifications = db.scalars(
         select(BenchJob)
-        .where(BenchJob.bench_id == bench.id, BenchJob.kind == "identify")
+        .where(BenchJob.bench_id == bench.id, BenchJob.kind == JobKind.IDENTIFY)
         .order_by(BenchJob.id.desc())
         .limit(5)
     ).all()
