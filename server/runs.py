@@ -321,6 +321,7 @@ def run_record(sessions: sessionmaker[Session], db: Session, run: Run) -> RunRec
         "profile_version": run.profile_version.version,
         "cycle_name": run.cycle.name,
         "cycle_sha256": run.cycle_sha256,
+        "open_loop": run.open_loop,
         "seed": run.seed,
         "server_software_version": run.server_software_version,
         "worker_software_version": run.worker_software_version,

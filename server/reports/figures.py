@@ -13,7 +13,9 @@ Sizes are for an A4 page, 7 in wide at 150 dpi, fonts 8-9 pt: readable when prin
   (issue 11): the path driven against the cycle's, load torque with its reference per side,
   filtered mu per side;
 * :func:`validation_figure`: Figs. 14-15, simulated vs measured bench speed per side and
-  their difference (Section 6.2).
+  their difference (Section 6.2);
+* :func:`experiment_figure`: an open-loop experiment's run, per side the dynamometer's
+  torque command against the torque its drive reports, and the shaft speeds.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from matplotlib.figure import Figure
 
 from controller.sim.validation import ModelValidation
 from server.reports.decimate import MinMaxBuckets
+from server.reports.experiment import ExperimentSeries
 from server.reports.series import KMH_PER_M_S, XY, RunSeries
 from server.reports.steering import SteeringSeries
 
@@ -264,3 +267,25 @@ def validation_figure(validation: ModelValidation, radius_m: float) -> bytes:
 def has_points(curve: XY) -> bool:
     """True when a decimated curve has anything to draw."""
     return bool(curve[0].size)
+
+
+def experiment_figure(series: ExperimentSeries) -> bytes:
+    """An open-loop experiment: per side the torque command (dashed) and the torque the
+    dynamometer's drive reports (kN m, + braking), then both shaft speeds (rad/s)."""
+    fig, axes = _figure(6.2, rows=3)
+    for ax, side, command, reported, style in (
+        (axes[0], "left", series.command_left_nm, series.reported_left_nm, _LEFT),
+        (axes[1], "right", series.command_right_nm, series.reported_right_nm, _RIGHT),
+    ):
+        ax.plot(reported[0], reported[1] / 1000.0, label=f"reported T_D ({side})", **style)
+        ax.plot(command[0], command[1] / 1000.0, label="command T_D,cmd", **_REF)
+        ax.set_ylabel("Torque (kN·m)", fontsize=9)
+        ax.set_title(f"Dynamometer torque, {side} side (+ braking)", fontsize=9, loc="left")
+        ax.legend(fontsize=8, loc="best")
+    axes[2].plot(*series.speed_left_rad_s, label="left", **_LEFT)
+    axes[2].plot(*series.speed_right_rad_s, label="right", **_RIGHT)
+    axes[2].set_ylabel("Shaft speed (rad/s)", fontsize=9)
+    axes[2].set_title("Shaft speed (speed sensor)", fontsize=9, loc="left")
+    axes[2].legend(fontsize=8, loc="best")
+    _time_axis(axes[2])
+    return _png(fig)

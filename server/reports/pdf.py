@@ -4,7 +4,9 @@ The run report: title and verdict (PASS / FAIL / NO CRITERIA, big), run summary,
 criteria, mu raw and filtered, tracking per side, energy, the Fig. 11-13 figures, the Table 3
 style window table, the Section 6.2 model validation, the profile with its ERI breakdown,
 the bench and its non-idealities, loop statistics and alarms, and the reproduction record
-(all of the run's meta, the bench and profile JSON). The campaign report: a cover with the
+(all of the run's meta, the bench and profile JSON); an open-loop experiment's run, instead
+of the load-emulation sections, its schedule and its command against the reported torque.
+The campaign report: a cover with the
 schedule, the overall verdict and a table of runs, then one page of key figures per run.
 
 The run's samples are read in one streamed pass (:func:`server.reports.series.collect_series`),
@@ -22,6 +24,7 @@ from controller.sim.validation import ModelValidation
 from controller.vocabulary import EndStatus
 from server.reports import figures
 from server.reports.csv import summary_value
+from server.reports.experiment import collect_experiment
 from server.reports.pdf_kit import (
     TEXT_WIDTH,
     build,
@@ -36,7 +39,7 @@ from server.reports.pdf_kit import (
     text_of,
     verdict_box,
 )
-from server.reports.pdf_run import run_story, run_verdict
+from server.reports.pdf_run import experiment_story, run_story, run_verdict
 from server.reports.record import CampaignRecord, RunRecord
 from server.reports.series import RunSeries, collect_series
 from server.reports.steering import collect_steering
@@ -52,11 +55,14 @@ def write_run_pdf(record: RunRecord, path: Path, validation: ModelValidation | N
     are shown, if any. A run that failed before it started (empty summary, no samples) still
     gives a valid report that says so.
     """
-    series = collect_series(record)
+    if record.meta.get("open_loop"):  # an experiment's run: no load emulation to report
+        story = experiment_story(record, collect_experiment(record))
+    else:
+        story = run_story(record, validation, collect_series(record), collect_steering(record))
     run_id = text_of(record.meta.get("run_id"))
     build(
         path,
-        run_story(record, validation, series, collect_steering(record)),
+        story,
         title=f"DDTV Bench run {run_id}",
         footer=f"DDTV Bench run report: run {run_id}",
     )

@@ -2,7 +2,8 @@
 
 Every section works on a failed run too (empty summary, no rows): it then says what is
 missing and why, instead of failing the report. What was run (profile, bench, loop,
-reproduction record) is in :mod:`server.reports.pdf_setup`.
+reproduction record) is in :mod:`server.reports.pdf_setup`. An open-loop experiment's run
+(``open_loop`` set) is no load emulation: its report is :func:`experiment_story`.
 """
 
 from __future__ import annotations
@@ -11,9 +12,11 @@ from typing import Any
 
 from reportlab.platypus import Flowable, PageBreak  # type: ignore[import-untyped]
 
+from controller.sim.experiments import experiment_named
 from controller.sim.validation import ModelValidation
 from controller.vocabulary import EndStatus
 from server.reports import figures
+from server.reports.experiment import ExperimentSeries
 from server.reports.pdf_kit import (
     figure,
     fixed,
@@ -66,7 +69,11 @@ def title_section(record: RunRecord) -> list[Flowable]:
         ),
         ("cycle", m.get("cycle_name")),
         ("bench", m.get("bench_name")),
-        ("controller", m.get("controller")),
+        (
+            ("experiment", f"{m['open_loop']} (open loop)")
+            if m.get("open_loop")
+            else ("controller", m.get("controller"))
+        ),
         ("pace", m.get("pace")),
         ("samples", m.get("samples")),
         ("duration", sig(record.summary.get("duration_s"), 6, "s")),
@@ -413,6 +420,66 @@ def run_story(
         *windows_section(record),
         *validation_section(record, validation),
         *profile_section(record),
+        *bench_section(record),
+        *operation_section(record),
+        *reproduction_section(record),
+    ]
+
+
+def experiment_section(record: RunRecord, series: ExperimentSeries | None) -> list[Flowable]:
+    """An open-loop experiment's run: what it commanded, and the command against the torque
+    the dynamometers reported, with the shaft speeds."""
+    name = str(record.meta.get("open_loop"))
+    out: list[Flowable] = [heading(f"Open-loop experiment: {name}")]
+    try:
+        experiment = experiment_named(name)
+    except KeyError:
+        out.append(para(f"{name!r} is not an experiment this software knows."))
+    else:
+        out.append(para(f"{experiment.description}."))
+        rows: list[list[Any]] = [["piece", "from", "duration", "command, both sides"]]
+        start = 0.0
+        for i, (seconds, torque) in enumerate(experiment.schedule, 1):
+            rows.append(
+                [str(i), fixed(start, 1, "s"), fixed(seconds, 1, "s"), sig(torque, 6, "N·m")]
+            )
+            start += seconds
+        out.append(table(rows, [0.16, 0.28, 0.28, 0.28], align_right_from=1))
+    out.append(
+        para(
+            "The dynamometers were commanded this torque schedule open loop (negative drives the"
+            " shaft forward), the test object's drives at 0 N·m, under every limit and stop"
+            " path of a run; after it, the controlled stop to rest. No load is emulated, so no"
+            " µ, speed tracking or model validation applies. Its record (command, reported"
+            " torque, speed) is what the identification fits or the verification check"
+            " measures (docs/physics.md §17).",
+            "small",
+        )
+    )
+    if series is None or series.samples == 0:
+        return [*out, para("No samples were recorded: nothing to plot.")]
+    p = series.peak_abs
+    rows = [["side", "peak |command|", "peak |reported torque|", "peak |shaft speed|"]]
+    for side, j in (("left", 0), ("right", 1)):
+        rows.append([side, sig(p[j], 6, "N·m"), sig(p[2 + j], 6, "N·m"), sig(p[4 + j], 5, "rad/s")])
+    out.append(table(rows, [0.16, 0.28, 0.28, 0.28], align_right_from=1))
+    out.append(
+        para(
+            f"{series.samples} samples; curves decimated for plotting to the minimum and maximum"
+            " of each time bucket (extremes kept); the stored data is not decimated.",
+            "small",
+        )
+    )
+    out.append(figure(figures.experiment_figure(series)))
+    return out
+
+
+def experiment_story(record: RunRecord, series: ExperimentSeries | None) -> list[Flowable]:
+    """Every section of an open-loop experiment's run report, in reading order: no
+    criteria, µ, load-emulation figures, windows or validation (none applies)."""
+    return [
+        *title_section(record),
+        *experiment_section(record, series),
         *bench_section(record),
         *operation_section(record),
         *reproduction_section(record),

@@ -44,7 +44,8 @@ class RunRecord:
 
     ``meta`` is the reproduction record (all JSON values): ``run_id``, ``state``,
     ``reason``, ``detail``, ``bench_name``, ``pace``, ``controller``, ``profile_name``,
-    ``profile_version``, ``cycle_name``, ``cycle_sha256``, ``seed``,
+    ``profile_version``, ``cycle_name``, ``cycle_sha256``, ``open_loop`` (an open-loop
+    experiment's name, or None: a load-emulation run), ``seed``,
     ``server_software_version``, ``worker_software_version``, ``created_at``,
     ``started_at``, ``ended_at`` (ISO 8601 UTC or None), ``samples``, ``schedule_name``,
     ``group_name``, ``repetition`` (None outside a campaign).

@@ -14,6 +14,7 @@ from controller.data.profile import VehicleProfile
 from controller.data.rundata import COL, RUN_FILE_COLUMNS
 from controller.data.synthetic import Segment, build_cycle
 from controller.jsonsafe import json_safe
+from controller.sim.experiments import Experiment, experiment_cycle, run_experiment
 from controller.sim.run import simulate
 from server.reports.record import CriterionResult, FloatArray, RunRecord
 
@@ -130,5 +131,45 @@ def simulated_record(
         loop_stats={"ticks": data.shape[0], "overruns": 0, "period_error_p99_us": 12.5},
         alarms=[],
         criteria=[mu_criterion(summary, threshold)],
+    )
+    return record, data
+
+
+def experiment_record(
+    profile: VehicleProfile,
+    bench: BenchConfig,
+    experiment: Experiment,
+    *,
+    run_id: str = "run-experiment-0001",
+    block: int = 500,
+) -> tuple[RunRecord, FloatArray]:
+    """A completed open-loop experiment's run on the simulated ``bench`` (its true plant,
+    from rest) as the worker records it: the command sent, the dynamometers' reported
+    torque and the speed sensors in their run-file columns; the load-emulation columns
+    NaN (there is none); no criteria and no analysis."""
+    rec = run_experiment(bench, experiment)
+    n = rec.command_nm.shape[0]
+    data = np.full((n, len(RUN_FILE_COLUMNS)), np.nan)
+    index = {name: i for i, name in enumerate(RUN_FILE_COLUMNS)}
+    data[:, index["t_s"]] = np.arange(n) * rec.sample_time_s
+    data[:, index["slope_deg"]] = 0.0
+    for quantity, values in (
+        ("T_D_cmd_{}_Nm", rec.command_nm),
+        ("T_D_{}_Nm", rec.reported_nm),
+        ("omega_meas_{}_rad_s", rec.speed_rad_s),
+    ):
+        for j, side in enumerate("lr"):
+            data[:, index[quantity.format(side)]] = values[:, j]
+    data[:, index["k"]] = np.arange(n)
+    data[:, index["run_state"]] = 1.0
+    cycle = experiment_cycle(experiment, bench.sample_rate_hz)
+    record = RunRecord(
+        meta=meta_for(run_id, profile, bench, cycle, n, pace="realtime", open_loop=experiment.name),
+        profile=profile.model_dump(mode="json"),
+        bench=bench.model_dump(mode="json"),
+        summary={},
+        columns=RUN_FILE_COLUMNS,
+        chunks=chunk_source(data, block),
+        loop_stats={"ticks": n, "overruns": 0, "period_error_p99_us": 12.5},
     )
     return record, data

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 import re
 from pathlib import Path
 
@@ -11,11 +12,12 @@ import pytest
 
 from controller.data.bench import BenchConfig
 from controller.data.profile import PHYSICAL_ROAD_LOAD, VehicleProfile
+from controller.sim.experiments import PARASITIC
 from controller.sim.validation import ModelValidation
 from server.reports.pdf import write_campaign_pdf, write_run_pdf
 from server.reports.record import CampaignRecord, FloatArray, RunRecord
 from server.reports.validation import validate_run
-from tests.server.reports.builders import simulated_record
+from tests.server.reports.builders import experiment_record, simulated_record
 
 
 def pdf_text(path: Path) -> tuple[str, int]:
@@ -217,3 +219,39 @@ def test_campaign_of_passing_runs_passes(
     raw, pages = pdf_text(path)
     assert pages == 3
     assert "\nPASS\n" in raw and "FAIL" not in raw
+
+
+def test_an_open_loop_experiment_run_reports_its_schedule_command_and_reported_torque(
+    p30: VehicleProfile, ideal_bench: BenchConfig, tmp_path: Path
+) -> None:
+    """The parasitic-loss check's open-loop run on the ideal bench: the report is about the
+    experiment (schedule, command against reported torque, shaft speed), with none of the
+    load-emulation sections (no load was emulated)."""
+    record, _ = experiment_record(p30, ideal_bench, PARASITIC)
+    path = tmp_path / "experiment.pdf"
+    write_run_pdf(record, path)
+    raw, pages = pdf_text(path)
+    text = flat(raw)
+    assert "Open-loop experiment: parasitic" in text
+    assert "experiment parasitic (open loop)" in text
+    assert "spun up, then the dynamometer torque off: the parasitic-loss check" in text
+    # the schedule: 3 s at -8000 N m, then 20 s with the torque off
+    assert "1 0.0 s 3.0 s -8000 N·m" in text
+    assert "2 3.0 s 20.0 s 0 N·m" in text
+    for absent in ("Load emulation error", "Speed tracking", "Acceptance criteria", "Fig. 11"):
+        assert absent not in text, absent
+    peaks = re.search(
+        r"left (\S+) N·m (\S+) N·m (\S+) rad/s right (\S+) N·m (\S+) N·m (\S+) rad/s", text
+    )
+    assert peaks is not None, text
+    left = [float(v) for v in peaks.groups()[:3]]
+    assert left[0] == 8000.0
+    assert left[1] == pytest.approx(8000.0, rel=1e-3)  # the 1 ms lag settles within 3 s
+    # the shaft after 3 s at 8000 N m against the paper bench's J = 491.10 + 42.60 + 7.95
+    # kg m^2 and B = 27 N m s/rad: omega = T / B (1 - exp(-B t / J)), its peak
+    j, b = 491.10 + 42.60 + 7.95, 27.0
+    assert left[2] == pytest.approx(8000.0 / b * (1.0 - math.exp(-b * 3.0 / j)), rel=5e-3)
+    assert [float(v) for v in peaks.groups()[3:]] == left  # both sides the same schedule
+    reader = pypdf.PdfReader(path)
+    assert sum(len(page.images) for page in reader.pages) == 1  # the experiment's figure
+    assert pages >= 2
