@@ -3,15 +3,17 @@ up, and the E-STOP (button, or keyboard with the websockets down) ends the run."
 
 from __future__ import annotations
 
+import io
 import json
 import re
 from typing import Any
 
+import pypdf
 import pytest
 from playwright.sync_api import Page, WebSocketRoute, expect
 from sqlalchemy import select
 
-from controller.sim.experiments import PARASITIC
+from controller.sim.experiments import EXPERIMENTS
 from controller.vocabulary import Pace
 from server.db.base import transaction
 from server.db.models import Bench, Profile
@@ -253,10 +255,12 @@ def test_a_lost_history_is_filled_from_stored_data_and_stop_ends_the_run(
 def test_an_open_loop_experiment_run_shows_the_dynamometer_command_and_its_torque(
     console: Console,
 ) -> None:
-    """An open-loop experiment's run (here the parasitic-loss check's, queued as a
-    verification job on a bench queues it) is no load emulation: live and from stored data
-    its figure is each dynamometer's command against the torque its drive reports, and the
-    shaft speeds; no load reference and no mu."""
+    """An open-loop experiment's run (here the identification's torque steps, queued as an
+    identification job on a bench queues it) is no load emulation: live and from stored
+    data its figure is each dynamometer's command against the torque its drive reports, and
+    the shaft speeds; no load reference and no mu. Its PDF report is the experiment's."""
+    steps = EXPERIMENTS[0]
+    assert steps.name == "torque steps"
     server = console.server
     with transaction(server.ctx.sessions) as db:
         bench = db.scalars(select(Bench).where(Bench.name == "sim-1")).one()
@@ -264,13 +268,13 @@ def test_an_open_loop_experiment_run_shows_the_dynamometer_command_and_its_torqu
         run = new_run(
             db,
             profile=profile,
-            cycle=experiment_cycle(db, PARASITIC, 500.0),
+            cycle=experiment_cycle(db, steps, 500.0),
             bench=bench,
             bench_parameters=bench_config(COMBINED_BENCH),
             pace=str(Pace.REALTIME),
             controller="speed-tracking",
             created_by="e2e",
-            open_loop=PARASITIC.name,
+            open_loop=steps.name,
         )
         run_id = run.id
     page, _ = console.page("operator")
@@ -289,21 +293,27 @@ def test_an_open_loop_experiment_run_shows_the_dynamometer_command_and_its_torqu
     expect(page.locator("#plot-run")).to_have_attribute("aria-label", re.compile("open-loop"))
     expect(page.locator(".side-figure")).to_be_hidden()
     shoot(page, "run-experiment-live")
-    # the schedule: 3 s at -8000 N m (driving the shafts forward), then torque off
+    # the schedule's largest step: 1.5 s at -6000 N m (driving the shafts forward)
     expect(page.get_by_test_id("run-state")).to_have_text("completed", timeout=60_000)
     expect(page.locator(".mode")).to_contain_text("from stored data", timeout=20_000)
-    expect(page.get_by_role("heading", name="Open-loop experiment: parasitic")).to_be_visible()
+    expect(page.get_by_role("heading", name="Open-loop experiment: torque steps")).to_be_visible()
     stored = page.evaluate(
         """() => Object.fromEntries(document.querySelector("#plot-run").data
             .map((t) => [t.name, t.y.filter((v) => v !== null)]))"""
     )
     assert "μ" not in stored and "load reference" not in stored
-    assert min(stored["command left"]) == pytest.approx(-8000.0)
-    # the drive reports the torque it was commanded (within its lag): about -8000 N m
-    assert -8100.0 < min(stored["reported left"]) < -7500.0
-    assert -8100.0 < min(stored["reported right"]) < -7500.0
-    # the shafts spun up under the command, then coasted down
-    assert max(stored["shaft left"]) > 20.0
+    assert min(stored["command left"]) == pytest.approx(-6000.0)
+    # the drive reports the torque it was commanded (within its lag): about -6000 N m
+    assert -6100.0 < min(stored["reported left"]) < -5700.0
+    assert -6100.0 < min(stored["reported right"]) < -5700.0
+    # the shafts spun up under the command (6000 N m for 1.5 s on about 570 kg m^2, less
+    # the 2000 N m second after it and the friction: about 16 rad/s at the peak)
+    assert 12.0 < max(stored["shaft left"]) < 20.0
     expect(page.locator(".side-figure")).to_be_hidden()
     expect(page.get_by_test_id("sides-not-recorded")).to_be_hidden()
     shoot(page, "run-experiment-stored")
+    # its PDF report is the experiment's too, through the server's record of the run
+    pdf = console.api()("GET", f"/api/runs/{run_id}/report.pdf")
+    assert pdf.status_code == 200, pdf.text
+    text = " ".join(p.extract_text() for p in pypdf.PdfReader(io.BytesIO(pdf.content)).pages)
+    assert "Open-loop experiment: torque steps" in text and "Load emulation error" not in text
