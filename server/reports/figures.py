@@ -175,17 +175,41 @@ def side_torque_figure(series: SteeringSeries) -> bytes:
     """Per side: the load torque the bench put on the drive (T_act,j, its torque sensor) and
     the road's (T_ref,j, docs/physics.md §16.6), kN m."""
     fig, axes = _figure(4.4, rows=2)
-    for ax, side, ref, act, style in (
-        (axes[0], "left", series.torque_ref_l_nm, series.torque_act_l_nm, _LEFT),
-        (axes[1], "right", series.torque_ref_r_nm, series.torque_act_r_nm, _RIGHT),
-    ):
-        ax.plot(act[0], act[1] / 1000.0, label=f"actual T_act ({side})", **style)
-        ax.plot(ref[0], ref[1] / 1000.0, label="reference T_ref (side load + inertia)", **_REF)
-        ax.set_ylabel("Load torque (kN·m)", fontsize=9)
-        ax.set_title(f"Load torque, {side} side", fontsize=9, loc="left")
-        ax.legend(fontsize=8, loc="best")
+    _side_torques(
+        axes,
+        (series.torque_ref_l_nm, series.torque_act_l_nm),
+        (series.torque_ref_r_nm, series.torque_act_r_nm),
+        measured="actual T_act ({side})",
+        reference="reference T_ref (side load + inertia)",
+        ylabel="Load torque (kN·m)",
+        title="Load torque, {side} side",
+    )
     _time_axis(axes[1])
     return _png(fig)
+
+
+def _side_torques(
+    axes: list[Axes],
+    left: tuple[XY, XY],
+    right: tuple[XY, XY],
+    *,
+    measured: str,
+    reference: str,
+    ylabel: str,
+    title: str,
+) -> None:
+    """Per side, on ``axes[0]`` (left) and ``axes[1]`` (right): a measured torque against its
+    reference (dashed), each ``(reference, measured)``, in kN m; ``{side}`` in a label or
+    the title is the side."""
+    for ax, side, (ref, act), style in (
+        (axes[0], "left", left, _LEFT),
+        (axes[1], "right", right, _RIGHT),
+    ):
+        ax.plot(act[0], act[1] / 1000.0, label=measured.format(side=side), **style)
+        ax.plot(ref[0], ref[1] / 1000.0, label=reference.format(side=side), **_REF)
+        ax.set_ylabel(ylabel, fontsize=9)
+        ax.set_title(title.format(side=side), fontsize=9, loc="left")
+        ax.legend(fontsize=8, loc="best")
 
 
 def side_mu_figure(series: SteeringSeries, exclusion_nm: float) -> bytes:
@@ -273,15 +297,15 @@ def experiment_figure(series: ExperimentSeries) -> bytes:
     """An open-loop experiment: per side the torque command (dashed) and the torque the
     dynamometer's drive reports (kN m, + braking), then both shaft speeds (rad/s)."""
     fig, axes = _figure(6.2, rows=3)
-    for ax, side, command, reported, style in (
-        (axes[0], "left", series.command_left_nm, series.reported_left_nm, _LEFT),
-        (axes[1], "right", series.command_right_nm, series.reported_right_nm, _RIGHT),
-    ):
-        ax.plot(reported[0], reported[1] / 1000.0, label=f"reported T_D ({side})", **style)
-        ax.plot(command[0], command[1] / 1000.0, label="command T_D,cmd", **_REF)
-        ax.set_ylabel("Torque (kN·m)", fontsize=9)
-        ax.set_title(f"Dynamometer torque, {side} side (+ braking)", fontsize=9, loc="left")
-        ax.legend(fontsize=8, loc="best")
+    _side_torques(
+        axes,
+        (series.command_left_nm, series.reported_left_nm),
+        (series.command_right_nm, series.reported_right_nm),
+        measured="reported T_D ({side})",
+        reference="command T_D,cmd",
+        ylabel="Torque (kN·m)",
+        title="Dynamometer torque, {side} side (+ braking)",
+    )
     axes[2].plot(*series.speed_left_rad_s, label="left", **_LEFT)
     axes[2].plot(*series.speed_right_rad_s, label="right", **_RIGHT)
     axes[2].set_ylabel("Shaft speed (rad/s)", fontsize=9)
