@@ -16,6 +16,7 @@ import io
 import re
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any
 from urllib.parse import urlsplit
@@ -242,6 +243,28 @@ def console(
         c.check()
     finally:
         c.close()
+        end_active_runs(server)
+
+
+def end_active_runs(server: LiveServer) -> None:
+    """Stop (controlled) every run a test left queued or running on the shared bench, and
+    wait for their ends: a test that failed mid-run must not leave the next one's run
+    queued behind its own."""
+    admin = server.headers("admin")
+    active = [
+        run["id"]
+        for state in ("queued", "running")
+        for run in server.http.get("/api/runs", params={"state": state}, headers=admin).json()
+    ]
+    for run_id in active:
+        server.http.post(f"/api/runs/{run_id}/stop", headers=admin)
+
+    def ended(run_id: int) -> bool:
+        state = server.http.get(f"/api/runs/{run_id}", headers=admin).json()["state"]
+        return state not in ("queued", "running")
+
+    for run_id in active:
+        wait_for(partial(ended, run_id), f"run {run_id} left by the test to end")
 
 
 def shoot(page: Page, name: str) -> None:
