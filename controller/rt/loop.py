@@ -80,6 +80,9 @@ RING_CHECK_TICKS = 25
 ALARM_MEMORY = 20
 """An alarm repeats only when none of the last 20 alarms had its quantity and level."""
 
+OVERRUN_BURST_DETAIL = "loop overrun burst"
+"""The stop detail of a run that an overrun burst stopped (its record, log and events)."""
+
 RING_COLUMNS = (*RUN_FILE_COLUMNS, *TIMING_COLUMNS)
 """A ring row: the run file's columns, then the tick's timing (the worker's LoopStats)."""
 _N_RUN = len(RUN_COLUMNS)
@@ -529,7 +532,7 @@ class ControlLoop:
             row[_N_FILE + 1] = time.perf_counter_ns() - t_work
             self.ring.push(row)
             if self.burst.update(tick.overrun):
-                self._on(Trigger.OVERRUN_BURST, Reason.FAULT, "loop overrun burst")
+                self._on(Trigger.OVERRUN_BURST, Reason.FAULT, OVERRUN_BURST_DETAIL)
             self.k += 1
         return self.result()
 

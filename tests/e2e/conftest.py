@@ -194,8 +194,15 @@ class Console:
         return call
 
     def upload_cycle(self, name: str, seconds: float) -> dict[str, Any]:
-        post = self.api("operator")
-        return upload_cycle(lambda url, **kw: post("POST", url, **kw), name, seconds)
+        """Upload the first ``seconds`` of ``slopes`` as cycle ``name``; on a rerun of the
+        test (``tests/conftest.py``) the cycle its first attempt uploaded is taken again."""
+        call = self.api("operator")
+        r = call("GET", f"/api/cycles/{name}")
+        if r.status_code == 200:
+            doc: dict[str, Any] = r.json()
+            assert doc["duration_s"] == pytest.approx(seconds, abs=0.01), doc
+            return doc
+        return upload_cycle(lambda url, **kw: call("POST", url, **kw), name, seconds)
 
     def check(self) -> None:
         problems = []

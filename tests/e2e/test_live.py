@@ -58,8 +58,10 @@ def start_campaign(console: Console, name: str, cycle: str) -> dict[str, Any]:
         "bench_parameters": COMBINED_BENCH,
         "criteria": [{"metric": "mu.filtered.within_5pct", "op": ">=", "threshold": 0.9}],
     }
-    r = call("POST", "/api/schedules", json={"name": name, "groups": [group]})
-    assert r.status_code == 201, r.text
+    r = call("GET", f"/api/schedules/{name}")  # made by an earlier attempt (a rerun)
+    if r.status_code != 200:
+        r = call("POST", "/api/schedules", json={"name": name, "groups": [group]})
+        assert r.status_code == 201, r.text
     r = call("POST", f"/api/schedules/{r.json()['id']}/start", json={"pace": "realtime"})
     assert r.status_code == 201, r.text
     doc: dict[str, Any] = call("GET", f"/api/runs/{r.json()['run_ids'][0]}").json()
