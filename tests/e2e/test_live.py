@@ -313,6 +313,12 @@ def test_an_open_loop_experiment_run_shows_the_dynamometer_command_and_its_torqu
     assert 12.0 < max(stored["shaft left"]) < 20.0
     expect(page.locator(".side-figure")).to_be_hidden()
     expect(page.get_by_test_id("sides-not-recorded")).to_be_hidden()
+    # no reference speed: the tracking-error limit is not watched, and the table says so
+    tracking = page.locator(".limits tbody tr", has_text="Tracking error")
+    expect(tracking).to_contain_text("not checked (open loop: no reference speed)")
+    expect(page.locator(".limits tbody tr", has_text="Shaft speed")).to_contain_text(
+        "within limits"
+    )
     shoot(page, "run-experiment-stored")
     # its PDF report is the experiment's too, through the server's record of the run
     pdf = console.api()("GET", f"/api/runs/{run_id}/report.pdf")

@@ -21,6 +21,7 @@ const LIMIT_LABELS = {
   tracking_error_rad_s: ["Tracking error", "rad/s"],
   command_slope_nm_s: ["Command slope", "N·m/s"],
 };
+const UNCHECKED_OPEN_LOOP = "tracking_error_rad_s";
 const LEVELS = ["ok", "warn", "stop", "estop"];
 // the whole-vehicle columns every run has; the per-side ones (SIDE_COLUMNS) where it has them;
 // an open-loop experiment's run is drawn from EXPERIMENT_COLUMNS (no load emulation)
@@ -374,14 +375,16 @@ function renderLimits(el, run, alarms) {
     const [label, unit] = LIMIT_LABELS[key] || [key, ""];
     const a = alarms[key];
     const level = a ? a.level : "ok";
-    const status = a ? `${level} at t = ${num(a.t_s, 2)} s (${num(a.value, 1)} vs ${num(a.threshold, 1)})` : "within limits";
+    // an open-loop experiment has no reference speed: its tracking error is not watched
+    const unchecked = !a && run.open_loop && key === UNCHECKED_OPEN_LOOP;
+    const status = a ? `${level} at t = ${num(a.t_s, 2)} s (${num(a.value, 1)} vs ${num(a.threshold, 1)})` : unchecked ? "not checked (open loop: no reference speed)" : "within limits";
     return h(
       "tr",
       { class: `limit-${level}` },
       h("th", { scope: "row" }, label),
       ["warn", "stop", "estop"].map((lv) => h("td", {}, levels?.[lv] == null ? "—" : num(levels[lv], Math.abs(levels[lv]) < 10 ? 1 : 0))),
       h("td", {}, unit),
-      h("td", {}, h("span", { class: `badge level-${level}` }, status)),
+      h("td", {}, h("span", { class: unchecked ? "badge none" : `badge level-${level}` }, status)),
     );
   });
   const extra = Object.keys(alarms).filter((k) => !(k in limits));
