@@ -48,7 +48,12 @@ from controller.sim.experiments import (
     experiment_cycle_name,
     identify_records,
 )
-from controller.sim.verification import DRIVE_SPEED, VerificationStoppedError, cycle_samples
+from controller.sim.verification import (
+    DRIVE_SPEED,
+    LoopTally,
+    VerificationStoppedError,
+    cycle_samples,
+)
 from controller.vocabulary import EndStatus, Pace, Reason
 from server.db.base import transaction
 from server.db.models import Bench, Cycle, Profile, Run, utcnow
@@ -217,6 +222,7 @@ class QueuedRuns:
         self.kind, self.profile, self.law = kind, profile, law
         self.run_ids: list[int] = []
         self.stage = ""
+        self.loop = LoopTally()
 
     def _queue(
         self,
@@ -253,6 +259,7 @@ class QueuedRuns:
         :class:`~controller.sim.verification.VerificationStoppedError`."""
         self.progress(f"{self.stage}{label} (run {run_id})")
         run = _wait(self.sessions, run_id, seconds, self.stopping)
+        self.loop.add(run.loop_stats)  # the worker's last statistics come before the run's end
         if run.state != "completed":
             raise VerificationStoppedError(
                 f"{what}: run {run_id} {run.state} ({run.reason}): {run.detail}"

@@ -20,6 +20,7 @@ the profile and control law verified; one that starts at speed begins with the s
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable
 from pathlib import Path
 
@@ -41,7 +42,12 @@ from controller.sim.experiments import (
     experiment_cycle,
     identify_records,
 )
-from controller.sim.verification import DRIVE_SPEED, VerificationStoppedError, cycle_samples
+from controller.sim.verification import (
+    DRIVE_SPEED,
+    LoopTally,
+    VerificationStoppedError,
+    cycle_samples,
+)
 from controller.vocabulary import Pace
 
 FloatArray = npt.NDArray[np.float64]
@@ -140,6 +146,14 @@ class BenchRuns:
         self.make_backend, self.profile, self.bench, self.law = make_backend, profile, bench, law
         self.out_dir, self.pace = out_dir, pace
         self.runs: list[Path] = []
+        self.loop = LoopTally()
+
+    def _count_loop(self, out_dir: Path) -> None:
+        """Add the run's loop statistics to :attr:`loop` (realtime runs: lockstep has no
+        deadlines)."""
+        stats = out_dir / "loop_stats.json"
+        if self.pace == Pace.REALTIME and stats.is_file():
+            self.loop.add(json.loads(stats.read_text()))
 
     def _next_dir(self, label: str) -> Path:
         path = self.out_dir / f"{len(self.runs) + 1:02d}-{label.replace(' ', '-')}"
@@ -161,6 +175,7 @@ class BenchRuns:
             on_rows=lambda rows: blocks.append(np.array(rows)),
         )
         outcome = engine.run()
+        self._count_loop(out_dir)
         if outcome.reason is not None or outcome.cycle_samples < cycle.n_samples:
             raise VerificationStoppedError(
                 f"run {out_dir.name} {outcome.label} after {outcome.cycle_samples} of"
@@ -179,3 +194,5 @@ class BenchRuns:
             raise VerificationStoppedError(
                 f"run {out_dir.name}: {err.detail}", err.outcome.safe_state
             ) from err
+        finally:
+            self._count_loop(out_dir)

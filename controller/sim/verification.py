@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass
 from typing import Any, Protocol
 
@@ -104,12 +104,32 @@ TRUE_SPEED = "the simulated shaft's true speed"
 DRIVE_SPEED = "the speed each drive reported (its own encoder)"
 
 
+@dataclass
+class LoopTally:
+    """How the real-time loop kept time over a verification's runs so far: its ticks and
+    overruns (ticks that began after their deadline), added from each realtime run's loop
+    statistics; none for batch simulations or lockstep runs, which have no deadlines."""
+
+    ticks: int = 0
+    overruns: int = 0
+
+    def add(self, stats: Mapping[str, Any] | None) -> None:
+        """Add a run's loop statistics (``ticks``, ``overruns``: ``LoopStats.snapshot``)."""
+        if stats:
+            self.ticks += int(stats.get("ticks") or 0)
+            self.overruns += int(stats.get("overruns") or 0)
+
+
 class CheckRuns(Protocol):
     """Where a verification's runs go."""
 
     speed_reference: str
     """What ``omega_act`` of :meth:`cycle` is (:data:`TRUE_SPEED`, :data:`DRIVE_SPEED`): the
     speed check's detail names it."""
+
+    loop: LoopTally
+    """The realtime loop's ticks and overruns over the runs so far: each check's detail says
+    how its runs kept time."""
 
     def cycle(self, label: str, cycle: Cycle, initial_speed_kmh: float | None) -> FloatArray:
         """The cycle's samples of a run of ``cycle`` from ``initial_speed_kmh`` (km/h; None:
@@ -136,6 +156,7 @@ class SimulatedRuns:
         resolution: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0),
     ) -> None:
         self.profile, self.bench, self.law, self.resolution = profile, bench, law, resolution
+        self.loop = LoopTally()  # batch simulations: no deadlines
 
     def cycle(self, label: str, cycle: Cycle, initial_speed_kmh: float | None) -> FloatArray:
         chunks: list[FloatArray] = []
@@ -476,8 +497,13 @@ def verify_bench(
         if stopped is not None:
             checks.append(_not_measured(label, f"the verification stopped: {stopped}"))
             continue
+        ticks, overruns = v.runs.loop.ticks, v.runs.loop.overruns
         try:
-            checks.append(run(v).as_dict())
+            check = run(v).as_dict()
+            ticks, overruns = v.runs.loop.ticks - ticks, v.runs.loop.overruns - overruns
+            if ticks:
+                check["detail"] = f"{check['detail']}; {loop_detail(overruns, ticks)}"
+            checks.append(check)
         except CheckNotMeasuredError as err:
             checks.append(_not_measured(label, str(err)))
         except VerificationStoppedError as err:
@@ -488,6 +514,11 @@ def verify_bench(
         doc["stopped"] = stopped
         doc["safe_state"] = safe_state
     return doc
+
+
+def loop_detail(overruns: int, ticks: int) -> str:
+    """How a check's realtime runs kept time, as its detail ends."""
+    return f"loop: {overruns} overruns in {ticks} ticks"
 
 
 def _not_measured(label: str, why: str) -> dict[str, Any]:

@@ -250,6 +250,12 @@ def test_identification_on_a_bench_on_can_runs_its_experiments_as_runs(
         assert run["cycle"].startswith("verification-coastdown-")
         assert run["profile"] == "30t" and run["reproduction"]["initial_speed_kmh"] == 35.0
         assert run["stored_rows"] == run["samples"]
+        # the check says how its run's loop kept time, from the run's stored loop statistics
+        stats = run["loop_stats"]
+        assert stats["ticks"] == run["samples"]  # one tick a stored row, the spin-up's too
+        assert check["detail"].endswith(
+            f"; loop: {stats['overruns']} overruns in {stats['ticks']} ticks"
+        ), check["detail"]
         rows = live.http.get(
             f"/api/runs/{run_id}/series",
             headers=hdr,

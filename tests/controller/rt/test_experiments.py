@@ -192,6 +192,7 @@ def test_verify_through_the_loop_passes_on_the_paper_bench(tmp_path: Path) -> No
     assert [c["name"] for c in doc["checks"]] == list(fast)
     for check in doc["checks"]:
         assert check["passed"], check
+        assert "loop:" not in check["detail"]  # lockstep has no deadlines to keep
         if "response" in check["name"] or "parasitic" in check["name"]:
             assert check["measured"] == pytest.approx(fast[check["name"]]["measured"], rel=1e-6)
     # one run directory per run; a run from 45 km/h began with its spin-up
@@ -272,6 +273,10 @@ def test_verify_on_can_hardware_a_standalone_simulated_bench(tmp_path: Path) -> 
     assert "drive status (0, 0), e-stop False" in left
     (run,) = json.loads(proc.stdout)["runs"]
     rows = np.genfromtxt(Path(run) / "run.csv", delimiter=",", names=True)
+    # the check says how its run's loop kept time: one tick a recorded row, spin-up included
+    stats = json.loads((Path(run) / "loop_stats.json").read_text())
+    assert stats["ticks"] == rows.size, (stats["ticks"], rows.size)
+    assert check["detail"].endswith(f"; loop: {stats['overruns']} overruns in {rows.size} ticks")
     assert rows["run_state"][0] == 5 and rows["omega_meas_l_rad_s"][0] == pytest.approx(0, abs=0.01)
     # the drives' own speeds, the independent reference, are recorded beside the sensors'
     running = rows["run_state"] == 1
