@@ -325,3 +325,14 @@ def test_an_open_loop_experiment_run_shows_the_dynamometer_command_and_its_torqu
     assert pdf.status_code == 200, pdf.text
     text = " ".join(p.extract_text() for p in pypdf.PdfReader(io.BytesIO(pdf.content)).pages)
     assert "Open-loop experiment: torque steps" in text and "Load emulation error" not in text
+    # it emulates no load, so the run history does not offer it for comparison, and the
+    # compare page leaves it out, saying why
+    page.goto("/runs")
+    box = page.get_by_label(f"Run {run_id} is an open-loop experiment: not compared")
+    expect(box).to_be_disabled()
+    page.goto(f"/compare?runs={run_id}")
+    expect(page.get_by_test_id("compare-left-out")).to_contain_text(
+        f"Not compared: run {run_id} (open-loop experiments"
+    )
+    expect(page.get_by_label(f"Compare run {run_id}")).to_have_count(0)
+    expect(page.get_by_text("Choose two runs or more.")).to_be_visible()

@@ -17,6 +17,9 @@ const VIEWS = [
 export async function render(main) {
   const recent = await get(`/api/runs${query({ limit: 100 })}`);
   const chosen = new Set((params().get("runs") || "").split(",").map(Number).filter((n) => n > 0));
+  // open-loop experiments emulate no load: there is no reference, load torque or mu to overlay
+  const experiments = recent.filter((r) => r.open_loop && chosen.has(r.id)).map((r) => r.id);
+  for (const id of experiments) chosen.delete(id);
   const pickEl = h("div", { class: "table-wrap picker" });
   const tableEl = h("div", { class: "table-wrap", "data-testid": "compare-table" });
   const plots = {
@@ -47,7 +50,13 @@ export async function render(main) {
   let loaded = null; // {runs, series} of the last Compare
   const status = h("p", { class: "muted", role: "status" });
   const show = h("button", { type: "button" }, "Compare");
-  const candidates = recent.filter((r) => r.stored_rows > 0 || chosen.has(r.id));
+  const candidates = recent.filter((r) => !r.open_loop && (r.stored_rows > 0 || chosen.has(r.id)));
+  const leftOut = h("p", { class: "muted", "data-testid": "compare-left-out", hidden: true });
+  const sayLeftOut = () => {
+    leftOut.hidden = !experiments.length;
+    leftOut.textContent = `Not compared: ${experiments.map((id) => `run ${id}`).join(", ")} (open-loop experiments: no load is emulated, so there is no reference, load torque or μ to overlay).`;
+  };
+  sayLeftOut();
 
   mount(
     pickEl,
@@ -68,14 +77,29 @@ export async function render(main) {
   );
 
   const draw = async () => {
-    const ids = [...chosen].sort((a, b) => a - b);
+    let ids = [...chosen].sort((a, b) => a - b);
     setParams({ runs: ids.join(",") });
     if (ids.length < 2) {
       status.textContent = "Choose two runs or more.";
       return;
     }
     status.textContent = "Loading…";
-    const runs = await Promise.all(ids.map((id) => get(`/api/runs/${id}`)));
+    let runs = await Promise.all(ids.map((id) => get(`/api/runs/${id}`)));
+    // one named by the address from beyond the picker's list may be an experiment too
+    for (const run of runs.filter((r) => r.open_loop)) {
+      chosen.delete(run.id);
+      experiments.push(run.id);
+    }
+    if (runs.some((r) => r.open_loop)) {
+      sayLeftOut();
+      runs = runs.filter((r) => !r.open_loop);
+      ids = runs.map((r) => r.id);
+      setParams({ runs: ids.join(",") });
+      if (ids.length < 2) {
+        status.textContent = "Choose two runs or more.";
+        return;
+      }
+    }
     const series = await Promise.all(ids.map((id) => runSeries(id, COLUMNS, SIDE_COLUMNS, { points: 3000 })));
     status.textContent = `${ids.length} runs on the same axes.`;
     loaded = { runs, series };
@@ -128,6 +152,7 @@ export async function render(main) {
       "section",
       { class: "card" },
       h("h2", {}, "Runs"),
+      leftOut,
       pickEl,
       h("div", { class: "actions" }, show, h("label", { for: "compare-view" }, "View"), viewSelect, status),
     ),

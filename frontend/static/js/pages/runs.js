@@ -119,7 +119,10 @@ function renderList(el, runs, selected, compareButton) {
         {},
         runs.length
           ? runs.map((r) => {
-              const box = h("input", { type: "checkbox", "aria-label": `Select run ${r.id} to compare` });
+              // an open-loop experiment emulates no load: nothing of it compares with a run's
+              const box = r.open_loop
+                ? h("input", { type: "checkbox", disabled: true, title: "An open-loop experiment (no load emulated): not compared", "aria-label": `Run ${r.id} is an open-loop experiment: not compared` })
+                : h("input", { type: "checkbox", "aria-label": `Select run ${r.id} to compare` });
               box.checked = selected.has(r.id);
               const tr = h(
                 "tr",
