@@ -315,7 +315,10 @@ def test_an_open_loop_experiment_run_shows_the_dynamometer_command_and_its_torqu
     expect(page.get_by_test_id("sides-not-recorded")).to_be_hidden()
     # no reference speed: the tracking-error limit is not watched, and the table says so
     tracking = page.locator(".limits tbody tr", has_text="Tracking error")
-    expect(tracking).to_contain_text("not checked (open loop: no reference speed)")
+    expect(tracking).to_contain_text("not checked")
+    expect(page.get_by_test_id("limit-unchecked")).to_have_text(
+        "Tracking error is not checked on an open-loop experiment: it has no reference speed."
+    )
     expect(page.locator(".limits tbody tr", has_text="Shaft speed")).to_contain_text(
         "within limits"
     )

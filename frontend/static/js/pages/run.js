@@ -377,7 +377,7 @@ function renderLimits(el, run, alarms) {
     const level = a ? a.level : "ok";
     // an open-loop experiment has no reference speed: its tracking error is not watched
     const unchecked = !a && run.open_loop && key === UNCHECKED_OPEN_LOOP;
-    const status = a ? `${level} at t = ${num(a.t_s, 2)} s (${num(a.value, 1)} vs ${num(a.threshold, 1)})` : unchecked ? "not checked (open loop: no reference speed)" : "within limits";
+    const status = a ? `${level} at t = ${num(a.t_s, 2)} s (${num(a.value, 1)} vs ${num(a.threshold, 1)})` : unchecked ? "not checked" : "within limits";
     return h(
       "tr",
       { class: `limit-${level}` },
@@ -402,6 +402,7 @@ function renderLimits(el, run, alarms) {
       h("thead", {}, h("tr", {}, ["Quantity", "warn", "stop", "e-stop", "unit", "status"].map((c) => h("th", { scope: "col" }, c)))),
       h("tbody", {}, rows),
     ),
+    run.open_loop && !alarms[UNCHECKED_OPEN_LOOP] ? h("p", { class: "muted", "data-testid": "limit-unchecked" }, "Tracking error is not checked on an open-loop experiment: it has no reference speed.") : null,
   );
 }
 
