@@ -113,8 +113,11 @@ def test_an_operator_verifies_and_identifies_the_bench(console: Console) -> None
         "fitted right",
     ]
     assert all(points > 10 for _, points in names)
-    # the identified set can be verified now
-    page.get_by_label("Bench parameters").select_option(f"{BENCH}-identified")
+    # the identified set is chosen for the bench's next check, now and when the page opens
+    expect(page.get_by_label("Bench parameters")).to_have_value(f"{BENCH}-identified")
+    page.reload()
+    expect(page.get_by_label("Bench parameters")).to_have_value(f"{BENCH}-identified")
+    expect(page.locator("#ident-plot-0 .main-svg").first).to_be_visible()
     shoot(page, "bench")
     page.locator("#ident-plot-0").scroll_into_view_if_needed()
     shoot(page, "bench_identification")

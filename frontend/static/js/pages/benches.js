@@ -105,7 +105,10 @@ async function benchPage(main, name) {
   let watching = null;
 
   const paramNames = () => [...new Set([...BUILTIN_BENCHES, ...stored.map((s) => s.name)])].sort();
-  const form = can("operator") ? jobForm(profiles, paramNames(), info.default_bench_parameters, start) : null;
+  // the bench's own identified model, once there is one: what its checks should run with
+  const identified = `${name}-identified`;
+  const defaultParameters = stored.some((s) => s.name === identified) ? identified : info.default_bench_parameters;
+  const form = can("operator") ? jobForm(profiles, paramNames(), defaultParameters, start) : null;
 
   main.append(
     h("div", { class: "page-head" }, h("h1", {}, `Bench ${name}`), h("a", { class: "button secondary small", href: "/benches" }, "All benches")),
@@ -259,9 +262,10 @@ function jobForm(profiles, parameterSets, defaultParameters, start) {
   return {
     el: form,
     busy,
+    /** A set an identification just saved: offered, and chosen for the next job. */
     addParameterSet(name) {
-      if ([...params.options].some((o) => o.value === name)) return;
-      params.append(h("option", { value: name }, name));
+      if (![...params.options].some((o) => o.value === name)) params.append(h("option", { value: name }, name));
+      params.value = name;
     },
   };
 }
