@@ -38,12 +38,10 @@ EVIDENCE_SUFFIXES = frozenset({".json", ".jsonl", ".log", ".txt"})
 EVIDENCE_MAX_BYTES = 2_000_000
 """Text files under ``tmp_path`` looked at for the evidence: these kinds, up to this size."""
 
-_bursts: set[str] = set()
-"""Node ids whose current attempt failed with an overrun burst in evidence."""
-
-
-_attempt_started_s: dict[str, float] = {}
-"""When each node id's current attempt began (``time.time()``)."""
+BURST_SEEN = pytest.StashKey[bool]()
+"""On an item: its current attempt failed with an overrun burst in evidence."""
+ATTEMPT_STARTED_S = pytest.StashKey[float]()
+"""On an item: when its current attempt began (``time.time()``)."""
 
 
 def _burst_in_files(root: Path, since_s: float) -> bool:
@@ -72,8 +70,8 @@ def burst_evidence(report: pytest.TestReport, tmp_path: Path | None, since_s: fl
     return tmp_path is not None and tmp_path.is_dir() and _burst_in_files(tmp_path, since_s)
 
 
-def _burst_seen(nodeid: str) -> bool:
-    return nodeid in _bursts
+def _burst_seen(item: pytest.Item) -> bool:
+    return item.stash.get(BURST_SEEN, False)
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
@@ -82,14 +80,15 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
             pytest.mark.flaky(
                 reruns=REALTIME_RERUNS,
                 reruns_delay=REALTIME_RERUN_DELAY_S,
-                condition=partial(_burst_seen, item.nodeid),
+                condition=partial(_burst_seen, item),
             )
         )
 
 
-def pytest_runtest_logstart(nodeid: str) -> None:
-    _bursts.discard(nodeid)  # each attempt is judged on its own evidence
-    _attempt_started_s[nodeid] = time.time() - 1.0  # file times are coarse on some systems
+@pytest.hookimpl(tryfirst=True)
+def pytest_runtest_setup(item: pytest.Item) -> None:
+    item.stash[BURST_SEEN] = False  # each attempt is judged on its own evidence
+    item.stash[ATTEMPT_STARTED_S] = time.time() - 1.0  # file times are coarse on some systems
 
 
 @pytest.hookimpl(wrapper=True)
@@ -98,11 +97,10 @@ def pytest_runtest_makereport(
 ) -> Generator[None, pytest.TestReport, pytest.TestReport]:
     report = yield
     if report.failed:
-        funcargs = getattr(item, "funcargs", {})
-        tmp_path = funcargs.get("tmp_path")
-        since_s = _attempt_started_s.get(item.nodeid, 0.0)
+        tmp_path = getattr(item, "funcargs", {}).get("tmp_path")
+        since_s = item.stash.get(ATTEMPT_STARTED_S, 0.0)
         if burst_evidence(report, tmp_path if isinstance(tmp_path, Path) else None, since_s):
-            _bursts.add(item.nodeid)
+            item.stash[BURST_SEEN] = True
     return report
 
 

@@ -13,8 +13,8 @@ CONFTEST = """
 import tests.conftest as shared
 from tests.conftest import (
     pytest_collection_modifyitems,
-    pytest_runtest_logstart,
     pytest_runtest_makereport,
+    pytest_runtest_setup,
 )
 
 shared.REALTIME_RERUN_DELAY_S = 0.0

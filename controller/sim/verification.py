@@ -497,11 +497,12 @@ def verify_bench(
         if stopped is not None:
             checks.append(_not_measured(label, f"the verification stopped: {stopped}"))
             continue
-        ticks, overruns = v.runs.loop.ticks, v.runs.loop.overruns
+        ticks_before, overruns_before = v.runs.loop.ticks, v.runs.loop.overruns
         try:
             check = run(v).as_dict()
-            ticks, overruns = v.runs.loop.ticks - ticks, v.runs.loop.overruns - overruns
+            ticks = v.runs.loop.ticks - ticks_before  # this check's runs only
             if ticks:
+                overruns = v.runs.loop.overruns - overruns_before
                 check["detail"] = f"{check['detail']}; {loop_detail(overruns, ticks)}"
             checks.append(check)
         except CheckNotMeasuredError as err:

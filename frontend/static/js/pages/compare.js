@@ -86,11 +86,10 @@ export async function render(main) {
     status.textContent = "Loading…";
     let runs = await Promise.all(ids.map((id) => get(`/api/runs/${id}`)));
     // one named by the address from beyond the picker's list may be an experiment too
-    for (const run of runs.filter((r) => r.open_loop)) {
-      chosen.delete(run.id);
-      experiments.push(run.id);
-    }
-    if (runs.some((r) => r.open_loop)) {
+    const dropped = runs.filter((r) => r.open_loop).map((r) => r.id);
+    if (dropped.length) {
+      for (const id of dropped) chosen.delete(id);
+      experiments.push(...dropped);
       sayLeftOut();
       runs = runs.filter((r) => !r.open_loop);
       ids = runs.map((r) => r.id);
