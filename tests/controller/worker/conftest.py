@@ -39,12 +39,17 @@ def slopes_csv(seconds: float = 3.0) -> str:
 
 
 def start_msg(
-    run_id: str, limits: dict[str, Any] | None = None, seconds: float = 3.0, **safety: Any
+    run_id: str,
+    limits: dict[str, Any] | None = None,
+    seconds: float = 3.0,
+    pace: Pace = Pace.LOCKSTEP,
+    **safety: Any,
 ) -> p.Start:
     """Start ``run_id``: 30t on the paper bench (with changed ``safety`` and ``limits``),
-    ``seconds`` of slopes as CSV text, lockstep (the loop's process and the simulated bench's
-    process over the bus, frame for frame, as fast as both go: on a quick machine 3 s of
-    cycle take a fraction of a second)."""
+    ``seconds`` of slopes as CSV text, by default lockstep (the loop's process and the
+    simulated bench's process over the bus, frame for frame, as fast as both go: on a quick
+    machine 3 s of cycle take a fraction of a second). A test whose outcome needs the run
+    to last a given wall time asks for ``Pace.REALTIME``."""
     bench = load_bench("paper").model_dump()
     bench["safety"].update(safety)
     bench["limits"].update(limits or {})
@@ -54,7 +59,7 @@ def start_msg(
         bench=bench,
         cycle=p.CycleSpec(csv=slopes_csv(seconds), name=f"slopes[:{seconds:g}s]"),
         controller="speed-tracking",
-        pace=Pace.LOCKSTEP,
+        pace=pace,
     )
 
 

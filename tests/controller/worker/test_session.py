@@ -13,6 +13,7 @@ import pytest
 from websockets.asyncio.server import ServerConnection, serve
 
 from controller import protocol as p
+from controller.vocabulary import Pace
 from controller.worker.outbox import Outbox
 from controller.worker.session import LINK_WATCH_S, Worker
 from tests.controller.worker.conftest import (
@@ -76,9 +77,18 @@ def test_dropped_connection_resends_every_batch_once(tmp_path: Path) -> None:
 
 
 def test_server_gone_with_stop_policy_aborts_with_lost_link(tmp_path: Path) -> None:
+    """The run is paced in real time, so its 3 s of cycle take 3 s on any machine: the link
+    is gone at about 0.2 s (batch 4), and the stop is due 0.3 s later. (At lockstep a fast
+    machine finished the cycle before the stop could act.)"""
+
     async def hook(server: TestServer, ws: ServerConnection, msg: p.WorkerMessage) -> None:
         if isinstance(msg, p.Hello):
-            start = start_msg("run-3", on_server_link_lost="stop", server_link_timeout_s=0.3)
+            start = start_msg(
+                "run-3",
+                pace=Pace.REALTIME,
+                on_server_link_lost="stop",
+                server_link_timeout_s=0.3,
+            )
             await ws.send(p.encode(start))
         if isinstance(msg, p.Telemetry) and msg.seq == 4:
             assert server.server is not None
