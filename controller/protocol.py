@@ -34,6 +34,11 @@ Messages, worker -> server
                   summary (the run's analysis, ``summary.json``)
     heartbeat     time (worker's Unix time), active_run_id; about once a second and in answer
                   to ``ping``
+    estop_ack     order_id (the ``estop``'s), run_id (the run it e-stopped, or null),
+                  outcome (``estop``: the run's loop is in its e-stop, the drives told to brake;
+                  ``at rest``: the run was already bringing its shafts to rest or there;
+                  ``ended``: the run ended as the order came; ``idle``: no run was going on),
+                  time (worker's Unix time); protocol version 4
     ============  ==============================================================================
 
 Messages, server -> worker
@@ -45,11 +50,21 @@ Messages, server -> worker
                   or an identification experiment's name: the run is that experiment, its
                   dynamometer torque schedule commanded open loop; protocol version 2)
     stop          run_id, reason (default operator), detail: controlled stop
-    estop         run_id (null: whatever runs), reason (default e-stop), detail
+    estop         run_id (null: whatever runs), reason (default e-stop), detail, order_id
+                  (version 4: the worker answers with ``estop_ack``; a version-3 worker is
+                  sent the message without it and cannot confirm)
     ack           run_id, seq: the highest seq such that the server has stored 0..seq (-1:
                   none yet), ended: the server has stored the run's ``run_end``
     ping          (nothing): the worker answers with ``heartbeat``
+    refused       message (the type refused), run_id, rule: the server did not take a
+                  message (a run of another bench, an ended run, an unknown run, a bad
+                  message); nothing was changed (version 4)
     ============  ==============================================================================
+
+Safety orders
+    An ``estop`` is an order the server keeps per bench until the bench confirms it with
+    ``estop_ack``; on every connection the server sends the bench's pending orders before
+    anything else. A worker that receives one e-stops its run (or, idle, answers ``idle``).
 
 Delivery
     Telemetry batches carry consecutive seqs per run. The worker keeps every batch until an
@@ -99,10 +114,16 @@ from controller.data.errors import first_problem
 from controller.sim.experiments import OPEN_LOOP_EXPERIMENTS
 from controller.vocabulary import Pace
 
-PROTOCOL_VERSION = 3
+PROTOCOL_VERSION = 4
 """2: ``start`` has ``open_loop`` (an identification experiment run on the bench); 3: it may
 name a verification check's experiment (``response``, ``parasitic``), which a worker of
-version 2 refuses."""
+version 2 refuses; 4: ``estop`` carries an ``order_id`` the worker confirms with
+``estop_ack``, and the server answers a message it does not take with ``refused``."""
+ACCEPTED_PROTOCOL_VERSIONS = (3, 4)
+"""Worker versions the server serves (a version-3 worker gets its e-stops without an
+``order_id`` and cannot confirm them)."""
+CONFIRMING_VERSION = 4
+"""The first worker version that confirms e-stops and understands ``refused``."""
 BENCH_SOCKET_PATH = "/ws/bench"
 """Where on the server a worker connects (its websocket endpoint)."""
 
@@ -119,9 +140,28 @@ AlarmLevel = Literal["warn", "stop", "estop"]
 
 RunId = Annotated[str, Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]{0,127}$")]
 """A run's id, also its directory name on the worker: letters, digits, ``.``, ``_``, ``-``."""
-Finite = Annotated[float, Field(allow_inf_nan=False)]
-Sample = Annotated[int, Field(ge=0)]
+MAX_ABS_VALUE = 1e15
+"""Largest magnitude of a number in a message: far beyond any physical quantity of a run
+(and any time in s or ns), small enough for every computation on it to stay finite."""
+MAX_SAMPLE = 2**40
+"""Largest sample index, seq or count (at 500 Hz: about 70 years)."""
+MAX_TEXT = 4000
+"""Longest detail or reason text (characters)."""
+MAX_ROWS = 10_000
+"""Most rows in one telemetry batch (the worker sends 25)."""
+MAX_COLUMNS = 256
+"""Most columns in one telemetry batch (the run file has 23)."""
+Finite = Annotated[float, Field(allow_inf_nan=False, ge=-MAX_ABS_VALUE, le=MAX_ABS_VALUE)]
+Sample = Annotated[int, Field(ge=0, le=MAX_SAMPLE)]
+Count = Annotated[int, Field(ge=0, le=MAX_SAMPLE)]
+Text = Annotated[str, Field(max_length=MAX_TEXT)]
+Name = Annotated[str, Field(min_length=1, max_length=128)]
+OrderId = Annotated[str, Field(pattern=r"^[A-Za-z0-9_-]{16,64}$")]
+"""An e-stop order's id (the server's, random)."""
 Value = Finite | None
+Stat = Annotated[int, Field(ge=-MAX_SAMPLE, le=MAX_SAMPLE)] | Finite | None
+"""A loop statistic: a count, or a figure in us."""
+EStopOutcome = Literal["estop", "at rest", "ended", "idle"]
 M = TypeVar("M")
 
 
@@ -145,9 +185,9 @@ class _Message(BaseModel):
 class Hello(_Message):
     type: Literal["hello"] = "hello"
     protocol_version: int = PROTOCOL_VERSION
-    bench: Annotated[str, Field(min_length=1, max_length=128)]
+    bench: Name
     capabilities: dict[str, Any] = Field(default_factory=dict)
-    software_version: str
+    software_version: Name
     active_run_id: RunId | None = None
 
 
@@ -156,17 +196,17 @@ class RunState(_Message):
     run_id: RunId
     state: RunStateName
     reason: Reason | None = None
-    detail: str = ""
+    detail: Text = ""
     k: Sample = 0
 
 
 class Telemetry(_Message):
     type: Literal["telemetry"] = "telemetry"
     run_id: RunId
-    seq: Annotated[int, Field(ge=0)]
+    seq: Count
     first_k: Sample
-    columns: Annotated[list[str], Field(min_length=1)]
-    rows: Annotated[list[list[Value]], Field(min_length=1)]
+    columns: Annotated[list[Name], Field(min_length=1, max_length=MAX_COLUMNS)]
+    rows: Annotated[list[list[Value]], Field(min_length=1, max_length=MAX_ROWS)]
 
     @field_validator("rows")
     @classmethod
@@ -186,7 +226,7 @@ class Alarm(_Message):
     run_id: RunId
     k: Sample
     t_s: Finite
-    quantity: Annotated[str, Field(min_length=1)]
+    quantity: Name
     level: AlarmLevel
     value: Finite
     threshold: Finite
@@ -195,7 +235,7 @@ class Alarm(_Message):
 class LoopStatsMsg(_Message):
     type: Literal["loop_stats"] = "loop_stats"
     run_id: RunId
-    stats: dict[str, int | float | None]
+    stats: Annotated[dict[Name, Stat], Field(max_length=MAX_COLUMNS)]
 
 
 class RunEnd(_Message):
@@ -203,10 +243,10 @@ class RunEnd(_Message):
     run_id: RunId
     status: EndStatus
     reason: Reason | None = None
-    detail: str = ""
-    samples: Sample = 0
+    detail: Text = ""
+    samples: Count = 0
     safe_state: bool
-    batches: Annotated[int, Field(ge=0)] = 0
+    batches: Count = 0
     summary: dict[str, Any] = Field(default_factory=dict)
 
 
@@ -214,6 +254,17 @@ class Heartbeat(_Message):
     type: Literal["heartbeat"] = "heartbeat"
     time: Finite
     active_run_id: RunId | None = None
+
+
+class EStopAck(_Message):
+    """The worker's confirmation of an e-stop order (version 4)."""
+
+    type: Literal["estop_ack"] = "estop_ack"
+    order_id: OrderId
+    run_id: RunId | None = None
+    outcome: EStopOutcome
+    time: Finite
+    """The worker's Unix time when it confirmed (s)."""
 
 
 # --- server -> worker ------------------------------------------------------------------
@@ -270,14 +321,16 @@ class Stop(_Message):
     type: Literal["stop"] = "stop"
     run_id: RunId
     reason: Reason = vocabulary.Reason.OPERATOR.value
-    detail: str = "operator stop"
+    detail: Text = "operator stop"
 
 
 class EStop(_Message):
     type: Literal["estop"] = "estop"
     run_id: RunId | None = None
     reason: Reason = vocabulary.Reason.ESTOP.value
-    detail: str = "emergency stop"
+    detail: Text = "emergency stop"
+    order_id: OrderId | None = None
+    """Version 4: the order the worker confirms (``estop_ack``); left out for version 3."""
 
 
 class Ack(_Message):
@@ -292,8 +345,18 @@ class Ping(_Message):
     type: Literal["ping"] = "ping"
 
 
-WorkerMessage = Hello | RunState | Telemetry | Alarm | LoopStatsMsg | RunEnd | Heartbeat
-ServerMessage = Start | Stop | EStop | Ack | Ping
+class Refused(_Message):
+    """A worker message the server did not take (version 4); nothing was changed."""
+
+    type: Literal["refused"] = "refused"
+    message: Name
+    """The refused message's type."""
+    run_id: RunId | None = None
+    rule: Text
+
+
+WorkerMessage = Hello | RunState | Telemetry | Alarm | LoopStatsMsg | RunEnd | Heartbeat | EStopAck
+ServerMessage = Start | Stop | EStop | Ack | Ping | Refused
 Message = WorkerMessage | ServerMessage
 
 WORKER_MESSAGES: tuple[type[_Message], ...] = (
@@ -304,8 +367,9 @@ WORKER_MESSAGES: tuple[type[_Message], ...] = (
     LoopStatsMsg,
     RunEnd,
     Heartbeat,
+    EStopAck,
 )
-SERVER_MESSAGES: tuple[type[_Message], ...] = (Start, Stop, EStop, Ack, Ping)
+SERVER_MESSAGES: tuple[type[_Message], ...] = (Start, Stop, EStop, Ack, Ping, Refused)
 
 _ANY: TypeAdapter[Message] = TypeAdapter(Annotated[Message, Field(discriminator="type")])
 _FROM_WORKER: TypeAdapter[WorkerMessage] = TypeAdapter(
@@ -316,8 +380,11 @@ _FROM_SERVER: TypeAdapter[ServerMessage] = TypeAdapter(
 )
 
 
-def encode(msg: Message) -> str:
-    """The message as one line of JSON (NaN and infinity as null)."""
+def encode(msg: Message, version: int = PROTOCOL_VERSION) -> str:
+    """The message as one line of JSON (NaN and infinity as null), as a peer speaking
+    protocol ``version`` reads it (for version 3 an ``estop`` has no ``order_id``)."""
+    if version < CONFIRMING_VERSION and isinstance(msg, EStop):
+        return msg.model_dump_json(exclude={"order_id"})
     return msg.model_dump_json()
 
 

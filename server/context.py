@@ -20,6 +20,7 @@ from server.local_bench import LocalBench, ensure_bench
 from server.runs import compute_validation
 from server.seed import seed
 from server.settings import Settings
+from server.token_cache import TokenCache
 
 log = logging.getLogger("ddtv.server")
 
@@ -43,6 +44,11 @@ class AppContext:
         self.hub = Hub(settings, store(self.sessions), after_run=self.after_run)
         self.local_bench: LocalBench | None = None
         self.signin_secret: str | None = None
+        self.tokens = TokenCache()
+        """Who is behind each live session and API token, in memory (the e-stop's check)."""
+        self.estop_lookups = ThreadPoolExecutor(max_workers=1, thread_name_prefix="ddtv-estop")
+        """The e-stop's own thread for a token the cache does not know (never the shared
+        pool, which a flood of requests may fill)."""
         self._analysis = ThreadPoolExecutor(max_workers=1, thread_name_prefix="ddtv-analysis")
         self._jobs = ThreadPoolExecutor(max_workers=1, thread_name_prefix="ddtv-jobs")
         self.stopping = threading.Event()
@@ -65,6 +71,7 @@ class AppContext:
         return f"{self.settings.base_url}/signin?token={self.signin_secret}"
 
     async def startup(self) -> None:
+        await asyncio.to_thread(self.tokens.load, self.sessions)
         for name, secret in self.settings.bench_tokens.items():
             await asyncio.to_thread(ensure_bench, self.sessions, name, False, secret)
         await self.hub.start()
@@ -88,6 +95,7 @@ class AppContext:
             except Exception:
                 log.exception("post-run analysis did not finish")
         self._analysis.shutdown(wait=True)
+        self.estop_lookups.shutdown(wait=False)
         self._jobs.shutdown(wait=True)
         self.engine.dispose()
 

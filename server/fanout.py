@@ -183,6 +183,11 @@ class Fanout:
         if rows.shape[0] == 0:
             return
         t = rows[:, columns.index("t_s")] if "t_s" in columns else np.arange(rows.shape[0]) / 500.0
+        finite = np.isfinite(t)
+        if not finite.all():  # a row without a time has no place on the time grid
+            rows, t = rows[finite], t[finite]
+            if rows.shape[0] == 0:
+                return
         self._remember(run_id, columns, rows, t)
         cache: dict[tuple[float, int], str | None] = {}
         for sub in list(self.subscribers):

@@ -36,6 +36,8 @@ from server.reports.record import CampaignRecord, RunRecord
 from server.resolve import bench_config, by_ref, current_profile_version
 
 log = logging.getLogger("ddtv.runs")
+WIRE_ID_BYTES = 16
+"""Random bytes in a run's wire id (128 bits): a bench cannot guess another bench's run."""
 PACE_PATTERN = f"^({'|'.join(Pace)})$"
 
 
@@ -127,7 +129,7 @@ def new_run(
     )
     db.add(run)
     db.flush()
-    run.wire_id = f"run{run.id:06d}-{secrets.token_hex(3)}"
+    run.wire_id = f"run{run.id:06d}-{secrets.token_hex(WIRE_ID_BYTES)}"
     return run
 
 

@@ -16,6 +16,7 @@ import contextlib
 import functools
 import logging
 import threading
+import time
 from collections import deque
 from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
@@ -29,6 +30,8 @@ from controller.protocol import (
     Ack,
     Alarm,
     EStop,
+    EStopAck,
+    EStopOutcome,
     LoopStatsMsg,
     Message,
     RunEnd,
@@ -49,6 +52,12 @@ log = logging.getLogger("ddtv.worker")
 Request = Literal["stop", "estop"]
 """What the server (or the worker) asks of a run: a controlled stop or an e-stop."""
 
+ESTOP_CONFIRMED: dict[object, EStopOutcome] = {
+    Phase.ESTOP: "estop",
+    Phase.SETTLING: "at rest",
+    Phase.SAFE: "at rest",
+}
+"""The run phases in which an e-stop order is confirmed, and what the confirmation says."""
 EVENT_QUEUE = 1000
 """Messages (phase changes, alarms, loop statistics) a run keeps for the server, at most."""
 KEEP_OUTCOMES = 50
@@ -80,6 +89,9 @@ class Run:
         self.done = False
         self.link_stop_requested = False
         self.reader = RunFileReader(out_dir / "run.csv")
+        self.estop_orders: list[str] = []
+        """E-stop orders taken and not yet confirmed: their ids (the loop has not said it is
+        in its e-stop yet)."""
 
     def request(self, kind: Request, reason: str, detail: str) -> None:
         """``stop`` or ``estop``, now or as soon as the engine exists."""
@@ -139,6 +151,8 @@ class Runs(Mapping[str, Run]):
         self.active: Run | None = None
         self.outcomes: dict[str, Outcome] = {}
         """Outcomes of the last runs, by run id."""
+        self.estop_acks: deque[EStopAck] = deque(maxlen=EVENT_QUEUE)
+        """Confirmations of e-stop orders for the server: sent before anything else."""
         self._on_change = on_change
         self._runs: dict[str, Run] = {}
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -202,11 +216,35 @@ class Runs(Mapping[str, Run]):
             log.warning("stop for run %s, which is not running: ignored", msg.run_id)
 
     def estop(self, msg: EStop) -> None:
+        """E-stop the run going on; an order (``order_id``) is confirmed once the loop says
+        it is in its e-stop (or at rest, or the run ended), at once when no run goes on."""
         run = self.active
         if run is not None and msg.run_id in (None, run.run_id):
             run.request("estop", msg.reason, msg.detail)
-        else:
-            log.warning("e-stop for run %s, which is not running: ignored", msg.run_id)
+            if msg.order_id is None:
+                return
+            engine = run.engine
+            phase = engine.phase if engine is not None else None
+            if phase in ESTOP_CONFIRMED:
+                self._confirm(msg.order_id, run.run_id, ESTOP_CONFIRMED[phase])
+            else:
+                run.estop_orders.append(msg.order_id)
+            return
+        log.warning("e-stop for run %s, which is not running: nothing to stop", msg.run_id)
+        if msg.order_id is not None:
+            self._confirm(msg.order_id, None, "idle")
+
+    def _confirm(self, order_id: str, run_id: str | None, outcome: EStopOutcome) -> None:
+        self.estop_acks.append(
+            EStopAck(order_id=order_id, run_id=run_id, outcome=outcome, time=time.time())
+        )
+        log.warning("e-stop order %s confirmed: %s", order_id, outcome)
+        self._on_change()
+
+    def _confirm_orders(self, run: Run, outcome: EStopOutcome) -> None:
+        orders, run.estop_orders = run.estop_orders, []
+        for order_id in orders:
+            self._confirm(order_id, run.run_id, outcome)
 
     def ack(self, msg: Ack) -> None:
         """The server holds the run's batches up to ``msg.seq`` (and its end if ``ended``)."""
@@ -290,6 +328,9 @@ class Runs(Mapping[str, Run]):
     # --- in the event loop: messages for the server --------------------------------------
 
     def _queue_state(self, run: Run, data: dict[str, Any]) -> None:
+        outcome = ESTOP_CONFIRMED.get(data.get("phase"))
+        if outcome is not None and run.estop_orders:
+            self._confirm_orders(run, outcome)
         try:
             msg = RunState(
                 run_id=run.run_id,
@@ -369,6 +410,8 @@ class Runs(Mapping[str, Run]):
         self._ended(run)
 
     def _ended(self, run: Run) -> None:
+        if run.estop_orders:
+            self._confirm_orders(run, "ended")
         run.done = True
         if self.active is run:
             self.active = None

@@ -44,6 +44,7 @@ from controller.protocol import (
     Message,
     Ping,
     ProtocolError,
+    Refused,
     Start,
     Stop,
     Telemetry,
@@ -280,6 +281,8 @@ class Worker:
             self.runs.ack(msg)
         elif isinstance(msg, Ping):
             self._replies.append(self._heartbeat())
+        elif isinstance(msg, Refused):
+            log.error("the server refused our %s (run %s): %s", msg.message, msg.run_id, msg.rule)
         self._poke()
 
     def _heartbeat(self) -> Heartbeat:
@@ -312,7 +315,9 @@ class Worker:
                     await self._wake.wait()
 
     async def _flush(self, ws: ClientConnection, conn: int) -> bool:
-        """Send what is waiting; True if some rows are not on disk yet (try again soon)."""
+        """Send what is waiting, e-stop confirmations first; True if some rows are not on
+        disk yet (try again soon)."""
+        await self._send_confirmations(ws)
         while self._replies:
             await self._send(ws, self._replies[0])
             self._replies.popleft()
@@ -334,6 +339,13 @@ class Worker:
                 await self._send(ws, run.end)
                 run.end_sent_on = conn
         return blocked
+
+    async def _send_confirmations(self, ws: ClientConnection) -> None:
+        """The e-stop confirmations waiting: they go before anything else."""
+        acks = self.runs.estop_acks
+        while acks:
+            await self._send(ws, acks[0])
+            acks.popleft()
 
     async def _send_batches(self, ws: ClientConnection, run: Run) -> bool:
         """Send the run's telemetry batches from its outbox's cursor on; False if the next
@@ -364,6 +376,7 @@ class Worker:
             await self._send(ws, msg)
             run.outbox.sent(batch.seq)
             await asyncio.sleep(0)  # let acks, pings and commands in
+            await self._send_confirmations(ws)  # an e-stop that came in goes first
         return True
 
     async def _watch_link(self) -> None:

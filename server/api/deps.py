@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 from collections.abc import Iterator
 from typing import TYPE_CHECKING, Annotated
 
@@ -9,6 +10,7 @@ from fastapi import Depends, HTTPException, Path, Request, WebSocket
 from sqlalchemy.orm import Session
 
 from server.auth import SESSION_COOKIE, Principal, find_token, principal_for, touch
+from server.token_cache import TokenCache
 
 if TYPE_CHECKING:
     from server.context import AppContext
@@ -49,24 +51,41 @@ def bearer(header: str | None) -> str | None:
     return value.strip() if scheme.lower() == "bearer" and value.strip() else None
 
 
-def principal_from(db: Session, authorization: str | None, cookie: str | None) -> Principal | None:
-    """The user or token behind an ``Authorization: Bearer`` header or a session cookie."""
+def credential(authorization: str | None, cookie: str | None) -> tuple[str, tuple[str, ...]]:
+    """The secret a request signs in with and the kinds of token it may be: an
+    ``Authorization: Bearer`` header (API or session token), else the session cookie."""
     secret = bearer(authorization)
     if secret is not None:
-        row = find_token(db, secret, ("api", "session"))
-    elif cookie:
-        row = find_token(db, cookie, ("session",))
-    else:
+        return secret, ("api", "session")
+    return cookie or "", ("session",)
+
+
+def principal_from(
+    db: Session,
+    authorization: str | None,
+    cookie: str | None,
+    cache: TokenCache | None = None,
+) -> Principal | None:
+    """The user or token behind an ``Authorization: Bearer`` header or a session cookie
+    (remembered in ``cache``)."""
+    secret, kinds = credential(authorization, cookie)
+    if not secret:
         return None
+    row = find_token(db, secret, kinds)
     if row is None:
         return None
     touch(db, row)
+    if cache is not None:
+        cache.remember(secret, row)
     return principal_for(row)
 
 
 def get_principal(request: Request, db: DbDep) -> Principal:
     found = principal_from(
-        db, request.headers.get("authorization"), request.cookies.get(SESSION_COOKIE)
+        db,
+        request.headers.get("authorization"),
+        request.cookies.get(SESSION_COOKIE),
+        get_ctx(request).tokens,
     )
     if found is None:
         raise HTTPException(
@@ -94,3 +113,35 @@ Admin = Annotated[Principal, require("admin")]
 
 def websocket_principal(ws: WebSocket, db: Session) -> Principal | None:
     return principal_from(db, ws.headers.get("authorization"), ws.cookies.get(SESSION_COOKIE))
+
+
+async def estop_principal(request: Request) -> Principal:
+    """Who asks for an e-stop, without the shared thread pool or a database write: the
+    in-memory token cache, else one read on the e-stop's own thread."""
+    ctx = get_ctx(request)
+    secret, kinds = credential(
+        request.headers.get("authorization"), request.cookies.get(SESSION_COOKIE)
+    )
+    found = ctx.tokens.lookup(secret, kinds) if secret else None
+    if found is None and secret:
+        loop = asyncio.get_running_loop()
+        found = await loop.run_in_executor(ctx.estop_lookups, _read_principal, ctx, secret, kinds)
+    if found is None:
+        raise HTTPException(
+            401,
+            detail="sign in, or send Authorization: Bearer TOKEN",
+            headers={"WWW-Authenticate": "Bearer"},
+        )
+    return found
+
+
+def _read_principal(ctx: AppContext, secret: str, kinds: tuple[str, ...]) -> Principal | None:
+    with ctx.sessions() as db:
+        row = find_token(db, secret, kinds)
+        if row is None:
+            return None
+        ctx.tokens.remember(secret, row)
+        return principal_for(row)
+
+
+EStopCaller = Annotated[Principal, Depends(estop_principal)]

@@ -33,9 +33,20 @@ class BenchLink:
     hello: Hello
     active_wire: str | None
     """The run the worker says it runs (its hello, then each heartbeat)."""
+    token_id: int | None = None
+    """The bench token the connection was opened with (revoking it closes the link)."""
     connected_at: float = field(default_factory=time.monotonic)
+    last_heard: float = field(default_factory=time.monotonic)
+    """When the worker last said anything (monotonic s)."""
     send_lock: asyncio.Lock = field(default_factory=asyncio.Lock)
     closed: bool = False
+    refused: int = 0
+    """Messages of this connection the hub did not take."""
+
+    @property
+    def version(self) -> int:
+        """The protocol version the worker speaks (its ``hello``'s)."""
+        return self.hello.protocol_version
 
     async def send(self, msg: Message) -> bool:
         """Send ``msg``; False if the socket is closed or dead (the receive loop will
@@ -44,7 +55,7 @@ class BenchLink:
             return False
         try:
             async with self.send_lock:
-                await self.ws.send_text(encode(msg))
+                await self.ws.send_text(encode(msg, self.version))
             return True
         except Exception as err:  # a dead socket: the receive loop will notice
             log.info("bench %s: send failed: %s", self.name, err)

@@ -1,14 +1,16 @@
 """Commands down to the benches: each idle bench's next queued run (``start``), and the
-operator's ``stop`` and ``estop``."""
+operator's ``stop`` (e-stops are orders of their own: :mod:`server.hub.estop`)."""
 
 from __future__ import annotations
 
 import asyncio
-from collections.abc import Mapping
+import contextlib
+from collections.abc import Iterator, Mapping
 
-from controller.protocol import EStop, Stop
+from controller.protocol import Stop
 from controller.vocabulary import Reason
 from server.hub.bench_link import BenchLink
+from server.hub.estop import EStopOrders
 from server.hub.ingest import Ingest, Ingests
 from server.hub.storage import HubStore
 
@@ -17,10 +19,18 @@ class Dispatcher:
     """Starts queued runs on the connected benches ``links`` (bench id -> link) as they
     become idle; the started runs join ``ingests``."""
 
-    def __init__(self, store: HubStore, links: Mapping[int, BenchLink], ingests: Ingests) -> None:
+    def __init__(
+        self,
+        store: HubStore,
+        links: Mapping[int, BenchLink],
+        ingests: Ingests,
+        orders: EStopOrders,
+    ) -> None:
         self.store = store
         self.links = links
         self.ingests = ingests
+        self.orders = orders
+        self._holds = 0
         self.starting: dict[int, str] = {}
         """bench id -> wire id of a run sent ``start`` and not yet confirmed."""
         self._lock = asyncio.Lock()
@@ -30,12 +40,26 @@ class Dispatcher:
         if self.starting.get(bench_id) == wire_id:
             del self.starting[bench_id]
 
+    @contextlib.contextmanager
+    def held(self) -> Iterator[None]:
+        """No ``start`` goes out while held (an e-stop cancels the queue meanwhile)."""
+        self._holds += 1
+        try:
+            yield
+        finally:
+            self._holds -= 1
+
     async def dispatch(self) -> None:
-        """Send the oldest queued run of every idle connected bench its ``start``."""
+        """Send the oldest queued run of every idle connected bench its ``start``; none
+        while held, nor to a bench with an e-stop order it has not confirmed."""
+        if self._holds:
+            return
         async with self._lock:
             for bench_id, link in list(self.links.items()):
                 if (
-                    link.closed
+                    self._holds
+                    or link.closed
+                    or self.orders.has_pending(bench_id)
                     or bench_id in self.starting
                     or self.ingests.active(bench_id) is not None
                 ):
@@ -57,11 +81,3 @@ class Dispatcher:
         if link is None:
             return False
         return await link.send(Stop(run_id=wire_id, reason=Reason.OPERATOR.value, detail=detail))
-
-    async def estop_all(self, detail: str) -> list[str]:
-        """E-stop every connected bench (whatever it runs); names of the benches told."""
-        told = []
-        for link in list(self.links.values()):
-            if await link.send(EStop(run_id=None, reason=Reason.ESTOP.value, detail=detail)):
-                told.append(link.name)
-        return told

@@ -69,6 +69,10 @@ class Ingest:
     last_message: float = field(default_factory=time.monotonic)
     ended: bool = False
     lost_link: bool = False
+    store_failures: int = 0
+    """Flushes in a row whose chunk could not be stored."""
+    store_error: str = ""
+    """Why the last one failed."""
 
     @classmethod
     def of(cls, run: StoredRun) -> Ingest:
@@ -158,13 +162,16 @@ class Ingest:
                         rows=rows,
                         columns=self.columns,
                     )
-                except Exception:
+                except Exception as err:
                     log.exception(
                         "run %s: storing seqs %d-%d failed", self.wire_id, seq_first, seq_last
                     )
                     self.storing = []
                     self.pending = batches + self.pending
+                    self.store_failures += 1
+                    self.store_error = f"{type(err).__name__}: {err}"[:300]
                     return None
+                self.store_failures = 0
                 self.storing = []
                 self.stored_seq = seq_last
                 self.stored_rows += int(rows.shape[0])

@@ -15,20 +15,24 @@ import asyncio
 import contextlib
 import logging
 import time
+from collections import deque
 from collections.abc import Callable
 from typing import Any
 
 from fastapi import WebSocketDisconnect
 
 from controller.protocol import (
-    PROTOCOL_VERSION,
+    ACCEPTED_PROTOCOL_VERSIONS,
+    CONFIRMING_VERSION,
     Ack,
     Alarm,
+    EStopAck,
     Heartbeat,
     Hello,
     LoopStatsMsg,
     Message,
     ProtocolError,
+    Refused,
     RunEnd,
     RunState,
     Telemetry,
@@ -38,12 +42,34 @@ from controller.vocabulary import EndStatus, Phase, Reason
 from server.fanout import Fanout
 from server.hub.bench_link import BenchLink, BenchSocket
 from server.hub.dispatch import Dispatcher
+from server.hub.estop import ESTOP_CONFIRM_TIMEOUT_S, ESTOP_SEND_TIMEOUT_S, EStopOrders, Order
 from server.hub.ingest import Ingest, Ingests, Verdict
 from server.hub.storage import HubStore
 from server.settings import Settings
 
 log = logging.getLogger("ddtv.hub")
 SUPERVISE_S = 0.25
+LINK_SILENT_S = 5.0
+"""A bench link that said nothing for this long (s; the worker sends a heartbeat every
+second) may be replaced by a new connection of that bench; before that a second connection
+is refused."""
+DUPLICATE_CLOSE_CODE = 4409
+"""Close code for a second connection of a bench that is connected (a conflict)."""
+REFUSED_WINDOW_S = 10.0
+REFUSED_LIMIT = 200
+"""A connection that had more than this many messages refused within ``REFUSED_WINDOW_S``
+is closed (a flood; code 1008)."""
+STORE_FAILURES_LIMIT = 5
+"""A run whose chunk could not be stored this many times in a row is ended ``failed``."""
+
+
+class RefusedError(Exception):
+    """A bench message the hub does not take: ``rule`` says why; nothing was changed."""
+
+    def __init__(self, msg: Message, rule: str) -> None:
+        super().__init__(rule)
+        self.msg = msg
+        self.rule = rule
 
 
 def _no_analysis(run_id: int) -> None:
@@ -70,8 +96,13 @@ class Hub:
         self.links: dict[int, BenchLink] = {}
         self.offline_since: dict[int, float] = {}
         self.ingests = Ingests(store)
-        self.dispatcher = Dispatcher(store, self.links, self.ingests)
+        self.orders = EStopOrders()
+        self.dispatcher = Dispatcher(store, self.links, self.ingests, self.orders)
         self.fanout = Fanout(settings)
+        self.bench_names: dict[int, str] = {}
+        """Names of the benches the hub has seen (connected, or with a run under way)."""
+        self.refused_total = 0
+        """Bench messages refused since the start (every connection)."""
         self._task: asyncio.Task[None] | None = None
         self.started = time.monotonic()
 
@@ -84,6 +115,7 @@ class Hub:
         for ingest in await self.ingests.load_running():
             if ingest.bench_id is not None:
                 self.offline_since.setdefault(ingest.bench_id, now)
+        self.bench_names.update(await asyncio.to_thread(self.store.bench_names))
         self._task = asyncio.create_task(self._supervise(), name="ddtv-hub")
 
     async def stop(self) -> None:
@@ -136,14 +168,56 @@ class Hub:
         """Ask the run's bench for a controlled stop; False when it cannot be reached."""
         return await self.dispatcher.stop_run(wire_id, bench_id, detail)
 
-    async def estop_all(self, detail: str) -> list[str]:
-        """E-stop every connected bench (whatever it runs); names of the benches told."""
-        return await self.dispatcher.estop_all(detail)
+    async def estop_all(
+        self, detail: str, confirm_timeout_s: float = ESTOP_CONFIRM_TIMEOUT_S
+    ) -> list[Order]:
+        """E-stop every bench the hub knows of (connected, or away since it was last
+        connected or with a run under way), whatever it runs: an order per bench, sent at
+        once to every connected one (each send bounded), then up to ``confirm_timeout_s``
+        for their confirmations. An order not confirmed stays pending and goes out first on
+        the bench's next connection. No database, no thread: the orders, to report."""
+        benches = set(self.links) | set(self.offline_since)
+        benches |= {i.bench_id for i in self.ingests if i.bench_id is not None and not i.ended}
+        named = [(b, self._name(b)) for b in sorted(benches)]
+        orders = self.orders.place(named, detail)
+        await asyncio.gather(*(self._send_order(o) for o in orders))
+        waiting = [o.done.wait() for o in orders if not o.done.is_set()]
+        if waiting:
+            with contextlib.suppress(TimeoutError):
+                async with asyncio.timeout(confirm_timeout_s):
+                    await asyncio.gather(*waiting)
+        return orders
+
+    def hold_dispatch(self) -> contextlib.AbstractContextManager[None]:
+        """While held, no queued run is started (an e-stop cancels the queue meanwhile)."""
+        return self.dispatcher.held()
+
+    def _name(self, bench_id: int) -> str:
+        link = self.links.get(bench_id)
+        return link.name if link is not None else self.bench_names.get(bench_id, str(bench_id))
+
+    async def _send_order(self, order: Order, link: BenchLink | None = None) -> bool:
+        link = link or self.links.get(order.bench_id)
+        if link is None:
+            return False
+        try:
+            async with asyncio.timeout(ESTOP_SEND_TIMEOUT_S):
+                sent = await link.send(order.message)
+        except TimeoutError:
+            sent = False
+        if sent:
+            self.orders.sent(order, link.version)
+            log.warning("bench %s: e-stop order %s sent", link.name, order.order_id)
+        else:
+            log.error("bench %s: e-stop order %s NOT sent", link.name, order.order_id)
+        return sent
 
     # --- the worker's websocket ----------------------------------------------------------
 
-    async def serve_bench(self, ws: BenchSocket, bench_id: int, bench_name: str) -> None:
-        """One worker connection, after its token was accepted."""
+    async def serve_bench(
+        self, ws: BenchSocket, bench_id: int, bench_name: str, token_id: int | None = None
+    ) -> None:
+        """One worker connection, after its token (row ``token_id``) was accepted."""
         try:
             first = decode_from_worker(await ws.receive_text())
         except ProtocolError as err:
@@ -154,18 +228,31 @@ class Hub:
         if not isinstance(first, Hello):
             await ws.close(1008, "the first message must be hello")
             return
-        if first.protocol_version != PROTOCOL_VERSION:
-            await ws.close(1002, f"protocol version {PROTOCOL_VERSION} only")
+        if first.protocol_version not in ACCEPTED_PROTOCOL_VERSIONS:
+            versions = ", ".join(map(str, ACCEPTED_PROTOCOL_VERSIONS))
+            await ws.close(1002, f"protocol versions {versions} only")
             return
         old = self.links.get(bench_id)
         if old is not None:
+            silent_s = time.monotonic() - old.last_heard
+            if silent_s < LINK_SILENT_S and not old.closed:
+                log.warning(
+                    "bench %s: a second connection refused (the first spoke %.1f s ago)",
+                    bench_name,
+                    silent_s,
+                )
+                await ws.close(DUPLICATE_CLOSE_CODE, f"bench {bench_name} is connected already")
+                return
             old.closed = True
             with contextlib.suppress(Exception):
-                await old.ws.close(1008, "replaced by a newer connection")
-        link = BenchLink(bench_id, bench_name, ws, first, first.active_run_id)
+                await old.ws.close(1008, "replaced: silent past its heartbeat timeout")
+        link = BenchLink(bench_id, bench_name, ws, first, first.active_run_id, token_id)
         self.links[bench_id] = link
+        self.bench_names[bench_id] = bench_name
         self.offline_since.pop(bench_id, None)
         self.starting.pop(bench_id, None)
+        for order in self.orders.pending(bench_id):  # before anything else
+            await self._send_order(order, link)
         await self._db(
             self.store.bench_hello,
             bench_id=bench_id,
@@ -177,15 +264,24 @@ class Hub:
             bench_id, {"type": "bench", "bench_id": bench_id, "state": self.bench_state(bench_id)}
         )
         await self.dispatch()
+        refusals: deque[float] = deque()
         try:
             while True:
                 text = await ws.receive_text()
+                link.last_heard = time.monotonic()
                 try:
-                    msg = decode_from_worker(text)
-                except ProtocolError as err:
-                    log.warning("bench %s: bad message ignored: %s", bench_name, err)
+                    await self._handle(link, decode_from_worker(text))
                     continue
-                await self._handle(link, msg)
+                except ProtocolError as err:
+                    rule, kind, wire = f"bad message: {err}", "(message)", None
+                except RefusedError as err:
+                    rule, kind, wire = err.rule, err.msg.type, getattr(err.msg, "run_id", None)
+                except Exception as err:  # a bug here must not end the bench's link
+                    log.exception("bench %s: handling a message failed", bench_name)
+                    rule, kind, wire = f"not handled: {type(err).__name__}", "(message)", None
+                if not await self._refuse(link, kind, wire, rule, refusals):
+                    await ws.close(1008, "too many refused messages")
+                    break
         except WebSocketDisconnect:
             pass
         finally:
@@ -201,6 +297,43 @@ class Hub:
                 )
                 log.info("bench %s disconnected", bench_name)
 
+    async def _refuse(
+        self,
+        link: BenchLink,
+        kind: str,
+        wire: str | None,
+        rule: str,
+        recent: deque[float],
+    ) -> bool:
+        """Count and log a refused message, tell a worker that understands; False when the
+        connection refused too many lately (a flood)."""
+        link.refused += 1
+        self.refused_total += 1
+        now = time.monotonic()
+        recent.append(now)
+        while recent and now - recent[0] > REFUSED_WINDOW_S:
+            recent.popleft()
+        if link.refused <= 10 or link.refused % 100 == 0:  # a flood must not flood the log
+            log.warning("bench %s: %s refused (%d so far): %s", link.name, kind, link.refused, rule)
+        if link.version >= CONFIRMING_VERSION:
+            await link.send(Refused(message=kind[:128], run_id=wire, rule=rule[:4000]))
+        return len(recent) <= REFUSED_LIMIT
+
+    async def _own(self, link: BenchLink, msg: Telemetry | RunState | RunEnd | Alarm) -> Ingest:
+        """The run ``msg`` is about, if it is this bench's; :class:`RefusedError` otherwise."""
+        ingest = await self.ingests.find(msg.run_id)
+        if ingest is None:
+            raise RefusedError(msg, f"no such run: {msg.run_id}")
+        if ingest.bench_id != link.bench_id:
+            log.error(
+                "bench %s sent %s for run %s, which is not its run",
+                link.name,
+                msg.type,
+                msg.run_id,
+            )
+            raise RefusedError(msg, f"run {msg.run_id} is not this bench's")
+        return ingest
+
     async def _handle(self, link: BenchLink, msg: Message) -> None:
         if isinstance(msg, Telemetry):
             await self._telemetry(link, msg)
@@ -209,47 +342,68 @@ class Hub:
         elif isinstance(msg, RunEnd):
             await self._run_end(link, msg)
         elif isinstance(msg, Alarm):
-            ingest = self.ingests.get(msg.run_id)
-            if ingest is not None:
-                doc = msg.model_dump()
-                await self._db(
-                    self.store.add_event, run_id=ingest.run_id, kind="alarm", k=msg.k, data=doc
-                )
-                self.fanout.run_event(
-                    ingest.run_id, link.bench_id, {**doc, "run_id": ingest.run_id}
-                )
+            await self._alarm(link, msg)
         elif isinstance(msg, LoopStatsMsg):
-            ingest = self.ingests.get(msg.run_id)
-            await self._db(
-                self.store.loop_stats,
-                bench_id=link.bench_id,
-                run_id=ingest.run_id if ingest else None,
-                stats=msg.stats,
-            )
-            if ingest is not None:
-                self.fanout.run_event(
-                    ingest.run_id,
-                    link.bench_id,
-                    {"type": "loop_stats", "run_id": ingest.run_id, "stats": msg.stats},
-                )
+            await self._loop_stats(link, msg)
         elif isinstance(msg, Heartbeat):
             link.active_wire = msg.active_run_id
             await self._db(self.store.heartbeat, bench_id=link.bench_id)
+        elif isinstance(msg, EStopAck):
+            order = self.orders.confirm(link.bench_id, msg)
+            if order is None:
+                raise RefusedError(msg, f"no pending e-stop order {msg.order_id} of this bench")
+            log.warning(
+                "bench %s confirmed e-stop order %s in %.1f ms: %s",
+                link.name,
+                order.order_id,
+                1000 * (order.latency_s or 0.0),
+                msg.outcome,
+            )
+
+    async def _alarm(self, link: BenchLink, msg: Alarm) -> None:
+        ingest = await self._own(link, msg)
+        if ingest.ended:
+            raise RefusedError(msg, f"run {msg.run_id} has ended")
+        doc = msg.model_dump()
+        await self._db(self.store.add_event, run_id=ingest.run_id, kind="alarm", k=msg.k, data=doc)
+        self.fanout.run_event(ingest.run_id, link.bench_id, {**doc, "run_id": ingest.run_id})
+
+    async def _loop_stats(self, link: BenchLink, msg: LoopStatsMsg) -> None:
+        """The bench's loop statistics; also the run's while it is under way (a run the hub
+        no longer holds, or ended, is not changed: they go on the bench only)."""
+        ingest = self.ingests.get(msg.run_id)
+        if ingest is not None and ingest.bench_id != link.bench_id:
+            raise RefusedError(msg, f"run {msg.run_id} is not this bench's")
+        if ingest is not None and ingest.ended:
+            ingest = None
+        await self._db(
+            self.store.loop_stats,
+            bench_id=link.bench_id,
+            run_id=ingest.run_id if ingest else None,
+            stats=msg.stats,
+        )
+        if ingest is not None:
+            self.fanout.run_event(
+                ingest.run_id,
+                link.bench_id,
+                {"type": "loop_stats", "run_id": ingest.run_id, "stats": msg.stats},
+            )
 
     # --- telemetry -----------------------------------------------------------------------
 
     async def _telemetry(self, link: BenchLink, msg: Telemetry) -> None:
-        ingest = await self.ingests.find(msg.run_id)
-        if ingest is None:
-            log.warning("telemetry for unknown run %s: acknowledged and dropped", msg.run_id)
-            await link.send(Ack(run_id=msg.run_id, seq=msg.seq, ended=False))
-            return
-        ingest.last_message = time.monotonic()
+        ingest = await self._own(link, msg)
         verdict = ingest.check(msg)
         if verdict is Verdict.REPEAT:
             await link.send(ingest.ack())
+            return
+        if ingest.ended:
+            raise RefusedError(msg, f"run {msg.run_id} has ended: its data are final")
+        if verdict is Verdict.OTHER_COLUMNS:
+            raise RefusedError(msg, "not the run's columns")
         if verdict is not Verdict.NEXT:
             return
+        ingest.last_message = time.monotonic()
         if ingest.phase == "queued":
             # data before (or without) the run_state: the start's answer was lost with a
             # server restart; the run is evidently running
@@ -269,25 +423,29 @@ class Hub:
             )
         rows = ingest.take(msg)
         assert ingest.columns is not None
-        self.fanout.telemetry(ingest.run_id, link.bench_id, ingest.columns, rows)
+        try:
+            self.fanout.telemetry(ingest.run_id, link.bench_id, ingest.columns, rows)
+        except Exception:  # the browsers' view; the data are taken all the same
+            log.exception("run %s: fan-out of batch %d failed", msg.run_id, msg.seq)
         if ingest.pending_rows >= self.settings.chunk_rows:
             await self._flush(ingest, link)
 
     async def _flush(self, ingest: Ingest, link: BenchLink | None = None) -> None:
-        """Store the pending batches as one chunk, then acknowledge them."""
+        """Store the pending batches as one chunk, then acknowledge them. A run whose
+        chunks failed to store ``STORE_FAILURES_LIMIT`` times in a row ends ``failed``."""
         ack = await ingest.flush(self.store)
         link = link or (self.links.get(ingest.bench_id) if ingest.bench_id is not None else None)
         if link is not None and ack is not None:
             await link.send(ack)
+        if ingest.store_failures >= STORE_FAILURES_LIMIT and not ingest.ended:
+            await self._store_failed(ingest, link)
 
     # --- run states ----------------------------------------------------------------------
 
     async def _run_state(self, link: BenchLink, msg: RunState) -> None:
-        # a state after the run's end is taken up again (an older worker sends it so)
-        ingest = await self.ingests.find(msg.run_id)
-        if ingest is None:
-            log.warning("run_state for unknown run %s ignored", msg.run_id)
-            return
+        ingest = await self._own(link, msg)
+        if ingest.ended:
+            raise RefusedError(msg, f"run {msg.run_id} has ended")
         ingest.last_message = time.monotonic()
         doc = msg.model_dump()
         self.dispatcher.confirmed(link.bench_id, msg.run_id)
@@ -332,10 +490,9 @@ class Hub:
         )
 
     async def _run_end(self, link: BenchLink, msg: RunEnd) -> None:
-        ingest = await self.ingests.find(msg.run_id)
-        if ingest is None:
-            log.warning("run_end for unknown run %s: acknowledged", msg.run_id)
-            await link.send(Ack(run_id=msg.run_id, seq=msg.batches - 1, ended=True))
+        ingest = await self._own(link, msg)
+        if ingest.ended:  # stored already: the same answer, nothing changes
+            await link.send(Ack(run_id=msg.run_id, seq=ingest.stored_seq, ended=True))
             return
         self.dispatcher.confirmed(link.bench_id, msg.run_id)
         await self._flush(ingest, link)
@@ -417,6 +574,48 @@ class Hub:
                 await self._lost_link(ingest, "the bench came back without the run")
         if self.links:
             await self.dispatch()
+
+    async def _store_failed(self, ingest: Ingest, link: BenchLink | None) -> None:
+        """The database keeps refusing the run's data (a full disk, say): the run ends
+        ``failed`` with what is stored, and its bench is asked for a controlled stop (the
+        worker keeps its own run file)."""
+        detail = (
+            f"storing the run's data failed {ingest.store_failures} times"
+            f" ({ingest.store_error}); data kept up to sample {ingest.stored_rows}"
+        )
+        try:
+            await self._db(
+                self.store.finish,
+                run_id=ingest.run_id,
+                status=EndStatus.FAILED,
+                reason=Reason.FAULT,
+                detail=detail,
+                samples=ingest.stored_rows,
+                from_worker=False,
+            )
+        except Exception:  # the database may refuse this too: the supervisor tries again
+            log.exception("run %s: cannot record its failure", ingest.wire_id)
+            return
+        ingest.ended = True
+        ingest.pending = []
+        log.error("run %s failed: %s", ingest.wire_id, detail)
+        if link is not None:
+            await self.dispatcher.stop_run(
+                ingest.wire_id, ingest.bench_id, "the server cannot store the run's data"
+            )
+        self.fanout.run_event(
+            ingest.run_id,
+            ingest.bench_id,
+            {
+                "type": "run_end",
+                "run_id": ingest.run_id,
+                "status": EndStatus.FAILED,
+                "reason": Reason.FAULT,
+                "detail": detail,
+                "samples": ingest.stored_rows,
+            },
+        )
+        self.ingests.remove(ingest.wire_id)
 
     async def _lost_link(self, ingest: Ingest, why: str) -> None:
         await self._flush(ingest)

@@ -236,6 +236,11 @@ class HubStore:
             if run_id is not None:
                 db.execute(update(Run).where(Run.id == run_id).values(loop_stats=stats))
 
+    def bench_names(self) -> dict[int, str]:
+        """Every bench's name, by id."""
+        with self.sessions() as db:
+            return {b.id: b.name for b in db.scalars(select(Bench))}
+
     def heartbeat(self, *, bench_id: int) -> None:
         with transaction(self.sessions) as db:
             db.execute(update(Bench).where(Bench.id == bench_id).values(last_heartbeat_at=utcnow()))

@@ -60,6 +60,8 @@ def _examples() -> list[p.Message]:
         ),
         p.RunEnd(run_id="run-8", status="aborted", reason="e-stop", safe_state=False),
         p.Heartbeat(time=1_765_000_000.25),
+        p.EStopAck(order_id="a" * 32, run_id="run-7", outcome="estop", time=1_765_000_000.5),
+        p.EStopAck(order_id="b" * 32, outcome="idle", time=1_765_000_000.5),
         p.Start(
             run_id="run-7",
             profile=profile,
@@ -79,6 +81,8 @@ def _examples() -> list[p.Message]:
         p.Stop(run_id="run-7", reason="limit", detail="server limit"),
         p.EStop(),
         p.EStop(run_id="run-7", detail="big red button"),
+        p.EStop(order_id="0123456789abcdef0123456789abcdef"),
+        p.Refused(message="run_end", run_id="run-9", rule="run-9 is not this bench's run"),
         p.Ack(run_id="run-7", seq=-1),
         p.Ack(run_id="run-7", seq=47, ended=True),
         p.Ping(),
@@ -126,9 +130,11 @@ def test_start_open_loop_names_a_known_experiment() -> None:
 
 def test_defaults_and_version() -> None:
     hello = p.Hello(bench="b", software_version="0.1.0")
-    # 2: start.open_loop (issue 12: identification experiments as runs on a bench);
-    # 3: open_loop may name a verification check's experiment (a v2 worker refuses those)
-    assert p.PROTOCOL_VERSION == 3 and hello.protocol_version == 3
+    # 2: start.open_loop (identification experiments as runs on a bench);
+    # 3: open_loop may name a verification check's experiment (a v2 worker refuses those);
+    # 4: estop.order_id, estop_ack, refused
+    assert p.PROTOCOL_VERSION == 4 and hello.protocol_version == 4
+    assert p.ACCEPTED_PROTOCOL_VERSIONS == (3, 4)
     assert p.Stop(run_id="r").reason == "operator"
     assert p.EStop().reason == "e-stop" and p.EStop().run_id is None
     assert p.Start(
@@ -259,3 +265,43 @@ def test_rows_helpers_keep_the_run_file_digits() -> None:
     with pytest.raises(ValueError, match="2-D"):
         p.rows_to_json(np.zeros(3))
     assert p.rows_to_array([]).shape == (0, 0)
+
+
+def test_an_estop_for_a_version_3_worker_has_no_order_id() -> None:
+    order = p.EStop(detail="big red button", order_id="0123456789abcdef0123456789abcdef")
+    v3 = json.loads(p.encode(order, version=3))
+    assert "order_id" not in v3 and v3["detail"] == "big red button"
+    assert json.loads(p.encode(order))["order_id"] == order.order_id
+    # what a version-3 worker's decoder (extra fields forbidden) would take
+    assert p.decode_from_server(p.encode(order, version=3)) == p.EStop(detail="big red button")
+
+
+@pytest.mark.parametrize(
+    ("doc", "field"),
+    [
+        ({"t_s": 1e308}, "telemetry.rows.0.0"),
+        ({"t_s": -1e16}, "telemetry.rows.0.0"),
+        ({"seq": 2**41}, "telemetry.seq"),
+        ({"rows": [[0.0]] * (p.MAX_ROWS + 1)}, "telemetry.rows"),
+        ({"columns": ["x" * 129]}, "telemetry.columns.0"),
+    ],
+    ids=["huge t", "huge negative t", "huge seq", "too many rows", "long column name"],
+)
+def test_every_field_of_telemetry_has_a_bound(doc: dict[str, object], field: str) -> None:
+    msg = {"type": "telemetry", "run_id": "r", "seq": 0, "first_k": 0, "columns": ["t_s"]}
+    msg["rows"] = [[doc.pop("t_s")]] if "t_s" in doc else [[0.0]]
+    msg.update(doc)
+    with pytest.raises(p.ProtocolError) as err:
+        p.decode_from_worker(json.dumps(msg))
+    assert err.value.field.startswith(field), err.value
+
+
+def test_texts_and_ids_have_bounds() -> None:
+    end = {"type": "run_end", "run_id": "r", "status": "failed", "safe_state": True}
+    with pytest.raises(p.ProtocolError) as err:
+        p.decode_from_worker(json.dumps({**end, "detail": "x" * (p.MAX_TEXT + 1)}))
+    assert err.value.field == "run_end.detail"
+    ack = {"type": "estop_ack", "order_id": "short", "outcome": "idle", "time": 1.0}
+    with pytest.raises(p.ProtocolError) as err:
+        p.decode_from_worker(json.dumps(ack))
+    assert err.value.field == "estop_ack.order_id"

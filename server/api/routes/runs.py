@@ -1,4 +1,4 @@
-"""Runs: start, list, read, stop, e-stop, events and stored series."""
+"""Runs: start, list, read, stop, events and stored series (the e-stop: ``estop``)."""
 
 from __future__ import annotations
 
@@ -11,8 +11,8 @@ from fastapi import APIRouter, HTTPException, Query
 from sqlalchemy import select
 from sqlalchemy.orm import selectinload
 
-from controller.vocabulary import EndStatus, Phase, Reason
-from server.api.deps import MAX_ID, CtxDep, DbDep, Operator, RowId, SignedIn, Viewer
+from controller.vocabulary import EndStatus, Reason
+from server.api.deps import MAX_ID, CtxDep, DbDep, Operator, RowId, Viewer
 from server.db.models import (
     ACTIVE_STATES,
     RUN_STATES,
@@ -127,36 +127,6 @@ async def stop_run(run_id: RowId, who: Operator, ctx: CtxDep, db: DbDep) -> dict
         )
     db.commit()
     return run_public(run, ctx.hub.phase(run.wire_id))
-
-
-@router.post("/estop")
-async def estop(who: SignedIn, ctx: CtxDep, db: DbDep) -> dict[str, Any]:
-    """Emergency stop of every active run, allowed to every signed-in user: each connected
-    bench is e-stopped and every queued run is cancelled (reason e-stop)."""
-    detail = f"e-stop by {who.name}"
-    told = await ctx.hub.estop_all(detail)
-    running = db.scalars(select(Run).where(Run.state == Phase.RUNNING)).all()
-    cancelled = []
-    for run in db.scalars(select(Run).where(Run.state == "queued")):
-        if ctx.hub.starting.get(run.bench_id or -1) == run.wire_id:
-            continue  # its start is on the way: the bench's e-stop ends it
-        run.state, run.reason, run.detail, run.ended_at = (
-            EndStatus.ABORTED,
-            Reason.ESTOP,
-            f"{detail} before it started",
-            utcnow(),
-        )
-        cancelled.append(run.id)
-    db.commit()
-    offline = sorted(
-        {r.bench.name for r in running if r.bench is not None and r.bench.name not in told}
-    )
-    return {
-        "estopped_benches": told,
-        "running_runs": [r.id for r in running],
-        "cancelled_runs": cancelled,
-        "unreachable_benches": offline,
-    }
 
 
 @router.get("/runs/{run_id}/events")

@@ -31,7 +31,7 @@ async def bench_socket(ws: WebSocket) -> None:
         bench = (
             db.get(Bench, row.bench_id) if row is not None and row.bench_id is not None else None
         )
-        ident = (bench.id, bench.name) if bench is not None else None
+        ident = (bench.id, bench.name, row.id) if bench is not None and row is not None else None
     if ident is None:
         await ws.close(1008, "bench token required")
         return

@@ -1,0 +1,138 @@
+"""The emergency stop: ``POST /api/estop``, allowed to every signed-in user.
+
+Nothing on its way to the benches is shared with the rest of the server: the caller comes
+from the in-memory token cache (``estop_principal``), the orders go to every connected bench
+at once (:meth:`server.hub.Hub.estop_all`), and only then is anything written: the queued
+runs cancelled and the order recorded on each run under way, on the e-stop's own thread.
+The answer says per bench whether the bench confirmed (with the time) or NOT.
+"""
+
+from __future__ import annotations
+
+import asyncio
+from typing import Any
+
+from fastapi import APIRouter, Request
+from pydantic import BaseModel
+from sqlalchemy import select
+
+from controller.vocabulary import EndStatus, Phase, Reason
+from server.api.deps import EStopCaller
+from server.context import AppContext
+from server.db.base import transaction
+from server.db.models import Run, utcnow
+from server.db.runstore import add_event, iso
+from server.hub.estop import ESTOP_CONFIRM_TIMEOUT_S, Order, OrderState
+
+router = APIRouter(prefix="/api", tags=["runs"])
+
+
+class BenchEStop(BaseModel):
+    """One bench's e-stop order and whether the bench confirmed it."""
+
+    bench: str
+    bench_id: int
+    order_id: str
+    confirmed: bool
+    confirmed_at: str | None
+    """When the confirmation arrived (ISO 8601, UTC)."""
+    latency_ms: float | None
+    """From the request to the bench's confirmation."""
+    outcome: str | None
+    """The bench's word: ``estop`` (its loop is in the e-stop), ``at rest``, ``ended``, ``idle``."""
+    run_id: int | None
+    """The run the bench e-stopped (server id)."""
+    why_not: str | None
+    """Why it is not confirmed: not connected, no answer in time, an older worker."""
+
+
+class EStopAnswer(BaseModel):
+    estopped_benches: list[str]
+    """The benches that confirmed."""
+    unreachable_benches: list[str]
+    """The benches that did NOT confirm (each keeps its order until it does)."""
+    running_runs: list[int]
+    cancelled_runs: list[int]
+    all_confirmed: bool
+    benches: list[BenchEStop]
+
+
+@router.post("/estop")
+async def estop(request: Request, who: EStopCaller) -> EStopAnswer:
+    """Emergency stop of every bench (whatever it runs) and of the queue: the answer comes
+    once every bench confirmed or ``ESTOP_CONFIRM_TIMEOUT_S`` (2 s) passed."""
+    ctx: AppContext = request.app.state.ctx
+    hub = ctx.hub
+    detail = f"e-stop by {who.name}"
+    with hub.hold_dispatch():
+        orders = await hub.estop_all(detail)
+        benches = [_bench_answer(ctx, o) for o in orders]
+        starting = set(hub.starting.values())
+        loop = asyncio.get_running_loop()
+        running, cancelled = await loop.run_in_executor(
+            ctx.estop_lookups, _record, ctx, detail, starting, benches
+        )
+    confirmed = [b.bench for b in benches if b.confirmed]
+    return EStopAnswer(
+        estopped_benches=confirmed,
+        unreachable_benches=[b.bench for b in benches if not b.confirmed],
+        running_runs=running,
+        cancelled_runs=cancelled,
+        all_confirmed=len(confirmed) == len(benches),
+        benches=benches,
+    )
+
+
+def _bench_answer(ctx: AppContext, order: Order) -> BenchEStop:
+    ack = order.ack
+    run = ctx.hub.ingests.get(ack.run_id) if ack is not None and ack.run_id else None
+    why = None
+    if order.state is OrderState.UNCONFIRMABLE:
+        why = "sent; its worker (protocol 3) cannot confirm"
+    elif order.state is OrderState.PENDING:
+        why = (
+            f"no answer within {ESTOP_CONFIRM_TIMEOUT_S:g} s"
+            if order.sends
+            else "not connected: sent as it reconnects"
+        )
+    latency = order.latency_s
+    return BenchEStop(
+        bench=order.bench_name,
+        bench_id=order.bench_id,
+        order_id=order.order_id,
+        confirmed=order.state is OrderState.CONFIRMED,
+        confirmed_at=iso(order.confirmed_wall) if order.confirmed_wall else None,
+        latency_ms=round(1000 * latency, 3) if latency is not None else None,
+        outcome=ack.outcome if ack is not None else None,
+        run_id=run.run_id if run is not None else None,
+        why_not=why,
+    )
+
+
+def _record(
+    ctx: AppContext, detail: str, starting: set[str], benches: list[BenchEStop]
+) -> tuple[list[int], list[int]]:
+    """After the orders went out: cancel the queued runs (but those whose start is on the
+    way: the bench's e-stop ends them) and record the order on each run under way."""
+    by_bench = {b.bench_id: b for b in benches}
+    with transaction(ctx.sessions) as db:
+        running = db.scalars(select(Run).where(Run.state == Phase.RUNNING)).all()
+        for run in running:
+            answer = by_bench.get(run.bench_id or -1)
+            doc: dict[str, Any] = {"detail": detail}
+            if answer is not None:
+                doc |= answer.model_dump(include={"order_id", "confirmed", "confirmed_at"})
+                doc |= answer.model_dump(include={"latency_ms", "outcome", "why_not"})
+            add_event(db, run.id, "estop", None, doc)
+        cancelled = []
+        for run in db.scalars(select(Run).where(Run.state == "queued")):
+            if run.wire_id in starting:
+                continue
+            run.state, run.reason, run.detail, run.ended_at = (
+                EndStatus.ABORTED,
+                Reason.ESTOP,
+                f"{detail} before it started",
+                utcnow(),
+            )
+            cancelled.append(run.id)
+        return [r.id for r in running], cancelled
