@@ -130,6 +130,10 @@ def test_live_run_plots_grow_and_the_estop_button_ends_it(console: Console) -> N
     dash.close()
     page.bring_to_front()
     estop.click()
+    # the console says what the bench confirmed, not what was sent
+    expect(page.locator(".toast").filter(has_text="e-stop confirmed")).to_contain_text(
+        re.compile(r"sim-1: e-stop confirmed in \d+ ms \(estop\)")
+    )
     expect(page.get_by_test_id("run-state")).to_have_text("aborted (e-stop)", timeout=20_000)
     expect(page.get_by_role("button", name="E-STOP")).to_be_hidden(timeout=10_000)
     expect(page.get_by_role("button", name="Stop run")).to_be_hidden()

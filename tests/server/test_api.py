@@ -113,6 +113,11 @@ def test_estop_is_allowed_to_a_viewer(api: Api) -> None:
     r = api.post("/api/estop", role="viewer")
     assert r.status_code == 200
     assert r.json()["cancelled_runs"] == []
+    assert r.json()["benches"] == [] and r.json()["all_confirmed"] is True
+    anonymous = api.client.post("/api/estop")
+    assert anonymous.status_code == 401
+    wrong = api.client.post("/api/estop", headers={"Authorization": "Bearer ddtv_api_nope"})
+    assert wrong.status_code == 401
 
 
 def test_bench_token_is_not_an_api_token(api: Api) -> None:
@@ -421,6 +426,8 @@ def test_stop_of_a_queued_run_and_estop_cancel_the_queue(api: Api) -> None:
     assert api.post(f"/api/runs/{a['id']}/stop").status_code == 409
     r = api.post("/api/estop", role="viewer")
     assert r.json()["cancelled_runs"] == [b["id"]]
+    # registered, never connected since the start, nothing under way: nothing to stop there
+    assert r.json()["benches"] == []
     got = api.get(f"/api/runs/{b['id']}").json()
     assert (got["state"], got["reason"]) == ("aborted", "e-stop")
     assert api.get("/api/runs", params={"state": "aborted"}).json()[0]["id"] == b["id"]

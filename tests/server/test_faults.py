@@ -486,8 +486,15 @@ def test_estop_by_a_viewer_takes_the_torque_off_at_once(
     viewer = live.tokens["viewer"]
     r = live.http.post("/api/estop", headers=live.headers("viewer"))
     assert r.status_code == 200, r.text
-    assert r.json()["estopped_benches"] == ["sim-1"]
-    assert r.json()["running_runs"] == [run_id]
+    answer = r.json()
+    assert answer["estopped_benches"] == ["sim-1"] and answer["all_confirmed"] is True
+    assert answer["unreachable_benches"] == []
+    assert answer["running_runs"] == [run_id]
+    (bench,) = answer["benches"]
+    # the bench's own word: its loop is in the e-stop, the run named
+    assert (bench["bench"], bench["confirmed"], bench["outcome"]) == ("sim-1", True, "estop")
+    assert bench["run_id"] == run_id and bench["why_not"] is None
+    assert bench["confirmed_at"] and 0 < bench["latency_ms"] < 2000
     done = wait_ended(live.http, run_id, viewer, 20)
     assert done["state"] == "aborted", done
     assert done["reason"] == "e-stop"
@@ -512,6 +519,8 @@ def test_estop_by_a_viewer_takes_the_torque_off_at_once(
     events = live.http.get(f"/api/runs/{run_id}/events", headers=live.headers("viewer")).json()
     states = [e["data"].get("state") for e in events if e["kind"] == "state"]
     assert "estop" in states
+    (order,) = [e["data"] for e in events if e["kind"] == "estop"]
+    assert order["order_id"] == bench["order_id"] and order["confirmed"] is True
 
 
 # --- a slow database -------------------------------------------------------------------

@@ -23,12 +23,7 @@ export async function estop() {
     });
     const doc = await response.json().catch(() => ({}));
     if (!response.ok) throw new Error(doc.detail || `HTTP ${response.status}`);
-    const parts = [`E-stop sent to ${doc.estopped_benches.length ? doc.estopped_benches.join(", ") : "no connected bench"}`];
-    if (doc.cancelled_runs.length) parts.push(`queued runs cancelled: ${doc.cancelled_runs.join(", ")}`);
-    if (doc.unreachable_benches.length) {
-      parts.push(`NOT REACHED (their workers stop by the lost-link policy): ${doc.unreachable_benches.join(", ")}`);
-    }
-    toast(parts.join(" · "), doc.unreachable_benches.length ? "error" : "warn", 10000);
+    toast(estopSummary(doc), doc.all_confirmed ? "warn" : "error", doc.all_confirmed ? 10000 : 30000);
   } catch (err) {
     toast(`E-STOP request failed: ${err.message}. Use the hardware emergency stop.`, "error", 15000);
   } finally {
@@ -36,6 +31,24 @@ export async function estop() {
     refreshBenches();
     render();
   }
+}
+
+// What the server's answer says, per bench: confirmed by the bench (with the time it took)
+// or NOT CONFIRMED (and why); a bench that did not confirm keeps its order until it does.
+export function estopSummary(doc) {
+  const benches = doc.benches || [];
+  const parts = [];
+  if (!benches.length) parts.push("E-stop: no bench connected or running");
+  for (const b of benches) {
+    if (b.confirmed) {
+      const ms = b.latency_ms == null ? "" : ` in ${b.latency_ms.toFixed(0)} ms`;
+      parts.push(`${b.bench}: e-stop confirmed${ms} (${b.outcome})`);
+    } else {
+      parts.push(`${b.bench}: NOT CONFIRMED (${b.why_not}); use the hardware emergency stop`);
+    }
+  }
+  if (doc.cancelled_runs.length) parts.push(`queued runs cancelled: ${doc.cancelled_runs.join(", ")}`);
+  return parts.join(" · ");
 }
 
 function render() {

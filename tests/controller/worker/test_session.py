@@ -202,3 +202,49 @@ def test_backoff_doubles_to_its_limit(tmp_path: Path) -> None:
     asyncio.run(asyncio.wait_for(main(), 10))
     assert sleeps[:5] == pytest.approx([0.03, 0.06, 0.12, 0.12, 0.12])
     assert (Worker().backoff_initial_s, Worker().backoff_max_s) == (0.5, 5.0)
+
+
+ORDER = "0123456789abcdef0123456789abcdef"
+
+
+def test_an_estop_order_is_confirmed_once_the_loop_is_in_its_estop(tmp_path: Path) -> None:
+    """The confirmation is the loop's word that it is in its e-stop (its run_state estop,
+    which the confirmation overtakes on the way to the server), and the run ends aborted,
+    e-stop, in its safe state."""
+
+    async def hook(server: TestServer, ws: ServerConnection, msg: p.WorkerMessage) -> None:
+        if isinstance(msg, p.Hello):
+            await ws.send(p.encode(start_msg("run-e", seconds=30.0)))
+        if isinstance(msg, p.Telemetry) and msg.seq == 3:
+            await ws.send(p.encode(p.EStop(detail="big red button", order_id=ORDER)))
+
+    server = TestServer(hook)
+    worker = Worker(tmp_path / "runs")
+
+    async def body(server: TestServer, worker: Worker) -> None:
+        await server.wait_for(lambda: "run-e" in server.ends)
+
+    scenario(server, worker, body)
+    (ack,) = server.of_type(p.EStopAck)
+    assert (ack.order_id, ack.run_id, ack.outcome) == (ORDER, "run-e", "estop")
+    states = [m for _, m in server.messages if isinstance(m, p.RunState)]
+    assert any(m.state == "estop" and m.detail == "big red button" for m in states)
+    end = server.ends["run-e"]
+    assert (end.status, end.reason, end.safe_state) == ("aborted", "e-stop", True)
+    assert end.samples < 30 * 500
+
+
+def test_an_estop_order_on_an_idle_bench_is_confirmed_idle(tmp_path: Path) -> None:
+    async def hook(server: TestServer, ws: ServerConnection, msg: p.WorkerMessage) -> None:
+        if isinstance(msg, p.Hello):
+            await ws.send(p.encode(p.EStop(order_id=ORDER)))
+
+    server = TestServer(hook)
+    worker = Worker(tmp_path / "runs")
+
+    async def body(server: TestServer, worker: Worker) -> None:
+        await server.wait_for(lambda: server.of_type(p.EStopAck))
+
+    scenario(server, worker, body)
+    (ack,) = server.of_type(p.EStopAck)
+    assert (ack.order_id, ack.run_id, ack.outcome) == (ORDER, None, "idle")
