@@ -1,8 +1,10 @@
 # DDTV Bench for a lab: the campaign server on PostgreSQL and one simulated bench worker.
 # A real bench runs the same worker image with `--bench can --can-interface ...` on the bench
 # PC. `docker compose up`, then open http://localhost:8000 (the server's log prints the
-# first admin's one-time sign-in link). Set DDTV_BENCH_TOKEN (at least 16 characters) to
-# your own secret; it pairs the worker with the server.
+# first admin's one-time sign-in link). DDTV_BENCH_TOKEN must be set, to a secret of your own
+# of at least 32 characters (say `python3 -c "import secrets; print(secrets.token_urlsafe(32))"`,
+# in a .env file beside this one); it pairs the worker with the server. Behind TLS, see
+# docs/operations.md ("Lab deployment").
 services:
   db:
     image: postgres:15
@@ -28,7 +30,7 @@ services:
               "--public-url", "http://localhost:8000"]
     environment:
       DDTV_DATABASE_URL: postgresql://ddtv:ddtv@db:5432/ddtv
-      DDTV_BENCHES: "sim-1=${DDTV_BENCH_TOKEN:-change-me-ddtv-bench-token}"
+      DDTV_BENCHES: "sim-1=${DDTV_BENCH_TOKEN:?set DDTV_BENCH_TOKEN to a secret of at least 32 characters}"
     ports:
       - "127.0.0.1:8000:8000"
     volumes:
@@ -46,7 +48,7 @@ services:
     command: ["ddtv", "controller", "--server", "ws://server:8000/ws/bench", "--bench", "sim",
               "--name", "sim-1", "--runs-dir", "/runs"]
     environment:
-      DDTV_TOKEN: "${DDTV_BENCH_TOKEN:-change-me-ddtv-bench-token}"
+      DDTV_TOKEN: "${DDTV_BENCH_TOKEN:?set DDTV_BENCH_TOKEN to a secret of at least 32 characters}"
     volumes:
       - benchruns:/runs
     depends_on:

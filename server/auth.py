@@ -10,6 +10,7 @@ session).
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import secrets
 import threading
@@ -58,6 +59,20 @@ def verify_password(password_hash: str | None, password: str) -> bool:
         return _hasher.verify(password_hash, password)
     except (VerificationError, InvalidHashError):
         return False
+
+
+@functools.cache
+def _dummy_hash() -> str:
+    # a password nobody knows, hashed with the hasher's own parameters
+    return _hasher.hash(secrets.token_urlsafe(16))
+
+
+def check_password(password_hash: str | None, password: str) -> bool:
+    """Whether ``password`` is the one of ``password_hash``. Without a hash (an unknown user
+    name, a user who has no password yet) it is verified against a dummy hash all the same,
+    so a sign-in costs one argon2 verification whether or not the user name exists."""
+    dummy = _dummy_hash()  # made at the first sign-in, whoever it is for
+    return verify_password(password_hash or dummy, password) and bool(password_hash)
 
 
 def token_digest(secret: str) -> str:

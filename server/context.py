@@ -5,7 +5,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from concurrent.futures import Future, ThreadPoolExecutor
 from datetime import timedelta
 
@@ -51,6 +51,7 @@ class AppContext:
         pool, which a flood of requests may fill)."""
         self._analysis = ThreadPoolExecutor(max_workers=1, thread_name_prefix="ddtv-analysis")
         self._jobs = ThreadPoolExecutor(max_workers=1, thread_name_prefix="ddtv-jobs")
+        self.loop: asyncio.AbstractEventLoop | None = None
         self.stopping = threading.Event()
         """Set when the server shuts down: a job waiting on a bench gives up (server.jobs)."""
         self._pending: set[Future[None]] = set()
@@ -71,6 +72,7 @@ class AppContext:
         return f"{self.settings.base_url}/signin?token={self.signin_secret}"
 
     async def startup(self) -> None:
+        self.loop = asyncio.get_running_loop()
         await asyncio.to_thread(self.tokens.load, self.sessions)
         for name, secret in self.settings.bench_tokens.items():
             await asyncio.to_thread(ensure_bench, self.sessions, name, False, secret)
@@ -98,6 +100,29 @@ class AppContext:
         self.estop_lookups.shutdown(wait=False)
         self._jobs.shutdown(wait=True)
         self.engine.dispose()
+
+    def drop_credentials(
+        self,
+        *,
+        token_ids: Iterable[int] = (),
+        user_ids: Iterable[int] = (),
+        bench_ids: Iterable[int] = (),
+    ) -> None:
+        """Tokens revoked, users signed out, disabled or changed, bench tokens renewed
+        (committed already): forget them and close the sockets that depend on them. Callable
+        from any thread; the sockets close on the event loop right after."""
+        tokens, users, benches = set(token_ids), set(user_ids), set(bench_ids)
+        for token_id in tokens:
+            self.tokens.forget_token(token_id)
+        for user_id in users:
+            self.tokens.forget_user(user_id)
+
+        async def close() -> None:
+            await self.hub.close_links(tokens, benches)
+            await self.hub.fanout.close_signed_out(tokens, users)
+
+        if self.loop is not None and not self.loop.is_closed():
+            asyncio.run_coroutine_threadsafe(close(), self.loop)
 
     def submit_job(self, job_id: int) -> None:
         """Run the bench job ``job_id`` (identification, verification) in the background,

@@ -64,6 +64,9 @@ class Subscriber:
     dropped: int = 0
     sent: int = 0
     closed: bool = False
+    token_id: int | None = None
+    """The token (session or API) the browser signed in with."""
+    user_id: int | None = None
 
     @property
     def interval_s(self) -> float:
@@ -87,13 +90,23 @@ class Fanout:
 
     # --- subscribing ---------------------------------------------------------------------
 
-    async def serve(self, ws: WebSocket, topic: tuple[str, int | None], hz: float | None) -> None:
-        """Serve one browser until it goes away or is dropped."""
+    async def serve(
+        self,
+        ws: WebSocket,
+        topic: tuple[str, int | None],
+        hz: float | None,
+        token_id: int | None = None,
+        user_id: int | None = None,
+    ) -> None:
+        """Serve one browser (signed in with token ``token_id`` as user ``user_id``) until
+        it goes away or is dropped."""
         sub = Subscriber(
             ws=ws,
             topic=topic,
             hz=hz or self.settings.telemetry_hz,
             queue=asyncio.Queue(self.settings.client_queue),
+            token_id=token_id,
+            user_id=user_id,
         )
         if topic[0] == "run" and topic[1] is not None and topic[1] in self.history:
             h = self.history[topic[1]]
@@ -134,6 +147,20 @@ class Fanout:
             raise
         except Exception:
             sub.closed = True
+
+    async def close_signed_out(self, token_ids: set[int], user_ids: set[int]) -> int:
+        """Close the browsers signed in with one of ``token_ids`` or as one of ``user_ids``
+        (a sign-out, a revoked token, a disabled user): how many."""
+        gone = [
+            s
+            for s in list(self.subscribers)
+            if s.token_id in token_ids or (s.user_id is not None and s.user_id in user_ids)
+        ]
+        for sub in gone:
+            sub.closed = True
+            with contextlib.suppress(Exception):
+                await sub.ws.close(1008, "signed out")
+        return len(gone)
 
     async def close_all(self) -> None:
         for sub in list(self.subscribers):

@@ -21,6 +21,7 @@ from pathlib import Path
 from sqlalchemy import select, update
 from sqlalchemy.orm import Session, sessionmaker
 
+from controller.data.errors import InputError
 from controller.protocol import BENCH_SOCKET_PATH
 from server.auth import new_token, token_digest
 from server.db.base import transaction
@@ -34,25 +35,67 @@ STOP_TIMEOUT_S = 20.0
 def ensure_bench(
     sessions: sessionmaker[Session], name: str, local: bool = True, secret: str | None = None
 ) -> tuple[int, str]:
-    """The bench ``name`` (created if new) and a new token for it (``secret`` if given);
-    the bench's older tokens are revoked for a local bench or a given secret."""
+    """The bench ``name`` (created if new) and its token.
+
+    With ``secret`` (a pre-shared one, ``DDTV_BENCHES``): that secret, idempotently: the
+    token row with its hash is kept, or revived if it was revoked or expired, and the
+    bench's other tokens (one renewed through the API, say) are revoked, so a restart
+    leaves the secret the bench's one valid token. A secret that is the token of another
+    bench, or not a bench token, is refused (:class:`InputError` naming both). Without
+    ``secret``: a new token; for a local bench its older tokens are revoked first.
+    """
     with transaction(sessions) as db:
         bench = db.scalars(select(Bench).where(Bench.name == name)).first()
         if bench is None:
-            bench = Bench(name=name, local=local, description="simulated bench run by the server")
+            about = "simulated bench run by the server" if local else ""
+            bench = Bench(name=name, local=local, description=about)
             db.add(bench)
             db.flush()
-        if local or secret is not None:
-            db.execute(
-                update(Token)
-                .where(Token.bench_id == bench.id, Token.kind == "bench")
-                .values(revoked=True)
-            )
-        made, row = new_token(db, "bench", "bench", name=f"bench {name}", bench_id=bench.id)
         if secret is not None:
-            row.token_hash = token_digest(secret)
-            made = secret
+            _pin_secret(db, bench, secret)
+            return bench.id, secret
+        if local:
+            _revoke_bench_tokens(db, bench.id)
+        made, _row = new_token(db, "bench", "bench", name=f"bench {name}", bench_id=bench.id)
         return bench.id, made
+
+
+def _pin_secret(db: Session, bench: Bench, secret: str) -> None:
+    digest = token_digest(secret)
+    row = db.scalars(select(Token).where(Token.token_hash == digest)).first()
+    if row is not None and (row.kind != "bench" or row.bench_id != bench.id):
+        other = db.get(Bench, row.bench_id) if row.bench_id is not None else None
+        owner = f"bench {other.name!r}" if other is not None else f"a token of kind {row.kind}"
+        raise InputError(
+            "settings",
+            f"bench_tokens.{bench.name}",
+            f"the secret of bench {bench.name!r} is already in use, by {owner}; "
+            "give each bench a secret of its own",
+        )
+    _revoke_bench_tokens(db, bench.id, keep=row.id if row is not None else None)
+    if row is None:
+        db.add(
+            Token(
+                kind="bench",
+                token_hash=digest,
+                role="bench",
+                name=f"bench {bench.name}",
+                bench_id=bench.id,
+            )
+        )
+    else:
+        row.revoked = False
+        row.expires_at = None
+    db.flush()
+
+
+def _revoke_bench_tokens(db: Session, bench_id: int, keep: int | None = None) -> None:
+    query = update(Token).where(
+        Token.bench_id == bench_id, Token.kind == "bench", Token.revoked.is_(False)
+    )
+    if keep is not None:
+        query = query.where(Token.id != keep)
+    db.execute(query.values(revoked=True))
 
 
 class LocalBench:

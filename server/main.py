@@ -13,6 +13,7 @@ from server.api.routes import (
     bench_jobs,
     benches,
     cycles,
+    estop,
     profiles,
     recordings,
     reports,
@@ -21,6 +22,7 @@ from server.api.routes import (
     ws,
 )
 from server.context import AppContext
+from server.origin import OriginCheck
 from server.settings import Settings
 
 
@@ -45,7 +47,9 @@ def create_app(settings: Settings, ctx: AppContext | None = None) -> FastAPI:
         lifespan=lifespan,
     )
     app.state.ctx = context
+    app.add_middleware(OriginCheck, public_url=context.settings.public_url)
     for module in (
+        estop,
         auth,
         profiles,
         cycles,

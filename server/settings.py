@@ -4,12 +4,21 @@ the ``ddtv serve`` options, that refuses unsafe or impossible values."""
 from __future__ import annotations
 
 import os
+import re
 from pathlib import Path
 from typing import Annotated, Any
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from controller.data.errors import from_validation_error
+from server.throttle import SigninLimits
+
+MIN_BENCH_SECRET_CHARS = 32
+"""A pre-shared bench secret's shortest length: about 190 bits as random URL-safe text."""
+MAX_BENCH_SECRET_CHARS = 200
+"""The longest secret a token lookup accepts (``server.auth.find_token``)."""
+BENCH_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*")
+"""A bench name, as ``POST /api/benches`` accepts it."""
 
 
 class Settings(BaseModel):
@@ -44,9 +53,35 @@ class Settings(BaseModel):
     """Mark cookies Secure (set this when the server is behind HTTPS)."""
     local_bench: str | None = None
     """Name of a simulated bench worker the server starts as its own process (``make serve``)."""
-    bench_tokens: dict[str, Annotated[str, Field(min_length=16)]] = Field(default_factory=dict)
+    bench_tokens: dict[str, str] = Field(default_factory=dict)
     """Benches registered at start with a pre-shared token, ``{name: token}`` (from
-    ``DDTV_BENCHES="sim-1=TOKEN,rig-2=TOKEN"``: how docker-compose pairs its worker)."""
+    ``DDTV_BENCHES="sim-1=TOKEN,rig-2=TOKEN"``: how docker-compose pairs its worker); each
+    token at least ``MIN_BENCH_SECRET_CHARS`` long and of one bench only."""
+    signin_limits: SigninLimits = Field(default_factory=SigninLimits)
+    """Sign-in throttling (``server.throttle``; its defaults are the production limits)."""
+
+    @field_validator("bench_tokens")
+    @classmethod
+    def _bench_secrets(cls, value: dict[str, str]) -> dict[str, str]:
+        owner: dict[str, str] = {}
+        for name, secret in value.items():
+            if not BENCH_NAME.fullmatch(name):
+                raise ValueError(
+                    f"bench name {name!r} must be letters, digits, '.', '_' or '-' "
+                    "(DDTV_BENCHES=NAME=SECRET,...)"
+                )
+            if not MIN_BENCH_SECRET_CHARS <= len(secret) <= MAX_BENCH_SECRET_CHARS:
+                raise ValueError(
+                    f"the secret of bench {name!r} has {len(secret)} characters; it must "
+                    f"have {MIN_BENCH_SECRET_CHARS} to {MAX_BENCH_SECRET_CHARS}"
+                )
+            if secret in owner:
+                raise ValueError(
+                    f"benches {owner[secret]!r} and {name!r} have the same secret; "
+                    "give each bench its own"
+                )
+            owner[secret] = name
+        return value
 
     @field_validator("database_url")
     @classmethod

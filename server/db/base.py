@@ -1,4 +1,5 @@
-"""Engine and sessions: SQLite (WAL, foreign keys on) or PostgreSQL, one factory for both."""
+"""Engine and sessions: SQLite (WAL, synchronous FULL, foreign keys on) or PostgreSQL, one
+factory for both."""
 
 from __future__ import annotations
 
@@ -30,7 +31,9 @@ class Base(DeclarativeBase):
 
 def make_engine(url: str) -> Engine:
     """An engine for ``url``. SQLite: WAL journal (readers never wait for the telemetry
-    writer), foreign keys enforced, a 30 s busy timeout."""
+    writer), ``synchronous=FULL`` (a commit is on disk when it returns, so a power cut
+    loses no acknowledged telemetry or run end), foreign keys enforced, a 30 s busy
+    timeout."""
     if url.startswith("sqlite"):
         engine = create_engine(
             url,
@@ -44,7 +47,7 @@ def make_engine(url: str) -> Engine:
             cur = dbapi_conn.cursor()
             cur.execute("PRAGMA journal_mode=WAL")
             cur.execute("PRAGMA foreign_keys=ON")
-            cur.execute("PRAGMA synchronous=NORMAL")
+            cur.execute("PRAGMA synchronous=FULL")
             cur.close()
 
         return engine

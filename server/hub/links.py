@@ -188,6 +188,21 @@ class Hub:
                     await asyncio.gather(*waiting)
         return orders
 
+    async def close_links(self, token_ids: set[int], bench_ids: set[int]) -> int:
+        """Close the bench links opened with one of ``token_ids`` or of one of ``bench_ids``
+        (their token was revoked or renewed): how many."""
+        gone = [
+            link
+            for link in list(self.links.values())
+            if link.token_id in token_ids or link.bench_id in bench_ids
+        ]
+        for link in gone:
+            log.warning("bench %s: its token no longer holds: link closed", link.name)
+            link.closed = True
+            with contextlib.suppress(Exception):
+                await link.ws.close(1008, "bench token revoked")
+        return len(gone)
+
     def hold_dispatch(self) -> contextlib.AbstractContextManager[None]:
         """While held, no queued run is started (an e-stop cancels the queue meanwhile)."""
         return self.dispatcher.held()

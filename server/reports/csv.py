@@ -6,6 +6,11 @@ digits (``%.9g``), ``nan`` for an undefined value: the lines of
 :func:`controller.io.csv_out.format_rows`, as ``ddtv simulate --out`` writes them. It is a
 generator of byte blocks, one per chunk of the run, so an HTTP response can stream a 1 h run
 (1.8 M rows, about 350 MB) in the memory of one chunk.
+
+:func:`campaign_csv` carries text (schedule, group, profile, cycle and bench names): a text
+cell a spreadsheet would take for a formula (it starts with ``=``, ``+``, ``-``, ``@``, a tab
+or a carriage return) gets a leading ``'``, after OWASP's advice on CSV injection, unless it
+is a plain number; numbers are written as numbers. The run CSV holds numbers only.
 """
 
 from __future__ import annotations
@@ -13,6 +18,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+import re
 from collections.abc import Iterator
 from typing import Any
 
@@ -145,7 +151,21 @@ def _cell(value: Any) -> str:
         return "true" if value else "false"
     if isinstance(value, float):
         return "" if math.isnan(value) else NUMBER_FORMAT % value
-    return str(value)
+    if isinstance(value, int):
+        return str(value)
+    return spreadsheet_safe(str(value))
+
+
+FORMULA_STARTS = ("=", "+", "-", "@", "\t", "\r")
+"""What makes a spreadsheet read a cell as a formula (OWASP, CSV injection)."""
+_PLAIN_NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
+
+
+def spreadsheet_safe(text: str) -> str:
+    """``text``, with a leading ``'`` if a spreadsheet would take it for a formula."""
+    if text.startswith(FORMULA_STARTS) and not _PLAIN_NUMBER.fullmatch(text):
+        return "'" + text
+    return text
 
 
 def _csv_line(values: Any) -> bytes:

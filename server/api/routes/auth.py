@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from datetime import timedelta
+import threading
+from datetime import UTC, datetime, timedelta
 from typing import Annotated, Any
 
 from fastapi import APIRouter, HTTPException, Query, Request, Response
@@ -11,11 +12,26 @@ from pydantic import BaseModel, ConfigDict, Field
 from sqlalchemy import select
 
 from controller.vocabulary import Pace, Phase, Reason, RunStateCode
-from server.api.deps import Admin, CtxDep, DbDep, RowId, SignedIn, Viewer, principal_from
-from server.auth import SESSION_COOKIE, find_token, hash_password, new_token, verify_password
+from server.api.deps import (
+    Admin,
+    CtxDep,
+    DbDep,
+    RowId,
+    SignedIn,
+    Viewer,
+    get_ctx,
+    principal_from,
+)
+from server.auth import SESSION_COOKIE, check_password, find_token, hash_password, new_token
 from server.db.models import ACTIVE_STATES, ROLES, RUN_STATES, Token, User
 from server.db.runstore import iso
 from server.errors import conflict, not_found
+from server.throttle import (
+    BUSY_RETRY_AFTER_S,
+    HashSlotsBusyError,
+    SigninLockedError,
+    SigninThrottle,
+)
 
 router = APIRouter(tags=["auth"])
 
@@ -124,12 +140,60 @@ def meta(_: Viewer, db: DbDep) -> dict[str, Any]:
     }
 
 
+_throttle_made = threading.Lock()
+
+
+def signin_throttle(request: Request) -> SigninThrottle:
+    """The app's sign-in throttle, made from its settings at its first sign-in (one per
+    app: each test's app counts its own failures)."""
+    state = request.app.state
+    with _throttle_made:
+        throttle: SigninThrottle | None = getattr(state, "signin_throttle", None)
+        if throttle is None:
+            throttle = SigninThrottle(get_ctx(request).settings.signin_limits)
+            state.signin_throttle = throttle
+    return throttle
+
+
+def _locked(exc: SigninLockedError) -> HTTPException:
+    at = datetime.now(UTC) + timedelta(seconds=exc.retry_after_s)
+    return HTTPException(
+        429,
+        detail=f"too many failed sign-ins for this {exc.scope}: try again in "
+        f"{exc.retry_after_s} s (after {at:%Y-%m-%dT%H:%M:%SZ})",
+        headers={"Retry-After": str(exc.retry_after_s)},
+    )
+
+
 @router.post("/api/auth/login")
-def login(body: Login, ctx: CtxDep, db: DbDep, response: Response) -> dict[str, Any]:
-    """Check the password and set the session cookie (HttpOnly, SameSite=Strict)."""
-    user = db.scalars(select(User).where(User.username == body.username)).first()
-    if user is None or user.disabled or not verify_password(user.password_hash, body.password):
+def login(
+    body: Login, request: Request, ctx: CtxDep, db: DbDep, response: Response
+) -> dict[str, Any]:
+    """Check the password and set the session cookie (HttpOnly, SameSite=Strict).
+
+    Failed sign-ins are throttled per user name and per client address
+    (``server.throttle``): 429 with ``Retry-After`` (seconds) while either is locked. With
+    too many passwords being checked at once: 503 with ``Retry-After``. An unknown user
+    name costs the same password check as a known one."""
+    throttle = signin_throttle(request)
+    address = request.client.host if request.client is not None else "unknown"
+    try:
+        throttle.check(body.username, address)
+        with throttle.hashing():
+            user = db.scalars(select(User).where(User.username == body.username)).first()
+            matches = check_password(user.password_hash if user else None, body.password)
+    except SigninLockedError as exc:
+        raise _locked(exc) from None
+    except HashSlotsBusyError:
+        raise HTTPException(
+            503,
+            detail=f"too many sign-ins at once: try again in {BUSY_RETRY_AFTER_S} s",
+            headers={"Retry-After": str(BUSY_RETRY_AFTER_S)},
+        ) from None
+    if user is None or user.disabled or not matches:
+        throttle.failed(body.username, address)
         raise HTTPException(401, detail="wrong username or password")
+    throttle.succeeded(body.username)
     _set_session(ctx, db, response, user)
     return user_public(user)
 
@@ -165,12 +229,21 @@ def signin_link(
 
 
 @router.post("/api/auth/logout", status_code=204)
-def logout(who: SignedIn, db: DbDep, response: Response) -> None:
+def logout(who: SignedIn, ctx: CtxDep, db: DbDep, response: Response) -> None:
+    """Sign out: the session ends, and every websocket it opened closes."""
     if who.kind == "session" and who.token_id is not None:
         row = db.get(Token, who.token_id)
         if row is not None:
             row.revoked = True
-    response.delete_cookie(SESSION_COOKIE, path="/")
+        db.commit()
+        ctx.drop_credentials(token_ids=[who.token_id])
+    response.delete_cookie(
+        SESSION_COOKIE,
+        path="/",
+        secure=ctx.settings.secure_cookies,
+        httponly=True,
+        samesite="strict",
+    )
 
 
 @router.get("/api/auth/session")
@@ -214,7 +287,11 @@ def create_user(body: UserCreate, _: Admin, db: DbDep) -> dict[str, Any]:
 
 
 @router.patch("/api/users/{user_id}")
-def update_user(user_id: RowId, body: UserUpdate, who: Admin, db: DbDep) -> dict[str, Any]:
+def update_user(
+    user_id: RowId, body: UserUpdate, who: Admin, ctx: CtxDep, db: DbDep
+) -> dict[str, Any]:
+    """Change a user; one disabled or given another role is signed out of every open
+    websocket (a page signs in again with what it may now do)."""
     user = db.get(User, user_id)
     if user is None:
         raise not_found("user", user_id)
@@ -226,6 +303,9 @@ def update_user(user_id: RowId, body: UserUpdate, who: Admin, db: DbDep) -> dict
         user.role = body.role
     if body.disabled is not None:
         user.disabled = body.disabled
+    db.commit()
+    if body.disabled or body.role is not None:
+        ctx.drop_credentials(user_ids=[user.id])
     return user_public(user)
 
 
@@ -256,11 +336,14 @@ def create_token(body: TokenCreate, who: Admin, db: DbDep) -> dict[str, Any]:
 
 
 @router.delete("/api/tokens/{token_id}", status_code=204)
-def revoke_token(token_id: RowId, _: Admin, db: DbDep) -> None:
+def revoke_token(token_id: RowId, _: Admin, ctx: CtxDep, db: DbDep) -> None:
+    """Revoke a token: the websockets opened with it (a bench's link, a script's) close."""
     row = db.get(Token, token_id)
     if row is None or row.kind not in ("api", "bench"):
         raise not_found("token", token_id)
     row.revoked = True
+    db.commit()
+    ctx.drop_credentials(token_ids=[token_id])
 
 
 assert ROLES == ("viewer", "operator", "admin")

@@ -58,7 +58,7 @@ async def _browser(ws: WebSocket, topic: tuple[str, int | None], hz: float | Non
     if not exists:
         await ws.close(1008, f"no such {topic[0]}")
         return
-    await ctx.hub.fanout.serve(ws, topic, hz)
+    await ctx.hub.fanout.serve(ws, topic, hz, who.token_id, who.user_id)
 
 
 Hz = Annotated[float | None, Query(gt=0, le=500)]
