@@ -6,6 +6,10 @@ from __future__ import annotations
 
 import asyncio
 import json
+from typing import Any
+
+from sqlalchemy.exc import OperationalError
+from sqlalchemy.orm import Session, sessionmaker
 
 from controller.protocol import (
     EStop,
@@ -15,13 +19,19 @@ from controller.protocol import (
     Refused,
     RunState,
     Start,
+    Stop,
     Telemetry,
 )
 from server.db.models import Run
 from server.db.runstore import read_rows
-from server.hub import Hub
+from server.hub import Hub, HubStore
 from server.hub.estop import OrderState
-from server.hub.links import DUPLICATE_CLOSE_CODE, LINK_SILENT_S, REFUSED_LIMIT
+from server.hub.links import (
+    DUPLICATE_CLOSE_CODE,
+    LINK_SILENT_S,
+    REFUSED_LIMIT,
+    STORE_FAILURES_LIMIT,
+)
 from server.local_bench import ensure_bench
 from server.settings import Settings
 from tests.server.hub.conftest import BATCH_ROWS, COLUMNS, BenchDb, batch
@@ -249,3 +259,47 @@ def test_bad_bench_input_is_refused_and_the_link_lives(
     assert rows.shape == (BATCH_ROWS, 2) and rows[1:, 1].tolist() == [0.1, 0.2, 0.3, 0.4]
     with sqlite_db.sessions() as s:
         assert s.get(Run, run_id) is not None
+
+
+class FullDisk(HubStore):
+    """A database whose disk fills up after ``good`` chunks: every later chunk fails as
+    SQLite fails on a full disk."""
+
+    def __init__(self, sessions: sessionmaker[Session], good: int) -> None:
+        super().__init__(sessions)
+        self.good = good
+
+    def store_chunk(self, **chunk: Any) -> None:
+        if self.good <= 0:
+            raise OperationalError("INSERT INTO run_chunks", {}, Exception("disk is full"))
+        self.good -= 1
+        super().store_chunk(**chunk)
+
+
+def test_a_run_whose_data_cannot_be_stored_ends_failed_with_what_is_stored(
+    sqlite_settings: Settings, sqlite_db: BenchDb
+) -> None:
+    settings = sqlite_settings.model_copy(update={"chunk_rows": BATCH_ROWS})
+    run_id, wire = sqlite_db.queue_run()
+    store = FullDisk(sqlite_db.sessions, good=2)
+
+    async def body(hub: Hub) -> None:
+        ws = Socket()
+        TASKS.add(asyncio.create_task(hub.serve_bench(ws, sqlite_db.bench_id, "b-1")))
+        assert (await started(ws)).run_id == wire
+        ws.put(RunState(run_id=wire, state="running"))
+        for seq in range(2 + STORE_FAILURES_LIMIT):
+            ws.put(batch(wire, seq))
+        await until(lambda: any(isinstance(m, Stop) for m in ws.sent), "the bench stopped")
+        stop = next(m for m in ws.sent if isinstance(m, Stop))
+        assert stop.run_id == wire and "cannot store" in stop.detail
+        ws.drop()
+
+    run_hub(settings, BenchDb(sqlite_db.sessions, store, sqlite_db.bench_id), body)
+    with sqlite_db.sessions() as s:
+        run = s.get(Run, run_id)
+        assert run is not None
+        assert (run.state, run.reason, run.samples) == ("failed", "fault", 2 * BATCH_ROWS)
+        assert "disk is full" in run.detail and f"up to sample {2 * BATCH_ROWS}" in run.detail
+    rows = read_rows(sqlite_db.sessions, run_id, len(COLUMNS))
+    assert [int(k) for k in rows[:, 0]] == list(range(2 * BATCH_ROWS))  # what was stored
