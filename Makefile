@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install browser serve test lint check bench clean
+.PHONY: install browser serve test screenshots lint check bench clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -31,6 +31,11 @@ serve: install
 ## the console in a real browser).
 test: install browser
 	$(BIN)/python -m pytest
+
+## screenshots: the console's pictures the docs show (tests/e2e/screenshots/), from the
+## browser tests; `make test` writes its own to the ignored .test-artifacts/.
+screenshots: install browser
+	DDTV_SCREENSHOTS=tests/e2e/screenshots $(BIN)/python -m pytest tests/e2e
 
 ## lint: format check, lint, types, and the import layers (pyproject.toml, [tool.importlinter]).
 lint: install

@@ -13,6 +13,7 @@ console error.
 from __future__ import annotations
 
 import io
+import os
 import re
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -51,7 +52,11 @@ CHROMIUM_ARGS = [
     "--no-first-run",
 ]
 VIEWPORT: ViewportSize = {"width": 1280, "height": 800}
-SCREENSHOTS = Path(__file__).resolve().parent / "screenshots"
+ROOT = Path(__file__).resolve().parents[2]
+SCREENSHOTS = Path(os.environ.get("DDTV_SCREENSHOTS") or ROOT / ".test-artifacts" / "screenshots")
+"""Where :func:`shoot` writes: an ignored folder, so ``make test`` leaves the tree clean;
+``make screenshots`` sets ``DDTV_SCREENSHOTS`` to ``tests/e2e/screenshots``, the committed
+pictures the docs show."""
 PASSWORD = "e2e-secret-password"
 USERS = {"admin": "ada", "operator": "otto", "viewer": "vera"}
 HTTP_STATUS_LOG = re.compile(
@@ -275,9 +280,9 @@ def end_active_runs(server: LiveServer) -> None:
 
 
 def shoot(page: Page, name: str) -> None:
-    """A 1280x800 screenshot in ``tests/e2e/screenshots/NAME.png``, reduced to a palette
+    """A 1280x800 screenshot ``NAME.png`` in :data:`SCREENSHOTS`, reduced to a palette
     so the committed files stay small."""
-    SCREENSHOTS.mkdir(exist_ok=True)
+    SCREENSHOTS.mkdir(parents=True, exist_ok=True)
     page.wait_for_timeout(300)  # let the last plot redraw finish
     raw = page.screenshot(animations="disabled", caret="hide")
     image = Image.open(io.BytesIO(raw)).convert("RGB")
