@@ -10,12 +10,16 @@ Profile JSON (public format)::
      "roadwheels": {"count_per_side": 6, "mass_kg": 110, "outer_radius_m": 0.33,
                     "inner_radius_m": 0.22},
      "steering": {"track_contact_length_m": 3.6, "tread_m": 2.55,
-                  "lateral_resistance_max": 0.7, "yaw_inertia_kg_m2": null}}
+                  "lateral_resistance_max": 0.7, "yaw_inertia_kg_m2": null},
+     "tracks": {"width_m": 0.55, "contact_length_m": 3.6}}
 
 ``mass_kg`` is the whole vehicle including both tracks; track masses are per side.
 ``steering`` is optional (docs/physics.md §16): without it the vehicle drives straight exactly
 as before; ``yaw_inertia_kg_m2: null`` takes the default of
-``controller.physics.steering.default_yaw_inertia_kg_m2``.
+``controller.physics.steering.default_yaw_inertia_kg_m2``. ``tracks`` is optional too
+(docs/physics.md §18): each track's width and length on the ground, which a soft terrain
+needs (:attr:`VehicleProfile.can_run_on_soil`); on hard ground it is not used. With
+``steering``, ``steering.track_contact_length_m`` must equal ``tracks.contact_length_m``.
 """
 
 from __future__ import annotations
@@ -23,7 +27,14 @@ from __future__ import annotations
 import math
 from typing import Annotated
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
 
 Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
@@ -76,6 +87,15 @@ class Steering(_Strict):
     """Wong's high-speed factor on the turning moment (docs/physics.md §16.2): off by default."""
 
 
+class Tracks(_Strict):
+    """Each track's contact patch on the ground (docs/physics.md §18.2: b and l), for soil."""
+
+    width_m: Annotated[float, Field(gt=0, le=2.0, allow_inf_nan=False)]
+    """b: width of one track (m)."""
+    contact_length_m: Annotated[float, Field(gt=0, le=10.0, allow_inf_nan=False)]
+    """l: length of one track on the ground (m); ``steering.track_contact_length_m`` too."""
+
+
 class RoadLoad(_Strict):
     """The road load as coastdown coefficients (issue 12; docs/physics.md §2.5):
     F = A sgn(v) cos(theta) + B v + C v |v| + m g sin(theta), the signs of eq. (2)."""
@@ -118,12 +138,31 @@ class VehicleProfile(_Strict):
     """Coastdown coefficients used instead of ``rolling_resistance`` and the drag fields for
     the road load: with them those four may be left out (given, they stay validated, and
     unused for the road load)."""
+    tracks: Tracks | None = None
+    """The tracks' contact patch: needed on a soft terrain only (docs/physics.md §18)."""
 
     @field_validator("approach_angle_deg", "departure_angle_deg")
     @classmethod
     def _angle_range(cls, value: float) -> float:
         if not (math.isfinite(value) and 0.0 < value < 90.0):
             raise ValueError("angle must be between 0 and 90 degrees (exclusive)")
+        return value
+
+    @field_validator("tracks")
+    @classmethod
+    def _one_contact_length(cls, value: Tracks | None, info: ValidationInfo) -> Tracks | None:
+        # declared after ``steering``, so a valid steering section is in info.data
+        steering = info.data.get("steering")
+        if (
+            value is not None
+            and isinstance(steering, Steering)
+            and steering.track_contact_length_m != value.contact_length_m
+        ):
+            raise ValueError(
+                "contact_length_m: must equal steering.track_contact_length_m"
+                f" ({value.contact_length_m:g} m given, {steering.track_contact_length_m:g} m"
+                " there): the same track on the same ground"
+            )
         return value
 
     @model_validator(mode="after")
@@ -142,6 +181,12 @@ class VehicleProfile(_Strict):
         if self.mass_kg <= 2.0 * self.track.total_kg:
             raise ValueError("mass_kg: must exceed the mass of both tracks (2 x track total)")
         return self
+
+    @property
+    def can_run_on_soil(self) -> bool:
+        """Whether the profile can drive on a soft terrain: it needs its ``tracks`` section
+        (docs/physics.md §18.2); on ``hard`` ground every profile can."""
+        return self.tracks is not None
 
     @property
     def drag_area_m2(self) -> float | None:

@@ -24,7 +24,7 @@ def watch(live: LiveServer, headers: dict[str, str]) -> ClientConnection:
     return connect(url, additional_headers=headers, open_timeout=10)
 
 
-def closed_within(ws: ClientConnection, act: Callable[[], None]) -> float:
+def closed_within(ws: ClientConnection, act: Callable[[], object]) -> float:
     """Do ``act``, then the time until the server closed ``ws`` (s)."""
     act()
     t0 = time.monotonic()

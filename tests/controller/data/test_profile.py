@@ -68,12 +68,14 @@ def test_builtin_30t_holds_table1_and_running_gear_values() -> None:
     assert p.drag_area_m2 == pytest.approx(1.0 * 4.84)
 
 
-def test_20t_differs_from_30t_only_in_name_and_mass() -> None:
+def test_20t_differs_from_30t_only_in_name_mass_and_track_width() -> None:
     a = load_profile("20t").model_dump()
     b = load_profile("30t").model_dump()
     assert a["mass_kg"] == 20000
     diff = {k for k in a if a[k] != b[k]}
-    assert diff == {"name", "mass_kg"}
+    assert diff == {"name", "mass_kg", "tracks"}
+    # the heavier vehicle has wider tracks on the same running gear (TERRAIN.md)
+    assert {k for k in a["tracks"] if a["tracks"][k] != b["tracks"][k]} == {"width_m"}
 
 
 def test_builtin_profiles_steer_as_steering_md_worked_example() -> None:
@@ -100,6 +102,40 @@ def test_steering_is_optional_and_its_limits_are_accepted(tmp_path: Path) -> Non
     )
     assert p.steering is not None
     assert p.steering.lateral_resistance_max == 1.5 and p.steering.yaw_inertia_kg_m2 == 7e4
+
+
+def test_builtin_profiles_carry_their_tracks_for_soft_soil() -> None:
+    """TERRAIN.md: 20t b 0.45 m, 30t b 0.55 m, both l 3.6 m (the steering's L)."""
+    for name, width in (("20t", 0.45), ("30t", 0.55)):
+        p = load_profile(name)
+        assert p.tracks is not None and p.steering is not None
+        assert (p.tracks.width_m, p.tracks.contact_length_m) == (width, 3.6)
+        assert p.can_run_on_soil
+
+
+def test_tracks_are_optional(tmp_path: Path) -> None:
+    p = load_profile(str(write(tmp_path, edited({"tracks": ...}))))
+    assert p.tracks is None and not p.can_run_on_soil
+    assert p.model_dump() == base_doc() | {"tracks": None}
+
+
+def test_tracks_without_steering_are_accepted(tmp_path: Path) -> None:
+    p = load_profile(
+        str(write(tmp_path, edited({"steering": ..., "tracks.contact_length_m": 4.2})))
+    )
+    assert p.tracks is not None and p.tracks.contact_length_m == 4.2
+
+
+def test_tracks_and_steering_must_agree_on_the_contact_length(tmp_path: Path) -> None:
+    err = reject(write(tmp_path, edited({"tracks.contact_length_m": 3.5})))
+    assert err.field == "tracks.contact_length_m"
+    assert err.rule == (
+        "must equal steering.track_contact_length_m (3.5 m given, 3.6 m there):"
+        " the same track on the same ground"
+    )
+    err = reject(write(tmp_path, edited({"steering.track_contact_length_m": 4.0})))
+    assert err.field == "tracks.contact_length_m"
+    assert "steering.track_contact_length_m (3.6 m given, 4 m there)" in err.rule
 
 
 def test_steering_without_a_tread_is_named(tmp_path: Path) -> None:
@@ -198,7 +234,9 @@ def test_with_coastdown_coefficients_the_physical_road_load_may_be_left_out(
     assert p.road_load is not None and p.road_load.a_n == 14715.0
 
 
-@pytest.mark.parametrize("field", ["colour", "track.middle_kg", "roadwheels.width_m"])
+@pytest.mark.parametrize(
+    "field", ["colour", "track.middle_kg", "roadwheels.width_m", "tracks.pitch_m"]
+)
 def test_unknown_field_is_named(tmp_path: Path, field: str) -> None:
     err = reject(write(tmp_path, edited({field: 1})))
     assert err.field == field
@@ -245,6 +283,11 @@ def test_negative_masses_are_rejected(tmp_path: Path, field: str, value: float, 
         ("steering.lateral_resistance_max", 1.6, "less than or equal to 1.5"),
         ("steering.yaw_inertia_kg_m2", 0, "greater than 0"),
         ("steering.yaw_inertia_kg_m2", -5e4, "greater than 0"),
+        ("tracks.width_m", 0, "greater than 0"),
+        ("tracks.width_m", 2.5, "less than or equal to 2"),
+        ("tracks.contact_length_m", -3.6, "greater than 0"),
+        ("tracks.contact_length_m", 11, "less than or equal to 10"),
+        ("tracks.width_m", float("nan"), "finite"),
     ],
 )
 def test_other_value_rules(tmp_path: Path, field: str, value: Any, rule: str) -> None:

@@ -243,7 +243,7 @@ def test_an_estop_order_on_an_idle_bench_is_confirmed_idle(tmp_path: Path) -> No
     worker = Worker(tmp_path / "runs")
 
     async def body(server: TestServer, worker: Worker) -> None:
-        await server.wait_for(lambda: server.of_type(p.EStopAck))
+        await server.wait_for(lambda: bool(server.of_type(p.EStopAck)))
 
     scenario(server, worker, body)
     (ack,) = server.of_type(p.EStopAck)
