@@ -1,12 +1,13 @@
-"""Built-in profiles, benches and cycles, and name-or-path resolution.
+"""Built-in profiles, benches, cycles and courses, and name-or-path resolution.
 
-Wherever a profile, bench or cycle is named (CLI, worker, API) a built-in name or a file path
-works: a name is looked up here first, anything else is read as a file.
+Wherever a profile, bench, cycle or course is named (CLI, worker, API) a built-in name or a file
+path works: a name is looked up here first, anything else is read as a file.
 """
 
 from __future__ import annotations
 
 import json
+from collections.abc import Collection
 from functools import cache
 from importlib import resources
 from pathlib import Path
@@ -15,6 +16,7 @@ from typing import TypeVar
 from pydantic import BaseModel, ValidationError
 
 from controller.data.bench import BenchConfig
+from controller.data.course import Course, parse_course_csv
 from controller.data.cycle import Cycle, parse_cycle_csv
 from controller.data.cycle import load_cycle as load_cycle_file
 from controller.data.errors import InputError, from_validation_error
@@ -22,6 +24,7 @@ from controller.data.profile import VehicleProfile
 
 _ROOT = resources.files("controller.data") / "builtin"
 M = TypeVar("M", bound=BaseModel)
+_KINDS = {"profiles": "profile", "benches": "bench", "cycles": "cycle", "courses": "course"}
 
 
 def _names(kind: str, suffix: str) -> list[str]:
@@ -42,12 +45,16 @@ def cycle_names() -> list[str]:
     return _names("cycles", ".csv")
 
 
+def course_names() -> list[str]:
+    return _names("courses", ".csv")
+
+
 def _read(kind: str, suffix: str, ref: str) -> tuple[str, bytes]:
     if ref in _names(kind, suffix):
         return ref, (_ROOT / kind / f"{ref}{suffix}").read_bytes()
     path = Path(ref)
     if not path.is_file():
-        what = {"profiles": "profile", "benches": "bench", "cycles": "cycle"}[kind]
+        what = _KINDS[kind]
         known = ", ".join(_names(kind, suffix))
         raise InputError(ref, "(file)", f"no such file and no built-in {what} (built-in: {known})")
     return str(path), path.read_bytes()
@@ -100,3 +107,9 @@ def builtin_cycle_csv(name: str) -> bytes:
             name, "(file)", f"no built-in cycle (built-in: {', '.join(cycle_names())})"
         )
     return _read("cycles", ".csv", name)[1]
+
+
+def load_course(ref: str, file_terrains: Collection[str] = ()) -> Course:
+    """A built-in course name (``sand-hill``) or a course CSV file; ``file_terrains``: the
+    names of the terrains uploaded with a course file (a built-in uses built-in terrains)."""
+    return parse_course_csv(*_read("courses", ".csv", ref), file_terrains)
