@@ -173,7 +173,7 @@ if __name__ == "__main__":
     rt_loop.main(60.0)
     print()
     can_codec.main()
-    from bench import console, realtime, reports, server
+    from bench import console, realtime, reports, server, trust, uploads
 
     print()
     realtime.main()
@@ -181,5 +181,9 @@ if __name__ == "__main__":
     reports.main()
     print()
     server.main()
+    print()
+    uploads.main()
+    print()
+    trust.main()
     print()
     console.main()

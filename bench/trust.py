@@ -51,16 +51,16 @@ RUN_SECONDS = 30.0
 
 
 def big_cycle(path: Path, megabytes: float) -> Path:
-    """A valid cycle CSV of about ``megabytes``: 5 km/h on the flat, 500 Hz."""
-    row_bytes = len("123456.789,0,5.000000\n")
-    rows = int(megabytes * 1e6 / row_bytes)
+    """A valid cycle CSV of about ``megabytes``: 5 km/h on the flat at 500 Hz, written with
+    13 decimals so that it stays under the server's row cap (2,500,000 rows)."""
+    line = "{:.13f},0.0000000000000,5.0000000000000\n"
+    rows = int(megabytes * 1e6 / len(line.format(1000.0)))
     t = np.arange(rows) * 0.002
     with path.open("w") as f:
         f.write("t_s,slope_deg,v_target_kmh\n")
         block = 200_000
         for i in range(0, rows, block):
-            chunk = t[i : i + block]
-            f.write("".join(f"{v:.3f},0,5.000000\n" for v in chunk))
+            f.write("".join(line.format(v) for v in t[i : i + block]))
     return path
 
 

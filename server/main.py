@@ -24,6 +24,7 @@ from server.api.routes import (
 from server.context import AppContext
 from server.origin import OriginCheck
 from server.settings import Settings
+from server.uploads import REQUEST_MAX_BYTES
 
 
 def create_app(settings: Settings, ctx: AppContext | None = None) -> FastAPI:
@@ -45,6 +46,7 @@ def create_app(settings: Settings, ctx: AppContext | None = None) -> FastAPI:
         description="Test-campaign server of a dual-dynamometer load-emulation bench for "
         "dual-motor electric-drive tracked vehicles.",
         lifespan=lifespan,
+        max_body_size=REQUEST_MAX_BYTES,
     )
     app.state.ctx = context
     app.add_middleware(OriginCheck, public_url=context.settings.public_url)

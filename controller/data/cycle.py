@@ -223,7 +223,7 @@ def _check_range(
         raise InputError(source, name, f"row {row}: |value| must be <= {limit:g}")
 
 
-BLOCK_ROWS = 100_000
+BLOCK_ROWS = 20_000
 
 
 def read_csv_columns(source: str, stream: BinaryIO) -> tuple[dict[str, FloatArray], str, list[int]]:

@@ -107,3 +107,17 @@ def test_a_revoked_bench_token_closes_the_bench_link(live: LiveServer, tmp_path:
         assert not live.ctx.hub.links
     finally:
         worker.stop()
+
+
+def test_renewing_a_bench_token_closes_the_bench_link(live: LiveServer, tmp_path: Path) -> None:
+    worker = WorkerThread(live.ws_url, live.bench_token("rig-8"), "rig-8", tmp_path / "runs")
+    worker.start()
+    try:
+        wait_for(lambda: live.ctx.hub.links, "the worker to connect")
+        r = live.http.post("/api/benches/rig-8/token", headers=live.headers("admin"))
+        assert r.status_code == 201, r.text
+        t0 = time.monotonic()
+        wait_for(lambda: not live.ctx.hub.links, "the link closed", CLOSE_WITHIN_S)
+        assert time.monotonic() - t0 < CLOSE_WITHIN_S
+    finally:
+        worker.stop()

@@ -99,8 +99,9 @@ def _set_session(ctx: CtxDep, db: DbDep, response: Response, user: User) -> None
 
 
 @router.get("/api/health")
-def health() -> dict[str, str]:
-    """Always ``{"status": "ok"}`` while the server runs; no sign-in needed."""
+async def health() -> dict[str, str]:
+    """Always ``{"status": "ok"}`` while the server runs; no sign-in needed. On the event
+    loop itself: how fast it answers is how free the loop is."""
     return {"status": "ok"}
 
 

@@ -4,9 +4,11 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from fastapi import APIRouter
+from fastapi import APIRouter, Request
 from pydantic import BaseModel, ConfigDict, Field
 from sqlalchemy import select, update
+from sqlalchemy.orm import Session
+from starlette.concurrency import run_in_threadpool
 
 from controller.vocabulary import EndStatus, Reason
 from server.api.deps import Admin, CtxDep, DbDep, Viewer
@@ -16,6 +18,13 @@ from server.db.models import ACTIVE_STATES, Bench, Run, Token
 from server.db.runstore import iso
 from server.errors import conflict
 from server.resolve import by_ref, name_free
+from server.uploads import (
+    BENCH_JSON_MAX_BYTES,
+    BODY_RESPONSES,
+    end_read_transaction,
+    json_body,
+    json_openapi,
+)
 
 router = APIRouter(prefix="/api", tags=["benches"])
 
@@ -70,9 +79,21 @@ def read_bench(ref: str, _: Viewer, ctx: CtxDep, db: DbDep) -> dict[str, Any]:
     return bench_public(ctx, db, by_ref(db, Bench, ref, "bench"))
 
 
-@router.post("/benches", status_code=201)
-def create_bench(body: BenchCreate, _: Admin, ctx: CtxDep, db: DbDep) -> dict[str, Any]:
-    """Register a bench; the answer carries its token (shown once) for ``ddtv controller``."""
+@router.post(
+    "/benches",
+    status_code=201,
+    openapi_extra=json_openapi(BenchCreate),
+    responses=BODY_RESPONSES,
+)
+async def create_bench(_: Admin, ctx: CtxDep, db: DbDep, request: Request) -> dict[str, Any]:
+    """Register a bench (``BenchCreate``); the answer carries its token (shown once) for
+    ``ddtv controller``. The role is checked before the body is read."""
+    await end_read_transaction(db)
+    body = await json_body(request, BenchCreate, BENCH_JSON_MAX_BYTES, "bench JSON")
+    return await run_in_threadpool(_create_bench, ctx, db, body)
+
+
+def _create_bench(ctx: AppContext, db: Session, body: BenchCreate) -> dict[str, Any]:
     name_free(db, Bench, body.name, "bench")
     bench = Bench(name=body.name, description=body.description)
     db.add(bench)
@@ -82,13 +103,16 @@ def create_bench(body: BenchCreate, _: Admin, ctx: CtxDep, db: DbDep) -> dict[st
 
 
 @router.post("/benches/{ref}/token", status_code=201)
-def renew_bench_token(ref: str, _: Admin, db: DbDep) -> dict[str, Any]:
-    """A new token for the bench; its older tokens stop working."""
+def renew_bench_token(ref: str, _: Admin, ctx: CtxDep, db: DbDep) -> dict[str, Any]:
+    """A new token for the bench; its older tokens stop working, and its worker's link
+    (opened with one of them) is closed: it reconnects with the new token."""
     bench = by_ref(db, Bench, ref, "bench")
     db.execute(
         update(Token).where(Token.bench_id == bench.id, Token.kind == "bench").values(revoked=True)
     )
     secret, _row = new_token(db, "bench", "bench", name=f"bench {bench.name}", bench_id=bench.id)
+    db.commit()
+    ctx.drop_credentials(bench_ids=[bench.id])
     return {"id": bench.id, "name": bench.name, "token": secret}
 
 

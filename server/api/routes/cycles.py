@@ -2,28 +2,37 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Any
+import io
+from typing import Annotated, Any, BinaryIO
 
 import numpy as np
-from fastapi import APIRouter, File, Form, Query, UploadFile
+from fastapi import APIRouter, Query, Request
 from fastapi.responses import Response
+from pydantic import BaseModel, Field
 from sqlalchemy import select
+from sqlalchemy.orm import Session
+from starlette.concurrency import run_in_threadpool
 
 from controller.data.cycle import Cycle as CoreCycle
-from controller.data.cycle import parse_cycle_csv
+from controller.data.cycle import parse_cycle_stream
 from controller.data.errors import InputError
-from server.api.deps import DbDep, Operator, Viewer
+from server.api.deps import CtxDep, DbDep, Operator, Viewer
 from server.db.models import Cycle, Run, ScheduleGroup, utcnow
 from server.db.runstore import iso
 from server.errors import conflict, from_input_error, unprocessable
+from server.forms import FilePart, form_upload
 from server.resolve import by_ref, name_free
 from server.seed import cycle_row
+from server.uploads import (
+    BODY_RESPONSES,
+    CYCLE_UPLOAD_MAX_BYTES,
+    FORM_SLACK_BYTES,
+    cycle_problem,
+    end_read_transaction,
+    form_openapi,
+)
 
 router = APIRouter(prefix="/api", tags=["cycles"])
-MAX_UPLOAD_BYTES = 256 * 2**20
-CycleName = Annotated[
-    str, Form(min_length=1, max_length=128, pattern=r"^[A-Za-z0-9][A-Za-z0-9 ._()+-]*$")
-]
 
 
 def cycle_public(c: Cycle) -> dict[str, Any]:
@@ -40,9 +49,9 @@ def cycle_public(c: Cycle) -> dict[str, Any]:
     }
 
 
-def parse(name: str, data: bytes) -> CoreCycle:
+def parse(name: str, data: bytes | BinaryIO) -> CoreCycle:
     try:
-        return parse_cycle_csv(name, data)
+        return parse_cycle_stream(name, io.BytesIO(data) if isinstance(data, bytes) else data)
     except InputError as err:
         raise from_input_error(err, prefix="file") from None
 
@@ -53,26 +62,47 @@ def list_cycles(_: Viewer, db: DbDep) -> list[dict[str, Any]]:
     return [cycle_public(c) for c in rows]
 
 
-@router.post("/cycles", status_code=201)
-async def upload_cycle(
-    _: Operator,
-    db: DbDep,
-    name: CycleName,
+class CycleForm(BaseModel):
+    """The upload form (multipart): name, file, description."""
+
+    name: Annotated[
+        str, Field(min_length=1, max_length=128, pattern=r"^[A-Za-z0-9][A-Za-z0-9 ._()+-]*$")
+    ]
     file: Annotated[
-        UploadFile,
-        File(
+        FilePart,
+        Field(
             description="cycle CSV: t_s, slope_deg, v_target_kmh [, curvature_1_m] "
             "(or t_s, slope_deg, T_d_l_Nm, T_d_r_Nm)"
         ),
-    ],
-    description: Annotated[str, Form(max_length=2000)] = "",
-) -> dict[str, Any]:
-    data = await file.read(MAX_UPLOAD_BYTES + 1)
-    if len(data) > MAX_UPLOAD_BYTES:
-        raise unprocessable("file", f"larger than {MAX_UPLOAD_BYTES // 2**20} MiB", "body")
-    name_free(db, Cycle, name, "cycle")
-    cycle = parse(name, data)
-    row = cycle_row(name, data, cycle, builtin=False, description=description)
+    ]
+    description: Annotated[str, Field(max_length=2000)] = ""
+
+
+@router.post(
+    "/cycles",
+    status_code=201,
+    openapi_extra=form_openapi(CycleForm),
+    responses=BODY_RESPONSES,
+    max_body_size=CYCLE_UPLOAD_MAX_BYTES + FORM_SLACK_BYTES,
+)
+async def upload_cycle(_: Operator, db: DbDep, ctx: CtxDep, request: Request) -> dict[str, Any]:
+    """A cycle CSV as a form (``CycleForm``); the role is checked before the body is read,
+    which may be up to ``CYCLE_UPLOAD_MAX_BYTES`` and ``CYCLE_MAX_ROWS`` rows."""
+    await end_read_transaction(db)
+    tmp = ctx.settings.data_dir / "tmp"
+    async with form_upload(request, CycleForm, CYCLE_UPLOAD_MAX_BYTES, "cycle upload", tmp) as form:
+        return await run_in_threadpool(_store_cycle, db, form)
+
+
+def _store_cycle(db: Session, form: CycleForm) -> dict[str, Any]:
+    """Checked, parsed and stored in a worker thread."""
+    name_free(db, Cycle, form.name, "cycle")
+    problem = cycle_problem(form.file.stream())
+    if problem is not None:
+        raise unprocessable("file", problem)
+    cycle = parse(form.name, form.file.stream())
+    data = form.file.stream().read()
+    row = cycle_row(form.name, data, cycle, builtin=False, description=form.description)
     db.add(row)
     db.flush()
     return cycle_public(row)

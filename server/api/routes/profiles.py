@@ -4,8 +4,10 @@ from __future__ import annotations
 
 from typing import Any
 
-from fastapi import APIRouter
+from fastapi import APIRouter, Request
 from sqlalchemy import select
+from sqlalchemy.orm import Session
+from starlette.concurrency import run_in_threadpool
 
 from controller.data.profile import VehicleProfile
 from controller.physics.eri import eri_breakdown
@@ -16,6 +18,13 @@ from server.db.runstore import iso
 from server.errors import conflict
 from server.resolve import by_ref, name_free
 from server.seed import profile_version
+from server.uploads import (
+    BODY_RESPONSES,
+    PROFILE_JSON_MAX_BYTES,
+    end_read_transaction,
+    json_body,
+    json_openapi,
+)
 
 router = APIRouter(prefix="/api", tags=["profiles"])
 
@@ -45,9 +54,22 @@ def list_profiles(_: Viewer, db: DbDep) -> list[dict[str, Any]]:
     return [profile_public(p) for p in rows]
 
 
-@router.post("/profiles", status_code=201)
-def create_profile(body: VehicleProfile, _: Operator, db: DbDep) -> dict[str, Any]:
+PROFILE_OPENAPI = json_openapi(VehicleProfile)
+
+
+async def profile_body(request: Request) -> VehicleProfile:
+    """The profile JSON of the request, read after its role check."""
+    return await json_body(request, VehicleProfile, PROFILE_JSON_MAX_BYTES, "profile JSON")
+
+
+@router.post("/profiles", status_code=201, openapi_extra=PROFILE_OPENAPI, responses=BODY_RESPONSES)
+async def create_profile(_: Operator, db: DbDep, request: Request) -> dict[str, Any]:
     """A new profile from the profile JSON (the core's format, ``name`` included)."""
+    await end_read_transaction(db)
+    return await run_in_threadpool(_create_profile, db, await profile_body(request))
+
+
+def _create_profile(db: Session, body: VehicleProfile) -> dict[str, Any]:
     name_free(db, Profile, body.name, "profile")
     row = Profile(name=body.name, current_version=1)
     row.versions.append(profile_version(body, 1))
@@ -56,10 +78,15 @@ def create_profile(body: VehicleProfile, _: Operator, db: DbDep) -> dict[str, An
     return profile_public(row)
 
 
-@router.post("/eri")
-def eri(body: VehicleProfile, _: Viewer) -> dict[str, float]:
+@router.post("/eri", openapi_extra=PROFILE_OPENAPI, responses=BODY_RESPONSES)
+async def eri(_: Viewer, db: DbDep, request: Request) -> dict[str, float]:
     """The ERI breakdown of a profile without saving it (kg m^2, eqs. 4-13), and with a
     ``steering`` section the 2 x 2 steering inertia (docs/physics.md §16.1)."""
+    await end_read_transaction(db)
+    return await run_in_threadpool(_eri, await profile_body(request))
+
+
+def _eri(body: VehicleProfile) -> dict[str, float]:
     return eri_breakdown(body).as_dict() | steering_breakdown(body)
 
 
@@ -74,9 +101,14 @@ def profile_versions(ref: str, _: Viewer, db: DbDep) -> list[dict[str, Any]]:
     return [profile_public(profile, v) for v in profile.versions]
 
 
-@router.put("/profiles/{ref}")
-def update_profile(ref: str, body: VehicleProfile, _: Operator, db: DbDep) -> dict[str, Any]:
+@router.put("/profiles/{ref}", openapi_extra=PROFILE_OPENAPI, responses=BODY_RESPONSES)
+async def update_profile(ref: str, _: Operator, db: DbDep, request: Request) -> dict[str, Any]:
     """A new version of the profile (runs that used an older one keep it)."""
+    await end_read_transaction(db)
+    return await run_in_threadpool(_update_profile, db, ref, await profile_body(request))
+
+
+def _update_profile(db: Session, ref: str, body: VehicleProfile) -> dict[str, Any]:
     profile = by_ref(db, Profile, ref, "profile")
     if body.name != profile.name:
         name_free(db, Profile, body.name, "profile", profile.id)

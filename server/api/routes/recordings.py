@@ -5,18 +5,21 @@ from __future__ import annotations
 import gc
 import json
 import sys
-import tempfile
+from pathlib import Path
 from typing import Annotated, Any
 
 import numpy as np
-from fastapi import APIRouter, File, Form, UploadFile
+from fastapi import APIRouter, Request
 from fastapi.responses import FileResponse
+from pydantic import BaseModel, Field
 from sqlalchemy import select
+from sqlalchemy.orm import Session
+from starlette.concurrency import run_in_threadpool
 
 from controller.data.bench import BenchConfig
 from controller.data.errors import InputError
 from controller.data.profile import VehicleProfile
-from controller.data.recorded import Recording, parse_recorded, recording_from_columns
+from controller.data.recorded import Recording, parse_recorded_stream, recording_from_columns
 from controller.sim.validation import ModelValidation, validate_model
 from server.api.deps import CtxDep, DbDep, Operator, RowId, Viewer
 from server.api.routes.reports import validation_curves, written_file
@@ -25,11 +28,18 @@ from server.db.models import Recording as RecordingRow
 from server.db.rundata import decode_chunk, encode_chunk
 from server.db.runstore import iso
 from server.errors import from_input_error, not_found, unprocessable
+from server.forms import FilePart, UploadedFile, form_upload
 from server.reports.record import RunRecord
 from server.resolve import bench_config, by_ref, current_profile_version
+from server.uploads import (
+    BODY_RESPONSES,
+    FORM_SLACK_BYTES,
+    RECORDING_UPLOAD_MAX_BYTES,
+    end_read_transaction,
+    form_openapi,
+)
 
 router = APIRouter(prefix="/api", tags=["validation"])
-MAX_UPLOAD_BYTES = 512 * 2**20
 COLUMNS = ("t_s", "slope_deg", "T_d_l_Nm", "T_d_r_Nm", "omega_act_l_rad_s", "omega_act_r_rad_s")
 
 
@@ -52,30 +62,31 @@ def _open_mdf(source: str, path: str) -> Any:
     raise InputError(source, "(file)", f"not a readable MDF4 file: {problem}")
 
 
-def read_mf4(source: str, data: bytes) -> Recording:
+def read_mf4(source: str, path: Path) -> Recording:
     """A recording from an MDF4 file's channels (the CSV's names)."""
-    with tempfile.NamedTemporaryFile(suffix=".mf4") as f:
-        f.write(data)
-        f.flush()
-        mdf = _open_mdf(source, f.name)
-        try:
-            columns: dict[str, np.ndarray] = {}
-            for name in mdf.channels_db:
-                if name in ("t", "time"):
-                    continue
-                with_sig = mdf.get(name)
-                columns[name] = np.asarray(with_sig.samples, dtype=np.float64)
-                columns.setdefault("t_s", np.asarray(with_sig.timestamps, dtype=np.float64))
-        finally:
-            mdf.close()
+    mdf = _open_mdf(source, str(path))
+    try:
+        columns: dict[str, np.ndarray] = {}
+        for name in mdf.channels_db:
+            if name in ("t", "time"):
+                continue
+            with_sig = mdf.get(name)
+            columns[name] = np.asarray(with_sig.samples, dtype=np.float64)
+            columns.setdefault("t_s", np.asarray(with_sig.timestamps, dtype=np.float64))
+    finally:
+        mdf.close()
     return recording_from_columns(source, columns)
 
 
-def _parse(name: str, filename: str, data: bytes) -> Recording:
+def _is_mdf(head: bytes) -> bool:
+    return head[:8] in (b"MDF     ", b"UnFinMF ")
+
+
+def _parse(filename: str, file: UploadedFile) -> Recording:
     try:
-        if data[:8] in (b"MDF     ", b"UnFinMF "):
-            return read_mf4(filename, data)
-        return parse_recorded(filename, data)
+        if _is_mdf(file.stream().read(8)):
+            return read_mf4(filename, file.path())
+        return parse_recorded_stream(filename, file.stream())
     except InputError as err:
         raise from_input_error(err, prefix="file") from None
 
@@ -111,48 +122,67 @@ def recording_public(row: RecordingRow) -> dict[str, Any]:
     }
 
 
-@router.post("/recordings", status_code=201)
-async def upload_recording(
-    who: Operator,
-    db: DbDep,
+class RecordingForm(BaseModel):
+    """The upload form (multipart): file, profile, bench parameters, name."""
+
     file: Annotated[
-        UploadFile,
-        File(
+        FilePart,
+        Field(
             description="CSV (t_s, slope_deg, T_d_l_Nm, T_d_r_Nm, omega_act_l_rad_s, "
             "omega_act_r_rad_s) or MDF4 with those channels"
         ),
-    ],
-    profile: Annotated[str, Form(min_length=1, max_length=128)],
+    ]
+    profile: Annotated[str, Field(min_length=1, max_length=128)]
     bench_parameters: Annotated[
-        str, Form(max_length=100_000, description="built-in bench name or bench JSON")
-    ] = "combined",
-    name: Annotated[str, Form(max_length=128)] = "",
+        str, Field(max_length=100_000, description="built-in bench name or bench JSON")
+    ] = "combined"
+    name: Annotated[str, Field(max_length=128)] = ""
+
+
+@router.post(
+    "/recordings",
+    status_code=201,
+    openapi_extra=form_openapi(RecordingForm),
+    responses=BODY_RESPONSES,
+    max_body_size=RECORDING_UPLOAD_MAX_BYTES + FORM_SLACK_BYTES,
+)
+async def upload_recording(
+    who: Operator, db: DbDep, ctx: CtxDep, request: Request
 ) -> dict[str, Any]:
-    data = await file.read(MAX_UPLOAD_BYTES + 1)
-    if len(data) > MAX_UPLOAD_BYTES:
-        raise unprocessable("file", f"larger than {MAX_UPLOAD_BYTES // 2**20} MiB")
-    prof = by_ref(db, Profile, profile, "profile", field="profile")
-    params: str | dict[str, Any] = bench_parameters
-    if bench_parameters.lstrip().startswith("{"):
+    """Recorded data as a form (``RecordingForm``), replayed through the bench model; the
+    role is checked before the body is read, which may be up to
+    ``RECORDING_UPLOAD_MAX_BYTES``."""
+    await end_read_transaction(db)
+    tmp = ctx.settings.data_dir / "tmp"
+    cap = RECORDING_UPLOAD_MAX_BYTES
+    async with form_upload(request, RecordingForm, cap, "recording upload", tmp) as form:
+        return await run_in_threadpool(_store_recording, db, who.name, form)
+
+
+def _store_recording(db: Session, who: str, form: RecordingForm) -> dict[str, Any]:
+    """Parsed, replayed and stored in a worker thread."""
+    prof = by_ref(db, Profile, form.profile, "profile", field="profile")
+    params: str | dict[str, Any] = form.bench_parameters
+    if form.bench_parameters.lstrip().startswith("{"):
         try:
-            params = json.loads(bench_parameters)
+            params = json.loads(form.bench_parameters)
         except json.JSONDecodeError as err:
             raise unprocessable("bench_parameters", f"not valid JSON: {err}") from None
     bench = bench_config(params)
-    label = name or file.filename or "recording"
-    rec = _parse(label, file.filename or label, data)
+    label = form.name or form.file.filename or "recording"
+    rec = _parse(form.file.filename or label, form.file)
     version = current_profile_version(db, prof)
     result = _validate(VehicleProfile.model_validate(version.data), bench, rec, label)
     block = np.column_stack([rec.t_s, rec.slope_deg, rec.drive_torque_nm, rec.omega_rad_s])
     row = RecordingRow(
         name=label,
-        source_format="mf4" if data[:3] == b"MDF" else "csv",
+        source_format="mf4" if form.file.stream().read(3) == b"MDF" else "csv",
         profile_version_id=version.id,
         bench_parameters=bench.model_dump(mode="json"),
         n_samples=int(block.shape[0]),
         data=encode_chunk(block),
         validation=result.as_dict(),
-        created_by=who.name,
+        created_by=who,
     )
     db.add(row)
     db.flush()
