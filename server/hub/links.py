@@ -103,6 +103,8 @@ class Hub:
         """Names of the benches the hub has seen (connected, or with a run under way)."""
         self.refused_total = 0
         """Bench messages refused since the start (every connection)."""
+        self.refused_by_bench: dict[int, int] = {}
+        """The same per bench (``GET /api/benches``: ``refused_messages``)."""
         self._task: asyncio.Task[None] | None = None
         self.started = time.monotonic()
 
@@ -324,6 +326,7 @@ class Hub:
         connection refused too many lately (a flood)."""
         link.refused += 1
         self.refused_total += 1
+        self.refused_by_bench[link.bench_id] = self.refused_by_bench.get(link.bench_id, 0) + 1
         now = time.monotonic()
         recent.append(now)
         while recent and now - recent[0] > REFUSED_WINDOW_S:

@@ -66,6 +66,8 @@ def bench_public(ctx: AppContext, db: DbDep, bench: Bench) -> dict[str, Any]:
         "software_version": bench.software_version,
         "last_heartbeat_at": iso(bench.last_heartbeat_at),
         "loop_stats": bench.loop_stats,
+        "refused_messages": hub.refused_by_bench.get(bench.id, 0),
+        "pending_estops": len(hub.orders.pending(bench.id)),
     }
 
 

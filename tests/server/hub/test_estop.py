@@ -245,6 +245,7 @@ def test_bad_bench_input_is_refused_and_the_link_lives(
         ws.incoming.put_nowait("not json")
         await until(lambda: len([m for m in ws.sent if isinstance(m, Refused)]) == 3, "3")
         assert hub.links[sqlite_db.bench_id].refused == 3
+        assert hub.refused_by_bench[sqlite_db.bench_id] == 3
         refusals = [m.rule for m in ws.sent if isinstance(m, Refused)]
         assert "telemetry.rows.0.0" in refusals[0] and "telemetry.run_id" in refusals[1]
         assert "not valid JSON" in refusals[2]
