@@ -22,7 +22,7 @@ import asyncio
 import contextlib
 import tempfile
 import time
-from collections.abc import Iterator
+from collections.abc import AsyncIterator
 from datetime import datetime
 from pathlib import Path
 from typing import Any
@@ -45,6 +45,8 @@ from bench.server import (
 )
 
 ESTOPS = 20
+SPLIT: list[dict[str, float]] = []
+"""Each e-stop answer's Server-Timing (ms): orders (sent and confirmed), record."""
 UPLOAD_MB = 120
 HEALTH_EVERY_S = 0.05
 RUN_SECONDS = 30.0
@@ -64,7 +66,7 @@ def big_cycle(path: Path, megabytes: float) -> Path:
     return path
 
 
-def stream(path: Path, name: str) -> Iterator[bytes]:
+async def stream(path: Path, name: str) -> AsyncIterator[bytes]:
     """The multipart body of a cycle upload, read from ``path`` as it goes."""
     boundary = "ddtvbenchboundary"
     yield (
@@ -90,6 +92,12 @@ async def estops(url: str, token: str, n: int) -> tuple[list[float], list[float]
             t0 = time.perf_counter()
             r = await http.post("/api/estop")
             answers.append(time.perf_counter() - t0)
+            timing = dict(
+                (part.split(";dur=")[0].strip(), float(part.split(";dur=")[1]))
+                for part in r.headers.get("server-timing", "").split(",")
+                if ";dur=" in part
+            )
+            SPLIT.append(timing)
             doc = r.json()
             unconfirmed += not doc.get("all_confirmed", False)
             latencies += [b["latency_ms"] / 1000 for b in doc["benches"] if b["latency_ms"]]
@@ -104,6 +112,15 @@ def say_estops(label: str, answers: list[float], latencies: list[float], bad: in
         f" bench confirmation p50 {1000 * pct(latencies, 50):.1f} ms,"
         f" p99 {1000 * pct(latencies, 99):.1f} ms; not all confirmed: {bad}"
     )
+    mine = SPLIT[-len(answers) :]
+    if mine and all(mine):
+        orders = [m["orders"] for m in mine]
+        record = [m["record"] for m in mine]
+        print(
+            f"  in the server: orders sent and confirmed p50 {pct(orders, 50):.1f} ms, p99"
+            f" {pct(orders, 99):.1f} ms; the record after them p50 {pct(record, 50):.1f} ms,"
+            f" p99 {pct(record, 99):.1f} ms; the rest is waiting for the event loop"
+        )
 
 
 async def with_readers(url: str, token: str, n: int) -> tuple[list[float], list[float], int]:

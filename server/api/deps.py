@@ -21,7 +21,12 @@ def get_ctx(request: Request) -> AppContext:
     return ctx
 
 
-CtxDep = Annotated["AppContext", Depends(get_ctx)]
+async def _ctx(request: Request) -> AppContext:
+    """``get_ctx`` as a dependency: async, so FastAPI does not send it to the thread pool."""
+    return get_ctx(request)
+
+
+CtxDep = Annotated["AppContext", Depends(_ctx)]
 MAX_ID = 2**31 - 1
 RowId = Annotated[int, Path(ge=1, le=MAX_ID)]
 """A row id in a path: a positive 32-bit integer (what both databases store)."""

@@ -10,9 +10,10 @@ The answer says per bench whether the bench confirmed (with the time) or NOT.
 from __future__ import annotations
 
 import asyncio
+import time
 from typing import Any
 
-from fastapi import APIRouter, Request
+from fastapi import APIRouter, Request, Response
 from pydantic import BaseModel
 from sqlalchemy import select
 
@@ -58,20 +59,28 @@ class EStopAnswer(BaseModel):
 
 
 @router.post("/estop")
-async def estop(request: Request, who: EStopCaller) -> EStopAnswer:
+async def estop(request: Request, response: Response, who: EStopCaller) -> EStopAnswer:
     """Emergency stop of every bench (whatever it runs) and of the queue: the answer comes
-    once every bench confirmed or ``ESTOP_CONFIRM_TIMEOUT_S`` (2 s) passed."""
+    once every bench confirmed or ``ESTOP_CONFIRM_TIMEOUT_S`` (2 s) passed. Its
+    ``Server-Timing`` header says how long the orders (sent and confirmed) and the record
+    took."""
     ctx: AppContext = request.app.state.ctx
     hub = ctx.hub
     detail = f"e-stop by {who.name}"
+    t0 = time.perf_counter()
     with hub.hold_dispatch():
         orders = await hub.estop_all(detail)
+        t1 = time.perf_counter()
         benches = [_bench_answer(ctx, o) for o in orders]
         starting = set(hub.starting.values())
         loop = asyncio.get_running_loop()
         running, cancelled = await loop.run_in_executor(
             ctx.estop_lookups, _record, ctx, detail, starting, benches
         )
+    t2 = time.perf_counter()
+    response.headers["Server-Timing"] = (
+        f"orders;dur={1000 * (t1 - t0):.1f}, record;dur={1000 * (t2 - t1):.1f}"
+    )
     confirmed = [b.bench for b in benches if b.confirmed]
     return EStopAnswer(
         estopped_benches=confirmed,
