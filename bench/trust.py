@@ -46,7 +46,7 @@ from bench.server import (
 
 ESTOPS = 20
 SPLIT: list[dict[str, float]] = []
-"""Each e-stop answer's Server-Timing (ms): orders (sent and confirmed), record."""
+"""Each e-stop answer's Server-Timing (ms): orders (sent and confirmed), queue."""
 UPLOAD_MB = 120
 HEALTH_EVERY_S = 0.05
 RUN_SECONDS = 30.0
@@ -115,11 +115,12 @@ def say_estops(label: str, answers: list[float], latencies: list[float], bad: in
     mine = SPLIT[-len(answers) :]
     if mine and all(mine):
         orders = [m["orders"] for m in mine]
-        record = [m["record"] for m in mine]
+        queue = [m["queue"] for m in mine]
         print(
             f"  in the server: orders sent and confirmed p50 {pct(orders, 50):.1f} ms, p99"
-            f" {pct(orders, 99):.1f} ms; the record after them p50 {pct(record, 50):.1f} ms,"
-            f" p99 {pct(record, 99):.1f} ms; the rest is waiting for the event loop"
+            f" {pct(orders, 99):.1f} ms; the queue's cancellation after them p50"
+            f" {pct(queue, 50):.1f} ms, p99 {pct(queue, 99):.1f} ms; the rest is waiting for"
+            " the event loop"
         )
 
 

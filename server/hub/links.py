@@ -173,22 +173,35 @@ class Hub:
     async def estop_all(
         self, detail: str, confirm_timeout_s: float = ESTOP_CONFIRM_TIMEOUT_S
     ) -> list[Order]:
-        """E-stop every bench the hub knows of (connected, or away since it was last
-        connected or with a run under way), whatever it runs: an order per bench, sent at
-        once to every connected one (each send bounded), then up to ``confirm_timeout_s``
-        for their confirmations. An order not confirmed stays pending and goes out first on
-        the bench's next connection. No database, no thread: the orders, to report."""
+        """E-stop every bench the hub knows of (:meth:`send_estops`), then up to
+        ``confirm_timeout_s`` for their confirmations (:meth:`confirmations`)."""
+        orders = await self.send_estops(detail)
+        await self.confirmations(orders, confirm_timeout_s)
+        return orders
+
+    async def send_estops(self, detail: str) -> list[Order]:
+        """An e-stop order for every bench the hub knows of (connected, or away since it was
+        last connected or with a run under way), whatever it runs, sent at once to every
+        connected one (each send bounded). An order not confirmed stays pending and goes out
+        first on the bench's next connection. No database, no thread: the orders."""
         benches = set(self.links) | set(self.offline_since)
         benches |= {i.bench_id for i in self.ingests if i.bench_id is not None and not i.ended}
         named = [(b, self._name(b)) for b in sorted(benches)]
         orders = self.orders.place(named, detail)
-        await asyncio.gather(*(self._send_order(o) for o in orders))
-        waiting = [o.done.wait() for o in orders if not o.done.is_set()]
-        if waiting:
-            with contextlib.suppress(TimeoutError):
-                async with asyncio.timeout(confirm_timeout_s):
-                    await asyncio.gather(*waiting)
+        if len(orders) == 1:  # no task to make: one trip less through a busy event loop
+            await self._send_order(orders[0])
+        else:
+            await asyncio.gather(*(self._send_order(o) for o in orders))
         return orders
+
+    async def confirmations(
+        self, orders: list[Order], timeout_s: float = ESTOP_CONFIRM_TIMEOUT_S
+    ) -> None:
+        """Wait up to ``timeout_s`` for every order's confirmation."""
+        with contextlib.suppress(TimeoutError):
+            async with asyncio.timeout(timeout_s):
+                for order in orders:  # one at a time: a confirmed one does not wait at all
+                    await order.done.wait()
 
     async def close_links(self, token_ids: set[int], bench_ids: set[int]) -> int:
         """Close the bench links opened with one of ``token_ids`` or of one of ``bench_ids``

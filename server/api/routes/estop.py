@@ -10,6 +10,7 @@ The answer says per bench whether the bench confirmed (with the time) or NOT.
 from __future__ import annotations
 
 import asyncio
+import logging
 import time
 from typing import Any
 
@@ -26,6 +27,7 @@ from server.db.runstore import add_event, iso
 from server.hub.estop import ESTOP_CONFIRM_TIMEOUT_S, Order, OrderState
 
 router = APIRouter(prefix="/api", tags=["runs"])
+log = logging.getLogger("ddtv.server")
 
 
 class BenchEStop(BaseModel):
@@ -62,24 +64,27 @@ class EStopAnswer(BaseModel):
 async def estop(request: Request, response: Response, who: EStopCaller) -> EStopAnswer:
     """Emergency stop of every bench (whatever it runs) and of the queue: the answer comes
     once every bench confirmed or ``ESTOP_CONFIRM_TIMEOUT_S`` (2 s) passed. Its
-    ``Server-Timing`` header says how long the orders (sent and confirmed) and the record
-    took."""
+    ``Server-Timing`` header says how long the orders took to go out and be confirmed
+    (``orders``) and how much longer the queue's cancellation took (``queue``)."""
     ctx: AppContext = request.app.state.ctx
     hub = ctx.hub
     detail = f"e-stop by {who.name}"
     t0 = time.perf_counter()
+    loop = asyncio.get_running_loop()
     with hub.hold_dispatch():
-        orders = await hub.estop_all(detail)
-        t1 = time.perf_counter()
-        benches = [_bench_answer(ctx, o) for o in orders]
+        orders = await hub.send_estops(detail)
+        # the queue is cancelled on the e-stop's own thread while the benches confirm
         starting = set(hub.starting.values())
-        loop = asyncio.get_running_loop()
-        running, cancelled = await loop.run_in_executor(
-            ctx.estop_lookups, _record, ctx, detail, starting, benches
-        )
+        cancelling = loop.run_in_executor(ctx.estop_lookups, _cancel_queue, ctx, detail, starting)
+        await hub.confirmations(orders)
+        t1 = time.perf_counter()
+        running, cancelled = await cancelling
     t2 = time.perf_counter()
+    benches = [_bench_answer(ctx, o) for o in orders]
+    # the record of each order on the runs under way: after the answer, on the same thread
+    loop.run_in_executor(ctx.estop_lookups, _record, ctx, detail, running, benches)
     response.headers["Server-Timing"] = (
-        f"orders;dur={1000 * (t1 - t0):.1f}, record;dur={1000 * (t2 - t1):.1f}"
+        f"orders;dur={1000 * (t1 - t0):.1f}, queue;dur={1000 * (t2 - t1):.1f}"
     )
     confirmed = [b.bench for b in benches if b.confirmed]
     return EStopAnswer(
@@ -118,21 +123,11 @@ def _bench_answer(ctx: AppContext, order: Order) -> BenchEStop:
     )
 
 
-def _record(
-    ctx: AppContext, detail: str, starting: set[str], benches: list[BenchEStop]
-) -> tuple[list[int], list[int]]:
-    """After the orders went out: cancel the queued runs (but those whose start is on the
-    way: the bench's e-stop ends them) and record the order on each run under way."""
-    by_bench = {b.bench_id: b for b in benches}
+def _cancel_queue(ctx: AppContext, detail: str, starting: set[str]) -> tuple[list[int], list[int]]:
+    """The runs under way, and the queued runs cancelled (but those whose start is on the
+    way: the bench's e-stop ends them)."""
     with transaction(ctx.sessions) as db:
-        running = db.scalars(select(Run).where(Run.state == Phase.RUNNING)).all()
-        for run in running:
-            answer = by_bench.get(run.bench_id or -1)
-            doc: dict[str, Any] = {"detail": detail}
-            if answer is not None:
-                doc |= answer.model_dump(include={"order_id", "confirmed", "confirmed_at"})
-                doc |= answer.model_dump(include={"latency_ms", "outcome", "why_not"})
-            add_event(db, run.id, "estop", None, doc)
+        running = [r.id for r in db.scalars(select(Run).where(Run.state == Phase.RUNNING))]
         cancelled = []
         for run in db.scalars(select(Run).where(Run.state == "queued")):
             if run.wire_id in starting:
@@ -144,4 +139,19 @@ def _record(
                 utcnow(),
             )
             cancelled.append(run.id)
-        return [r.id for r in running], cancelled
+        return running, cancelled
+
+
+def _record(ctx: AppContext, detail: str, running: list[int], benches: list[BenchEStop]) -> None:
+    """Each order, with its bench's confirmation, on the runs under way (event ``estop``)."""
+    try:
+        with transaction(ctx.sessions) as db:
+            for run in db.scalars(select(Run).where(Run.id.in_(running))):
+                answer = next((b for b in benches if b.bench_id == run.bench_id), None)
+                doc: dict[str, Any] = {"detail": detail}
+                if answer is not None:
+                    doc |= answer.model_dump(include={"order_id", "confirmed", "confirmed_at"})
+                    doc |= answer.model_dump(include={"latency_ms", "outcome", "why_not"})
+                add_event(db, run.id, "estop", None, doc)
+    except Exception:  # the e-stop has been answered; the record is its log's
+        log.exception("recording the e-stop on runs %s failed", running)
