@@ -5,16 +5,21 @@ or stopped by the worker's own lost-link stop when the link stays away."""
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from bench.trust import big_cycle
+from controller.data.rundata import RUN_FILE_COLUMNS
+from server.db.runstore import read_rows
 from server.hub.estop import ESTOP_CONFIRM_TIMEOUT_S, OrderState
 from tests.netcut import NetCut
 from tests.server.conftest import LiveServer, WorkerThread, wait_for
-from tests.server.test_faults import _start_live_run, wait_ended
+from tests.server.test_faults import ESTOP_CODE, _start_live_run, wait_ended
 
 
 @pytest.fixture
@@ -87,3 +92,42 @@ def test_an_estop_on_a_link_that_stays_cut_never_lets_the_run_complete(
     order = next(o for o in live.ctx.hub.orders.recent if o.order_id == bench["order_id"])
     wait_for(lambda: order.state is OrderState.CONFIRMED, "the order confirmed", 30)
     assert order.ack is not None and order.ack.outcome in ("idle", "ended", "at rest")
+
+
+def test_an_estop_during_a_120_mb_upload_stops_the_run_at_once(
+    live: LiveServer, live_bench: WorkerThread, tmp_path: Path
+) -> None:
+    """The lab's case: a realtime run, an operator uploading a 120 MB cycle, and 2 s into
+    the upload the e-stop. The upload no longer holds the event loop: the bench confirms,
+    the run ends aborted, e-stop, in its safe state; from the loop's e-stop to the safe
+    state the bench's own rows span less than a second."""
+    path = big_cycle(tmp_path / "big.csv", 120)
+    run_id = _start_live_run(live, 30.0)
+    uploaded: list[int] = []
+
+    def upload() -> None:
+        with path.open("rb") as f:
+            r = live.http.post(
+                "/api/cycles",
+                headers=live.headers("operator"),
+                data={"name": "big"},
+                files={"file": ("big.csv", f, "text/csv")},
+                timeout=120,
+            )
+        uploaded.append(r.status_code)
+
+    up = threading.Thread(target=upload, name="test-upload")
+    up.start()
+    time.sleep(2.0)
+    assert up.is_alive()  # the e-stop comes while the upload is being received or parsed
+    r = live.http.post("/api/estop", headers=live.headers("viewer"))
+    up.join(120)
+    assert r.status_code == 200 and uploaded == [201], (r.text, uploaded)
+    (bench,) = r.json()["benches"]
+    assert bench["confirmed"] is True and bench["outcome"] == "estop"
+    done = wait_ended(live.http, run_id, live.tokens["viewer"], 30)
+    assert (done["state"], done["reason"], done["safe_state"]) == ("aborted", "e-stop", True)
+    rows = read_rows(live.ctx.sessions, run_id, len(RUN_FILE_COLUMNS))
+    states = rows[:, RUN_FILE_COLUMNS.index("run_state")]
+    estop_k = int(np.argmax(states == ESTOP_CODE))
+    assert estop_k > 0 and rows.shape[0] - estop_k < 500  # at rest and off within 1 s
