@@ -24,6 +24,13 @@ LAWS: dict[str, int] = {
 }
 """Public controller names (``--controller``) and their codes."""
 
+SOIL_N, SOIL_KC, SOIL_KPHI, SOIL_C, SOIL_TAN_PHI, SOIL_K = range(6)
+"""Columns of a terrain's row in ``terrain_table``: n, k_c (N/m^(n+1)), k_phi (N/m^(n+2)),
+cohesion (Pa), tan(friction angle), shear deformation modulus K (m)."""
+N_SOIL = 6
+MAX_TERRAINS = 8
+"""Terrains one run can use (a course names at most this many)."""
+
 CONTROLLER_PARAMS_DTYPE = np.dtype(
     [
         ("law", np.int64),
@@ -62,6 +69,13 @@ CONTROLLER_PARAMS_DTYPE = np.dtype(
         ("contact_length_m", np.float64),
         ("lateral_resistance_max", np.float64),
         ("high_speed", np.int64),  # 1 = Wong's high-speed factor on the turning moment
+        # soft soil (docs/physics.md §18): 1 = the hull and each side as states of their own
+        ("soil", np.int64),
+        ("j_side_kg_m2", np.float64),  # J_s: one side's rotating parts
+        ("track_width_m", np.float64),
+        ("track_length_m", np.float64),
+        # per terrain code in use (row = the state's terrain_index): SOIL_* columns, SI
+        ("terrain_table", np.float64, (MAX_TERRAINS, N_SOIL)),
     ]
 )
 
@@ -80,6 +94,12 @@ CONTROLLER_STATE_DTYPE = np.dtype(
         ("command_nm", np.float64, (2,)),
         ("prev_torque_nm", np.float64, (2,)),  # drive torque reading of the previous sample
         ("torque_rate_nm", np.float64, (2,)),  # its filtered change per sample
+        # soft soil: the hull (m/s, m), each side's slip and thrust (N), the terrain's row
+        ("v_hull_m_s", np.float64),
+        ("s_hull_m", np.float64),
+        ("slip", np.float64, (2,)),
+        ("thrust_n", np.float64, (2,)),
+        ("terrain_index", np.int64),
     ]
 )
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 from controller.control.records import (
     CONTROLLER_PARAMS_DTYPE,
@@ -10,16 +11,19 @@ from controller.control.records import (
     LAW_IMD,
     LAW_SPEED_TRACKING,
     LAWS,
+    MAX_TERRAINS,
     Record,
     new_record,
 )
 from controller.data.bench import BenchConfig
 from controller.data.errors import InputError
 from controller.data.profile import VehicleProfile
+from controller.data.terrain import Terrain
 from controller.physics.constants import GRAVITY_M_S2, SIGN_SPEED_M_S
 from controller.physics.eri import eri_breakdown
 from controller.physics.plant import COULOMB_SPEED_RAD_S
 from controller.physics.road_load import road_terms
+from controller.physics.soil import side_rotating_inertia_kg_m2, soil_terms
 from controller.physics.steering import side_inertia_of
 
 
@@ -41,13 +45,16 @@ def controller_params(
     paper_literal_eri: bool = False,
     delta: tuple[float, float] = (0.5, 0.5),
     steer: bool = False,
+    terrains: Sequence[Terrain | None] = (),
 ) -> Record:
     """A ``CONTROLLER_PARAMS_DTYPE`` record: what the bench software knows of vehicle and bench.
 
     The inertia is the bench's nominal J_t (the controller does not know the true value);
     J_total is the profile's ERI (eq. 13). ``steer`` (a cycle that turns; the profile must
     have its ``steering`` section) takes the coupled two-side reference model with the
-    profile's 2 x 2 inertia (docs/physics.md §16.1).
+    profile's 2 x 2 inertia (docs/physics.md §16.1). ``terrains``: the terrains the run uses,
+    by terrain index (None or ``hard`` alone: today's rigid model); with a soft one the
+    reference model is the hull and each side on soil (docs/physics.md §18.1).
     """
     p = new_record(CONTROLLER_PARAMS_DTYPE)
     p["law"] = law_code(law)
@@ -88,7 +95,52 @@ def controller_params(
         p["contact_length_m"] = st.track_contact_length_m
         p["lateral_resistance_max"] = st.lateral_resistance_max
         p["high_speed"] = int(st.high_speed_correction)
+    if any(t is not None for t in terrains):
+        _soil_params(p, profile, list(terrains), steer)
     return p
+
+
+def _soil_params(
+    p: Record, profile: VehicleProfile, terrains: list[Terrain | None], steer: bool
+) -> None:
+    """The soft-soil reference model's parameters; a profile or law it cannot take is an
+    :class:`InputError` naming why."""
+    if profile.tracks is None:
+        raise InputError(profile.name, "tracks", "a soft terrain needs this section")
+    if steer:
+        raise InputError(profile.name, "terrain", "turns on soft soil are not emulated yet")
+    if int(p["law"]) == LAW_IMD:
+        raise InputError(
+            "--controller",
+            "imd",
+            "not on soft soil: IMD emulates one rigid inertia per side, and on soil each side"
+            " is only its rotating parts (J_s, docs/physics.md §18.7); use speed-tracking",
+        )
+    if len(terrains) > MAX_TERRAINS:
+        raise InputError(profile.name, "terrain", f"at most {MAX_TERRAINS} terrains in a run")
+    p["soil"] = 1
+    p["j_side_kg_m2"] = side_rotating_inertia_kg_m2(profile)
+    p["track_width_m"] = profile.tracks.width_m
+    p["track_length_m"] = profile.tracks.contact_length_m
+    for row, terrain in enumerate(terrains):
+        if terrain is None:  # hard ground in a course of soils: a soil that never slips
+            p["terrain_table"][row] = HARD_GROUND_ROW
+            continue
+        soil = soil_terms(terrain)
+        p["terrain_table"][row] = (
+            soil.n,
+            soil.k_c_n_m_n1,
+            soil.k_phi_n_m_n2,
+            soil.cohesion_pa,
+            math.tan(soil.friction_angle_rad),
+            soil.shear_modulus_m,
+        )
+
+
+HARD_GROUND_ROW = (1.0, 0.0, 1e12, 1e9, 1.0, 1e-4)
+"""A terrain row for hard ground inside a soft course: no sinkage to speak of and a
+ceiling far above any drive's thrust, with K small, so the track hardly slips. (Courses
+of several terrains only; a run on ``hard`` alone keeps the rigid model.)"""
 
 
 def initial_controller_state(
@@ -119,6 +171,7 @@ def initial_controller_state(
                 feedforward += drive_torque0_nm[side]
             s["integral_nm"][side] = dyno_torque0_nm[side] - feedforward
     s["command_nm"] = dyno_torque0_nm
+    s["v_hull_m_s"] = omega0_rad_s * p["radius_m"]  # no slip to start with
     return s
 
 

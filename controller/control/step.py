@@ -41,6 +41,7 @@ from __future__ import annotations
 import math
 
 from controller.control.records import LAW_IMD, LAW_SPEED_TRACKING, Record
+from controller.control.soil_model import soil_reference
 from controller.jit import jit
 from controller.physics.plant import COULOMB_SPEED_RAD_S
 from controller.physics.road_load import road_load_torque_nm
@@ -224,7 +225,9 @@ def controller_step(
     the speed-sensor readings (rad/s), ``dt_s`` the true time since the previous step (s).
     """
     _torque_trend(s, p, torque_meas_l_nm, torque_meas_r_nm)
-    if p.steer:
+    if p.soil:
+        alpha_l, alpha_r = soil_reference(s, p, torque_meas_l_nm, torque_meas_r_nm, slope_rad, dt_s)
+    elif p.steer:
         alpha_l, alpha_r = _coupled_reference(s, p, torque_meas_l_nm, torque_meas_r_nm, slope_rad)
     else:
         road_load = vehicle_road_load_nm(p, s.omega_ref_rad_s, slope_rad)
@@ -243,7 +246,7 @@ def controller_step(
     s.prev_omega_rad_s[1] = omega_meas_r_rad_s
     s.alpha_ref_side_rad_s2[0] = alpha_l
     s.alpha_ref_side_rad_s2[1] = alpha_r
-    if p.steer:
+    if p.steer or p.soil:
         s.omega_ref_side_rad_s[0] += alpha_l * dt_s
         s.omega_ref_side_rad_s[1] += alpha_r * dt_s
         s.alpha_ref_rad_s2 = 0.5 * (alpha_l + alpha_r)
