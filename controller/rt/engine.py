@@ -31,14 +31,12 @@ and at pace fast. The run's CAN log is written by :mod:`controller.rt.canlog`.
 
 from __future__ import annotations
 
-import json
 import logging
 import math
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
-from datetime import UTC, datetime
+from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
@@ -46,7 +44,6 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from controller import __version__
 from controller.analysis.load import LoadModel
 from controller.analysis.summary import run_header_fields
 from controller.control.records import LAWS
@@ -56,16 +53,27 @@ from controller.data.profile import VehicleProfile
 from controller.data.rundata import COL, RUN_COLUMNS, RUN_FILE_COLUMNS
 from controller.data.signals import R_COMMAND
 from controller.hw.interface import BenchBackend, RunSetup
-from controller.jsonsafe import json_safe
 from controller.procs import process_context
 from controller.rt.canlog import CanLogWriter
 from controller.rt.fast import FAST_BLOCK_ROWS, bench_rows, stop_to_rest
-from controller.rt.loop import RING_COLUMNS, LoopResult
+from controller.rt.loop import LoopResult
 from controller.rt.loop_process import LoopJob, loop_main, run_job
-from controller.rt.phases import Trigger, end_status, transition
+from controller.rt.phases import Trigger, end_status
 from controller.rt.recorder import Recorder
 from controller.rt.ring import FrameRing, RowRing
+from controller.rt.rows import RING_COLUMNS
+from controller.rt.rundir import ESTOP_FILE as ESTOP_FILE  # the engine's names, as before
+from controller.rt.rundir import STOP_FILE as STOP_FILE
+from controller.rt.rundir import Outcome as Outcome
+from controller.rt.rundir import (
+    RunInfo,
+    clear_control_files,
+    take_control_file,
+    write_meta,
+    write_summary,
+)
 from controller.rt.stats import LoopStats
+from controller.rt.status import RunStatus
 from controller.sim.run import BatchSimulator, start_state
 from controller.vocabulary import Pace, Phase, Reason
 
@@ -91,27 +99,7 @@ SAFE_STATE_TIMEOUT_S = 30.0
 CONTROL_FILE_PERIOD_S = 0.05
 """How often (s) the run directory is looked at for the command line's stop and e-stop."""
 
-STOP_FILE, ESTOP_FILE = "STOP", "ESTOP"
 ABORT_REASONS = tuple(str(r) for r in Reason)
-
-
-@dataclass
-class Outcome:
-    """How a run ended. ``status``: completed, aborted (with ``reason``) or failed."""
-
-    status: str
-    reason: str | None
-    detail: str
-    samples: int
-    cycle_samples: int
-    safe_state: bool
-    out_dir: Path
-    summary: dict[str, Any] = field(default_factory=dict)
-    alarms: list[dict[str, Any]] = field(default_factory=list)
-
-    @property
-    def label(self) -> str:
-        return f"{self.status} ({self.reason})" if self.reason else self.status
 
 
 @dataclass
@@ -124,11 +112,13 @@ class Progress:
     mu_within_2pct: float | None
 
 
-class RunEngine:
+class RunEngine(RunStatus):
     """Runs ``cycle`` on ``backend`` and records it in ``out_dir``.
 
     Thread-safe requests from anywhere (server commands, signal handlers, the CLI):
-    :meth:`request_stop` (controlled stop) and :meth:`request_estop`.
+    :meth:`request_stop` (controlled stop) and :meth:`request_estop`; the run's phase,
+    reason, detail, alarms and samples as :class:`~controller.rt.status.RunStatus` follows
+    them.
 
     ``loop_in``: ``"process"`` (the default: the loop alone in its process) or
     ``"thread"`` (the same loop in a thread of this process, for tests that inject faults
@@ -172,40 +162,15 @@ class RunEngine:
         self.h = bench.sample_time_s
         self.load = LoadModel.from_profile(profile, steer=cycle.turns)
         self.stats = LoopStats()
-        self.on_rows, self.on_event = on_rows, on_event
+        super().__init__(on_event)
+        self.on_rows = on_rows
         self.initial_speed_kmh = initial_speed_kmh
         self.loop_in = loop_in
         self.loop_pid: int | None = None
         """The loop's process id while it runs (None in thread mode and at pace fast)."""
         self.startup_s: float | None = None
         """Seconds from the start of :meth:`run` to the loop's first tick."""
-        self._lock = threading.Lock()
-        self._requests: list[tuple[Trigger, Reason, str]] = []
-        self.phase = Phase.RUNNING
-        self.reason: str | None = None
-        self.detail = ""
-        self.alarms: list[dict[str, Any]] = []
-        self.k = 0
         self._recorder: Recorder | None = None
-
-    # --- requests ---------------------------------------------------------------------
-
-    def request_stop(
-        self, reason: Reason | str = Reason.OPERATOR, detail: str = "operator stop"
-    ) -> None:
-        with self._lock:
-            self._requests.append((Trigger.STOP, Reason(reason), detail))
-
-    def request_estop(
-        self, reason: Reason | str = Reason.ESTOP, detail: str = "emergency stop"
-    ) -> None:
-        with self._lock:
-            self._requests.append((Trigger.ESTOP, Reason(reason), detail))
-
-    def _take_requests(self) -> list[tuple[Trigger, Reason, str]]:
-        with self._lock:
-            requests, self._requests = self._requests, []
-        return requests
 
     def progress(self) -> Progress:
         rec = self._recorder
@@ -221,8 +186,7 @@ class RunEngine:
     def run(self) -> Outcome:
         t0 = time.perf_counter()
         self.out_dir.mkdir(parents=True, exist_ok=True)
-        for name in (STOP_FILE, ESTOP_FILE):
-            (self.out_dir / name).unlink(missing_ok=True)
+        clear_control_files(self.out_dir)
         setup = self._setup()
         self._write_meta(Phase.RUNNING, None)
         recorder = Recorder(
@@ -263,7 +227,7 @@ class RunEngine:
             summary,
             self.alarms,
         )
-        (self.out_dir / "summary.json").write_text(json.dumps(json_safe(summary), indent=2))
+        write_summary(self.out_dir, summary)
         self._write_meta(outcome.label, outcome)
         return outcome
 
@@ -303,39 +267,13 @@ class RunEngine:
         safe = False
         try:
             self.backend.prepare(setup)
-            if self.loop_in == "process":
-                proc = ctx.Process(target=loop_main, args=(job, theirs), name="ddtv-loop")
-                proc.daemon = True
-                proc.start()
-                theirs.close()
-                self.loop_pid = proc.pid
-            else:
-                proc = threading.Thread(
-                    target=run_job,
-                    args=(job, theirs),
-                    kwargs={"own_process": False},
-                    name="ddtv-loop",
-                    daemon=True,
-                )
-                proc.start()
+            proc = self._start_loop(ctx, job, theirs)
             result, failure = self._supervise(proc, ours, ring, recorder, t0)
         finally:
             if proc is not None:
                 proc.join(timeout=LOOP_JOIN_TIMEOUT_S)
             self._drain(ring, recorder, final=True)
-            if result is None and self._ready:
-                # the loop's process died: the survivors bring the bench to its safe state
-                self._fail(Trigger.LOOP_DIED, f"the loop's process died ({_death(proc)})")
-                safe = self.backend.bring_to_safe_state(SAFE_STATE_TIMEOUT_S)
-                self.detail += (
-                    "; bench brought to its safe state by the worker"
-                    if safe
-                    else "; safe state not confirmed"
-                )
-            elif result is not None:
-                safe = result.safe
-                if result.ring_lost:
-                    self.detail += f"; {result.ring_lost} rows lost (row ring full)"
+            safe = self._loop_ended(result, proc)
             self.backend.close()
             if can_log is not None:
                 can_log.close()
@@ -347,6 +285,44 @@ class RunEngine:
                 frames.unlink()
         self.loop_pid = None
         return safe, failure
+
+    def _start_loop(self, ctx: Any, job: LoopJob, theirs: Connection) -> Any:
+        """The loop started in its process (or, ``loop_in`` thread, in a thread)."""
+        if self.loop_in == "process":
+            proc = ctx.Process(target=loop_main, args=(job, theirs), name="ddtv-loop")
+            proc.daemon = True
+            proc.start()
+            theirs.close()
+            self.loop_pid = proc.pid
+            return proc
+        thread = threading.Thread(
+            target=run_job,
+            args=(job, theirs),
+            kwargs={"own_process": False},
+            name="ddtv-loop",
+            daemon=True,
+        )
+        thread.start()
+        return thread
+
+    def _loop_ended(self, result: LoopResult | None, proc: Any) -> bool:
+        """Whether the bench reached its safe state: as the loop said, or, when its process
+        died after it was up, as the survivors' stop path brought it."""
+        if result is None and self._ready:
+            # the loop's process died: the survivors bring the bench to its safe state
+            self._fail(Trigger.LOOP_DIED, f"the loop's process died ({_death(proc)})")
+            safe = self.backend.bring_to_safe_state(SAFE_STATE_TIMEOUT_S)
+            self.detail += (
+                "; bench brought to its safe state by the worker"
+                if safe
+                else "; safe state not confirmed"
+            )
+            return safe
+        if result is None:
+            return False
+        if result.ring_lost:
+            self.detail += f"; {result.ring_lost} rows lost (row ring full)"
+        return result.safe
 
     def _supervise(
         self, proc: Any, conn: Connection, ring: RowRing, recorder: Recorder, t0: float
@@ -418,45 +394,11 @@ class RunEngine:
 
     def _check_control_files(self) -> None:
         """``ddtv controller stop|estop DIR`` leaves a file in the run directory."""
-        if (self.out_dir / ESTOP_FILE).exists():
-            (self.out_dir / ESTOP_FILE).unlink(missing_ok=True)
+        trigger = take_control_file(self.out_dir)
+        if trigger == Trigger.ESTOP:
             self.request_estop(Reason.ESTOP, "e-stop from the command line")
-        elif (self.out_dir / STOP_FILE).exists():
-            (self.out_dir / STOP_FILE).unlink(missing_ok=True)
+        elif trigger == Trigger.STOP:
             self.request_stop(Reason.OPERATOR, "stop from the command line")
-
-    def _enter(
-        self, phase: Phase, reason: Reason | None, detail: str, k: int | None = None
-    ) -> None:
-        """The run's phase as this process knows it (the first reason stays), told to the
-        event sink (the worker's ``run_state`` messages) as of sample ``k`` (default: the
-        rows read so far)."""
-        self.phase = phase
-        if reason is not None and self.reason is None:
-            self.reason = str(reason)
-        self.detail = detail if not self.detail else f"{self.detail}; {detail}"
-        data = {"phase": str(phase), "reason": str(reason) if reason else None, "detail": detail}
-        self._event("state", data if k is None else {**data, "k": k})
-
-    def _on(self, trigger: Trigger, reason: Reason | None, detail: str) -> None:
-        """This process's own decision (:func:`~controller.rt.phases.transition`): the loop
-        cannot tell (its process died), or there is no loop (pace fast)."""
-        step = transition(self.phase, trigger)
-        if step.phase is not None:
-            self._enter(step.phase, reason, detail)
-        elif step.keeps_reason and reason is not None and self.reason is None:
-            self.reason = str(reason)
-
-    def _fail(self, trigger: Trigger, detail: str) -> None:
-        log.error("%s", detail)
-        self._on(trigger, Reason.FAULT, detail)
-
-    def _event(self, kind: str, data: dict[str, Any]) -> None:
-        if self.on_event is not None:
-            try:
-                self.on_event(kind, {"k": self.k, **data})
-            except Exception:
-                log.exception("event sink failed")
 
     # --- pace fast: the batch simulator -----------------------------------------------
 
@@ -516,36 +458,9 @@ class RunEngine:
     # --- the record -------------------------------------------------------------------
 
     def _write_meta(self, status: str, outcome: Outcome | None) -> None:
-        meta: dict[str, Any] = {
-            "software_version": __version__,
-            "status": status,
-            "written_at": datetime.now(UTC).isoformat(),
-            "profile": self.profile.model_dump(),
-            "bench": self.bench.model_dump(),
-            "cycle": {
-                "name": self.cycle.name,
-                "sha256": self.cycle.sha256,
-                "samples": self.cycle.n_samples,
-            },
-            "controller": self.law,
-            "pace": str(self.pace),
-            "seed": self.bench.seed,
-            "backend": self.backend.capabilities(),
-            "columns": list(RUN_FILE_COLUMNS),
-        }
-        if outcome is not None:
-            meta.update(
-                {
-                    "reason": outcome.reason,
-                    "detail": outcome.detail,
-                    "samples": outcome.samples,
-                    "cycle_samples": outcome.cycle_samples,
-                    "safe_state": outcome.safe_state,
-                    "alarms": outcome.alarms,
-                    "startup_s": self.startup_s,
-                }
-            )
-        (self.out_dir / "meta.json").write_text(json.dumps(json_safe(meta), indent=2))
+        caps = self.backend.capabilities()
+        info = RunInfo(self.profile, self.bench, self.cycle, self.law, str(self.pace), caps)
+        write_meta(self.out_dir, info, status, outcome, self.startup_s)
 
 
 def _send(conn: Connection, message: tuple[Any, ...]) -> None:

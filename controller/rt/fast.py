@@ -20,8 +20,9 @@ from controller.data.rundata import COL, RUN_COLUMNS, RUN_FILE_COLUMNS
 from controller.data.signals import DEMAND_ZERO, quantise
 from controller.hw.interface import DRIVE_OFF, DRIVE_RUNNING, Readings
 from controller.physics.plant import DYNO_TORQUE, OMEGA
-from controller.rt.loop import SETTLE_TICKS, run_file_row
+from controller.rt.commands import SETTLE_TICKS
 from controller.rt.phases import STATE_CODE
+from controller.rt.rows import run_file_row
 from controller.rt.safety import RampToRest
 from controller.sim.run import BatchSimulator
 from controller.vocabulary import Phase, RunStateCode

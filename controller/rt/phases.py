@@ -22,6 +22,15 @@ run is given stays: it is why the run ended), or does nothing:
 - the worker's own findings (the loop's process died; the batch simulation went unstable)
   make the worker's view of the run an e-stop whatever the loop last said: nobody controls
   the bench any more.
+
+The run's own progress moves it too, without a reason and without telling the worker (no
+``state`` event: the worker learns it from the rows and the loop's result): a run whose
+shafts are off the cycle's start speed begins with the spin-up, which hands over to running
+when it reached the start speed; a controlled stop or an e-stop whose shafts are at rest
+settles; a settled run (settling, or wherever the emergency shutdown after an exception in
+the loop found it), or an e-stop whose bench is gone (its drives without power), is safe;
+an e-stop whose drives do not confirm rest in time ends the loop where it is
+(:attr:`Transition.final`: the safe state not confirmed).
 """
 
 from __future__ import annotations
@@ -32,7 +41,16 @@ from typing import NamedTuple
 
 from controller.vocabulary import EndStatus, Phase, Reason, RunStateCode
 
-__all__ = ["ACTION", "STATE_CODE", "Action", "Transition", "Trigger", "end_status", "transition"]
+__all__ = [
+    "ACTION",
+    "AT_ONCE",
+    "STATE_CODE",
+    "Action",
+    "Transition",
+    "Trigger",
+    "end_status",
+    "transition",
+]
 
 
 class Trigger(StrEnum):
@@ -69,6 +87,20 @@ class Trigger(StrEnum):
     """The loop's process ended without a result (killed): the worker's finding."""
     UNSTABLE = "unstable"
     """Pace fast: the batch simulation went unstable (the worker's finding)."""
+    SPIN_UP_NEEDED = "spin-up needed"
+    """At the run's start the shafts are off the cycle's start speed
+    (:func:`~controller.rt.spinup.needed`)."""
+    SPIN_UP_DONE = "spin-up done"
+    """The spin-up's last tick found both shafts at their start speed: the hand-over."""
+    AT_REST = "at rest"
+    """A controlled stop's or an e-stop's shafts are at rest (and unloaded, or the drives
+    report off at rest)."""
+    SETTLED = "settled"
+    """Torque off at rest long enough, the drives confirming off."""
+    BENCH_GONE = "bench gone"
+    """In an e-stop: the simulated bench's process is gone, its drives without power."""
+    ESTOP_TIMEOUT = "estop timeout"
+    """The e-stop's drives did not confirm rest within the loop's e-stop timeout."""
 
 
 class Transition(NamedTuple):
@@ -78,6 +110,12 @@ class Transition(NamedTuple):
     """The phase the run enters; None: it stays in its phase."""
     keeps_reason: bool
     """Whether the trigger's reason becomes the run's, if the run has none yet."""
+    announced: bool = True
+    """Whether the loop tells the worker of the new phase (a ``state`` event, and the
+    trigger's detail joins the run's); the run's own progress is not announced (its detail,
+    if any, is a note on the run's detail)."""
+    final: bool = False
+    """Whether the loop ends here, in its phase (the safe state not confirmed)."""
 
 
 _STAY = Transition(None, keeps_reason=False)
@@ -107,10 +145,32 @@ _ASKS: Mapping[Trigger, tuple[Phase, frozenset[Phase]]] = {
 _WORKER_FINDINGS = frozenset({Trigger.LOOP_DIED, Trigger.UNSTABLE})
 
 
+def _progress(phase: Phase | None, final: bool = False) -> Transition:
+    return Transition(phase, keeps_reason=False, announced=False, final=final)
+
+
+# the run's own progress: per trigger, per phase it is heard in, what it does there
+_PROGRESS: Mapping[Trigger, Mapping[Phase, Transition]] = {
+    Trigger.SPIN_UP_NEEDED: {Phase.RUNNING: _progress(Phase.SPIN_UP)},
+    Trigger.SPIN_UP_DONE: {Phase.SPIN_UP: _progress(Phase.RUNNING)},
+    Trigger.AT_REST: {
+        Phase.STOPPING: _progress(Phase.SETTLING),
+        Phase.ESTOP: _progress(Phase.SETTLING),
+    },
+    # settled in any phase: the emergency shutdown after an exception in the loop settles the
+    # run where the exception found it (an e-stop, mostly)
+    Trigger.SETTLED: {phase: _progress(Phase.SAFE) for phase in Phase if phase != Phase.SAFE},
+    Trigger.BENCH_GONE: {Phase.ESTOP: _progress(Phase.SAFE)},
+    Trigger.ESTOP_TIMEOUT: {Phase.ESTOP: _progress(None, final=True)},
+}
+
+
 def transition(phase: Phase, trigger: Trigger) -> Transition:
     """What ``trigger`` does to a run in ``phase`` (the rules: this module's docstring)."""
     if trigger in _WORKER_FINDINGS:
         return Transition(Phase.ESTOP, keeps_reason=True)
+    if trigger in _PROGRESS:
+        return _PROGRESS[trigger].get(phase, _STAY)
     asked, heard_in = _ASKS[trigger]
     if phase not in heard_in:
         return _STAY
@@ -148,6 +208,13 @@ ACTION: Mapping[Phase, Action] = {
     Phase.SAFE: Action.TORQUE_OFF,
 }
 """The bench's command in each phase."""
+
+AT_ONCE: frozenset[Phase] = frozenset(
+    phase for phase, action in ACTION.items() if action in (Action.ESTOP, Action.TORQUE_OFF)
+)
+"""The phases that turn the torque off (e-stop, settling, safe): their command takes over in
+the tick the run enters them, so the command source that moved the run there does not
+command one more tick. A run entering any other phase gets its command from the next tick."""
 
 STATE_CODE: Mapping[Phase, RunStateCode] = {
     Phase.SPIN_UP: RunStateCode.SPIN_UP,

@@ -7,6 +7,7 @@ import pytest
 
 from controller.rt.phases import (
     ACTION,
+    AT_ONCE,
     STATE_CODE,
     Action,
     Transition,
@@ -22,6 +23,12 @@ STOPS = Transition(Phase.STOPPING, keeps_reason=True)
 ESTOPS = Transition(Phase.ESTOP, keeps_reason=True)
 REASON = Transition(None, keeps_reason=True)  # the phase stays, the reason counts
 STAYS = Transition(None, keeps_reason=False)  # nothing happens
+# the run's own progress: no reason, not announced (no state event)
+SPINS = Transition(Phase.SPIN_UP, keeps_reason=False, announced=False)
+RUNS = Transition(Phase.RUNNING, keeps_reason=False, announced=False)
+SETTLES = Transition(Phase.SETTLING, keeps_reason=False, announced=False)
+SAFES = Transition(Phase.SAFE, keeps_reason=False, announced=False)
+GIVES_UP = Transition(None, keeps_reason=False, announced=False, final=True)
 
 # per trigger, what it does in:  spin-up  running  stopping  estop   settling  safe
 EXPECTED: dict[Trigger, tuple[Transition, ...]] = {
@@ -40,7 +47,21 @@ EXPECTED: dict[Trigger, tuple[Transition, ...]] = {
     Trigger.STOP_TIMEOUT:   (STAYS,  STAYS,  ESTOPS, STAYS,  STAYS,  STAYS),
     Trigger.LOOP_DIED:      (ESTOPS, ESTOPS, ESTOPS, ESTOPS, ESTOPS, ESTOPS),
     Trigger.UNSTABLE:       (ESTOPS, ESTOPS, ESTOPS, ESTOPS, ESTOPS, ESTOPS),
+    Trigger.SPIN_UP_NEEDED: (STAYS,  SPINS,  STAYS,  STAYS,  STAYS,  STAYS),
+    Trigger.SPIN_UP_DONE:   (RUNS,   STAYS,  STAYS,  STAYS,  STAYS,  STAYS),
+    Trigger.AT_REST:        (STAYS,  STAYS,  SETTLES, SETTLES, STAYS, STAYS),
+    Trigger.SETTLED:        (SAFES,  SAFES,  SAFES,  SAFES,  SAFES,  STAYS),
+    Trigger.BENCH_GONE:     (STAYS,  STAYS,  STAYS,  SAFES,  STAYS,  STAYS),
+    Trigger.ESTOP_TIMEOUT:  (STAYS,  STAYS,  STAYS,  GIVES_UP, STAYS, STAYS),
 }  # fmt: skip
+PROGRESS = (
+    Trigger.SPIN_UP_NEEDED,
+    Trigger.SPIN_UP_DONE,
+    Trigger.AT_REST,
+    Trigger.SETTLED,
+    Trigger.BENCH_GONE,
+    Trigger.ESTOP_TIMEOUT,
+)
 
 
 def test_the_table_covers_every_trigger_and_phase() -> None:
@@ -52,6 +73,46 @@ def test_the_table_covers_every_trigger_and_phase() -> None:
 def test_every_trigger_in_every_phase(trigger: Trigger) -> None:
     got = tuple(transition(phase, trigger) for phase in PHASES)
     assert got == EXPECTED[trigger]
+
+
+def test_only_the_runs_own_progress_goes_unannounced() -> None:
+    """Every phase change a stop, an e-stop or a finding asks for is told to the worker (a
+    state event) with its reason; the run's own progress (spin-up, hand-over, at rest,
+    settled, a gone bench, the e-stop's timeout) carries no reason and is not told."""
+    for trigger in Trigger:
+        for phase in PHASES:
+            step = transition(phase, trigger)
+            if trigger in PROGRESS:
+                assert not step.keeps_reason
+                if step.phase is not None or step.final:
+                    assert not step.announced
+            else:
+                assert step.announced and not step.final
+                assert step.phase is None or step.keeps_reason
+
+
+def test_the_run_goes_through_its_own_progress_to_safe() -> None:
+    phase = Phase.RUNNING
+    for trigger, after in [
+        (Trigger.SPIN_UP_NEEDED, Phase.SPIN_UP),
+        (Trigger.SPIN_UP_DONE, Phase.RUNNING),
+        (Trigger.CYCLE_END, Phase.STOPPING),
+        (Trigger.AT_REST, Phase.SETTLING),
+        (Trigger.SETTLED, Phase.SAFE),
+    ]:
+        phase = transition(phase, trigger).phase or phase
+        assert phase == after
+    # an e-stop settles, or is safe at once when its bench is gone
+    assert transition(Phase.ESTOP, Trigger.AT_REST).phase == Phase.SETTLING
+    assert transition(Phase.ESTOP, Trigger.BENCH_GONE).phase == Phase.SAFE
+    # an e-stop that times out ends the loop in the e-stop
+    timeout = transition(Phase.ESTOP, Trigger.ESTOP_TIMEOUT)
+    assert timeout.phase is None and timeout.final
+
+
+def test_the_torque_goes_off_in_the_tick_a_run_enters_its_torque_off_phases() -> None:
+    assert {Phase.ESTOP, Phase.SETTLING, Phase.SAFE} == AT_ONCE
+    assert all(ACTION[p] in (Action.ESTOP, Action.TORQUE_OFF) for p in AT_ONCE)
 
 
 def test_requests_cross_the_pipe_as_plain_strings() -> None:

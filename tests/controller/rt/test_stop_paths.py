@@ -26,7 +26,7 @@ from controller.data.profile import VehicleProfile
 from controller.data.signals import DEMAND_ZERO
 from controller.hw.interface import DRIVE_OFF, DRIVE_WATCHDOG
 from controller.hw.sim_backend import Faults, SimBackend
-from controller.rt import loop as loop_module
+from controller.rt import commands as commands_module
 from controller.rt.engine import Outcome, RunEngine
 from controller.vocabulary import Pace
 from tests.controller.rt.conftest import K_COL, part_of
@@ -272,7 +272,7 @@ def test_exception_in_the_loop(
         return real_step(*args)
 
     # the loop in a thread of this process, so the injected step is the one it calls
-    monkeypatch.setattr(loop_module, "controller_step", failing_step)
+    monkeypatch.setattr(commands_module, "controller_step", failing_step)
     backend, outcome, _ = run(tmp_path, profile_30t, paper_bench, seconds=6.0, loop_in="thread")
     assert outcome.label == "aborted (fault)"
     assert "injected fault" in outcome.detail
@@ -294,7 +294,7 @@ def test_loop_overrun_burst(
             time.sleep(0.003)  # longer than the 2 ms period
         return real_step(*args)
 
-    monkeypatch.setattr(loop_module, "controller_step", slow_step)
+    monkeypatch.setattr(commands_module, "controller_step", slow_step)
     bench = bench_with(
         paper_bench,
         safety={**paper_bench.safety.model_dump(), "overrun_limit": 20, "overrun_window": 100},
