@@ -115,9 +115,10 @@ ALARM_MEMORY = 20
 OVERRUN_BURST_DETAIL = "loop overrun burst"
 """The stop detail of a run that an overrun burst stopped (its record, log and events)."""
 
-_WATCHES_FEEDBACK = frozenset({Action.CONTROL, Action.CONTROLLED_STOP})
-"""The actions during which silent sensors are lost feedback (in an e-stop or with the
-torque off they may be silent)."""
+_WATCHES_FEEDBACK = frozenset({Action.SPEED_HOLD, Action.CONTROL, Action.CONTROLLED_STOP})
+"""The actions during which silent sensors are lost feedback: every one that commands
+torque from what the sensors read (the spin-up's speed loop too: on stale speeds it would
+drive the shafts blind). In an e-stop or with the torque off they may be silent."""
 _NO_REFERENCE = (math.nan, math.nan)
 
 

@@ -15,7 +15,7 @@ from controller.data.bench import BenchConfig
 from controller.data.builtin import load_bench, load_profile
 from controller.data.cycle import Cycle, validate_cycle
 from controller.hw.interface import REST_RAD_S
-from controller.hw.sim_backend import SimBackend
+from controller.hw.sim_backend import Faults, SimBackend
 from controller.rt.engine import Outcome, RunEngine
 from controller.rt.spinup import HOLD_S, SpinUp, needed, tolerance_rad_s
 from controller.vocabulary import Pace, RunStateCode
@@ -112,14 +112,21 @@ def _replay(seconds: float, torque_nm: float) -> Cycle:
     )
 
 
-def _run(tmp_path: Path, bench: BenchConfig, at_rest: bool, kmh: float) -> tuple[Outcome, Any]:
+def _run(
+    tmp_path: Path,
+    bench: BenchConfig,
+    at_rest: bool,
+    kmh: float,
+    faults: Faults | None = None,
+    pace: Pace = Pace.LOCKSTEP,
+) -> tuple[Outcome, Any]:
     outcome = RunEngine(
-        SimBackend(pace=Pace.LOCKSTEP, start_at_rest=at_rest),
+        SimBackend(pace=pace, start_at_rest=at_rest, faults=faults),
         load_profile("20t"),
         bench,
         _replay(3.0, 3000.0),
         tmp_path,
-        pace=Pace.LOCKSTEP,
+        pace=pace,
         initial_speed_kmh=kmh,
     ).run()
     return outcome, np.genfromtxt(tmp_path / "run.csv", delimiter=",", names=True)
@@ -167,3 +174,21 @@ def test_a_spin_up_that_misses_the_start_speed_stops_the_run(tmp_path: Path) -> 
     assert not (rows["run_state"] == RunStateCode.RUNNING).any()
     assert rows["run_state"][-1] == RunStateCode.IDLE
     assert abs(rows["omega_meas_l_rad_s"][-1]) < REST_RAD_S
+
+
+@pytest.mark.parametrize("pace", [Pace.LOCKSTEP, Pace.REALTIME])
+def test_sensors_that_go_silent_in_the_spin_up_e_stop_the_run(tmp_path: Path, pace: Pace) -> None:
+    """The spin-up's speed loop drives the shafts from the sensors' speeds: when they go
+    silent half a second in, the feedback is lost and the run e-stops (it must not go on
+    commanding torque on the last speeds it read)."""
+    bench = load_bench("combined")
+    outcome, rows = _run(tmp_path, bench, True, 30.0, Faults(silence_sensors_at=250), pace)
+    assert outcome.status == "aborted" and outcome.reason == "fault", outcome.detail
+    assert "lost CAN feedback" in outcome.detail
+    assert outcome.cycle_samples == 0
+    assert not (rows["run_state"] == RunStateCode.RUNNING).any()
+    # the e-stop comes one feedback timeout after the silence, not at the spin-up's end
+    first_estop = int(np.argmax(rows["run_state"] == RunStateCode.ESTOP))
+    timeout_ticks = round(bench.safety.feedback_timeout_s * 500)
+    assert (rows["run_state"][:first_estop] == RunStateCode.SPIN_UP).all()
+    assert 250 <= first_estop <= 250 + timeout_ticks + 10, (first_estop, timeout_ticks)
