@@ -123,3 +123,25 @@ def profile_20t() -> VehicleProfile:
 @pytest.fixture
 def paper_bench() -> BenchConfig:
     return load_bench("paper")
+
+
+# --- suite time per directory --------------------------------------------------------------
+
+SUITE_TIME: dict[str, float] = {}
+"""Seconds spent per test directory (setup, call and teardown of every test in it)."""
+
+
+def pytest_runtest_logreport(report: pytest.TestReport) -> None:
+    folder = str(Path(report.location[0]).parent)
+    SUITE_TIME[folder] = SUITE_TIME.get(folder, 0.0) + report.duration
+
+
+def pytest_terminal_summary(terminalreporter: pytest.TerminalReporter) -> None:
+    """The suite's time per directory, slowest first: where a run's minutes go."""
+    if not SUITE_TIME:
+        return
+    terminalreporter.section("suite time per directory")
+    total = sum(SUITE_TIME.values())
+    for folder, seconds in sorted(SUITE_TIME.items(), key=lambda kv: -kv[1]):
+        terminalreporter.write_line(f"{seconds:8.1f} s  {100 * seconds / total:5.1f} %  {folder}")
+    terminalreporter.write_line(f"{total:8.1f} s  total")
