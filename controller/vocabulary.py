@@ -72,3 +72,8 @@ class RunStateCode(IntEnum):
 
 MU_EXCLUSION_NM = 1000.0
 """Samples with |T_ref| below this (N m, whole vehicle) are left out of mu (docs/physics.md)."""
+SAMPLE_RATE_HZ = 500.0
+"""The bench's sample rate (Hz): Table 1's 500 Hz, h = 2 ms; the default of every format."""
+REST_RAD_S = 0.05
+"""A shaft slower than this (rad/s) is at rest: the safe state, and where an experiment on a
+bench must start."""

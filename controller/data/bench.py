@@ -33,6 +33,8 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from controller.vocabulary import SAMPLE_RATE_HZ
+
 Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
 Samples = Annotated[int, Field(ge=0, le=500)]
@@ -185,7 +187,7 @@ class BenchConfig(_Strict):
     """One bench: plant, controller settings, non-idealities and the simulated test object."""
 
     name: Annotated[str, Field(min_length=1, max_length=64)]
-    sample_rate_hz: Annotated[float, Field(gt=0, le=20_000, allow_inf_nan=False)] = 500.0
+    sample_rate_hz: Annotated[float, Field(gt=0, le=20_000, allow_inf_nan=False)] = SAMPLE_RATE_HZ
     substeps: Annotated[int, Field(ge=1, le=64)] = 4
     seed: Annotated[int, Field(ge=0)] = 0
     inertia: Inertia = Inertia()

@@ -30,6 +30,7 @@ import numpy as np
 import numpy.typing as npt
 
 from controller.data.errors import InputError
+from controller.vocabulary import SAMPLE_RATE_HZ
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -95,7 +96,7 @@ class Cycle:
 def validate_cycle(
     source: str,
     columns: dict[str, FloatArray],
-    sample_rate_hz: float = 500.0,
+    sample_rate_hz: float = SAMPLE_RATE_HZ,
     sha256: str = "",
     skipped_lines: list[int] | None = None,
 ) -> Cycle:
@@ -304,18 +305,20 @@ def _parse_block(source: str, lines: list[str], n_cols: int, first_row: int) -> 
     return block
 
 
-def parse_cycle_stream(source: str, stream: BinaryIO, sample_rate_hz: float = 500.0) -> Cycle:
+def parse_cycle_stream(
+    source: str, stream: BinaryIO, sample_rate_hz: float = SAMPLE_RATE_HZ
+) -> Cycle:
     """Parse and validate cycle CSV from a binary ``stream``; ``source`` names it."""
     columns, digest, skipped = read_csv_columns(source, stream)
     return validate_cycle(source, columns, sample_rate_hz, digest, skipped)
 
 
-def parse_cycle_csv(source: str, data: bytes, sample_rate_hz: float = 500.0) -> Cycle:
+def parse_cycle_csv(source: str, data: bytes, sample_rate_hz: float = SAMPLE_RATE_HZ) -> Cycle:
     """Parse and validate cycle CSV ``data`` (bytes of the file); ``source`` names it."""
     return parse_cycle_stream(source, io.BytesIO(data), sample_rate_hz)
 
 
-def load_cycle(path: Path, sample_rate_hz: float = 500.0) -> Cycle:
+def load_cycle(path: Path, sample_rate_hz: float = SAMPLE_RATE_HZ) -> Cycle:
     """Read and validate the cycle CSV at ``path`` (streamed: a 1 h file is fine)."""
     with path.open("rb") as stream:
         return parse_cycle_stream(str(path), stream, sample_rate_hz)

@@ -23,6 +23,7 @@ import numpy.typing as npt
 
 from controller.data.cycle import read_csv_columns, validate_cycle
 from controller.data.errors import InputError
+from controller.vocabulary import SAMPLE_RATE_HZ
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -56,7 +57,7 @@ def _pick(
 
 
 def parse_recorded_stream(
-    source: str, stream: BinaryIO, sample_rate_hz: float = 500.0
+    source: str, stream: BinaryIO, sample_rate_hz: float = SAMPLE_RATE_HZ
 ) -> Recording:
     columns, _, skipped = read_csv_columns(source, stream)
     return recording_from_columns(source, columns, sample_rate_hz, skipped)
@@ -65,7 +66,7 @@ def parse_recorded_stream(
 def recording_from_columns(
     source: str,
     columns: dict[str, FloatArray],
-    sample_rate_hz: float = 500.0,
+    sample_rate_hz: float = SAMPLE_RATE_HZ,
     skipped: list[int] | None = None,
 ) -> Recording:
     """A recording from named columns (a CSV's, or an MDF4 file's channels): the same
@@ -101,11 +102,11 @@ def recording_from_columns(
     return Recording(cycle.t_s, cycle.slope_deg, cycle.drive_torque_nm, omega, turning)
 
 
-def parse_recorded(source: str, data: bytes, sample_rate_hz: float = 500.0) -> Recording:
+def parse_recorded(source: str, data: bytes, sample_rate_hz: float = SAMPLE_RATE_HZ) -> Recording:
     return parse_recorded_stream(source, io.BytesIO(data), sample_rate_hz)
 
 
-def load_recorded(path: Path, sample_rate_hz: float = 500.0) -> Recording:
+def load_recorded(path: Path, sample_rate_hz: float = SAMPLE_RATE_HZ) -> Recording:
     if not path.is_file():
         raise InputError(str(path), "(file)", "no such file")
     with path.open("rb") as stream:

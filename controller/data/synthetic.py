@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from controller.data.cycle import Cycle, validate_cycle
+from controller.vocabulary import SAMPLE_RATE_HZ
 
 
 @dataclass(frozen=True)
@@ -24,7 +25,7 @@ class Segment:
 
 
 def build_cycle(
-    name: str, segments: list[Segment], v0_kmh: float = 0.0, sample_rate_hz: float = 500.0
+    name: str, segments: list[Segment], v0_kmh: float = 0.0, sample_rate_hz: float = SAMPLE_RATE_HZ
 ) -> Cycle:
     """A validated target-speed :class:`Cycle` made of ``segments``, starting at ``v0_kmh``."""
     h = 1.0 / sample_rate_hz
@@ -82,7 +83,7 @@ LANE_CHANGE_S = 6.0
 """A full sine of curvature over 6 s at 15 km/h moves the vehicle 3.5 m sideways."""
 
 
-def turning_cycle(sample_rate_hz: float = 500.0) -> Cycle:
+def turning_cycle(sample_rate_hz: float = SAMPLE_RATE_HZ) -> Cycle:
     """The built-in ``turns`` cycle (``builtin/cycles/turns.csv`` is this, written out): at
     15 km/h on level ground, 5 s straight, then steady turns left and right at 30 m and at
     15 m radius (each: curvature ramped in over 3 s, held 10 s, ramped out over 3 s, 4 s
@@ -122,7 +123,7 @@ PIVOT_CURVATURE_1_M = 0.784313725
 about it."""
 
 
-def pivot_cycle(sample_rate_hz: float = 500.0) -> Cycle:
+def pivot_cycle(sample_rate_hz: float = SAMPLE_RATE_HZ) -> Cycle:
     """The built-in ``pivot`` cycle (``builtin/cycles/pivot.csv`` is this, written out), on
     level ground: 2 s at rest, then a pivot turn to the left from standstill and one to the
     right, each at the tightest curvature 2 / B (the inner track stands: docs/physics.md

@@ -26,7 +26,7 @@ from typing import Any, NamedTuple
 from controller.data.bench import BenchConfig
 from controller.data.errors import InputError
 from controller.data.profile import VehicleProfile
-from controller.vocabulary import Pace, RunStateCode
+from controller.vocabulary import REST_RAD_S, Pace, RunStateCode
 
 BACKENDS: dict[str, str] = {
     "sim": "controller.hw.sim_backend:SimBackend",
@@ -43,8 +43,6 @@ COUNTER_MOD = 16
 """Frame counters run modulo 16 (the DBC's 4-bit ``Counter`` signals)."""
 SIDES = ("L", "R")
 """Message name suffixes of the two sides (index 0 left, 1 right)."""
-REST_RAD_S = 0.05
-"""Shaft speed (rad/s) below which a side counts as at rest."""
 TORQUE_GONE_NM = 1.0
 """A drive's reported torque (N m) below which its torque counts as gone: with its status
 off and its shaft at rest, the side is in its safe state (the dynamometer's own lag takes

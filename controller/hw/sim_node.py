@@ -70,8 +70,10 @@ log = logging.getLogger("ddtv.sim")
 
 STOP_GAIN_NM_S_RAD = 20_000.0
 """Speed-loop gain of a drive's own stop ramp (N m per rad/s)."""
-REST_RAD_S = 0.02
-"""Below this a drive's shaft counts as at rest (rad/s)."""
+DRIVE_REST_RAD_S = 0.02
+"""Below this the simulated drive's own stop ramp counts its shaft at rest and turns off
+(rad/s): below the controller's ``REST_RAD_S`` (0.05), so a drive that turned off reads at
+rest to the loop, as a real drive's firmware threshold sits below the bench software's."""
 SIM_PRIORITY = 49
 """SCHED_FIFO priority of the simulated bench's process in realtime pace (the loop has 50)."""
 SIM_CPU = 0
@@ -305,7 +307,7 @@ class SimBench:
             self._orphaned_at = time.monotonic()
         if self._orphaned_at is not None:
             safe = all(s != DRIVE_RUNNING for s in self.status) and all(
-                abs(float(w)) < REST_RAD_S for w in self.hardware.x[:, OMEGA]
+                abs(float(w)) < DRIVE_REST_RAD_S for w in self.hardware.x[:, OMEGA]
             )
             if safe or time.monotonic() - self._orphaned_at > ORPHAN_LIMIT_S:
                 self.running = False
@@ -383,7 +385,7 @@ class SimBench:
         omega = float(hw.x[side, OMEGA])
         limit = hw.bench.dynamometer.torque_limit_nm
         if self.estop:  # stop category 1: brake to rest with the drive's own speed loop
-            if abs(omega) < REST_RAD_S:
+            if abs(omega) < DRIVE_REST_RAD_S:
                 self.status[side] = DRIVE_OFF
                 return 0.0
             self.status[side] = DRIVE_RUNNING

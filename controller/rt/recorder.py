@@ -26,7 +26,7 @@ from controller.data.bench import BenchConfig
 from controller.data.profile import VehicleProfile
 from controller.data.rundata import COL, RUN_COLUMNS, RUN_FILE_COLUMNS
 from controller.io.csv_out import RowWriter
-from controller.vocabulary import MU_EXCLUSION_NM
+from controller.vocabulary import MU_EXCLUSION_NM, RunStateCode
 
 log = logging.getLogger("ddtv.rt")
 
@@ -77,7 +77,9 @@ class Recorder(threading.Thread):
     def run(self) -> None:
         try:
             while (block := self._queue.get()) is not None:
-                self._analyse(self._cycle_loads.push(block[block[:, STATE_COL] == 1]))
+                self._analyse(
+                    self._cycle_loads.push(block[block[:, STATE_COL] == RunStateCode.RUNNING])
+                )
                 self._write(self._loads.push(block))
             self._analyse(self._cycle_loads.finish())
             self._write(self._loads.finish())

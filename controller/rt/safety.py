@@ -9,8 +9,9 @@ import math
 from dataclasses import dataclass
 
 from controller.data.bench import BenchConfig
-from controller.hw.interface import REST_RAD_S, Readings, side_safe
+from controller.hw.interface import Readings, side_safe
 from controller.rt.limits import Violation, check_limits, worst_level
+from controller.vocabulary import REST_RAD_S
 
 REST_TORQUE_NM = 100.0
 """Drive torque (N m) below which a side at rest counts as unloaded."""

@@ -34,6 +34,7 @@ from controller.data.cycle import Cycle, parse_cycle_csv
 from controller.data.signals import DEMAND_TORQUE
 from controller.physics.plant import DYNO_TORQUE
 from controller.sim.hardware import build_hardware
+from controller.vocabulary import REST_RAD_S
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -51,8 +52,6 @@ TORQUE_STEPS: Schedule = (
     (1.0, -1500.0),
     (1.0, 0.0),
 )
-START_REST_RAD_S = 0.05
-"""An experiment on a bench starts with both shafts below this (rad/s), or is refused."""
 COASTDOWN: Schedule = ((0.5, 0.0), (3.0, -8000.0), (25.0, 0.0))
 
 
@@ -195,7 +194,7 @@ class ExperimentRecord:
     @property
     def started_at_rest(self) -> bool:
         """Both shafts at rest at the first sample (the fits simulate from rest)."""
-        return bool(np.all(np.abs(self.speed_rad_s[0]) < START_REST_RAD_S))
+        return bool(np.all(np.abs(self.speed_rad_s[0]) < REST_RAD_S))
 
 
 def run_experiment(

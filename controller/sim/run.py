@@ -30,6 +30,7 @@ from controller.physics.sensors import torque_noise_nm
 from controller.physics.steering import side_target_speeds_rad_s
 from controller.sim import loop as L  # noqa: N812 (short prefix for the loop constants)
 from controller.sim.hardware import build_hardware
+from controller.vocabulary import MU_EXCLUSION_NM
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -37,7 +38,6 @@ SIM_COLUMNS = RUN_COLUMNS
 """Columns of a simulation row (``ddtv simulate --out``); see ``controller.data.rundata``."""
 
 DEFAULT_CHUNK = 10_000
-MU_EXCLUSION_NM = 1000.0
 
 
 @dataclass

@@ -40,6 +40,7 @@ from controller.sim.experiments import (
     run_experiment,
 )
 from controller.sim.run import simulate
+from controller.vocabulary import RunStateCode
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -185,7 +186,9 @@ def cycle_samples(rows: FloatArray, columns: list[str] | tuple[str, ...]) -> Flo
     drive reported (``omega_drive``: the independent reference; NaN for a run recorded
     without it)."""
     index = {name: i for i, name in enumerate(columns)}
-    running = rows[:, index["run_state"]] == 1 if "run_state" in index else slice(None)
+    running = (
+        rows[:, index["run_state"]] == RunStateCode.RUNNING if "run_state" in index else slice(None)
+    )
     picked = rows[running]
     out = np.full((picked.shape[0], len(RUN_COLUMNS)), math.nan)
     for i, name in enumerate(RUN_COLUMNS):

@@ -21,6 +21,7 @@ from controller.data.cycle import Cycle, parse_cycle_csv
 from controller.data.cycle import load_cycle as load_cycle_file
 from controller.data.errors import InputError, from_validation_error
 from controller.data.profile import VehicleProfile
+from controller.vocabulary import SAMPLE_RATE_HZ
 
 _ROOT = resources.files("controller.data") / "builtin"
 M = TypeVar("M", bound=BaseModel)
@@ -90,7 +91,7 @@ def _builtin_cycle(name: str, sample_rate_hz: float) -> Cycle:
     return parse_cycle_csv(source, data, sample_rate_hz)
 
 
-def load_cycle(ref: str, sample_rate_hz: float = 500.0) -> Cycle:
+def load_cycle(ref: str, sample_rate_hz: float = SAMPLE_RATE_HZ) -> Cycle:
     """A built-in cycle name (``straight``, ``slopes``) or a cycle CSV file."""
     if ref in cycle_names():
         return _builtin_cycle(ref, sample_rate_hz)

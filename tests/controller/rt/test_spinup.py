@@ -14,11 +14,10 @@ import pytest
 from controller.data.bench import BenchConfig
 from controller.data.builtin import load_bench, load_profile
 from controller.data.cycle import Cycle, validate_cycle
-from controller.hw.interface import REST_RAD_S
 from controller.hw.sim_backend import Faults, SimBackend
 from controller.rt.engine import Outcome, RunEngine
 from controller.rt.spinup import HOLD_S, SpinUp, needed, tolerance_rad_s
-from controller.vocabulary import Pace, RunStateCode
+from controller.vocabulary import REST_RAD_S, Pace, RunStateCode
 
 J_PAPER = 491.10 + 42.60 + 7.95  # the paper's bench J_t per side (kg m^2)
 B_PAPER = 27.0  # its damping (N m s/rad)
