@@ -5,7 +5,7 @@
    (median of 7, after one warm-up that loads numba's cache), and the same work with numba
    switched off (``NUMBA_DISABLE_JIT=1``: the identical code as a plain per-sample Python
    loop) as the baseline in the same run; plus the whole ``ddtv simulate --json`` process.
-2. Skid steering (issue 11): per-side filtered mu on the built-in ``turns`` and ``pivot``
+2. Skid steering: per-side filtered mu on the built-in ``turns`` and ``pivot``
    cycles, and the straight Table 2 figures beside them (the straight path is unchanged by
    the steering code: a zero-curvature cycle gives the straight rows bit for bit, a test).
 3. A 1 h run through the command line, from a 1 h cycle CSV to a 1 h output CSV with the
@@ -115,7 +115,7 @@ def main() -> None:
     )
 
     print(
-        "\nskid steering (issue 11): filtered mu within +-2 %, vehicle / left / right"
+        "\nskid steering: filtered mu within +-2 %, vehicle / left / right"
         " (targets on turns: >= 99.5 % per side, >= 99 % with combined)"
     )
     for mass, cycle_name, bench, total, left, right in run_python(STEERING_RUNS)["rows"]:

@@ -87,7 +87,7 @@ def per_side_criteria(metric: str, threshold: float, label: str) -> list[Criteri
 TURNS_CRITERIA = per_side_criteria(
     "filtered.within_2pct", 0.99, "filtered mu within +-2 % for at least 99 % of samples"
 )
-"""Issue 11's figure for the ``turns`` cycle on the ``combined`` bench, per side."""
+"""The skid-steering figure for the ``turns`` cycle on the ``combined`` bench, per side."""
 PIVOT_CRITERIA = per_side_criteria(
     "filtered.within_5pct", 0.98, "filtered mu within +-5 % for at least 98 % of samples"
 )

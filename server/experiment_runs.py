@@ -1,4 +1,4 @@
-"""Identification and verification on a bench that is not simulated (issue 12): each
+"""Identification and verification on a bench that is not simulated: each
 experiment, and each run a verification check needs, is a run of its own on the bench,
 queued like every run (:class:`QueuedRuns`).
 

@@ -1,4 +1,4 @@
-"""Identification and verification jobs on a bench (issue 12): queued, run one at a time in a
+"""Identification and verification jobs on a bench: queued, run one at a time in a
 thread of their own, their results stored (``BenchJob``); an identification's model saved as
 a new version of a stored bench parameter set.
 

@@ -1,5 +1,5 @@
-"""Identification of a bench side's own dynamics from open-loop experiments (issue 12;
-docs/physics.md §17.1-§17.2).
+"""Identification of a bench side's own dynamics from open-loop experiments
+(docs/physics.md §17.1-§17.2).
 
 The record of an experiment: the dynamometer command T_D* sent each sample, the torque the
 dynamometer reports T_D, and the speed-sensor reading omega, with the drive torque off. Two

@@ -10,7 +10,7 @@ measures how well the bench emulates the road. The derivative is the forward dif
 update: fed with omega_r, T_ref equals T_act to rounding (a documented, tested property).
 The last sample uses the backward difference.
 
-Per side (issue 11, docs/physics.md §16.6), with each side's own speed-sensor reading:
+Per side (docs/physics.md §16.6), with each side's own speed-sensor reading:
 
     T_ref,j = T_L,j(omega_t,l, omega_t,r, theta) + (J d(omega_t)/dt)_j
     T_act,j = T_d,meas^j
@@ -177,7 +177,7 @@ class LoadModel:
 
 
 SIDE_EXCLUSION_SHARE = 0.5
-"""A side's mu exclusion threshold as a share of the whole vehicle's (issue 11: half)."""
+"""A side's mu exclusion threshold as a share of the whole vehicle's (half)."""
 
 
 class LoadColumns:

@@ -160,7 +160,7 @@ class Safety(_Strict):
 
 
 class SideModel(_Strict):
-    """What the controller assumes of one bench side (issue 12; docs/physics.md §17)."""
+    """What the controller assumes of one bench side (docs/physics.md §17)."""
 
     inertia_kg_m2: Positive
     """J_t of the side: gearbox, dynamometer and shaft together (kg m^2)."""

@@ -97,7 +97,7 @@ class Tracks(_Strict):
 
 
 class RoadLoad(_Strict):
-    """The road load as coastdown coefficients (issue 12; docs/physics.md §2.5):
+    """The road load as coastdown coefficients (docs/physics.md §2.5):
     F = A sgn(v) cos(theta) + B v + C v |v| + m g sin(theta), the signs of eq. (2)."""
 
     a_n: NonNegative

@@ -1,5 +1,5 @@
 """The identification experiments and the verification's runs on a bench through the run
-engine (issue 12; docs/physics.md §17.1, §17.4): ``ddtv bench identify|verify --backend can``
+engine (docs/physics.md §17.1, §17.4): ``ddtv bench identify|verify --backend can``
 (real hardware) and ``--backend sim --pace realtime|lockstep`` (the simulated bench's
 process over its bus).
 

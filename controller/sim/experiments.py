@@ -1,5 +1,4 @@
-"""The identification experiments, run open loop on the simulated bench (issue 12;
-docs/physics.md §17.1).
+"""The identification experiments, run open loop on the simulated bench (docs/physics.md §17.1).
 
 Each experiment is a dynamometer-command schedule, the same on both sides, with the drive
 torque off (the test object demands 0 N m): the dynamometer alone accelerates and brakes

@@ -1,4 +1,4 @@
-"""The verification checks a lab runs before it trusts a test (issue 12; 40 CFR 1066 subpart
+"""The verification checks a lab runs before it trusts a test (40 CFR 1066 subpart
 C as ``shared/spec/VERIFICATION.md`` summarises it; docs/physics.md §17.4).
 
 Adapted to a sprocket bench, per side: roll speed -> R omega, roll force -> T / R. Each check

@@ -319,7 +319,7 @@ class Recording(Base):
 
 
 class JobKind(StrEnum):
-    """What a bench job does (issue 12)."""
+    """What a bench job does."""
 
     IDENTIFY = "identify"
     VERIFY = "verify"
@@ -336,7 +336,7 @@ class JobState(StrEnum):
 
 class BenchParameterSet(Base):
     """A stored bench parameter set (a bench JSON), versioned like profiles: an identified
-    model is saved as one (issue 12). Runs name it in ``bench_parameters``."""
+    model is saved as one. Runs name it in ``bench_parameters``."""
 
     __tablename__ = "bench_parameter_sets"
 

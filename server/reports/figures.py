@@ -9,8 +9,8 @@ Sizes are for an A4 page, 7 in wide at 150 dpi, fonts 8-9 pt: readable when prin
 * :func:`mu_figure`: Fig. 11 (c), mu (eq. 26) per raw sample as a scatter, the filtered mu as
   a line, and the +-2 % and +-5 % bands;
 * :func:`slope_figure`: the slope the run drove;
-* :func:`path_figure`, :func:`side_torque_figure`, :func:`side_mu_figure`: the steering page
-  (issue 11): the path driven against the cycle's, load torque with its reference per side,
+* :func:`path_figure`, :func:`side_torque_figure`, :func:`side_mu_figure`: the steering page:
+  the path driven against the cycle's, load torque with its reference per side,
   filtered mu per side;
 * :func:`validation_figure`: Figs. 14-15, simulated vs measured bench speed per side and
   their difference (Section 6.2);

@@ -1,4 +1,4 @@
-"""The certificate of a bench verification (issue 12): a PDF an engineer can file that says
+"""The certificate of a bench verification: a PDF an engineer can file that says
 which bench was verified, with what, by which software, and what each check measured
 against its tolerance.
 

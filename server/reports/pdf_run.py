@@ -214,7 +214,7 @@ def _mu_row(label: str, st: dict[str, Any]) -> list[Any]:
 
 
 def steering_section(record: RunRecord, steering: SteeringSeries | None) -> list[Flowable]:
-    """The steering page of a run that turned (issue 11): per-side mu, the steering summary,
+    """The steering page of a run that turned: per-side mu, the steering summary,
     the path, per-side torques and mu, and the steady turns beside the closed form."""
     if steering is None:
         return []

@@ -91,7 +91,7 @@ def test_live_run_plots_grow_and_the_estop_button_ends_it(console: Console) -> N
     for name, before in drawn.items():
         assert trace_points(page, name) > before > 0, name
     assert trace_points(page, "slope") > 0
-    # the per-side figure (issue 11) draws live too, at its own lower rate
+    # the per-side figure draws live too, at its own lower rate
     expect(page.locator("#plot-sides")).to_be_visible()
     page.wait_for_function(
         """() => { const d = document.querySelector("#plot-sides");

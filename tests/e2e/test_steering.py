@@ -1,4 +1,4 @@
-"""Skid steering in the console (issue 11): the profile's steering fields with the server's
+"""Skid steering in the console: the profile's steering fields with the server's
 messages and the 2 x 2 steering inertia, the x-y path of a cycle that turns, and a turning
 run's per-side load and mu (run page, report, compare)."""
 
@@ -326,7 +326,7 @@ def test_a_turning_runs_report_shows_load_and_mu_per_side(console: Console) -> N
 
 
 def test_a_run_from_before_per_side_data_still_renders(console: Console) -> None:
-    """A run stored before issue 11: its columns stop at mu_pct and its summary has no
+    """A run stored before skid steering: its columns stop at mu_pct and its summary has no
     per-side mu nor steering (made here by taking them out of a fresh run's row)."""
     console.upload_cycle("e2e-old-3s", 3.0)
     r = console.api()(

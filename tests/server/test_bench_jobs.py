@@ -1,4 +1,4 @@
-"""Identification and verification as jobs on a bench (issue 12): queued through the API,
+"""Identification and verification as jobs on a bench: queued through the API,
 run, stored; the identified model saved as a versioned bench parameter set a run can use."""
 
 from __future__ import annotations

@@ -19,7 +19,7 @@ export const SERIES = [
   "T_act_total_Nm",
   "mu_pct",
   "slope_deg",
-  // per side (issue 11), drawn in the second figure once a row carries them
+  // per side, drawn in the second figure once a row carries them
   "T_ref_l_Nm",
   "T_act_l_Nm",
   "T_ref_r_Nm",
@@ -251,7 +251,7 @@ export class LiveFigures {
     this.schedule();
   }
 
-  /** Notes the first rows with a per-side value (a run from before issue 11 has none). */
+  /** Notes the first rows with a per-side value (a run from before skid steering has none). */
   seeSides(columns, rows) {
     if (this.sides || !this.els.sides || this.experiment) return;
     const idx = SIDE_SERIES.map((name) => columns.indexOf(name)).filter((i) => i >= 0);

@@ -140,7 +140,7 @@ export function runFigure(d, { muNote = "", stopFrom = null } = {}) {
   return { data, layout: stackedLayout(RUN_ROWS, d, k, { muNote, stopFrom, legends: 2, stopLabel: true }) };
 }
 
-/** The rows of the per-side figure (issue 11: skid steering loads the sides differently). */
+/** The rows of the per-side figure (skid steering loads the sides differently). */
 const SIDE_ROWS = [
   { key: "left", y: "y", domain: [0.74, 0.97], title: "(d) Load torque, left side: reference and actual", unit: "T_l (N·m)" },
   { key: "right", y: "y2", domain: [0.45, 0.68], title: "(e) Load torque, right side: reference and actual", unit: "T_r (N·m)" },
@@ -148,7 +148,7 @@ const SIDE_ROWS = [
   { key: "kappa", y: "y4", domain: [0, 0.105], title: "Path curvature (+ = left)", unit: "κ (1/m)" },
 ];
 
-/** The per-side columns of a run, recorded in runs since issue 11 (older runs: absent or
+/** The per-side columns of a run, recorded in runs since skid steering came (older runs: absent or
  * empty). */
 export const SIDE_COLUMNS = ["T_ref_l_Nm", "T_act_l_Nm", "T_ref_r_Nm", "T_act_r_Nm", "mu_l_pct", "mu_r_pct", "curvature_1_m"];
 

@@ -108,7 +108,7 @@ def test_table3_slopes_within_2pct(
     assert abs(t - paper_reference_nm) / paper_reference_nm < 0.02
 
 
-# --- coastdown coefficients (issue 12, docs/physics.md §2.5) ------------------------------
+# --- coastdown coefficients (docs/physics.md §2.5) ------------------------------
 
 
 def test_coastdown_coefficients_give_a_plus_b_v_plus_c_v_squared() -> None:

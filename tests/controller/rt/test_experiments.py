@@ -1,4 +1,4 @@
-"""The identification experiments on a bench through the run engine (issue 12): over the
+"""The identification experiments on a bench through the run engine: over the
 simulated bench's bus in lockstep (frame for frame the plant's own experiment), on a
 standalone simulated bench addressed as CAN hardware (``ddtv sim-bench`` and ``ddtv bench
 identify --backend can``: real processes, a real python-can bus, the 500 Hz clock), and an

@@ -1,4 +1,4 @@
-"""Identification on the simulated bench (issue 12's accuracy targets) and its payoff."""
+"""Identification on the simulated bench (its accuracy targets) and its payoff."""
 
 from __future__ import annotations
 

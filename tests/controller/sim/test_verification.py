@@ -1,4 +1,4 @@
-"""The verification checks (issue 12; docs/physics.md §17.4) on benches built to pass and to
+"""The verification checks (docs/physics.md §17.4) on benches built to pass and to
 fail them."""
 
 from __future__ import annotations

@@ -32,7 +32,7 @@ def test_migrated_schema_matches_the_models(settings: Settings) -> None:
 
 
 def test_a_database_at_0001_upgrades_to_the_head_keeping_its_data(settings: Settings) -> None:
-    """A database from before issue 12 (revision 0001, with a profile in it) gains the bench
+    """A database from before the bench jobs (revision 0001, with a profile in it) gains the bench
     parameter sets and jobs (0002) and the runs' ``open_loop`` (0003) on the next start, its
     rows kept."""
     from alembic import command

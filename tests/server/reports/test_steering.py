@@ -1,4 +1,4 @@
-"""The steering page of a run's report (issue 11): path, per-side curves, steady turns."""
+"""The steering page of a run's report: path, per-side curves, steady turns."""
 
 from __future__ import annotations
 
