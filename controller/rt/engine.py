@@ -350,6 +350,10 @@ class RunEngine(RunStatus):
                     return None, None
             if message is None:
                 if not proc.is_alive():
+                    # it may have sent its result and ended between the poll and this
+                    # look: read what it left before calling it dead
+                    if _left_something(conn):
+                        continue
                     return None, None
                 if not ready and time.monotonic() - started > LOOP_START_TIMEOUT_S:
                     raise ConnectionError("the loop's process did not start")
@@ -461,6 +465,14 @@ class RunEngine(RunStatus):
         caps = self.backend.capabilities()
         info = RunInfo(self.profile, self.bench, self.cycle, self.law, str(self.pace), caps)
         write_meta(self.out_dir, info, status, outcome, self.startup_s)
+
+
+def _left_something(conn: Connection) -> bool:
+    """Whether a pipe whose other end is gone still holds a message."""
+    try:
+        return conn.poll(0)
+    except (EOFError, OSError):
+        return False
 
 
 def _send(conn: Connection, message: tuple[Any, ...]) -> None:

@@ -38,7 +38,10 @@ def test_sign_in_with_the_form_by_keyboard(console: Console) -> None:
             "aria-current", "page"
         )
     # the focus is visible: an outline on the focused link
-    page.get_by_role("link", name="Runs", exact=True).focus()
+    # the navigation's link (a page may have a "Runs" link of its own: a schedule's
+    # campaigns, when the shared server has one)
+    nav = page.get_by_role("navigation", name="Main")
+    nav.get_by_role("link", name="Runs", exact=True).focus()
     page.keyboard.press("Shift+Tab")
     page.keyboard.press("Tab")
     outline = page.evaluate("() => getComputedStyle(document.activeElement).outlineStyle")
