@@ -14,7 +14,10 @@ the run's data are completed and its end is the worker's.
 The parts, each depending only on those below it:
 
 * :mod:`server.hub.links`: :class:`Hub`, the worker sessions (one per websocket), the
-  runs' states, and the supervisor (timed flushes, lost links);
+  e-stop orders' sending, one connection per bench;
+* :mod:`server.hub.run_messages`: what the workers say about their runs (taken from the
+  run's own bench only), and the supervisor (timed flushes, lost links, failed stores);
+* :mod:`server.hub.estop`: the e-stop orders, kept per bench until it confirms;
 * :mod:`server.hub.dispatch`: :class:`~server.hub.dispatch.Dispatcher`, ``start`` for each
   idle bench's next queued run, ``stop`` and ``estop``;
 * :mod:`server.hub.ingest`: :class:`~server.hub.ingest.Ingest`, the seq/ack bookkeeping of

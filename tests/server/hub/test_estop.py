@@ -26,12 +26,8 @@ from server.db.models import Run
 from server.db.runstore import read_rows
 from server.hub import Hub, HubStore
 from server.hub.estop import OrderState
-from server.hub.links import (
-    DUPLICATE_CLOSE_CODE,
-    LINK_SILENT_S,
-    REFUSED_LIMIT,
-    STORE_FAILURES_LIMIT,
-)
+from server.hub.links import DUPLICATE_CLOSE_CODE, LINK_SILENT_S, REFUSED_LIMIT
+from server.hub.run_messages import STORE_FAILURES_LIMIT
 from server.local_bench import ensure_bench
 from server.settings import Settings
 from tests.server.hub.conftest import BATCH_ROWS, COLUMNS, BenchDb, batch
