@@ -34,6 +34,8 @@ from server.db.runstore import iso, iter_rows
 from server.errors import unprocessable
 from server.reports.record import CampaignRecord, RunRecord
 from server.resolve import bench_config, by_ref, current_profile_version
+from server.schemas.base import stamp
+from server.schemas.runs import CriterionOutcome, CriterionSpec, Reproduction, RunBrief, RunPublic
 
 log = logging.getLogger("ddtv.runs")
 WIRE_ID_BYTES = 16
@@ -226,76 +228,84 @@ def start_schedule(
 # --- public form ---------------------------------------------------------------------
 
 
-def run_public(run: Run, phase: str | None = None, full: bool = True) -> dict[str, Any]:
-    """The run as the API shows it."""
+def run_brief(run: Run, phase: str | None = None) -> RunBrief:
+    """The run as lists show it (``phase``: the hub's, while it runs)."""
     version = run.profile_version
     completed = run.state == EndStatus.COMPLETED
     results = evaluate(run.criteria, run.summary) if completed else []
     verdict = None
     if run.criteria and run.state in tuple(EndStatus):
         verdict = completed and all(r.passed for r in results)
-    doc: dict[str, Any] = {
-        "id": run.id,
-        "wire_id": run.wire_id,
-        "state": run.state,
-        "phase": phase or run.state,
-        "reason": run.reason,
-        "detail": run.detail,
-        "bench": run.bench.name if run.bench is not None else None,
-        "bench_id": run.bench_id,
-        "profile": version.data.get("name"),
-        "profile_id": version.profile_id,
-        "profile_version": version.version,
-        "cycle": run.cycle.name,
-        "cycle_id": run.cycle_id,
-        "cycle_sha256": run.cycle_sha256,
-        "duration_s": run.cycle.duration_s,
-        "controller": run.controller,
-        "pace": run.pace,
-        "open_loop": run.open_loop,
-        "seed": run.seed,
-        "campaign_id": run.campaign_id,
-        "schedule": run.campaign.schedule_name if run.campaign is not None else None,
-        "group": run.group_name,
-        "repetition": run.repetition,
-        "created_by": run.created_by,
-        "created_at": iso(run.created_at),
-        "started_at": iso(run.started_at),
-        "ended_at": iso(run.ended_at),
-        "samples": run.samples,
-        "stored_rows": run.stored_rows,
-        "safe_state": run.safe_state,
-        "passed": verdict,
-        "criteria": [r.__dict__ for r in results] if results else run.criteria,
-    }
+    criteria: list[CriterionOutcome | CriterionSpec] = (
+        [CriterionOutcome(**r.__dict__) for r in results]
+        if results
+        else [CriterionSpec.model_validate(c) for c in run.criteria]
+    )
     mu = (run.summary or {}).get("mu")
-    doc["mu"] = {k: mu[k] for k in ("raw", "filtered") if k in mu} if mu else None
-    if full:
-        doc.update(
-            summary=run.summary,
-            validation=run.validation,
-            loop_stats=run.loop_stats,
-            reproduction=reproduction(run),
-        )
-    return doc
+    return RunBrief(
+        id=run.id,
+        wire_id=run.wire_id,
+        state=run.state,
+        phase=phase or run.state,
+        reason=run.reason,
+        detail=run.detail,
+        bench=run.bench.name if run.bench is not None else None,
+        bench_id=run.bench_id,
+        profile=version.data.get("name"),
+        profile_id=version.profile_id,
+        profile_version=version.version,
+        cycle=run.cycle.name,
+        cycle_id=run.cycle_id,
+        cycle_sha256=run.cycle_sha256,
+        duration_s=run.cycle.duration_s,
+        controller=run.controller,
+        pace=run.pace,
+        open_loop=run.open_loop,
+        seed=run.seed,
+        campaign_id=run.campaign_id,
+        schedule=run.campaign.schedule_name if run.campaign is not None else None,
+        group=run.group_name,
+        repetition=run.repetition,
+        created_by=run.created_by,
+        created_at=stamp(run.created_at),
+        started_at=iso(run.started_at),
+        ended_at=iso(run.ended_at),
+        samples=run.samples,
+        stored_rows=run.stored_rows,
+        safe_state=run.safe_state,
+        passed=verdict,
+        criteria=criteria,
+        mu={k: mu[k] for k in ("raw", "filtered") if k in mu} if mu else None,
+    )
 
 
-def reproduction(run: Run) -> dict[str, Any]:
+def run_public(run: Run, phase: str | None = None) -> RunPublic:
+    """The run as the API shows it: :func:`run_brief` with its analysis and reproduction."""
+    return RunPublic(
+        **dict(run_brief(run, phase)),
+        summary=run.summary,
+        validation=run.validation,
+        loop_stats=run.loop_stats,
+        reproduction=reproduction(run),
+    )
+
+
+def reproduction(run: Run) -> Reproduction:
     """What reproduces the run: ``ddtv simulate`` can rerun it from these."""
-    return {
-        "profile": run.profile_version.data,
-        "profile_version": run.profile_version.version,
-        "cycle": run.cycle.name,
-        "cycle_sha256": run.cycle_sha256,
-        "bench_parameters": run.bench_parameters,
-        "controller": run.controller,
-        "pace": run.pace,
-        "initial_speed_kmh": run.initial_speed_kmh,
-        "open_loop": run.open_loop,
-        "seed": run.seed,
-        "server_software_version": run.server_software_version,
-        "worker_software_version": run.worker_software_version,
-    }
+    return Reproduction(
+        profile=run.profile_version.data,
+        profile_version=run.profile_version.version,
+        cycle=run.cycle.name,
+        cycle_sha256=run.cycle_sha256,
+        bench_parameters=run.bench_parameters,
+        controller=run.controller,
+        pace=run.pace,
+        initial_speed_kmh=run.initial_speed_kmh,
+        open_loop=run.open_loop,
+        seed=run.seed,
+        server_software_version=run.server_software_version,
+        worker_software_version=run.worker_software_version,
+    )
 
 
 # --- report records ------------------------------------------------------------------

@@ -1,4 +1,5 @@
-"""Property-based requests from the OpenAPI schema (schemathesis): no input makes a 5xx."""
+"""Property-based requests from the OpenAPI schema (schemathesis): no input makes a 5xx, and
+every answer fits the schema the document gives for its status."""
 
 from __future__ import annotations
 
@@ -8,6 +9,8 @@ from typing import Any
 import pytest
 import schemathesis
 from hypothesis import HealthCheck, given, settings
+from schemathesis.core.failures import FailureGroup
+from schemathesis.specs.openapi.checks import response_schema_conformance
 
 from server.settings import Settings
 from tests.server.conftest import LiveServer, free_port
@@ -33,7 +36,8 @@ def schema_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServ
 )
 def test_no_input_makes_a_server_error(schema_server: LiveServer) -> None:
     """Every operation of the OpenAPI schema, with generated valid and invalid inputs, as
-    an admin (so requests get past the role checks and into the endpoints)."""
+    an admin (so requests get past the role checks and into the endpoints); each answer
+    checked against the response schema of its status, where the document has one."""
     schema = schemathesis.openapi.from_url(f"{schema_server.url}/openapi.json")
     failures: list[str] = []
     operations = 0
@@ -51,6 +55,14 @@ def test_no_input_makes_a_server_error(schema_server: LiveServer) -> None:
                 failures.append(
                     f"{case.method} {case.formatted_path}: {response.status_code}"
                     f" {response.text[:300]}"
+                )
+                return
+            try:
+                case.validate_response(response, checks=[response_schema_conformance])
+            except FailureGroup as group:
+                failures.append(
+                    f"{case.method} {case.formatted_path}: {response.status_code} does not fit"
+                    f" its schema: {'; '.join(str(f)[:300] for f in group.exceptions)}"
                 )
 
         check()

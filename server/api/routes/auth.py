@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import threading
 from datetime import UTC, datetime, timedelta
-from typing import Annotated, Any
+from typing import Annotated
 
 from fastapi import APIRouter, HTTPException, Query, Request, Response
 from fastapi.responses import HTMLResponse, RedirectResponse
@@ -26,6 +26,17 @@ from server.auth import SESSION_COOKIE, check_password, find_token, hash_passwor
 from server.db.models import ACTIVE_STATES, ROLES, RUN_STATES, Token, User
 from server.db.runstore import iso
 from server.errors import conflict, not_found
+from server.schemas.auth import (
+    Health,
+    Meta,
+    NewToken,
+    SignedInAs,
+    SignedOut,
+    TokenPublic,
+    UserPublic,
+    WhoAmI,
+)
+from server.schemas.base import stamp
 from server.throttle import (
     BUSY_RETRY_AFTER_S,
     HashSlotsBusyError,
@@ -71,15 +82,15 @@ class TokenCreate(BaseModel):
     name: Annotated[str, Field(max_length=128)] = ""
 
 
-def user_public(user: User) -> dict[str, Any]:
-    return {
-        "id": user.id,
-        "username": user.username,
-        "role": user.role,
-        "disabled": user.disabled,
-        "has_password": user.password_hash is not None,
-        "created_at": iso(user.created_at),
-    }
+def user_public(user: User) -> UserPublic:
+    return UserPublic(
+        id=user.id,
+        username=user.username,
+        role=user.role,
+        disabled=user.disabled,
+        has_password=user.password_hash is not None,
+        created_at=stamp(user.created_at),
+    )
 
 
 def _set_session(ctx: CtxDep, db: DbDep, response: Response, user: User) -> None:
@@ -99,14 +110,14 @@ def _set_session(ctx: CtxDep, db: DbDep, response: Response, user: User) -> None
 
 
 @router.get("/api/health")
-async def health() -> dict[str, str]:
+async def health() -> Health:
     """Always ``{"status": "ok"}`` while the server runs; no sign-in needed. On the event
     loop itself: how fast it answers is how free the loop is."""
-    return {"status": "ok"}
+    return Health(status="ok")
 
 
 @router.get("/api/meta")
-def meta(_: Viewer, db: DbDep) -> dict[str, Any]:
+def meta(_: Viewer, db: DbDep) -> Meta:
     """What forms offer: bench parameter sets (their JSON; the built-ins, then the stored
     ones such as identified models), controller laws,
     acceptance-criteria metrics and operators, paces, roles, the server's version; and the
@@ -124,21 +135,21 @@ def meta(_: Viewer, db: DbDep) -> dict[str, Any]:
         stored = stored_bench(db, row.name)
         if stored is not None:
             sets[row.name] = stored.model_dump(mode="json")
-    return {
-        "software_version": __version__,
-        "bench_parameters": sets,
-        "default_bench_parameters": "combined",
-        "controllers": list(LAWS),
-        "metrics": list(KNOWN_METRICS),
-        "criteria_ops": [">=", "<=", ">", "<"],
-        "paces": [str(p) for p in Pace],
-        "roles": list(ROLES),
-        "run_states": [str(s) for s in RUN_STATES],
-        "active_run_states": [str(s) for s in ACTIVE_STATES],
-        "phases": [str(p) for p in Phase],
-        "reasons": [str(r) for r in Reason],
-        "run_state_codes": {code.name.lower(): int(code) for code in RunStateCode},
-    }
+    return Meta(
+        software_version=__version__,
+        bench_parameters=sets,
+        default_bench_parameters="combined",
+        controllers=list(LAWS),
+        metrics=list(KNOWN_METRICS),
+        criteria_ops=[">=", "<=", ">", "<"],
+        paces=[str(p) for p in Pace],
+        roles=list(ROLES),
+        run_states=[str(s) for s in RUN_STATES],
+        active_run_states=[str(s) for s in ACTIVE_STATES],
+        phases=[str(p) for p in Phase],
+        reasons=[str(r) for r in Reason],
+        run_state_codes={code.name.lower(): int(code) for code in RunStateCode},
+    )
 
 
 _throttle_made = threading.Lock()
@@ -167,9 +178,7 @@ def _locked(exc: SigninLockedError) -> HTTPException:
 
 
 @router.post("/api/auth/login")
-def login(
-    body: Login, request: Request, ctx: CtxDep, db: DbDep, response: Response
-) -> dict[str, Any]:
+def login(body: Login, request: Request, ctx: CtxDep, db: DbDep, response: Response) -> UserPublic:
     """Check the password and set the session cookie (HttpOnly, SameSite=Strict).
 
     Failed sign-ins are throttled per user name and per client address
@@ -213,7 +222,15 @@ an account (<code>ddtv token create --role admin</code> on the server makes an A
 """
 
 
-@router.get("/signin", include_in_schema=False)
+@router.get(
+    "/signin",
+    include_in_schema=False,
+    response_class=HTMLResponse,
+    responses={
+        303: {"description": "Signed in: to the console"},
+        401: {"description": "The link is spent or unknown (a page that says so)"},
+    },
+)
 def signin_link(
     ctx: CtxDep, db: DbDep, token: Annotated[str, Query(max_length=200)] = ""
 ) -> Response:
@@ -248,19 +265,19 @@ def logout(who: SignedIn, ctx: CtxDep, db: DbDep, response: Response) -> None:
 
 
 @router.get("/api/auth/session")
-def session(request: Request, db: DbDep) -> dict[str, Any]:
+def session(request: Request, db: DbDep) -> SignedOut | SignedInAs:
     """Who is signed in, if anyone (200 either way: a page asks this before it signs in)."""
     who = principal_from(
         db, request.headers.get("authorization"), request.cookies.get(SESSION_COOKIE)
     )
     if who is None:
-        return {"signed_in": False}
-    return {"signed_in": True, "name": who.name, "role": who.role, "kind": who.kind}
+        return SignedOut(signed_in=False)
+    return SignedInAs(signed_in=True, name=who.name, role=who.role, kind=who.kind)
 
 
 @router.get("/api/auth/me")
-def me(who: SignedIn) -> dict[str, Any]:
-    return {"name": who.name, "role": who.role, "kind": who.kind, "user_id": who.user_id}
+def me(who: SignedIn) -> WhoAmI:
+    return WhoAmI(name=who.name, role=who.role, kind=who.kind, user_id=who.user_id)
 
 
 @router.post("/api/auth/password", status_code=204)
@@ -273,12 +290,12 @@ def change_password(body: PasswordChange, who: SignedIn, db: DbDep) -> None:
 
 
 @router.get("/api/users")
-def list_users(_: Admin, db: DbDep) -> list[dict[str, Any]]:
+def list_users(_: Admin, db: DbDep) -> list[UserPublic]:
     return [user_public(u) for u in db.scalars(select(User).order_by(User.id))]
 
 
 @router.post("/api/users", status_code=201)
-def create_user(body: UserCreate, _: Admin, db: DbDep) -> dict[str, Any]:
+def create_user(body: UserCreate, _: Admin, db: DbDep) -> UserPublic:
     if db.scalars(select(User).where(User.username == body.username)).first() is not None:
         raise conflict(f"user {body.username!r} exists")
     user = User(username=body.username, role=body.role, password_hash=hash_password(body.password))
@@ -288,9 +305,7 @@ def create_user(body: UserCreate, _: Admin, db: DbDep) -> dict[str, Any]:
 
 
 @router.patch("/api/users/{user_id}")
-def update_user(
-    user_id: RowId, body: UserUpdate, who: Admin, ctx: CtxDep, db: DbDep
-) -> dict[str, Any]:
+def update_user(user_id: RowId, body: UserUpdate, who: Admin, ctx: CtxDep, db: DbDep) -> UserPublic:
     """Change a user; one disabled or given another role is signed out of every open
     websocket (a page signs in again with what it may now do)."""
     user = db.get(User, user_id)
@@ -311,29 +326,29 @@ def update_user(
 
 
 @router.get("/api/tokens")
-def list_tokens(_: Admin, db: DbDep) -> list[dict[str, Any]]:
+def list_tokens(_: Admin, db: DbDep) -> list[TokenPublic]:
     rows = db.scalars(
         select(Token).where(Token.kind.in_(("api", "bench")), Token.revoked.is_(False))
     )
     return [
-        {
-            "id": t.id,
-            "kind": t.kind,
-            "role": t.role,
-            "name": t.name,
-            "bench_id": t.bench_id,
-            "created_at": iso(t.created_at),
-            "last_used_at": iso(t.last_used_at),
-        }
+        TokenPublic(
+            id=t.id,
+            kind=t.kind,
+            role=t.role,
+            name=t.name,
+            bench_id=t.bench_id,
+            created_at=stamp(t.created_at),
+            last_used_at=iso(t.last_used_at),
+        )
         for t in rows
     ]
 
 
 @router.post("/api/tokens", status_code=201)
-def create_token(body: TokenCreate, who: Admin, db: DbDep) -> dict[str, Any]:
+def create_token(body: TokenCreate, who: Admin, db: DbDep) -> NewToken:
     """A new API token (shown once) with its own role."""
     secret, row = new_token(db, "api", body.role, name=body.name or f"created by {who.name}")
-    return {"id": row.id, "token": secret, "role": row.role, "name": row.name}
+    return NewToken(id=row.id, token=secret, role=row.role, name=row.name)
 
 
 @router.delete("/api/tokens/{token_id}", status_code=204)

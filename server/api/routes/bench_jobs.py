@@ -34,6 +34,14 @@ from server.db.runstore import iso
 from server.errors import conflict, not_found, unprocessable
 from server.jobs import DAILY_DUE, FULL_DUE
 from server.resolve import bench_config, by_ref
+from server.schemas.base import file_answer, stamp
+from server.schemas.benches import (
+    JobPublic,
+    JobQueued,
+    ParameterSetPublic,
+    ParameterVersionPublic,
+    Verifications,
+)
 
 router = APIRouter(prefix="/api", tags=["bench jobs"])
 
@@ -57,35 +65,35 @@ class VerifyIn(BaseModel):
     daily: bool = False
 
 
-def job_public(job: BenchJob) -> dict[str, Any]:
-    return {
-        "id": job.id,
-        "bench_id": job.bench_id,
-        "kind": job.kind,
-        "state": job.state,
-        "request": job.request,
-        "passed": job.passed,
-        "detail": job.detail,
-        "created_by": job.created_by,
-        "created_at": iso(job.created_at),
-        "started_at": iso(job.started_at),
-        "ended_at": iso(job.ended_at),
-        "result": job.result,
-    }
+def job_public(job: BenchJob) -> JobPublic:
+    return JobPublic(
+        id=job.id,
+        bench_id=job.bench_id,
+        kind=job.kind,
+        state=job.state,
+        request=job.request,
+        passed=job.passed,
+        detail=job.detail,
+        created_by=job.created_by,
+        created_at=stamp(job.created_at),
+        started_at=iso(job.started_at),
+        ended_at=iso(job.ended_at),
+        result=job.result,
+    )
 
 
 def _queue(
     ctx: CtxDep, db: DbDep, bench: Bench, kind: JobKind, request: dict[str, Any], who: str
-) -> dict[str, Any]:
+) -> JobQueued:
     job = BenchJob(bench_id=bench.id, kind=kind, request=request, created_by=who)
     db.add(job)
     db.flush()
     ctx.submit_job(job.id)
-    return {"job_id": job.id, "state": job.state}
+    return JobQueued(job_id=job.id, state=job.state)
 
 
 @router.post("/benches/{ref}/identify", status_code=201)
-def identify(ref: str, body: IdentifyIn, user: Operator, ctx: CtxDep, db: DbDep) -> dict[str, Any]:
+def identify(ref: str, body: IdentifyIn, user: Operator, ctx: CtxDep, db: DbDep) -> JobQueued:
     """Queue an identification of the bench (``ddtv bench identify`` as a job)."""
     bench = by_ref(db, Bench, ref, "bench")
     bench_config(body.bench_parameters, db=db)  # 422 now, not in the job
@@ -93,7 +101,7 @@ def identify(ref: str, body: IdentifyIn, user: Operator, ctx: CtxDep, db: DbDep)
 
 
 @router.post("/benches/{ref}/verify", status_code=201)
-def verify(ref: str, body: VerifyIn, user: Operator, ctx: CtxDep, db: DbDep) -> dict[str, Any]:
+def verify(ref: str, body: VerifyIn, user: Operator, ctx: CtxDep, db: DbDep) -> JobQueued:
     """Queue a verification (``ddtv bench verify``; ``daily``: the daily check only)."""
     bench = by_ref(db, Bench, ref, "bench")
     bench_config(body.bench_parameters, db=db)
@@ -109,14 +117,18 @@ def verify(ref: str, body: VerifyIn, user: Operator, ctx: CtxDep, db: DbDep) -> 
 
 
 @router.get("/jobs/{job_id}")
-def read_job(job_id: RowId, _: Viewer, db: DbDep) -> dict[str, Any]:
+def read_job(job_id: RowId, _: Viewer, db: DbDep) -> JobPublic:
     job = db.get(BenchJob, job_id)
     if job is None:
         raise not_found("job", str(job_id))
     return job_public(job)
 
 
-@router.get("/jobs/{job_id}/certificate.pdf")
+@router.get(
+    "/jobs/{job_id}/certificate.pdf",
+    response_class=FileResponse,
+    responses=file_answer("application/pdf", "The verification certificate"),
+)
 def certificate_pdf(job_id: RowId, _: Viewer, ctx: CtxDep, db: DbDep) -> FileResponse:
     """The certificate of a completed verification (PDF): its checks against their
     tolerances, the verdict, and the bench and software it was made with; 409 for any other
@@ -166,7 +178,7 @@ def _due(last: datetime | None, interval: Any) -> str | None:
 
 
 @router.get("/benches/{ref}/verifications")
-def verifications(ref: str, _: Viewer, db: DbDep) -> dict[str, Any]:
+def verifications(ref: str, _: Viewer, db: DbDep) -> Verifications:
     """The bench's verifications, newest first, and when the next ones are due (a daily check
     a day after the last passed one, a full verification 30 days after)."""
     bench = by_ref(db, Bench, ref, "bench")
@@ -184,17 +196,17 @@ def verifications(ref: str, _: Viewer, db: DbDep) -> dict[str, Any]:
         .order_by(BenchJob.id.desc())
         .limit(5)
     ).all()
-    return {
-        "bench": bench.name,
-        "daily_due_at": _due(last_daily, DAILY_DUE),
-        "full_due_at": _due(last_full, FULL_DUE),
-        "verifications": [job_public(j) for j in jobs],
-        "identifications": [job_public(j) for j in identifications],
-    }
+    return Verifications(
+        bench=bench.name,
+        daily_due_at=_due(last_daily, DAILY_DUE),
+        full_due_at=_due(last_full, FULL_DUE),
+        verifications=[job_public(j) for j in jobs],
+        identifications=[job_public(j) for j in identifications],
+    )
 
 
 @router.get("/bench-parameters")
-def list_parameter_sets(_: Viewer, db: DbDep) -> list[dict[str, Any]]:
+def list_parameter_sets(_: Viewer, db: DbDep) -> list[ParameterSetPublic]:
     """The stored bench parameter sets and their versions (newest last)."""
     out = []
     for row in db.scalars(select(BenchParameterSet).order_by(BenchParameterSet.id)):
@@ -204,19 +216,19 @@ def list_parameter_sets(_: Viewer, db: DbDep) -> list[dict[str, Any]]:
             .order_by(BenchParameterVersion.version)
         ).all()
         out.append(
-            {
-                "id": row.id,
-                "name": row.name,
-                "current_version": row.current_version,
-                "versions": [
-                    {
-                        "version": v.version,
-                        "source": v.source,
-                        "created_at": iso(v.created_at),
-                        "data": v.data,
-                    }
+            ParameterSetPublic(
+                id=row.id,
+                name=row.name,
+                current_version=row.current_version,
+                versions=[
+                    ParameterVersionPublic(
+                        version=v.version,
+                        source=v.source,
+                        created_at=stamp(v.created_at),
+                        data=v.data,
+                    )
                     for v in versions
                 ],
-            }
+            )
         )
     return out

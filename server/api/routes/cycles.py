@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import io
-from typing import Annotated, Any, BinaryIO
+from typing import Annotated, BinaryIO
 
 import numpy as np
 from fastapi import APIRouter, Query, Request
@@ -18,10 +18,11 @@ from controller.data.cycle import parse_cycle_stream
 from controller.data.errors import InputError
 from server.api.deps import CtxDep, DbDep, Operator, Viewer
 from server.db.models import Cycle, Run, ScheduleGroup, utcnow
-from server.db.runstore import iso
 from server.errors import conflict, from_input_error, unprocessable
 from server.forms import FilePart, form_upload
 from server.resolve import by_ref, name_free
+from server.schemas.base import file_answer, stamp
+from server.schemas.cycles import CyclePreview, CyclePublic
 from server.seed import cycle_row
 from server.uploads import (
     BODY_RESPONSES,
@@ -35,18 +36,18 @@ from server.uploads import (
 router = APIRouter(prefix="/api", tags=["cycles"])
 
 
-def cycle_public(c: Cycle) -> dict[str, Any]:
-    return {
-        "id": c.id,
-        "name": c.name,
-        "description": c.description,
-        "builtin": c.builtin,
-        "kind": c.kind,
-        "sha256": c.sha256,
-        "n_samples": c.n_samples,
-        "duration_s": c.duration_s,
-        "created_at": iso(c.created_at),
-    }
+def cycle_public(c: Cycle) -> CyclePublic:
+    return CyclePublic(
+        id=c.id,
+        name=c.name,
+        description=c.description,
+        builtin=c.builtin,
+        kind=c.kind,
+        sha256=c.sha256,
+        n_samples=c.n_samples,
+        duration_s=c.duration_s,
+        created_at=stamp(c.created_at),
+    )
 
 
 def parse(name: str, data: bytes | BinaryIO) -> CoreCycle:
@@ -57,7 +58,7 @@ def parse(name: str, data: bytes | BinaryIO) -> CoreCycle:
 
 
 @router.get("/cycles")
-def list_cycles(_: Viewer, db: DbDep) -> list[dict[str, Any]]:
+def list_cycles(_: Viewer, db: DbDep) -> list[CyclePublic]:
     rows = db.scalars(select(Cycle).where(Cycle.deleted_at.is_(None)).order_by(Cycle.id))
     return [cycle_public(c) for c in rows]
 
@@ -85,7 +86,7 @@ class CycleForm(BaseModel):
     responses=BODY_RESPONSES,
     max_body_size=CYCLE_UPLOAD_MAX_BYTES + FORM_SLACK_BYTES,
 )
-async def upload_cycle(_: Operator, db: DbDep, ctx: CtxDep, request: Request) -> dict[str, Any]:
+async def upload_cycle(_: Operator, db: DbDep, ctx: CtxDep, request: Request) -> CyclePublic:
     """A cycle CSV as a form (``CycleForm``); the role is checked before the body is read,
     which may be up to ``CYCLE_UPLOAD_MAX_BYTES`` and ``CYCLE_MAX_ROWS`` rows."""
     await end_read_transaction(db)
@@ -94,7 +95,7 @@ async def upload_cycle(_: Operator, db: DbDep, ctx: CtxDep, request: Request) ->
         return await run_in_threadpool(_store_cycle, db, form)
 
 
-def _store_cycle(db: Session, form: CycleForm) -> dict[str, Any]:
+def _store_cycle(db: Session, form: CycleForm) -> CyclePublic:
     """Checked, parsed and stored in a worker thread."""
     name_free(db, Cycle, form.name, "cycle")
     problem = cycle_problem(form.file.stream())
@@ -109,38 +110,39 @@ def _store_cycle(db: Session, form: CycleForm) -> dict[str, Any]:
 
 
 @router.get("/cycles/{ref}")
-def read_cycle(ref: str, _: Viewer, db: DbDep) -> dict[str, Any]:
+def read_cycle(ref: str, _: Viewer, db: DbDep) -> CyclePublic:
     return cycle_public(by_ref(db, Cycle, ref, "cycle"))
 
 
 @router.get("/cycles/{ref}/preview")
 def preview_cycle(
     ref: str, _: Viewer, db: DbDep, points: Annotated[int, Query(ge=2, le=20000)] = 1000
-) -> dict[str, Any]:
+) -> CyclePreview:
     """The cycle decimated to about ``points`` samples: time, target speed (or drive
     torques), slope and, where the cycle has it, the path curvature, for a plot."""
     row = by_ref(db, Cycle, ref, "cycle")
     cycle = parse(row.name, row.csv)
     step = max(1, cycle.n_samples // points)
     idx = np.arange(0, cycle.n_samples, step)
-    doc: dict[str, Any] = {
-        "id": row.id,
-        "name": row.name,
-        "kind": cycle.kind,
-        "t_s": cycle.t_s[idx].tolist(),
-        "slope_deg": cycle.slope_deg[idx].tolist(),
-    }
-    if cycle.v_target_kmh is not None:
-        doc["v_target_kmh"] = cycle.v_target_kmh[idx].tolist()
-    if cycle.curvature_1_m is not None:
-        doc["curvature_1_m"] = cycle.curvature_1_m[idx].tolist()
-    if cycle.drive_torque_nm is not None:
-        doc["T_d_l_Nm"] = cycle.drive_torque_nm[idx, 0].tolist()
-        doc["T_d_r_Nm"] = cycle.drive_torque_nm[idx, 1].tolist()
-    return doc
+    speed, curvature, torque = cycle.v_target_kmh, cycle.curvature_1_m, cycle.drive_torque_nm
+    return CyclePreview(
+        id=row.id,
+        name=row.name,
+        kind=cycle.kind,
+        t_s=cycle.t_s[idx].tolist(),
+        slope_deg=cycle.slope_deg[idx].tolist(),
+        v_target_kmh=speed[idx].tolist() if speed is not None else None,
+        curvature_1_m=curvature[idx].tolist() if curvature is not None else None,
+        T_d_l_Nm=torque[idx, 0].tolist() if torque is not None else None,
+        T_d_r_Nm=torque[idx, 1].tolist() if torque is not None else None,
+    )
 
 
-@router.get("/cycles/{ref}/cycle.csv")
+@router.get(
+    "/cycles/{ref}/cycle.csv",
+    response_class=Response,
+    responses=file_answer("text/csv", "The cycle CSV as it was uploaded"),
+)
 def download_cycle(ref: str, _: Viewer, db: DbDep) -> Response:
     row = by_ref(db, Cycle, ref, "cycle")
     return Response(

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from typing import Any
-
 from fastapi import APIRouter, Request
 from sqlalchemy import select
 from sqlalchemy.orm import Session
@@ -14,9 +12,10 @@ from controller.physics.eri import eri_breakdown
 from controller.physics.steering import steering_breakdown
 from server.api.deps import DbDep, Operator, Viewer
 from server.db.models import Profile, ProfileVersion, ScheduleGroup, utcnow
-from server.db.runstore import iso
 from server.errors import conflict
 from server.resolve import by_ref, name_free
+from server.schemas.base import stamp
+from server.schemas.profiles import Eri, EriAndSteering, ProfilePublic
 from server.seed import profile_version
 from server.uploads import (
     BODY_RESPONSES,
@@ -33,23 +32,23 @@ def current(profile: Profile) -> ProfileVersion:
     return next(v for v in profile.versions if v.version == profile.current_version)
 
 
-def profile_public(profile: Profile, version: ProfileVersion | None = None) -> dict[str, Any]:
+def profile_public(profile: Profile, version: ProfileVersion | None = None) -> ProfilePublic:
     v = version or current(profile)
-    return {
-        "id": profile.id,
-        "name": profile.name,
-        "version": v.version,
-        "current_version": profile.current_version,
-        "builtin": profile.builtin,
-        "eri": v.eri,
-        "data": v.data,
-        "created_at": iso(profile.created_at),
-        "updated_at": iso(v.created_at),
-    }
+    return ProfilePublic(
+        id=profile.id,
+        name=profile.name,
+        version=v.version,
+        current_version=profile.current_version,
+        builtin=profile.builtin,
+        eri=Eri.model_validate(v.eri),
+        data=v.data,
+        created_at=stamp(profile.created_at),
+        updated_at=stamp(v.created_at),
+    )
 
 
 @router.get("/profiles")
-def list_profiles(_: Viewer, db: DbDep) -> list[dict[str, Any]]:
+def list_profiles(_: Viewer, db: DbDep) -> list[ProfilePublic]:
     rows = db.scalars(select(Profile).where(Profile.deleted_at.is_(None)).order_by(Profile.id))
     return [profile_public(p) for p in rows]
 
@@ -63,13 +62,13 @@ async def profile_body(request: Request) -> VehicleProfile:
 
 
 @router.post("/profiles", status_code=201, openapi_extra=PROFILE_OPENAPI, responses=BODY_RESPONSES)
-async def create_profile(_: Operator, db: DbDep, request: Request) -> dict[str, Any]:
+async def create_profile(_: Operator, db: DbDep, request: Request) -> ProfilePublic:
     """A new profile from the profile JSON (the core's format, ``name`` included)."""
     await end_read_transaction(db)
     return await run_in_threadpool(_create_profile, db, await profile_body(request))
 
 
-def _create_profile(db: Session, body: VehicleProfile) -> dict[str, Any]:
+def _create_profile(db: Session, body: VehicleProfile) -> ProfilePublic:
     name_free(db, Profile, body.name, "profile")
     row = Profile(name=body.name, current_version=1)
     row.versions.append(profile_version(body, 1))
@@ -79,36 +78,36 @@ def _create_profile(db: Session, body: VehicleProfile) -> dict[str, Any]:
 
 
 @router.post("/eri", openapi_extra=PROFILE_OPENAPI, responses=BODY_RESPONSES)
-async def eri(_: Viewer, db: DbDep, request: Request) -> dict[str, float]:
+async def eri(_: Viewer, db: DbDep, request: Request) -> EriAndSteering:
     """The ERI breakdown of a profile without saving it (kg m^2, eqs. 4-13), and with a
     ``steering`` section the 2 x 2 steering inertia (docs/physics.md §16.1)."""
     await end_read_transaction(db)
     return await run_in_threadpool(_eri, await profile_body(request))
 
 
-def _eri(body: VehicleProfile) -> dict[str, float]:
-    return eri_breakdown(body).as_dict() | steering_breakdown(body)
+def _eri(body: VehicleProfile) -> EriAndSteering:
+    return EriAndSteering(**eri_breakdown(body).as_dict(), **steering_breakdown(body))
 
 
 @router.get("/profiles/{ref}")
-def read_profile(ref: str, _: Viewer, db: DbDep) -> dict[str, Any]:
+def read_profile(ref: str, _: Viewer, db: DbDep) -> ProfilePublic:
     return profile_public(by_ref(db, Profile, ref, "profile"))
 
 
 @router.get("/profiles/{ref}/versions")
-def profile_versions(ref: str, _: Viewer, db: DbDep) -> list[dict[str, Any]]:
+def profile_versions(ref: str, _: Viewer, db: DbDep) -> list[ProfilePublic]:
     profile = by_ref(db, Profile, ref, "profile")
     return [profile_public(profile, v) for v in profile.versions]
 
 
 @router.put("/profiles/{ref}", openapi_extra=PROFILE_OPENAPI, responses=BODY_RESPONSES)
-async def update_profile(ref: str, _: Operator, db: DbDep, request: Request) -> dict[str, Any]:
+async def update_profile(ref: str, _: Operator, db: DbDep, request: Request) -> ProfilePublic:
     """A new version of the profile (runs that used an older one keep it)."""
     await end_read_transaction(db)
     return await run_in_threadpool(_update_profile, db, ref, await profile_body(request))
 
 
-def _update_profile(db: Session, ref: str, body: VehicleProfile) -> dict[str, Any]:
+def _update_profile(db: Session, ref: str, body: VehicleProfile) -> ProfilePublic:
     profile = by_ref(db, Profile, ref, "profile")
     if body.name != profile.name:
         name_free(db, Profile, body.name, "profile", profile.id)

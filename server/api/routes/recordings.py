@@ -31,6 +31,8 @@ from server.errors import from_input_error, not_found, unprocessable
 from server.forms import FilePart, UploadedFile, form_upload
 from server.reports.record import RunRecord
 from server.resolve import bench_config, by_ref, current_profile_version
+from server.schemas.base import file_answer, stamp
+from server.schemas.recordings import RecordingDetail, RecordingPublic
 from server.uploads import (
     BODY_RESPONSES,
     FORM_SLACK_BYTES,
@@ -106,20 +108,18 @@ def _validate(
     )
 
 
-def recording_public(row: RecordingRow) -> dict[str, Any]:
-    return {
-        "id": row.id,
-        "name": row.name,
-        "format": row.source_format,
-        "profile": row.profile_version.data.get("name")
-        if hasattr(row, "profile_version")
-        else None,
-        "profile_version_id": row.profile_version_id,
-        "n_samples": row.n_samples,
-        "validation": row.validation,
-        "created_by": row.created_by,
-        "created_at": iso(row.created_at),
-    }
+def recording_public(row: RecordingRow) -> RecordingPublic:
+    return RecordingPublic(
+        id=row.id,
+        name=row.name,
+        format=row.source_format,
+        profile=row.profile_version.data.get("name") if hasattr(row, "profile_version") else None,
+        profile_version_id=row.profile_version_id,
+        n_samples=row.n_samples,
+        validation=row.validation,
+        created_by=row.created_by,
+        created_at=stamp(row.created_at),
+    )
 
 
 class RecordingForm(BaseModel):
@@ -148,7 +148,7 @@ class RecordingForm(BaseModel):
 )
 async def upload_recording(
     who: Operator, db: DbDep, ctx: CtxDep, request: Request
-) -> dict[str, Any]:
+) -> RecordingPublic:
     """Recorded data as a form (``RecordingForm``), replayed through the bench model; the
     role is checked before the body is read, which may be up to
     ``RECORDING_UPLOAD_MAX_BYTES``."""
@@ -159,7 +159,7 @@ async def upload_recording(
         return await run_in_threadpool(_store_recording, db, who.name, form)
 
 
-def _store_recording(db: Session, who: str, form: RecordingForm) -> dict[str, Any]:
+def _store_recording(db: Session, who: str, form: RecordingForm) -> RecordingPublic:
     """Parsed, replayed and stored in a worker thread."""
     prof = by_ref(db, Profile, form.profile, "profile", field="profile")
     params: str | dict[str, Any] = form.bench_parameters
@@ -191,7 +191,7 @@ def _store_recording(db: Session, who: str, form: RecordingForm) -> dict[str, An
 
 
 @router.get("/recordings")
-def list_recordings(_: Viewer, db: DbDep) -> list[dict[str, Any]]:
+def list_recordings(_: Viewer, db: DbDep) -> list[RecordingPublic]:
     return [
         recording_public(r)
         for r in db.scalars(select(RecordingRow).order_by(RecordingRow.id.desc()))
@@ -209,12 +209,19 @@ def _load(db: DbDep, recording_id: int) -> tuple[RecordingRow, ModelValidation]:
 
 
 @router.get("/recordings/{recording_id}")
-def read_recording(recording_id: RowId, _: Viewer, db: DbDep, points: int = 2000) -> dict[str, Any]:
+def read_recording(
+    recording_id: RowId, _: Viewer, db: DbDep, points: int = 2000
+) -> RecordingDetail:
     row, result = _load(db, recording_id)
-    return {**recording_public(row), **validation_curves(result, max(10, min(points, 100_000)))}
+    curves = validation_curves(result, max(10, min(points, 100_000)))
+    return RecordingDetail(**dict(recording_public(row)), **dict(curves))
 
 
-@router.get("/recordings/{recording_id}/report.pdf")
+@router.get(
+    "/recordings/{recording_id}/report.pdf",
+    response_class=FileResponse,
+    responses=file_answer("application/pdf", "The recording's model validation report"),
+)
 def recording_pdf(recording_id: RowId, _: Viewer, ctx: CtxDep, db: DbDep) -> FileResponse:
     from server.reports.pdf import write_run_pdf
 

@@ -7,7 +7,7 @@ import os
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated
 
 from fastapi import APIRouter, HTTPException, Query
 from fastapi.responses import FileResponse, StreamingResponse
@@ -21,6 +21,8 @@ from server.api.routes.runs import get_run
 from server.context import AppContext
 from server.reports.record import RunRecord
 from server.runs import run_record
+from server.schemas.base import file_answer
+from server.schemas.runs import RunValidation, ValidationCurves
 
 router = APIRouter(prefix="/api", tags=["reports"])
 
@@ -72,7 +74,11 @@ def _with_data(run_id: RowId, stored_rows: int) -> None:
         raise HTTPException(409, detail=f"run {run_id} has no stored data")
 
 
-@router.get("/runs/{run_id}/report.csv")
+@router.get(
+    "/runs/{run_id}/report.csv",
+    response_class=StreamingResponse,
+    responses=file_answer("text/csv", "Every stored sample (the ddtv simulate --out columns)"),
+)
 def report_csv(run_id: RowId, _: Viewer, ctx: CtxDep, db: DbDep) -> StreamingResponse:
     """Every stored sample, in the ``ddtv simulate --out`` columns, streamed."""
     from server.reports.csv import run_csv
@@ -86,7 +92,11 @@ def report_csv(run_id: RowId, _: Viewer, ctx: CtxDep, db: DbDep) -> StreamingRes
     )
 
 
-@router.get("/runs/{run_id}/data.mf4")
+@router.get(
+    "/runs/{run_id}/data.mf4",
+    response_class=FileResponse,
+    responses=file_answer("application/octet-stream", "ASAM MDF 4"),
+)
 def report_mf4(run_id: RowId, _: Viewer, ctx: CtxDep, db: DbDep) -> FileResponse:
     """ASAM MDF 4: every column as a channel with its unit, time master ``t_s``."""
     from server.reports.mf4 import write_run_mf4
@@ -99,7 +109,11 @@ def report_mf4(run_id: RowId, _: Viewer, ctx: CtxDep, db: DbDep) -> FileResponse
     )
 
 
-@router.get("/runs/{run_id}/report.pdf")
+@router.get(
+    "/runs/{run_id}/report.pdf",
+    response_class=FileResponse,
+    responses=file_answer("application/pdf", "The run report"),
+)
 def report_pdf(run_id: RowId, _: Viewer, ctx: CtxDep, db: DbDep) -> FileResponse:
     """The run report: summary, ERI, bench, Fig. 11-13 figures, windows, criteria, model
     validation (Figs. 14-15) and the reproduction record."""
@@ -123,23 +137,24 @@ def run_validation(
     ctx: CtxDep,
     db: DbDep,
     points: Annotated[int, Query(ge=10, le=100_000)] = 2000,
-) -> dict[str, Any]:
+) -> RunValidation:
     """Section 6.2 for this run: its measured drive torques replayed through the bench
     model; simulated vs measured speed per side (RMSE, max, NRMSE) and the curves."""
     run = get_run(db, run_id)
     _with_data(run_id, run.stored_rows)
     record = run_record(ctx.sessions, db, run)
     result = replay(record, run.controller)
-    return {"run_id": run_id, **result.as_dict(), **validation_curves(result, points)}
+    curves = validation_curves(result, points)
+    return RunValidation(run_id=run_id, **result.as_dict(), **dict(curves))
 
 
-def validation_curves(result: Any, points: int) -> dict[str, Any]:
+def validation_curves(result: ModelValidation, points: int) -> ValidationCurves:
     n = result.t_s.shape[0]
     step = max(1, n // points)
-    return {
-        "t_s": result.t_s[::step].tolist(),
-        "simulated_l_rad_s": result.simulated_rad_s[::step, 0].tolist(),
-        "simulated_r_rad_s": result.simulated_rad_s[::step, 1].tolist(),
-        "measured_l_rad_s": result.recorded_rad_s[::step, 0].tolist(),
-        "measured_r_rad_s": result.recorded_rad_s[::step, 1].tolist(),
-    }
+    return ValidationCurves(
+        t_s=result.t_s[::step].tolist(),
+        simulated_l_rad_s=result.simulated_rad_s[::step, 0].tolist(),
+        simulated_r_rad_s=result.simulated_rad_s[::step, 1].tolist(),
+        measured_l_rad_s=result.recorded_rad_s[::step, 0].tolist(),
+        measured_r_rad_s=result.recorded_rad_s[::step, 1].tolist(),
+    )

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from datetime import datetime
-from typing import Annotated, Any
+from typing import Annotated
 
 import numpy as np
 from fastapi import APIRouter, HTTPException, Query
@@ -24,10 +24,12 @@ from server.db.models import (
     Schedule,
     utcnow,
 )
-from server.db.runstore import iso, iter_rows
+from server.db.runstore import iter_rows
 from server.errors import not_found, unprocessable
 from server.resolve import by_ref
-from server.runs import RunCreate, create_run, run_public
+from server.runs import RunCreate, create_run, run_brief, run_public
+from server.schemas.base import stamp
+from server.schemas.runs import RunBrief, RunEventPublic, RunPublic, RunSeries
 
 router = APIRouter(prefix="/api", tags=["runs"])
 SERIES_DEFAULT = (
@@ -44,7 +46,7 @@ def get_run(db: DbDep, run_id: int) -> Run:
 
 
 @router.post("/runs", status_code=201)
-async def start_run(body: RunCreate, who: Operator, ctx: CtxDep, db: DbDep) -> dict[str, Any]:
+async def start_run(body: RunCreate, who: Operator, ctx: CtxDep, db: DbDep) -> RunPublic:
     """Queue a single test on a bench; it starts when the bench is free."""
     run = create_run(db, body, who.name, set(ctx.hub.links))
     db.commit()
@@ -67,7 +69,7 @@ def list_runs(
     until: datetime | None = None,
     limit: Annotated[int, Query(ge=1, le=1000)] = 100,
     offset: Annotated[int, Query(ge=0, le=MAX_ID)] = 0,
-) -> list[dict[str, Any]]:
+) -> list[RunBrief]:
     """Newest first, with filters (profile and schedule by name or id; dates ISO 8601)."""
     q = select(Run).options(
         selectinload(Run.profile_version),
@@ -97,17 +99,17 @@ def list_runs(
     if until is not None:
         q = q.where(Run.created_at <= until)
     rows = db.scalars(q.order_by(Run.id.desc()).limit(limit).offset(offset))
-    return [run_public(r, ctx.hub.phase(r.wire_id), full=False) for r in rows]
+    return [run_brief(r, ctx.hub.phase(r.wire_id)) for r in rows]
 
 
 @router.get("/runs/{run_id}")
-def read_run(run_id: RowId, _: Viewer, ctx: CtxDep, db: DbDep) -> dict[str, Any]:
+def read_run(run_id: RowId, _: Viewer, ctx: CtxDep, db: DbDep) -> RunPublic:
     run = get_run(db, run_id)
     return run_public(run, ctx.hub.phase(run.wire_id))
 
 
 @router.post("/runs/{run_id}/stop", status_code=202)
-async def stop_run(run_id: RowId, who: Operator, ctx: CtxDep, db: DbDep) -> dict[str, Any]:
+async def stop_run(run_id: RowId, who: Operator, ctx: CtxDep, db: DbDep) -> RunPublic:
     """A controlled stop (reason operator). A queued run is taken off the queue."""
     run = get_run(db, run_id)
     if run.state not in ACTIVE_STATES:
@@ -130,10 +132,10 @@ async def stop_run(run_id: RowId, who: Operator, ctx: CtxDep, db: DbDep) -> dict
 
 
 @router.get("/runs/{run_id}/events")
-def run_events(run_id: RowId, _: Viewer, db: DbDep) -> list[dict[str, Any]]:
+def run_events(run_id: RowId, _: Viewer, db: DbDep) -> list[RunEventPublic]:
     get_run(db, run_id)
     rows = db.scalars(select(RunEvent).where(RunEvent.run_id == run_id).order_by(RunEvent.id))
-    return [{"id": e.id, "kind": e.kind, "at": iso(e.at), "k": e.k, "data": e.data} for e in rows]
+    return [RunEventPublic(id=e.id, kind=e.kind, at=stamp(e.at), k=e.k, data=e.data) for e in rows]
 
 
 @router.get("/runs/{run_id}/series")
@@ -146,7 +148,7 @@ def run_series(
     points: Annotated[int, Query(ge=10, le=200_000)] = 4000,
     t_from: float | None = None,
     t_to: float | None = None,
-) -> dict[str, Any]:
+) -> RunSeries:
     """Stored rows for plots: rows with ``t_s`` within ``[t_from, t_to]`` (default: all),
     every ``step``-th of them so that at most ``points`` come back (the min and max of each
     bucket of ``mu_pct`` are not kept: ask for more points to see more). A time range reads
@@ -161,7 +163,7 @@ def run_series(
             "columns", f"unknown column {unknown[0]!r} (known: {', '.join(have)})", "query"
         )
     if not have:
-        return {"run_id": run_id, "columns": wanted, "rows": [], "step": 1, "total_rows": 0}
+        return RunSeries(run_id=run_id, columns=wanted, step=1, total_rows=0, rows=[])
     idx = [have.index(c) for c in wanted]
     t_col = have.index("t_s")
     total = run.stored_rows
@@ -189,10 +191,10 @@ def run_series(
             picked = picked[picked[:, t_col] <= t_to]
         out.append(picked[:, idx])
     rows = np.vstack(out) if out else np.empty((0, len(idx)))
-    return {
-        "run_id": run_id,
-        "columns": wanted,
-        "step": step,
-        "total_rows": total,
-        "rows": [[v if np.isfinite(v) else None for v in r] for r in rows.tolist()],
-    }
+    return RunSeries(
+        run_id=run_id,
+        columns=wanted,
+        step=step,
+        total_rows=total,
+        rows=[[v if np.isfinite(v) else None for v in r] for r in rows.tolist()],
+    )

@@ -29,8 +29,16 @@ from server.runs import (
     PACE_PATTERN,
     campaign_record,
     check_controller,
-    run_public,
+    run_brief,
     start_schedule,
+)
+from server.schemas.base import file_answer, stamp
+from server.schemas.runs import CriterionSpec
+from server.schemas.schedules import (
+    CampaignPublic,
+    CampaignStarted,
+    ScheduleGroupPublic,
+    SchedulePublic,
 )
 
 router = APIRouter(prefix="/api", tags=["schedules"])
@@ -79,32 +87,32 @@ class StartIn(BaseModel):
         return v
 
 
-def group_public(g: ScheduleGroup) -> dict[str, Any]:
-    return {
-        "id": g.id,
-        "position": g.position,
-        "name": g.name,
-        "profile": g.profile.name,
-        "profile_id": g.profile_id,
-        "cycle": g.cycle.name,
-        "cycle_id": g.cycle_id,
-        "duration_s": g.cycle.duration_s,
-        "bench_parameters": g.bench_parameters,
-        "controller": g.controller,
-        "repetitions": g.repetitions,
-        "criteria": g.criteria,
-    }
+def group_public(g: ScheduleGroup) -> ScheduleGroupPublic:
+    return ScheduleGroupPublic(
+        id=g.id,
+        position=g.position,
+        name=g.name,
+        profile=g.profile.name,
+        profile_id=g.profile_id,
+        cycle=g.cycle.name,
+        cycle_id=g.cycle_id,
+        duration_s=g.cycle.duration_s,
+        bench_parameters=g.bench_parameters,
+        controller=g.controller,
+        repetitions=g.repetitions,
+        criteria=[CriterionSpec.model_validate(c) for c in g.criteria],
+    )
 
 
-def schedule_public(s: Schedule) -> dict[str, Any]:
-    return {
-        "id": s.id,
-        "name": s.name,
-        "description": s.description,
-        "groups": [group_public(g) for g in s.groups],
-        "created_at": iso(s.created_at),
-        "updated_at": iso(s.updated_at),
-    }
+def schedule_public(s: Schedule) -> SchedulePublic:
+    return SchedulePublic(
+        id=s.id,
+        name=s.name,
+        description=s.description,
+        groups=[group_public(g) for g in s.groups],
+        created_at=stamp(s.created_at),
+        updated_at=stamp(s.updated_at),
+    )
 
 
 def _groups(db: DbDep, body: ScheduleIn) -> list[ScheduleGroup]:
@@ -130,13 +138,13 @@ def _groups(db: DbDep, body: ScheduleIn) -> list[ScheduleGroup]:
 
 
 @router.get("/schedules")
-def list_schedules(_: Viewer, db: DbDep) -> list[dict[str, Any]]:
+def list_schedules(_: Viewer, db: DbDep) -> list[SchedulePublic]:
     rows = db.scalars(select(Schedule).where(Schedule.deleted_at.is_(None)).order_by(Schedule.id))
     return [schedule_public(s) for s in rows]
 
 
 @router.post("/schedules", status_code=201)
-def create_schedule(body: ScheduleIn, _: Operator, db: DbDep) -> dict[str, Any]:
+def create_schedule(body: ScheduleIn, _: Operator, db: DbDep) -> SchedulePublic:
     name_free(db, Schedule, body.name, "schedule")
     schedule = Schedule(name=body.name, description=body.description)
     schedule.groups = _groups(db, body)
@@ -146,12 +154,12 @@ def create_schedule(body: ScheduleIn, _: Operator, db: DbDep) -> dict[str, Any]:
 
 
 @router.get("/schedules/{ref}")
-def read_schedule(ref: str, _: Viewer, db: DbDep) -> dict[str, Any]:
+def read_schedule(ref: str, _: Viewer, db: DbDep) -> SchedulePublic:
     return schedule_public(by_ref(db, Schedule, ref, "schedule"))
 
 
 @router.put("/schedules/{ref}")
-def update_schedule(ref: str, body: ScheduleIn, _: Operator, db: DbDep) -> dict[str, Any]:
+def update_schedule(ref: str, body: ScheduleIn, _: Operator, db: DbDep) -> SchedulePublic:
     """Replace name, description and groups (runs already made keep their parameters)."""
     schedule = by_ref(db, Schedule, ref, "schedule")
     name_free(db, Schedule, body.name, "schedule", schedule.id)
@@ -180,7 +188,7 @@ def delete_schedule(ref: str, _: Operator, db: DbDep) -> None:
 
 
 @router.post("/schedules/{ref}/start", status_code=201)
-async def start(ref: str, body: StartIn, who: Operator, ctx: CtxDep, db: DbDep) -> dict[str, Any]:
+async def start(ref: str, body: StartIn, who: Operator, ctx: CtxDep, db: DbDep) -> CampaignStarted:
     """Queue every group (or the ``groups`` named) x repetition on one bench, in schedule
     order; answers the run ids."""
     schedule = by_ref(db, Schedule, ref, "schedule")
@@ -189,10 +197,10 @@ async def start(ref: str, body: StartIn, who: Operator, ctx: CtxDep, db: DbDep) 
     )
     db.commit()
     await ctx.hub.dispatch()
-    return {"campaign_id": campaign.id, "run_ids": [r.id for r in runs], "state": "queued"}
+    return CampaignStarted(campaign_id=campaign.id, run_ids=[r.id for r in runs], state="queued")
 
 
-def campaign_public(ctx: CtxDep, db: DbDep, c: Campaign) -> dict[str, Any]:
+def campaign_public(ctx: CtxDep, db: DbDep, c: Campaign) -> CampaignPublic:
     runs = db.scalars(select(Run).where(Run.campaign_id == c.id).order_by(Run.id)).all()
     total = sum(r.cycle.duration_s for r in runs)
     done_s = sum(r.cycle.duration_s for r in runs if r.state in tuple(EndStatus))
@@ -200,22 +208,22 @@ def campaign_public(ctx: CtxDep, db: DbDep, c: Campaign) -> dict[str, Any]:
     if running:
         done_s += min(running[0].cycle.duration_s, running[0].stored_rows / 500.0)
     ended = [r for r in runs if r.ended_at is not None]
-    return {
-        "id": c.id,
-        "schedule_id": c.schedule_id,
-        "schedule": c.schedule_name,
-        "pace": c.pace,
-        "created_at": iso(c.created_at),
-        "created_by": c.created_by,
-        "state": "running" if any(r.state in ACTIVE_STATES for r in runs) else "finished",
-        "progress": done_s / total if total > 0 else 1.0,
-        "cycle_time_total_s": total,
-        "cycle_time_done_s": done_s,
-        "ended_at": iso(max(r.ended_at for r in ended if r.ended_at))
+    return CampaignPublic(
+        id=c.id,
+        schedule_id=c.schedule_id,
+        schedule=c.schedule_name,
+        pace=c.pace,
+        created_at=stamp(c.created_at),
+        created_by=c.created_by,
+        state="running" if any(r.state in ACTIVE_STATES for r in runs) else "finished",
+        progress=done_s / total if total > 0 else 1.0,
+        cycle_time_total_s=total,
+        cycle_time_done_s=done_s,
+        ended_at=iso(max(r.ended_at for r in ended if r.ended_at))
         if ended and len(ended) == len(runs)
         else None,
-        "runs": [run_public(r, ctx.hub.phase(r.wire_id), full=False) for r in runs],
-    }
+        runs=[run_brief(r, ctx.hub.phase(r.wire_id)) for r in runs],
+    )
 
 
 @router.get("/campaigns")
@@ -225,7 +233,7 @@ def list_campaigns(
     db: DbDep,
     limit: Annotated[int, Query(ge=1, le=500)] = 50,
     schedule: Annotated[str | None, Query(max_length=128, description="name or id")] = None,
-) -> list[dict[str, Any]]:
+) -> list[CampaignPublic]:
     """Newest first; ``schedule`` keeps one schedule's campaigns."""
     q = select(Campaign)
     if schedule:
@@ -237,7 +245,7 @@ def list_campaigns(
 
 
 @router.get("/campaigns/{campaign_id}")
-def read_campaign(campaign_id: RowId, _: Viewer, ctx: CtxDep, db: DbDep) -> dict[str, Any]:
+def read_campaign(campaign_id: RowId, _: Viewer, ctx: CtxDep, db: DbDep) -> CampaignPublic:
     c = db.get(Campaign, campaign_id)
     if c is None:
         raise not_found("campaign", campaign_id)
@@ -255,7 +263,11 @@ def _campaign_of(db: DbDep, ref: str, campaign: int | None) -> Campaign:
     return row
 
 
-@router.get("/schedules/{ref}/report.csv")
+@router.get(
+    "/schedules/{ref}/report.csv",
+    response_class=StreamingResponse,
+    responses=file_answer("text/csv", "One row per run of the campaign"),
+)
 def schedule_csv(
     ref: str, _: Viewer, ctx: CtxDep, db: DbDep, campaign: CampaignQuery = None
 ) -> StreamingResponse:
@@ -271,7 +283,11 @@ def schedule_csv(
     )
 
 
-@router.get("/schedules/{ref}/report.pdf")
+@router.get(
+    "/schedules/{ref}/report.pdf",
+    response_class=FileResponse,
+    responses=file_answer("application/pdf", "The campaign report"),
+)
 def schedule_pdf(
     ref: str, _: Viewer, ctx: CtxDep, db: DbDep, campaign: CampaignQuery = None
 ) -> FileResponse:
