@@ -45,7 +45,7 @@ Messages, server -> worker
 
     ============  ==============================================================================
     start         run_id, profile (profile JSON), bench (bench JSON), cycle ({"builtin": name}
-                  or {"csv": text, "name": optional}), controller, pace (realtime, fast),
+                  or {"csv": text, "name": optional}), controller, pace (realtime, lockstep, fast),
                   initial_speed_kmh (null: the cycle's first target speed), open_loop (null,
                   or an identification experiment's name: the run is that experiment, its
                   dynamometer torque schedule commanded open loop; protocol version 2)
