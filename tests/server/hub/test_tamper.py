@@ -165,9 +165,14 @@ def test_an_ended_run_is_immutable(kind: str, settings: Settings, db: BenchDb) -
         before.update(_snapshot(db, run_id))
         mark = len(ws.sent)
         ws.put(_messages(wire)[kind]())
-        ws.put(Heartbeat(time=2.0))  # a message after: everything before it is handled
-        await asyncio.sleep(0.2)
-        answers = _answers(ws, mark)
+        # a probe the hub always refuses: once its answer is in, the message before it has
+        # been handled (the hub handles a link's messages in order)
+        ws.put(batch("probe", 0))
+        await until(
+            lambda: any(getattr(m, "run_id", None) == "probe" for m in ws.sent[mark:]),
+            "the probe's answer",
+        )
+        answers = [m for m in _answers(ws, mark) if getattr(m, "run_id", None) != "probe"]
         if kind in ("run_end", "telemetry repeated seq"):  # the same answer as the first time
             assert [(m.seq, m.ended) for m in answers if isinstance(m, Ack)] == [(1, True)]
         elif kind in ("heartbeat", "loop_stats"):
