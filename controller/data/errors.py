@@ -2,7 +2,12 @@
 
 from __future__ import annotations
 
-from pydantic import ValidationError
+import json
+from typing import TypeVar
+
+from pydantic import BaseModel, ValidationError
+
+M = TypeVar("M", bound=BaseModel)
 
 
 class InputError(ValueError):
@@ -42,3 +47,17 @@ def from_validation_error(source: str, err: ValidationError) -> InputError:
             field = name if field == "(document)" else f"{field}.{name}"
             rule = rest
     return InputError(source, field, rule)
+
+
+def parse_json_model(source: str, data: bytes, model: type[M]) -> M:
+    """Validate JSON ``data`` as ``model``; any problem is one :class:`InputError`."""
+    try:
+        doc = json.loads(data)
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise InputError(source, "(document)", f"not valid JSON: {exc}") from None
+    if not isinstance(doc, dict):
+        raise InputError(source, "(document)", "must be a JSON object")
+    try:
+        return model.model_validate(doc)
+    except ValidationError as exc:
+        raise from_validation_error(source, exc) from None

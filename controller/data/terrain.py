@@ -22,13 +22,12 @@ its own: whoever records it (a run, a course) gives the file terrains it uses co
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Annotated, Any
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from controller.data.errors import InputError, from_validation_error
+from controller.data.errors import InputError, parse_json_model
 
 NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
 
@@ -167,16 +166,7 @@ def list_terrains() -> list[dict[str, Any]]:
 def parse_terrain(source: str, data: bytes) -> Terrain:
     """Validate terrain JSON ``data``; any problem is one :class:`InputError` from ``source``.
     A file terrain may not take a built-in's name (the name identifies it in a record)."""
-    try:
-        doc = json.loads(data)
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(source, "(document)", f"not valid JSON: {exc}") from None
-    if not isinstance(doc, dict):
-        raise InputError(source, "(document)", "must be a JSON object")
-    try:
-        terrain = Terrain.model_validate(doc)
-    except ValidationError as exc:
-        raise from_validation_error(source, exc) from None
+    terrain = parse_json_model(source, data, Terrain)
     if terrain.name in BUILTIN_TERRAIN_CODES:
         raise InputError(
             source, "name", f"{terrain.name!r} is a built-in terrain: give the file its own name"

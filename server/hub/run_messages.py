@@ -239,18 +239,7 @@ class RunMessages:
         )
         await link.send(Ack(run_id=msg.run_id, seq=ingest.stored_seq, ended=True))
         self.ingests.remove(msg.run_id)
-        self.fanout.run_event(
-            ingest.run_id,
-            link.bench_id,
-            {
-                "type": "run_end",
-                "run_id": ingest.run_id,
-                "status": msg.status,
-                "reason": msg.reason,
-                "detail": msg.detail,
-                "samples": msg.samples,
-            },
-        )
+        self._announce_end(ingest, msg.status, msg.reason, msg.detail, msg.samples)
         self.after_run(ingest.run_id)
         await self.dispatch()
 
@@ -290,6 +279,37 @@ class RunMessages:
         if self.links:
             await self.dispatch()
 
+    async def _verdict(self, ingest: Ingest, status: str, reason: str, detail: str) -> None:
+        """The server's own end of a run (not the worker's): stored with the rows stored so
+        far, then told to the browsers."""
+        await self._db(
+            self.store.finish,
+            run_id=ingest.run_id,
+            status=status,
+            reason=reason,
+            detail=detail,
+            samples=ingest.stored_rows,
+            from_worker=False,
+        )
+        self._announce_end(ingest, status, reason, detail, ingest.stored_rows)
+
+    def _announce_end(
+        self, ingest: Ingest, status: str, reason: str | None, detail: str, samples: int
+    ) -> None:
+        """The browsers' ``run_end`` event of a run."""
+        self.fanout.run_event(
+            ingest.run_id,
+            ingest.bench_id,
+            {
+                "type": "run_end",
+                "run_id": ingest.run_id,
+                "status": status,
+                "reason": reason,
+                "detail": detail,
+                "samples": samples,
+            },
+        )
+
     async def _store_failed(self, ingest: Ingest, link: BenchLink | None) -> None:
         """The database keeps refusing the run's data (a full disk, say): the run ends
         ``failed`` with what is stored, and its bench is asked for a controlled stop (the
@@ -299,15 +319,7 @@ class RunMessages:
             f" ({ingest.store_error}); data kept up to sample {ingest.stored_rows}"
         )
         try:
-            await self._db(
-                self.store.finish,
-                run_id=ingest.run_id,
-                status=EndStatus.FAILED,
-                reason=Reason.FAULT,
-                detail=detail,
-                samples=ingest.stored_rows,
-                from_worker=False,
-            )
+            await self._verdict(ingest, EndStatus.FAILED, Reason.FAULT, detail)
         except Exception:  # the database may refuse this too: the supervisor tries again
             log.exception("run %s: cannot record its failure", ingest.wire_id)
             return
@@ -318,44 +330,12 @@ class RunMessages:
             await self.dispatcher.stop_run(
                 ingest.wire_id, ingest.bench_id, "the server cannot store the run's data"
             )
-        self.fanout.run_event(
-            ingest.run_id,
-            ingest.bench_id,
-            {
-                "type": "run_end",
-                "run_id": ingest.run_id,
-                "status": EndStatus.FAILED,
-                "reason": Reason.FAULT,
-                "detail": detail,
-                "samples": ingest.stored_rows,
-            },
-        )
         self.ingests.remove(ingest.wire_id)
 
     async def _lost_link(self, ingest: Ingest, why: str) -> None:
         await self._flush(ingest)
         ingest.lost_link = True
         detail = f"lost link: {why}; data kept up to sample {ingest.stored_rows}"
-        await self._db(
-            self.store.finish,
-            run_id=ingest.run_id,
-            status=EndStatus.ABORTED,
-            reason=Reason.LOST_LINK,
-            detail=detail,
-            samples=ingest.stored_rows,
-            from_worker=False,
-        )
+        await self._verdict(ingest, EndStatus.ABORTED, Reason.LOST_LINK, detail)
         log.warning("run %s aborted: %s", ingest.wire_id, detail)
-        self.fanout.run_event(
-            ingest.run_id,
-            ingest.bench_id,
-            {
-                "type": "run_end",
-                "run_id": ingest.run_id,
-                "status": EndStatus.ABORTED,
-                "reason": Reason.LOST_LINK,
-                "detail": detail,
-                "samples": ingest.stored_rows,
-            },
-        )
         self.after_run(ingest.run_id)

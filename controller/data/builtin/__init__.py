@@ -6,25 +6,21 @@ path works: a name is looked up here first, anything else is read as a file.
 
 from __future__ import annotations
 
-import json
 from collections.abc import Collection
 from functools import cache
 from importlib import resources
 from pathlib import Path
-from typing import TypeVar
-
-from pydantic import BaseModel, ValidationError
 
 from controller.data.bench import BenchConfig
 from controller.data.course import Course, parse_course_csv
 from controller.data.cycle import Cycle, parse_cycle_csv
 from controller.data.cycle import load_cycle as load_cycle_file
-from controller.data.errors import InputError, from_validation_error
+from controller.data.errors import InputError
+from controller.data.errors import parse_json_model as parse_json_model
 from controller.data.profile import VehicleProfile
 from controller.vocabulary import SAMPLE_RATE_HZ
 
 _ROOT = resources.files("controller.data") / "builtin"
-M = TypeVar("M", bound=BaseModel)
 _KINDS = {"profiles": "profile", "benches": "bench", "cycles": "cycle", "courses": "course"}
 
 
@@ -59,20 +55,6 @@ def _read(kind: str, suffix: str, ref: str) -> tuple[str, bytes]:
         known = ", ".join(_names(kind, suffix))
         raise InputError(ref, "(file)", f"no such file and no built-in {what} (built-in: {known})")
     return str(path), path.read_bytes()
-
-
-def parse_json_model(source: str, data: bytes, model: type[M]) -> M:
-    """Validate JSON ``data`` as ``model``; any problem is one :class:`InputError`."""
-    try:
-        doc = json.loads(data)
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(source, "(document)", f"not valid JSON: {exc}") from None
-    if not isinstance(doc, dict):
-        raise InputError(source, "(document)", "must be a JSON object")
-    try:
-        return model.model_validate(doc)
-    except ValidationError as exc:
-        raise from_validation_error(source, exc) from None
 
 
 def load_profile(ref: str) -> VehicleProfile:
