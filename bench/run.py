@@ -171,6 +171,10 @@ if __name__ == "__main__":
     rt_pacer.main(10.0)
     print()
     rt_loop.main(60.0)
+    from bench import soil
+
+    print()
+    soil.main()
     print()
     can_codec.main()
     from bench import console, realtime, reports, server, trust, uploads
@@ -187,3 +191,7 @@ if __name__ == "__main__":
     trust.main()
     print()
     console.main()
+    from bench import studies
+
+    print()
+    studies.main()

@@ -3,8 +3,9 @@
 One ``ddtv serve --local-bench`` process (SQLite, its simulated bench worker as a child
 process) on a fresh data directory, then:
 
-1. E-stop on an idle bench, 20 times, alone and during 50 concurrent API readers: the time
-   from the request to the answer (which comes once the bench confirmed) and the bench's
+1. E-stop on an idle bench, 20 times, alone and during 50 concurrent API readers (in a
+   process of their own, :mod:`bench.readers`, as other users' browsers are): the time from
+   the request to the answer (which comes once the bench confirmed) and the bench's
    confirmation latency in the answer (targets: p99 < 50 ms).
 2. The same 20 e-stops while a 120 MB cycle is being uploaded, with ``/api/health`` polled
    every 50 ms during the upload (targets: e-stop p99 < 100 ms, health p99 < 100 ms).
@@ -20,6 +21,8 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import subprocess
+import sys
 import tempfile
 import time
 from collections.abc import AsyncIterator
@@ -33,6 +36,7 @@ import numpy as np
 from bench.server import (
     API_CLIENTS,
     API_SECONDS,
+    ROOT,
     Server,
     api_load,
     api_token,
@@ -124,11 +128,15 @@ def say_estops(label: str, answers: list[float], latencies: list[float], bad: in
         )
 
 
-async def with_readers(url: str, token: str, n: int) -> tuple[list[float], list[float], int]:
-    load = asyncio.create_task(api_load(url, token))
-    await asyncio.sleep(1.0)  # the readers are at full speed
-    result = await estops(url, token, n)
-    await load
+def with_readers(url: str, token: str, n: int) -> tuple[list[float], list[float], int]:
+    """``n`` e-stops while ``API_CLIENTS`` readers run in a process of their own
+    (:mod:`bench.readers`: like other users' browsers, not this client's event loop)."""
+    readers = subprocess.Popen([sys.executable, "-m", "bench.readers", url, token], cwd=ROOT)
+    try:
+        time.sleep(1.5)  # the readers are at full speed
+        result = asyncio.run(estops(url, token, n))
+    finally:
+        readers.wait(timeout=API_SECONDS + 60)
     return result
 
 
@@ -236,7 +244,7 @@ def main() -> None:
             say_estops("on an idle bench", *asyncio.run(estops(server.url, viewer, ESTOPS)))
             say_estops(
                 f"during {API_CLIENTS} concurrent readers",
-                *asyncio.run(with_readers(server.url, viewer, ESTOPS)),
+                *with_readers(server.url, viewer, ESTOPS),
             )
             (took, status), health, stops = asyncio.run(
                 during_upload(server.url, operator, path, "big-1")

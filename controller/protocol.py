@@ -48,7 +48,9 @@ Messages, server -> worker
                   or {"csv": text, "name": optional}), controller, pace (realtime, lockstep, fast),
                   initial_speed_kmh (null: the cycle's first target speed), open_loop (null,
                   or an identification experiment's name: the run is that experiment, its
-                  dynamometer torque schedule commanded open loop; protocol version 2)
+                  dynamometer torque schedule commanded open loop; protocol version 2),
+                  terrain (null = hard, a built-in name or a terrain JSON object),
+                  course_terrains (terrain JSON objects a course's terrain column names)
     stop          run_id, reason (default operator), detail: controlled stop
     estop         run_id (null: whatever runs), reason (default e-stop), detail, order_id
                   (version 4: the worker answers with ``estop_ack``; a version-3 worker is
@@ -111,8 +113,9 @@ from pydantic import (
 from controller import vocabulary
 from controller.control.records import LAWS
 from controller.data.errors import first_problem
-from controller.sim.experiments import OPEN_LOOP_EXPERIMENTS
-from controller.vocabulary import Pace
+from controller.data.terrain import Terrain, terrain_names
+from controller.procedures.experiments import OPEN_LOOP_EXPERIMENTS
+from controller.vocabulary import ControlLaw, Pace
 
 PROTOCOL_VERSION = 4
 """2: ``start`` has ``open_loop`` (an identification experiment run on the bench); 3: it may
@@ -293,13 +296,18 @@ class Start(_Message):
     profile: dict[str, Any]
     bench: dict[str, Any]
     cycle: CycleSpec
-    controller: str = "speed-tracking"
+    controller: str = ControlLaw.SPEED_TRACKING
     pace: Annotated[Pace, Field(strict=False)] = Pace.REALTIME
     initial_speed_kmh: Annotated[float, Field(ge=-150, le=150, allow_inf_nan=False)] | None = None
     open_loop: str | None = None
     """An open-loop experiment's name (an identification experiment, or a verification
     check's): the run commands its dynamometer torque schedule open loop (the cycle is the
     experiment's), not the control law's."""
+    terrain: str | dict[str, Any] | None = None
+    """The terrain (docs/physics.md §18): None = ``hard``; a built-in name, or a terrain JSON
+    object in the public terrain format (``controller.data.terrain``)."""
+    course_terrains: list[dict[str, Any]] = Field(default_factory=list)
+    """Terrain JSON objects a course's ``terrain`` column names by name (file terrains)."""
 
     @field_validator("open_loop")
     @classmethod
@@ -309,12 +317,49 @@ class Start(_Message):
             raise ValueError(f"unknown experiment (known: {', '.join(names)})")
         return value
 
+    @field_validator("terrain")
+    @classmethod
+    def _known_terrain(cls, value: str | dict[str, Any] | None) -> str | dict[str, Any] | None:
+        if isinstance(value, str):
+            if value not in terrain_names():
+                raise ValueError(f"unknown terrain (built-in: {', '.join(terrain_names())})")
+        elif isinstance(value, dict):
+            _check_terrain(value)
+        return value
+
+    @field_validator("course_terrains")
+    @classmethod
+    def _valid_course_terrains(cls, value: list[dict[str, Any]]) -> list[dict[str, Any]]:
+        names: set[str] = set()
+        for i, doc in enumerate(value):
+            name = _check_terrain(doc, f"{i}.")
+            if name in names:
+                raise ValueError(f"{i}.name: {name!r} given twice")
+            names.add(name)
+        return value
+
     @field_validator("controller")
     @classmethod
     def _known_controller(cls, value: str) -> str:
         if value not in LAWS:
             raise ValueError(f"unknown controller (known: {', '.join(LAWS)})")
         return value
+
+
+def _check_terrain(doc: dict[str, Any], where: str = "") -> str:
+    """Validate a terrain JSON object (``controller.data.terrain.Terrain``; a built-in's name
+    is refused); its name. A problem is a ``ValueError`` naming the terrain's field."""
+    try:
+        terrain = Terrain.model_validate(doc)
+    except ValidationError as err:
+        field, rule = first_problem(err, "(document)")
+        name, sep, rest = rule.partition(": ")
+        if sep and name.isidentifier() and field == "(document)":
+            field, rule = name, rest
+        raise ValueError(f"{where}{field}: {rule}") from None
+    if terrain.name in terrain_names():
+        raise ValueError(f"{where}name: {terrain.name!r} is a built-in terrain: give it its own")
+    return terrain.name
 
 
 class Stop(_Message):

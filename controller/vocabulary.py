@@ -8,8 +8,18 @@ so it compares equal to, and serialises as, the plain string or number it always
 from __future__ import annotations
 
 from enum import IntEnum, StrEnum
+from typing import Final
 
-__all__ = ["MU_EXCLUSION_NM", "EndStatus", "Pace", "Phase", "Reason", "RunStateCode"]
+__all__ = [
+    "MU_EXCLUSION_NM",
+    "QUEUED",
+    "ControlLaw",
+    "EndStatus",
+    "Pace",
+    "Phase",
+    "Reason",
+    "RunStateCode",
+]
 
 
 class Pace(StrEnum):
@@ -25,6 +35,25 @@ class Pace(StrEnum):
     REALTIME = "realtime"
     LOCKSTEP = "lockstep"
     FAST = "fast"
+
+
+class ControlLaw(StrEnum):
+    """The control laws a run may use (``--controller``; the codes the compiled step knows
+    them by: ``controller.control.records.LAWS``).
+
+    ``speed-tracking``: the default, speed tracking with drive-torque feedforward
+    (docs/physics.md §8.2); ``speed-tracking-paper``: eq. (17) as the paper has it (§8.6);
+    ``imd``: see docs/physics.md §8.
+    """
+
+    SPEED_TRACKING = "speed-tracking"
+    SPEED_TRACKING_PAPER = "speed-tracking-paper"
+    IMD = "imd"
+
+
+QUEUED: Final = "queued"
+"""A run's state on the server from its creation until a worker starts it (then a
+:class:`Phase`, then an :class:`EndStatus`)."""
 
 
 class Phase(StrEnum):

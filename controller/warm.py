@@ -11,6 +11,7 @@ from functools import cache
 
 import numpy as np
 
+from controller.control.course import course_lookup
 from controller.control.records import LAWS
 from controller.control.setup import controller_params, controller_start
 from controller.control.step import controller_step
@@ -29,6 +30,8 @@ def warm_up() -> float:
         cp = controller_params(profile, bench, law)
         cs = controller_start(cp, (1000.0, 1000.0, 5.0, 5.0), (900.0, 900.0), 0.0)
         controller_step(cs, cp, 1000.0, 1000.0, 5.0, 5.0, 0.0, bench.sample_time_s)
+    course = np.array([[0.0, 0.0, 5.0, 0.0, 0.0, 10.0], [10.0, 0.0, 5.0, 0.0, 0.0, 10.0]])
+    course_lookup(course, 1.0, 0, 0.0, np.zeros(6))  # a course's per-tick lookup
     hw = build_hardware(profile, bench, 5.0, (1000.0, 1000.0), resolution=(0.01, 1e-6, 0.01, 0))
     hw.sense(0, np.array([DEMAND_SPEED, DEMAND_SPEED], dtype=np.int64), np.array([5.0, 5.0]))
     hw.actuate(0, 900.0, 900.0)

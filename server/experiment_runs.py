@@ -9,16 +9,16 @@ bench's limits and every stop path of a run (protocol ``start.open_loop``). Its 
 stored as any run's (live plots, CSV, MDF4, stop and e-stop from the console); once every
 sample is stored, the command sent, the torque the drives reported and the speed sensor's
 reading of the experiment's samples are the record the fits take
-(:func:`~controller.sim.experiments.identify_records`). An experiment run that does not
+(:func:`~controller.procedures.identification.identify`). An experiment run that does not
 complete ends the job, failed, with that run's reason.
 
 A verification check's run is an ordinary run of the check's cycle (``verification-<check>-
 <sha256 prefix>``, stored like the experiments' cycles) with the verified profile, control
 law and start speed: a run that starts at speed begins with the worker's spin-up. Its cycle's
 samples, with the drives' reported speeds as the independent speed reference, are what the
-check measures (:func:`~controller.sim.verification.cycle_samples`). A check run that does
-not complete stops the verification (:class:`~controller.sim.verification.
-VerificationStoppedError`): the job completes with what was measured, the rest marked not
+check measures (:func:`~controller.procedures.runs.cycle_samples`). A check run that does
+not complete stops the verification (:class:`~controller.procedures.runs.
+ProcedureStoppedError`): the job completes with what was measured, the rest marked not
 measured.
 """
 
@@ -38,23 +38,21 @@ from controller.data.bench import BenchConfig
 from controller.data.cycle import Cycle as CycleData
 from controller.data.cycle import cycle_csv, parse_cycle_csv
 from controller.data.rundata import RUN_COLUMNS
-from controller.sim.experiments import (
-    EXPERIMENTS,
-    BenchIdentification,
+from controller.procedures.experiments import (
     Experiment,
     ExperimentRecord,
     Purpose,
     experiment_cycle_csv,
     experiment_cycle_name,
-    identify_records,
 )
-from controller.sim.verification import (
+from controller.procedures.identification import BenchIdentification, identify
+from controller.procedures.runs import (
     DRIVE_SPEED,
     LoopTally,
-    VerificationStoppedError,
+    ProcedureStoppedError,
     cycle_samples,
 )
-from controller.vocabulary import EndStatus, Pace, Reason
+from controller.vocabulary import QUEUED, ControlLaw, EndStatus, Pace, Reason
 from server.db.base import transaction
 from server.db.models import Bench, Cycle, Profile, Run, utcnow
 from server.db.runstore import read_rows
@@ -154,7 +152,7 @@ def _wait(
         if stopping.is_set():
             _take_off_queue(sessions, run_id)
             raise JobRunError(f"the server shut down while run {run_id} was {state}")
-        if state == "queued":
+        if state == QUEUED:
             if now > queued_until and _take_off_queue(sessions, run_id):
                 raise JobRunError(
                     f"run {run_id} did not start within {QUEUE_WAIT_S:.0f} s (the bench busy or"
@@ -172,7 +170,7 @@ def _take_off_queue(sessions: sessionmaker[Session], run_id: int) -> bool:
     its job gave up); whether it was."""
     with transaction(sessions) as db:
         run = db.get(Run, run_id, with_for_update=True)
-        if run is None or run.state != "queued":
+        if run is None or run.state != QUEUED:
             return False
         run.state, run.reason, run.ended_at = EndStatus.ABORTED, Reason.OPERATOR, utcnow()
         run.detail = f"not started within {QUEUE_WAIT_S:.0f} s: its identification job gave up"
@@ -199,8 +197,9 @@ def _record(
 class QueuedRuns:
     """A job's runs on a bench, queued like every run and waited for in turn: the
     identification's experiments (:meth:`experiment`) and the verification's check runs
-    (:meth:`cycle`: a :class:`~controller.sim.verification.CheckRuns`). ``run_ids`` lists
-    them; ``stage`` (set by the job) prefixes the job's progress."""
+    (:meth:`cycle`: a :class:`~controller.procedures.runs.CheckRuns`). ``run_ids`` lists
+    them; ``stage`` (set by the job, or :meth:`experiment_stage`) prefixes the job's
+    progress."""
 
     speed_reference = DRIVE_SPEED
 
@@ -215,7 +214,7 @@ class QueuedRuns:
         *,
         kind: Purpose,
         profile: str = EXPERIMENT_PROFILE,
-        law: str = "speed-tracking",
+        law: str = ControlLaw.SPEED_TRACKING,
     ) -> None:
         self.sessions, self.job_id, self.bench_id, self.config = sessions, job_id, bench_id, config
         self.progress, self.stopping = progress, stopping
@@ -244,7 +243,7 @@ class QueuedRuns:
                 bench=bench,
                 bench_parameters=self.config,
                 pace=str(Pace.REALTIME),
-                controller=self.law if open_loop is None else "speed-tracking",
+                controller=self.law if open_loop is None else ControlLaw.SPEED_TRACKING,
                 created_by=f"{self.kind} job {self.job_id}",
                 initial_speed_kmh=initial_speed_kmh,
                 open_loop=open_loop,
@@ -256,15 +255,19 @@ class QueuedRuns:
     def _completed(self, run_id: int, seconds: float, what: str, label: str) -> Run:
         """The run ``run_id`` (``what``; ``label`` in the job's progress) once it ended and its
         data are stored; one that did not complete:
-        :class:`~controller.sim.verification.VerificationStoppedError`."""
+        :class:`~controller.procedures.runs.ProcedureStoppedError`."""
         self.progress(f"{self.stage}{label} (run {run_id})")
         run = _wait(self.sessions, run_id, seconds, self.stopping)
         self.loop.add(run.loop_stats)  # the worker's last statistics come before the run's end
         if run.state != "completed":
-            raise VerificationStoppedError(
+            raise ProcedureStoppedError(
                 f"{what}: run {run_id} {run.state} ({run.reason}): {run.detail}"
             )
         return run
+
+    def experiment_stage(self, i: int, n: int, experiment: Experiment) -> None:
+        """Before experiment ``i`` of ``n``: it prefixes the job's progress."""
+        self.stage = f"experiment {i}/{n}: "
 
     def experiment(self, experiment: Experiment) -> ExperimentRecord:
         rate = self.config.sample_rate_hz
@@ -305,11 +308,8 @@ def identify_with_runs(
     runs = QueuedRuns(
         sessions, job_id, bench_id, config, progress, stopping, kind=Purpose.IDENTIFICATION
     )
-    records = []
-    for i, experiment in enumerate(EXPERIMENTS):
-        runs.stage = f"experiment {i + 1}/{len(EXPERIMENTS)}: "
-        try:
-            records.append(runs.experiment(experiment))
-        except VerificationStoppedError as err:
-            raise JobRunError(str(err)) from None
-    return identify_records(config, records), runs.run_ids
+    try:
+        ident = identify(config, runs, runs.experiment_stage)
+    except ProcedureStoppedError as err:
+        raise JobRunError(str(err)) from None
+    return ident, runs.run_ids

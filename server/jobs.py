@@ -2,12 +2,11 @@
 thread of their own, their results stored (``BenchJob``); an identification's model saved as
 a new version of a stored bench parameter set.
 
-On a simulated bench the jobs run at pace fast (``controller.sim.experiments``,
-``controller.sim.verification``), with the bench parameters the job names as its plant: a
-local simulated bench is a simulation of exactly that. On a bench that reported itself not
-simulated (real hardware on CAN), the identification's experiments and the verification
-checks' runs are runs on the bench, each queued like any run and its stored data measured
-(:mod:`server.experiment_runs`).
+On a simulated bench the jobs run at pace fast (``controller.sim.procedures``), with the
+bench parameters the job names as its plant: a local simulated bench is a simulation of
+exactly that. On a bench that reported itself not simulated (real hardware on CAN), the
+identification's experiments and the verification checks' runs are runs on the bench, each
+queued like any run and its stored data measured (:mod:`server.experiment_runs`).
 
 A job that cannot go on ends ``failed`` with why in its ``detail``: a run of its that could
 not be made, started, ended or measured says so as it is (:class:`JobRunError`); anything
@@ -31,8 +30,10 @@ from controller import __version__
 from controller.data.builtin import load_profile
 from controller.data.profile import VehicleProfile
 from controller.jsonsafe import json_safe
-from controller.sim.experiments import BenchIdentification, Purpose, identify_bench
-from controller.sim.verification import verify_bench
+from controller.procedures.experiments import Purpose
+from controller.procedures.identification import BenchIdentification
+from controller.sim.procedures import identify_bench, verify_bench
+from controller.vocabulary import ControlLaw
 from server.db.base import transaction
 from server.db.models import (
     Bench,
@@ -172,7 +173,7 @@ def run_job(sessions: sessionmaker[Session], job_id: int, stopping: threading.Ev
                 _finish(db, job_id, JobState.COMPLETED, json_safe(result), None, "")
         else:
             assert profile is not None
-            law = str(request.get("controller", "speed-tracking"))
+            law = str(request.get("controller", ControlLaw.SPEED_TRACKING))
             runs = None
             if on_bench:
                 runs = QueuedRuns(

@@ -19,6 +19,7 @@ from server.api.routes import (
     reports,
     runs,
     schedules,
+    studies,
     ws,
 )
 from server.context import AppContext
@@ -61,6 +62,7 @@ def create_app(settings: Settings, ctx: AppContext | None = None) -> FastAPI:
         runs,
         reports,
         recordings,
+        studies,
         ws,
     ):
         app.include_router(module.router)

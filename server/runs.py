@@ -14,11 +14,13 @@ from sqlalchemy.orm import Session, sessionmaker
 from controller import __version__
 from controller.control.records import LAWS
 from controller.data.bench import BenchConfig
+from controller.data.course import parse_course_csv
 from controller.data.cycle import TURN_COLUMNS, check_turns, parse_cycle_csv
 from controller.data.errors import InputError
 from controller.data.profile import VehicleProfile
 from controller.data.rundata import RUN_FILE_COLUMNS
-from controller.vocabulary import EndStatus, Pace
+from controller.data.terrain import HARD
+from controller.vocabulary import QUEUED, ControlLaw, EndStatus, Pace
 from server.criteria import Criterion, evaluate
 from server.db.models import (
     ACTIVE_STATES,
@@ -36,6 +38,15 @@ from server.reports.record import CampaignRecord, RunRecord
 from server.resolve import bench_config, by_ref, current_profile_version
 from server.schemas.base import stamp
 from server.schemas.runs import CriterionOutcome, CriterionSpec, Reproduction, RunBrief, RunPublic
+from server.terrains import (
+    COURSE_KIND,
+    RunTerrain,
+    check_tracks,
+    course_soil,
+    resolve_terrain,
+    run_terrain_name,
+    start_terrain,
+)
 
 log = logging.getLogger("ddtv.runs")
 WIRE_ID_BYTES = 16
@@ -57,9 +68,15 @@ class RunCreate(BaseModel):
     bench_parameters: str | dict[str, Any] | None = Field(
         None, description='built-in bench name, or {"base": NAME, ...fields to replace}'
     )
-    controller: str = "speed-tracking"
+    controller: str = ControlLaw.SPEED_TRACKING
     initial_speed_kmh: float | None = Field(None, ge=-150, le=150, allow_inf_nan=False)
     criteria: list[Criterion] = Field(default_factory=list)
+    terrain: str | dict[str, Any] | None = Field(
+        None,
+        description="built-in terrain name (default hard), an uploaded terrain's name, or a"
+        " terrain JSON object (name, n, k_c_kn_m_n1, k_phi_kn_m_n2, cohesion_kpa,"
+        " friction_angle_deg, shear_modulus_k_m)",
+    )
 
 
 def check_controller(name: str, field: str = "controller") -> str:
@@ -105,12 +122,26 @@ def new_run(
     group_name: str | None = None,
     repetition: int | None = None,
     open_loop: str | None = None,
+    terrain: RunTerrain | None = None,
+    terrain_field: str = "terrain",
+    cycle_field: str = "cycle",
 ) -> Run:
     version = current_profile_version(db, profile)
-    check_turns_fit(VehicleProfile.model_validate(version.data), cycle)
+    vehicle = VehicleProfile.model_validate(version.data)
+    check_turns_fit(vehicle, cycle, cycle_field)
+    terrain = terrain or RunTerrain(HARD)
+    if terrain.soft and cycle.kind == COURSE_KIND:
+        raise unprocessable(
+            terrain_field,
+            f"cycle {cycle.name!r} is a course: it names its terrains row by row"
+            " (leave the terrain hard)",
+        )
+    check_tracks(vehicle, f"terrain {terrain.name!r}" if terrain.soft else None, terrain_field)
+    soil = course_soil(cycle)
+    check_tracks(vehicle, f"the course's terrain {soil!r}" if soil else None, cycle_field)
     run = Run(
         wire_id="pending",
-        state="queued",
+        state=QUEUED,
         bench_id=bench.id,
         profile_version_id=version.id,
         cycle_id=cycle.id,
@@ -121,6 +152,8 @@ def new_run(
         initial_speed_kmh=initial_speed_kmh,
         open_loop=open_loop,
         seed=bench_parameters.seed,
+        terrain=terrain.name,
+        terrain_data=terrain.data,
         campaign_id=campaign.id if campaign is not None else None,
         group_id=group_id,
         group_name=group_name,
@@ -135,16 +168,42 @@ def new_run(
     return run
 
 
-def check_turns_fit(profile: VehicleProfile, cycle: Cycle) -> None:
-    """A cycle that turns (a ``curvature_1_m`` column with a turn in it) needs a profile with
-    steering and curvature within 2 / tread: 422 otherwise, before anything is queued."""
+def check_turns_fit(profile: VehicleProfile, cycle: Cycle, field: str = "cycle") -> None:
+    """A cycle or course that turns (a ``curvature_1_m`` column with a turn in it) needs a
+    profile with steering and curvature within 2 / tread: 422 otherwise, before anything is
+    queued."""
     if TURN_COLUMNS[-1].encode() not in cycle.csv.split(b"\n", 1)[0]:
         return  # no curvature column: straight
-    parsed = parse_cycle_csv(cycle.name, cycle.csv)
+    tread = profile.steering.tread_m if profile.steering else None
     try:
-        check_turns(parsed, profile.steering.tread_m if profile.steering else None)
+        if cycle.kind == COURSE_KIND:
+            check_course_turns(cycle, tread)
+        else:
+            check_turns(parse_cycle_csv(cycle.name, cycle.csv), tread)
     except InputError as err:
-        raise unprocessable("cycle", f"{err.field}: {err.rule}") from None
+        raise unprocessable(field, f"{err.field}: {err.rule}") from None
+
+
+def check_course_turns(cycle: Cycle, tread_m: float | None) -> None:
+    """:func:`controller.data.cycle.check_turns` for a course: a row that turns needs a
+    steering section, and |curvature| <= 2 / tread."""
+    names = [t.get("name", "") for t in cycle.terrains or []]
+    course = parse_course_csv(cycle.name, cycle.csv, names)
+    curvature = course.curvature_1_m
+    if curvature is None or not curvature.any():
+        return
+    if tread_m is None:
+        raise InputError(
+            cycle.name, "curvature_1_m", "the course turns: the profile needs a steering section"
+        )
+    limit = 2.0 / tread_m
+    bad = abs(curvature) > limit
+    if bad.any():
+        raise InputError(
+            cycle.name,
+            "curvature_1_m",
+            f"row {int(bad.argmax()) + 2}: |value| must be <= 2 / tread = {limit:.6g} 1/m",
+        )
 
 
 def create_run(db: Session, body: RunCreate, created_by: str, connected: set[int]) -> Run:
@@ -153,6 +212,7 @@ def create_run(db: Session, body: RunCreate, created_by: str, connected: set[int
     bench = pick_bench(db, body.bench, connected)
     config = bench_config(body.bench_parameters, db=db)
     check_controller(body.controller)
+    terrain = resolve_terrain(db, body.terrain)
     return new_run(
         db,
         profile=profile,
@@ -164,6 +224,7 @@ def create_run(db: Session, body: RunCreate, created_by: str, connected: set[int
         created_by=created_by,
         initial_speed_kmh=body.initial_speed_kmh,
         criteria=[c.model_dump() for c in body.criteria],
+        terrain=terrain,
     )
 
 
@@ -200,7 +261,8 @@ def start_schedule(
     db.add(campaign)
     db.flush()
     runs = []
-    for (_, group), config in zip(picked, configs, strict=True):
+    terrains = [resolve_terrain(db, g.terrain, f"groups.{i}.terrain") for i, g in picked]
+    for (i, group), config, terrain in zip(picked, configs, terrains, strict=True):
         profile = db.get(Profile, group.profile_id)
         if profile is None or profile.deleted_at is not None:
             raise unprocessable("schedule", f"group {group.name!r}: its profile was deleted")
@@ -220,6 +282,9 @@ def start_schedule(
                     group_id=group.id,
                     group_name=group.name,
                     repetition=rep,
+                    terrain=terrain,
+                    terrain_field=f"groups.{i}.terrain",
+                    cycle_field=f"groups.{i}.cycle",
                 )
             )
     return campaign, runs
@@ -262,6 +327,7 @@ def run_brief(run: Run, phase: str | None = None) -> RunBrief:
         pace=run.pace,
         open_loop=run.open_loop,
         seed=run.seed,
+        terrain=run_terrain_name(run),
         campaign_id=run.campaign_id,
         schedule=run.campaign.schedule_name if run.campaign is not None else None,
         group=run.group_name,
@@ -303,6 +369,7 @@ def reproduction(run: Run) -> Reproduction:
         initial_speed_kmh=run.initial_speed_kmh,
         open_loop=run.open_loop,
         seed=run.seed,
+        **start_terrain(run),
         server_software_version=run.server_software_version,
         worker_software_version=run.worker_software_version,
     )
@@ -335,6 +402,7 @@ def run_record(sessions: sessionmaker[Session], db: Session, run: Run) -> RunRec
         "cycle_sha256": run.cycle_sha256,
         "open_loop": run.open_loop,
         "seed": run.seed,
+        "terrain": run_terrain_name(run),
         "server_software_version": run.server_software_version,
         "worker_software_version": run.worker_software_version,
         "created_at": iso(run.created_at),
@@ -352,7 +420,7 @@ def run_record(sessions: sessionmaker[Session], db: Session, run: Run) -> RunRec
         profile=run.profile_version.data,
         bench=run.bench_parameters,
         summary=run.summary or {},
-        columns=tuple(run.columns or RUN_FILE_COLUMNS),
+        columns=tuple(run.columns or RUN_FILE_COLUMNS),  # no data stored: no rows to read
         chunks=lambda: iter_rows(sessions, run_id),
         validation=run.validation,
         loop_stats=run.loop_stats,

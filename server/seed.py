@@ -1,21 +1,32 @@
 """First contents of a new database: the built-in profiles (``20t``, ``30t``), the built-in
-cycles (Table 2's ``straight`` and ``slopes``, and ``turns`` and ``pivot``), the paper's
+cycles (Table 2's ``straight`` and ``slopes``, and ``turns`` and ``pivot``) and courses
+(``sand-hill``), the paper's
 Table 2 schedule and the ``Steering`` schedule. Seeding is
 idempotent: what exists (by name) is left as it is, so an edited seed survives restarts."""
 
 from __future__ import annotations
 
+from importlib import resources
 from typing import Any
 
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from controller.data.builtin import builtin_cycle_csv, cycle_names, load_cycle, load_profile
+from controller.data.builtin import (
+    builtin_cycle_csv,
+    course_names,
+    cycle_names,
+    load_course,
+    load_cycle,
+    load_profile,
+)
+from controller.data.course import Course as CoreCourse
 from controller.data.cycle import Cycle as CoreCycle
 from controller.data.profile import VehicleProfile
 from controller.physics.eri import eri_breakdown
 from server.criteria import PIVOT_CRITERIA, TABLE2_CRITERIA, TURNS_CRITERIA, Criterion
 from server.db.models import Cycle, Profile, ProfileVersion, Schedule, ScheduleGroup
+from server.terrains import COURSE_KIND, course_terrains
 
 SEED_PROFILES = ("20t", "30t")
 TABLE2_NAME = "Table 2 (paper)"
@@ -40,6 +51,7 @@ CYCLE_DESCRIPTIONS = {
     "slopes": "Table 2 group 3: straight line with slopes of 4, 8, 12, 15, 18, 20 deg",
     "turns": "Skid steering: steady turns at 30 m and 15 m, left and right, then a lane change",
     "pivot": "Skid steering: pivot turns about the standing inner track, from standstill",
+    "sand-hill": "Course, 1.5 km: hard road, dry sand, a 12 % sand climb, snow, hard road",
 }
 
 
@@ -66,6 +78,29 @@ def cycle_row(
     )
 
 
+def course_row(
+    name: str,
+    data: bytes,
+    course: CoreCourse,
+    available: dict[str, dict[str, Any]],
+    builtin: bool,
+    description: str = "",
+) -> Cycle:
+    """A course as a cycle row (kind ``course``): its rows, its nominal duration, and the
+    uploaded terrains (``available``, by name) its ``terrain`` column names."""
+    return Cycle(
+        name=name,
+        description=description,
+        builtin=builtin,
+        csv=data,
+        sha256=course.sha256,
+        kind=COURSE_KIND,
+        n_samples=course.n_rows,
+        duration_s=course.nominal_duration_s(),
+        terrains=course_terrains(course, available),
+    )
+
+
 def seed(db: Session) -> dict[str, Any]:
     """Add whatever of the seed is missing; returns what was added."""
     added: dict[str, list[str]] = {"profiles": [], "cycles": [], "schedules": []}
@@ -86,6 +121,15 @@ def seed(db: Session) -> dict[str, Any]:
                     CYCLE_DESCRIPTIONS.get(name, ""),
                 )
             )
+            added["cycles"].append(name)
+    for name in course_names():
+        if db.scalars(select(Cycle).where(Cycle.name == name)).first() is None:
+            course = load_course(name)
+            data = (
+                resources.files("controller.data") / "builtin/courses" / f"{name}.csv"
+            ).read_bytes()
+            description = CYCLE_DESCRIPTIONS.get(name, "")
+            db.add(course_row(name, data, course, {}, True, description))
             added["cycles"].append(name)
     db.flush()
     table2 = [(label, p, c, TABLE2_CRITERIA) for label, p, c in TABLE2_GROUPS]

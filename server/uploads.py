@@ -35,6 +35,10 @@ CYCLE_UPLOAD_MAX_BYTES = 200 * MiB
 """A cycle upload's request body. With at most ``CYCLE_MAX_ROWS`` rows its CSV is at most
 200 MiB + 2 bytes a row (an escaped CR LF) = 205 MiB as JSON text, inside
 ``CYCLE_JSON_MAX_BYTES`` (characters JSON writes longer still are counted exactly)."""
+GPX_UPLOAD_MAX_BYTES = 64 * MiB
+"""A GPS route's (GPX) upload: about 400 000 track points, hundreds of kilometres at a point
+every few metres. The parser holds every point as objects (some 0.5 kB each), so the cap is
+the memory a conversion may take; the course made of it has the cycle caps."""
 RECORDING_UPLOAD_MAX_BYTES = 512 * MiB
 """A recording upload's request body (CSV or MDF4 with the form's fields)."""
 PROFILE_JSON_MAX_BYTES = 1 * MiB

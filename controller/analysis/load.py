@@ -17,19 +17,31 @@ Per side (docs/physics.md §16.6), with each side's own speed-sensor reading:
 
 in a turning run T_L,j are the side loads of §16.2 and J the 2 x 2 inertia of §16.1; in a
 straight run T_L,j = T_R(omega_t,j, theta) / 2 and J = diag(J_total / 2) (eq. 20 per side).
+
+On soft soil (docs/physics.md §18.8) each side is compared with the soil reference model's
+load on its shaft, at the side's measured speed and the emulated hull's speed (the row's
+``v_vehicle_kmh``) on the row's terrain:
+
+    T_ref,j = R (F(omega_t,j R, v) + F_int(omega_t,j R)) + J_s d(omega_t,j)/dt
+
+and the vehicle's T_ref is the sum of the sides'.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
 
 from controller.data.profile import VehicleProfile
+from controller.data.run_terrain import RunTerrains
 from controller.physics.constants import GRAVITY_M_S2, SIGN_SPEED_M_S
 from controller.physics.eri import eri_breakdown
 from controller.physics.road_load import road_load_torque_nm, road_terms
+from controller.physics.soil import side_rotating_inertia_kg_m2
+from controller.physics.soil_table import soil_side_loads_nm, soil_table
 from controller.physics.steering import side_inertia_of, side_load_torques_many_nm
 
 FloatArray = npt.NDArray[np.float64]
@@ -49,6 +61,25 @@ class TurningLoad:
 
 
 @dataclass(frozen=True)
+class SoilLoad:
+    """What the soft-soil T_ref needs: the run's soil rows, each row's run-data code, one
+    side's rotating inertia J_s and the tracks' patch."""
+
+    table: FloatArray
+    codes: tuple[int, ...]
+    j_side_kg_m2: float
+    width_m: float
+    length_m: float
+
+    def rows_of(self, codes: FloatArray) -> npt.NDArray[np.int64]:
+        """Each sample's soil row from its ``terrain`` column (an unknown code: row 0)."""
+        out = np.zeros(codes.shape[0], dtype=np.int64)
+        for row, code in enumerate(self.codes):
+            out[codes == code] = row
+        return out
+
+
+@dataclass(frozen=True)
 class LoadModel:
     """What eq. (24) needs of the emulated vehicle."""
 
@@ -64,13 +95,21 @@ class LoadModel:
     linear_n_s_m: float = 0.0
     """A coastdown's B (N s/m; docs/physics.md §2.5), 0 for the physical parameters."""
     """The skid-steering side loads and 2 x 2 inertia of a turning run; None straight."""
+    soil: SoilLoad | None = None
+    """A run on soft soil: the soil reference model's loads; None on hard ground."""
 
     @classmethod
     def from_profile(
-        cls, profile: VehicleProfile, *, paper_literal: bool = False, steer: bool = False
+        cls,
+        profile: VehicleProfile,
+        *,
+        paper_literal: bool = False,
+        steer: bool = False,
+        terrains: RunTerrains | None = None,
     ) -> LoadModel:
         """``steer``: a turning run (the controller's coupled model, docs/physics.md §16.5);
-        the profile must then have its ``steering`` section."""
+        the profile must then have its ``steering`` section. ``terrains``: the run's (with a
+        soft one, the soil's loads; the profile must then have its ``tracks``)."""
         turning = None
         if steer:
             st, j = profile.steering, side_inertia_of(profile, paper_literal=paper_literal)
@@ -94,6 +133,7 @@ class LoadModel:
             linear_n_s_m=road.linear_n_s_m,
             j_total_kg_m2=eri_breakdown(profile, paper_literal=paper_literal).total,
             turning=turning,
+            soil=_soil_load(profile, terrains),
         )
 
     def side_road_load_nm(self, omega_rad_s: FloatArray, slope_rad: FloatArray) -> FloatArray:
@@ -176,6 +216,18 @@ class LoadModel:
         return self.road_load_nm(omega, slope_rad) + self.j_total_kg_m2 * accel
 
 
+def _soil_load(profile: VehicleProfile, terrains: RunTerrains | None) -> SoilLoad | None:
+    if terrains is None or not terrains.soft or profile.tracks is None:
+        return None
+    return SoilLoad(
+        table=soil_table(terrains.soils, len(terrains.soils)),
+        codes=terrains.codes,
+        j_side_kg_m2=side_rotating_inertia_kg_m2(profile),
+        width_m=profile.tracks.width_m,
+        length_m=profile.tracks.contact_length_m,
+    )
+
+
 SIDE_EXCLUSION_SHARE = 0.5
 """A side's mu exclusion threshold as a share of the whole vehicle's (half)."""
 
@@ -191,13 +243,22 @@ class LoadColumns:
     sum of the two torque-sensor columns (``controller.data.rundata``).
     """
 
-    def __init__(self, load: LoadModel, dt_s: float, exclusion_nm: float) -> None:
+    def __init__(
+        self,
+        load: LoadModel,
+        dt_s: float,
+        exclusion_nm: float,
+        columns: Mapping[str, int] | None = None,
+    ) -> None:
+        """``columns``: the rows' column indices by name (default ``SIM_COLUMNS``'s; the run
+        file's ``FILE_COL`` for its rows)."""
         from controller.data.rundata import COL
 
-        self._col = COL
+        col: Mapping[str, int] = COL if columns is None else columns
+        self._col = col
         self.load, self.dt_s, self.exclusion_nm = load, dt_s, exclusion_nm
         self.side_exclusion_nm = SIDE_EXCLUSION_SHARE * exclusion_nm
-        self._speeds = [COL["omega_meas_l_rad_s"], COL["omega_meas_r_rad_s"]]
+        self._speeds = [col["omega_meas_l_rad_s"], col["omega_meas_r_rad_s"]]
         self._pending: FloatArray | None = None
         self._last: FloatArray | None = None  # the sides' speeds of the last completed row
 
@@ -239,17 +300,44 @@ class LoadColumns:
             None if last is None else 0.5 * (last[:1] + last[1:]),
             self.dt_s,
         )[:, 0]
-        tref = self.load.road_load_nm(omega, slope) + self.load.j_total_kg_m2 * accel_total
+        if self.load.soil is not None:
+            side_ref = self._soil_side_ref(rows, sides, slope, accel)
+            tref = side_ref[:, 0] + side_ref[:, 1]
+        else:
+            tref = self.load.road_load_nm(omega, slope) + self.load.j_total_kg_m2 * accel_total
+            side_ref = self.load.side_road_load_nm(sides, slope) + self.load.side_inertia_nm(accel)
         tact = rows[:, c["T_d_meas_l_Nm"]] + rows[:, c["T_d_meas_r_Nm"]]
         rows[:, c["T_ref_total_Nm"]] = tref
         rows[:, c["T_act_total_Nm"]] = tact
         rows[:, c["mu_pct"]] = _mu(tref, tact, self.exclusion_nm)
-        side_ref = self.load.side_road_load_nm(sides, slope) + self.load.side_inertia_nm(accel)
         for j, side in enumerate("lr"):
             act = rows[:, c[f"T_d_meas_{side}_Nm"]]
             rows[:, c[f"T_ref_{side}_Nm"]] = side_ref[:, j]
             rows[:, c[f"T_act_{side}_Nm"]] = act
             rows[:, c[f"mu_{side}_pct"]] = _mu(side_ref[:, j], act, self.side_exclusion_nm)
+
+    def _soil_side_ref(
+        self, rows: FloatArray, sides: FloatArray, slope: FloatArray, accel: FloatArray
+    ) -> FloatArray:
+        soil, load = self.load.soil, self.load
+        assert soil is not None
+        out = np.empty_like(sides)
+        soil_side_loads_nm(
+            np.ascontiguousarray(sides),
+            np.ascontiguousarray(rows[:, self._col["v_vehicle_kmh"]] / 3.6),
+            np.ascontiguousarray(slope),
+            soil.rows_of(rows[:, self._col["terrain"]]),
+            soil.table,
+            load.mass_kg,
+            load.radius_m,
+            load.rolling_resistance,
+            load.gravity_m_s2,
+            load.sign_speed_m_s,
+            soil.width_m,
+            soil.length_m,
+            out,
+        )
+        return out + soil.j_side_kg_m2 * accel
 
 
 def _derivative(

@@ -25,11 +25,13 @@ from controller.analysis.mu import (
     mu_pct,
 )
 from controller.analysis.steering import SteeringAccumulator
+from controller.analysis.terrain import TerrainAccumulator
 from controller.analysis.tracking import TrackingAccumulator
 from controller.analysis.windows import TABLE3_WINDOWS_S, WindowAccumulator, Windows
 from controller.data.bench import BenchConfig
 from controller.data.cycle import Cycle
 from controller.data.profile import VehicleProfile
+from controller.data.run_terrain import RunTerrains
 from controller.data.rundata import COL
 from controller.physics.eri import eri_breakdown
 from controller.physics.road_load import road_terms
@@ -106,9 +108,15 @@ class RunAnalyser:
     """Accumulates the summary statistics of a run from its rows, chunk by chunk."""
 
     def __init__(
-        self, profile: VehicleProfile, bench: BenchConfig, settings: AnalysisSettings | None = None
+        self,
+        profile: VehicleProfile,
+        bench: BenchConfig,
+        settings: AnalysisSettings | None = None,
+        *,
+        terrains: RunTerrains | None = None,
     ) -> None:
         self.settings = settings or AnalysisSettings()
+        self._terrain = TerrainAccumulator(profile, terrains, bench.sample_time_s)
         fs = bench.sample_rate_hz
         R = profile.drive_wheel_radius_m
         sigma = bench.nonideal.torque_noise_nm
@@ -166,6 +174,7 @@ class RunAnalyser:
             )
         self._energy.add(rows[:, [COL["T_d_l_Nm"], COL["T_d_r_Nm"]]], omega_act)
         self._steering.add(rows)
+        self._terrain.add(rows)
 
     def _filtered(self, filtered: FloatArray) -> None:
         for i, channel in enumerate(self._channels):
@@ -192,6 +201,7 @@ class RunAnalyser:
             },
             "energy_kwh": self._energy.result(),
             "steering": self._steering.result(),
+            **self._terrain.result(),
         }
 
 
@@ -213,6 +223,8 @@ class FinishedRun(Protocol):
     def n_samples(self) -> int: ...
     @property
     def unstable_at_s(self) -> float | None: ...
+    @property
+    def detail(self) -> str: ...
     @property
     def settings(self) -> AnalysisSettings: ...
     @property
@@ -246,6 +258,7 @@ def run_header(run: FinishedRun) -> dict[str, Any]:
     return {
         **run_header_fields(run.profile, run.bench, run.cycle, run.law, run.n_samples, run.status),
         "unstable_at_s": run.unstable_at_s,
+        **({"detail": run.detail} if run.detail else {}),
     }
 
 
@@ -262,7 +275,9 @@ def summarise(
     if settings == run.settings and run.analysis is not None:
         analysis = run.analysis
     elif run.rows is not None:
-        analyser = RunAnalyser(run.profile, run.bench, settings)
+        analyser = RunAnalyser(
+            run.profile, run.bench, settings, terrains=getattr(run, "terrains", None)
+        )
         analyser.add(run.rows)
         analysis = analyser.result()
     else:

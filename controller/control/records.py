@@ -11,6 +11,8 @@ from typing import Any
 
 import numpy as np
 
+from controller.vocabulary import ControlLaw
+
 LEFT, RIGHT = 0, 1
 
 LAW_SPEED_TRACKING = 0
@@ -18,9 +20,9 @@ LAW_SPEED_TRACKING_PAPER = 1
 LAW_IMD = 2
 
 LAWS: dict[str, int] = {
-    "speed-tracking": LAW_SPEED_TRACKING,
-    "speed-tracking-paper": LAW_SPEED_TRACKING_PAPER,
-    "imd": LAW_IMD,
+    ControlLaw.SPEED_TRACKING.value: LAW_SPEED_TRACKING,
+    ControlLaw.SPEED_TRACKING_PAPER.value: LAW_SPEED_TRACKING_PAPER,
+    ControlLaw.IMD.value: LAW_IMD,
 }
 """Public controller names (``--controller``) and their codes."""
 
@@ -76,6 +78,7 @@ CONTROLLER_PARAMS_DTYPE = np.dtype(
         ("track_length_m", np.float64),
         # per terrain code in use (row = the state's terrain_index): SOIL_* columns, SI
         ("terrain_table", np.float64, (MAX_TERRAINS, N_SOIL)),
+        ("terrain_code", np.int64, (MAX_TERRAINS,)),  # run-data code of each row (column terrain)
     ]
 )
 
@@ -94,7 +97,8 @@ CONTROLLER_STATE_DTYPE = np.dtype(
         ("command_nm", np.float64, (2,)),
         ("prev_torque_nm", np.float64, (2,)),  # drive torque reading of the previous sample
         ("torque_rate_nm", np.float64, (2,)),  # its filtered change per sample
-        # soft soil: the hull (m/s, m), each side's slip and thrust (N), the terrain's row
+        # the emulated hull (m/s, m; on hard ground omega_ref R and its integral), each side's
+        # slip and thrust (N; on hard ground 0 and the side's road load / R), the terrain's row
         ("v_hull_m_s", np.float64),
         ("s_hull_m", np.float64),
         ("slip", np.float64, (2,)),

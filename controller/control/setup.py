@@ -23,8 +23,11 @@ from controller.physics.constants import GRAVITY_M_S2, SIGN_SPEED_M_S
 from controller.physics.eri import eri_breakdown
 from controller.physics.plant import COULOMB_SPEED_RAD_S
 from controller.physics.road_load import road_terms
-from controller.physics.soil import side_rotating_inertia_kg_m2, soil_terms
+from controller.physics.soil import side_rotating_inertia_kg_m2
+from controller.physics.soil_table import HARD_GROUND_ROW as HARD_GROUND_ROW
+from controller.physics.soil_table import soil_table
 from controller.physics.steering import side_inertia_of
+from controller.vocabulary import ControlLaw
 
 
 def law_code(name: str) -> int:
@@ -40,12 +43,13 @@ def law_code(name: str) -> int:
 def controller_params(
     profile: VehicleProfile,
     bench: BenchConfig,
-    law: str = "speed-tracking",
+    law: str = ControlLaw.SPEED_TRACKING,
     *,
     paper_literal_eri: bool = False,
     delta: tuple[float, float] = (0.5, 0.5),
     steer: bool = False,
     terrains: Sequence[Terrain | None] = (),
+    terrain_codes: Sequence[int] = (),
 ) -> Record:
     """A ``CONTROLLER_PARAMS_DTYPE`` record: what the bench software knows of vehicle and bench.
 
@@ -55,6 +59,8 @@ def controller_params(
     profile's 2 x 2 inertia (docs/physics.md §16.1). ``terrains``: the terrains the run uses,
     by terrain index (None or ``hard`` alone: today's rigid model); with a soft one the
     reference model is the hull and each side on soil (docs/physics.md §18.1).
+    ``terrain_codes``: each terrain's run-data code (the column ``terrain``; default 0 for
+    all: ``controller.data.run_terrain`` gives them).
     """
     p = new_record(CONTROLLER_PARAMS_DTYPE)
     p["law"] = law_code(law)
@@ -97,6 +103,8 @@ def controller_params(
         p["high_speed"] = int(st.high_speed_correction)
     if any(t is not None for t in terrains):
         _soil_params(p, profile, list(terrains), steer)
+    for row, code in enumerate(terrain_codes[:MAX_TERRAINS]):
+        p["terrain_code"][row] = code
     return p
 
 
@@ -122,25 +130,7 @@ def _soil_params(
     p["j_side_kg_m2"] = side_rotating_inertia_kg_m2(profile)
     p["track_width_m"] = profile.tracks.width_m
     p["track_length_m"] = profile.tracks.contact_length_m
-    for row, terrain in enumerate(terrains):
-        if terrain is None:  # hard ground in a course of soils: a soil that never slips
-            p["terrain_table"][row] = HARD_GROUND_ROW
-            continue
-        soil = soil_terms(terrain)
-        p["terrain_table"][row] = (
-            soil.n,
-            soil.k_c_n_m_n1,
-            soil.k_phi_n_m_n2,
-            soil.cohesion_pa,
-            math.tan(soil.friction_angle_rad),
-            soil.shear_modulus_m,
-        )
-
-
-HARD_GROUND_ROW = (1.0, 0.0, 1e12, 1e9, 1.0, 1e-4)
-"""A terrain row for hard ground inside a soft course: no sinkage to speak of and a
-ceiling far above any drive's thrust, with K small, so the track hardly slips. (Courses
-of several terrains only; a run on ``hard`` alone keeps the rigid model.)"""
+    p["terrain_table"][:] = soil_table(terrains, MAX_TERRAINS)
 
 
 def initial_controller_state(

@@ -255,9 +255,23 @@ def controller_step(
         s.alpha_ref_rad_s2 = alpha_l
         s.omega_ref_rad_s = s.omega_ref_rad_s + alpha_l * dt_s
         s.omega_ref_side_rad_s[0] = s.omega_ref_side_rad_s[1] = s.omega_ref_rad_s
+    if not p.soil:
+        _rigid_hull(s, p, dt_s)
     s.command_nm[0] = cmd_l
     s.command_nm[1] = cmd_r
     return cmd_l, cmd_r
+
+
+@jit
+def _rigid_hull(s: Record, p: Record, dt_s: float) -> None:
+    """The hull on hard ground (no slip): v = omega_ref R, its distance by the trapezoid rule,
+    each side's thrust its share of the road load as a force (in a turn, the side loads)."""
+    v = s.omega_ref_rad_s * p.radius_m
+    s.s_hull_m += 0.5 * (s.v_hull_m_s + v) * dt_s
+    s.v_hull_m_s = v
+    if not p.steer:
+        s.thrust_n[0] = p.delta[0] * s.road_load_nm / p.radius_m
+        s.thrust_n[1] = p.delta[1] * s.road_load_nm / p.radius_m
 
 
 @jit
@@ -268,6 +282,8 @@ def _coupled_reference(
     [T_l - T_L,l, T_r - T_L,r] with the 2 x 2 inertia (docs/physics.md §16.1-§16.2)."""
     load_l, load_r = _side_loads(p, s.omega_ref_side_rad_s[0], s.omega_ref_side_rad_s[1], slope_rad)
     s.road_load_nm = load_l + load_r
+    s.thrust_n[0] = load_l / p.radius_m
+    s.thrust_n[1] = load_r / p.radius_m
     net_l, net_r = torque_l_nm - load_l, torque_r_nm - load_r
     own, cross = p.j_own_kg_m2, p.j_cross_kg_m2
     det = own * own - cross * cross

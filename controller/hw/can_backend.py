@@ -76,6 +76,7 @@ class _Transmit:
     command: tuple[codec.Encoder, ...]
     estop: codec.Encoder
     heartbeat: codec.Encoder
+    vehicle: codec.Encoder
 
 
 @cache
@@ -91,6 +92,7 @@ def _transmit() -> _Transmit:
         ),
         estop=codec.encoder("BenchEStop", "EStopActive", "Counter"),
         heartbeat=codec.encoder("Heartbeat_Ctrl", "AliveCounter", "RunState"),
+        vehicle=codec.encoder("VehicleState", "HullSpeed", "SlipL", "SlipR", "Distance", "Counter"),
     )
 
 
@@ -215,6 +217,7 @@ class CanBackend(BenchBackend):
         self._rtt_ns: int | None = None
         self._alive = AliveCounter.for_signal("Heartbeat_Ctrl", "AliveCounter")
         self._estop_counter = AliveCounter.for_signal("BenchEStop", "Counter")
+        self._vehicle_counter = 0
         self.rx_errors = 0
 
     # --- BenchBackend ---------------------------------------------------------------------
@@ -299,6 +302,18 @@ class CanBackend(BenchBackend):
 
     def send_estop(self) -> None:
         self._send((_transmit().estop, (1, self._estop_counter.next())))
+
+    def send_vehicle_state(
+        self, hull_speed_kmh: float, slip: tuple[float, float], distance_m: float
+    ) -> None:
+        """``VehicleState``, its values clamped to the signals' ranges (a spinning track's
+        slip can pass 1 for a moment; a hull that rolls back from its start, below 0 m)."""
+        speed = min(max(hull_speed_kmh, -327.68), 327.67)
+        slip_l, slip_r = (min(max(v, 0.0), 1.023) for v in slip)
+        distance = min(max(distance_m, 0.0), 104857.5)
+        self._vehicle_counter = (self._vehicle_counter + 1) % COUNTER_MOD
+        values = (speed, slip_l, slip_r, distance, self._vehicle_counter)
+        self._send((_transmit().vehicle, values))
 
     def heartbeat(self, run_state: int) -> None:
         self._send((_transmit().heartbeat, (self._alive.next(), run_state)))

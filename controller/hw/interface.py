@@ -166,6 +166,12 @@ class BenchBackend(ABC):
         bus allows: ``BenchEStop`` (when ``estop``), the commands of sample k, the drive
         demand of sample k + 1, a heartbeat (when ``run_state`` is given)."""
 
+    def send_vehicle_state(  # noqa: B027 (a hook: a bench without the message sends nothing)
+        self, hull_speed_kmh: float, slip: tuple[float, float], distance_m: float
+    ) -> None:
+        """``VehicleState``: the emulated hull's speed, each track's slip and the distance
+        travelled, for the test object (the loop sends it every 10th tick: 50 Hz)."""
+
     @abstractmethod
     def latest(self) -> Readings | None:
         """The newest values received, fresh or not (None before any sensor frame)."""

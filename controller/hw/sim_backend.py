@@ -24,13 +24,8 @@ from typing import Any
 
 from controller.hw.can_backend import CanBackend, CanLog
 from controller.hw.interface import Readings, RunSetup
-from controller.hw.sim_node import (
-    SIM_PRIORITY,
-    Faults,
-    NodeConfig,
-    NodeSnapshot,
-    node_main,
-)
+from controller.hw.sim_node import SIM_PRIORITY, Faults, NodeConfig, NodeSnapshot
+from controller.hw.sim_process import node_main
 from controller.hw.unixbus import INTERFACE
 from controller.procs import process_context
 from controller.vocabulary import Pace

@@ -1,9 +1,9 @@
 """The simulated bench: drives, sensors and the vehicle's drive, a CAN node of its own.
 
-It runs in a process of its own (as real hardware is its own node) and exchanges the
-bench's CAN frames (``bench.dbc``) with the controller over a bus that crosses processes
-(:mod:`controller.hw.unixbus`). Its physics is ``controller.sim.hardware``: the same
-compiled functions as the batch simulator.
+It runs in a process of its own (:mod:`controller.hw.sim_process`), as real hardware is its
+own node, and exchanges the bench's CAN frames (``bench.dbc``, :mod:`controller.hw.sim_frames`)
+with the controller over a bus that crosses processes (:mod:`controller.hw.unixbus`). Its
+physics is ``controller.sim.hardware``: the same compiled functions as the batch simulator.
 
 Pace ``realtime``: the hardware ticks at 500 Hz on its own clock, holding the latest command
 and demand, as real hardware does; it holds its initial state until the controller's first
@@ -21,47 +21,41 @@ on the bus (the worker) brings the vehicle's drive to zero demand.
 The node ends when its owner says so (``stop`` on the control pipe, or SIGTERM), or when its
 owner is gone and the drives are off at rest (or :data:`ORPHAN_LIMIT_S` later).
 
-:func:`serve_standalone` (``ddtv sim-bench``) runs the node on its own, with no owner, on a
-``ddtv_unix`` bus directory: a bench to address as hardware (``--bench can`` /
-``--backend can`` with ``--can-interface ddtv_unix --can-channel DIR``), for rehearsing
-the CAN path and the identification without a bench. It starts at rest, keeps its state
-from run to run as hardware does, and ends on SIGINT or SIGTERM; an e-stop it received stays
-latched until it is restarted (as a bench's e-stop needs a reset by hand).
+:func:`~controller.hw.sim_process.serve_standalone` (``ddtv sim-bench``) runs the node on its
+own, with no owner, on a ``ddtv_unix`` bus directory: a bench to address as hardware
+(``--bench can`` / ``--backend can`` with ``--can-interface ddtv_unix --can-channel DIR``),
+for rehearsing the CAN path and the identification without a bench. It starts at rest,
+keeps its state from run to run as hardware does, and ends on SIGINT or SIGTERM; an e-stop it
+received stays latched until it is restarted (as a bench's e-stop needs a reset by hand).
 """
 
 from __future__ import annotations
 
 import logging
 import os
-import signal
 import time
 from dataclasses import dataclass, field
-from functools import cache
 from multiprocessing.connection import Connection
-from typing import Any
 
 import can
 import numpy as np
 
 from controller.clock.pacer import Pacer
 from controller.clock.sched import try_realtime
-from controller.data.bench import BenchConfig
-from controller.data.profile import VehicleProfile
 from controller.data.signals import DEMAND_ZERO, quantise
 from controller.hw import codec
 from controller.hw.can_backend import FramePort
 from controller.hw.counter import AliveCounter
-from controller.hw.dbc import FrameError, can_resolution
+from controller.hw.dbc import FrameError
 from controller.hw.interface import (
     COUNTER_MOD,
     DRIVE_OFF,
     DRIVE_RUNNING,
     DRIVE_WATCHDOG,
     RUN_STATE,
-    SIDES,
     RunSetup,
 )
-from controller.hw.unixbus import INTERFACE
+from controller.hw.sim_frames import COMMAND, DEMAND, receivers, transmit
 from controller.physics.plant import DYNO_TORQUE, OMEGA
 from controller.sim.hardware import build_hardware
 from controller.vocabulary import Pace
@@ -128,66 +122,6 @@ class NodeSnapshot:
     sample: int
     priority: tuple[int, int]
     """(scheduling policy, real-time priority) of the node's process."""
-
-
-# what a received frame is to the simulated bench (the dispatch on its id, :func:`_receivers`)
-_DEMAND, _COMMAND, _ESTOP = range(3)
-
-
-@cache
-def _receivers() -> dict[int, tuple[int, int, codec.Decoder]]:
-    """``{CAN id: (kind, side, decoder of the signals read)}`` of the controller's frames the
-    simulated bench obeys; the decoders return, in order, what ``_handle`` unpacks."""
-    table: dict[int, tuple[int, int, codec.Decoder]] = {}
-    for side, name in enumerate(SIDES):
-        for kind, decoder in (
-            (
-                _DEMAND,
-                codec.decoder(f"DriverDemand_{name}", "DemandMode", "DemandValue", "Counter"),
-            ),
-            (
-                _COMMAND,
-                codec.decoder(f"DynoTorqueCmd_{name}", "TorqueCmd", "DriveEnable", "Counter"),
-            ),
-        ):
-            table[decoder.frame_id] = (kind, side, decoder)
-    estop = codec.decoder("BenchEStop", "EStopActive")
-    table[estop.frame_id] = (_ESTOP, 0, estop)
-    return table
-
-
-@dataclass(frozen=True)
-class _Transmit:
-    """The simulated bench's frames, compiled once (values in the order given)."""
-
-    sensors: tuple[tuple[codec.Encoder, codec.Encoder], ...]
-    feedback: tuple[codec.Encoder, ...]
-    heartbeat: codec.Encoder
-
-
-@cache
-def _transmit() -> _Transmit:
-    return _Transmit(
-        sensors=tuple(
-            (
-                codec.encoder(f"TorqueSensor_{side}", "Torque", "Counter", "SensorStatus"),
-                codec.encoder(f"SpeedSensor_{side}", "Speed", "Counter", "SensorStatus"),
-            )
-            for side in SIDES
-        ),
-        feedback=tuple(
-            codec.encoder(
-                f"DriveFeedback_{side}",
-                "ActualTorque",
-                "ActualSpeed",
-                "DriveStatus",
-                "FaultCode",
-                "Counter",
-            )
-            for side in SIDES
-        ),
-        heartbeat=codec.encoder("Heartbeat_Bench", "AliveCounter", "BenchState"),
-    )
 
 
 def _clip(value: float, limit: float) -> float:
@@ -302,7 +236,7 @@ class SimBench:
                         self.running = False
             except (EOFError, OSError):
                 self.control = None  # the owner is gone
-        if self.owner_pid and not _alive(self.owner_pid) and self._orphaned_at is None:
+        if self.owner_pid and not owner_alive(self.owner_pid) and self._orphaned_at is None:
             log.warning("simulated bench: its owner died; drives go to their safe state")
             self._orphaned_at = time.monotonic()
         if self._orphaned_at is not None:
@@ -334,7 +268,7 @@ class SimBench:
     # --- frames in ------------------------------------------------------------------------
 
     def _handle(self, fid: int, data: bytes, clocked: bool) -> None:
-        receiver = _receivers().get(fid)
+        receiver = receivers().get(fid)
         if receiver is None:
             return  # not a frame the drives and the vehicle drive obey
         kind, side, decoder = receiver
@@ -342,7 +276,7 @@ class SimBench:
             values = decoder.decode(data)
         except FrameError:
             return  # an invalid frame is no command (the watchdog keeps counting)
-        if kind == _DEMAND:
+        if kind == DEMAND:
             mode, value, counter = values
             demand = (int(mode), float(value), int(counter))
             if clocked:
@@ -354,7 +288,7 @@ class SimBench:
                         self.mode[s], self.value[s] = m, v
                     self._pending_demand.clear()
                     self._sense()
-        elif kind == _COMMAND:
+        elif kind == COMMAND:
             torque, enable, counter = values
             cmd = (float(torque), int(enable), int(counter))
             if clocked:
@@ -368,7 +302,7 @@ class SimBench:
                     self._pending_cmd.clear()
                     self.last_valid_cmd = self.j
                     self._actuate()
-        elif int(values[0]):  # _ESTOP: EStopActive
+        elif int(values[0]):  # ESTOP: EStopActive
             self.estop = True
 
     def _take_command(self, side: int, cmd: tuple[float, int, int]) -> None:
@@ -423,7 +357,7 @@ class SimBench:
             self._send_sensors(self.j % COUNTER_MOD)
         if self.j % 5 == 0:
             state = RUN_STATE["estop"] if self.estop else RUN_STATE["running"]
-            self._send(_transmit().heartbeat, self._alive.next(), state)
+            self._send(transmit().heartbeat, self._alive.next(), state)
         self._flush()
         if self.pace != Pace.LOCKSTEP:
             self.j += 1
@@ -446,7 +380,7 @@ class SimBench:
             if self.j > 0 or counter != COUNTER_MOD - 1
             else self.hardware.meas_ring[0]
         )
-        for i, (torque_sensor, speed_sensor) in enumerate(_transmit().sensors):
+        for i, (torque_sensor, speed_sensor) in enumerate(transmit().sensors):
             torque = float(seen[i])
             speed = float(seen[2 + i])
             self._send(
@@ -459,7 +393,7 @@ class SimBench:
 
     def _send_feedback(self) -> None:
         x = self.hardware.x
-        for i, feedback in enumerate(_transmit().feedback):
+        for i, feedback in enumerate(transmit().feedback):
             self._send(
                 feedback,
                 _clip(quantise(float(x[i, DYNO_TORQUE]), 0.01), 83_000.0),  # ActualTorque
@@ -470,7 +404,7 @@ class SimBench:
             )
 
 
-def _alive(pid: int) -> bool:
+def owner_alive(pid: int) -> bool:
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -478,62 +412,3 @@ def _alive(pid: int) -> bool:
     except PermissionError:
         return True
     return True
-
-
-def serve_standalone(
-    channel: str, profile: VehicleProfile, bench: BenchConfig, *, realtime: bool = True
-) -> NodeSnapshot:
-    """The simulated bench as a node of its own on the ``ddtv_unix`` bus ``channel``, at
-    rest, its test object ``profile``'s drive, until SIGINT or SIGTERM; how it was left.
-    ``realtime``: SCHED_FIFO where the system allows (logged where not)."""
-    setup = RunSetup(profile, bench, 0.0, (0.0, 0.0), False, Pace.REALTIME)
-    config = NodeConfig(
-        channel=channel,
-        setup=setup,
-        watchdog_s=bench.safety.drive_watchdog_s,
-        resolution=can_resolution(),
-    )
-    node: SimBench | None = None
-
-    def on_signal(_signum: int, _frame: Any) -> None:
-        if node is not None:
-            node.running = False
-
-    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    bus = can.Bus(interface=INTERFACE, channel=channel)
-    try:
-        node = SimBench(config, bus, None)
-        if realtime:
-            node.take_realtime()
-        log.warning("simulated bench %s on %s %s: up", bench.name, INTERFACE, channel)
-        node.run()
-        return node.snapshot()
-    finally:
-        bus.shutdown()
-        for s, handler in previous.items():
-            signal.signal(s, handler)
-
-
-def node_main(config: NodeConfig, control: Connection) -> None:
-    """The simulated bench's process: its bus, its clock, until told to stop."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the worker's to handle
-
-    bench: SimBench | None = None
-
-    def on_term(_signum: int, _frame: Any) -> None:
-        if bench is not None:
-            bench.running = False
-
-    signal.signal(signal.SIGTERM, on_term)
-    bus = can.Bus(interface=INTERFACE, channel=config.channel)
-    try:
-        bench = SimBench(config, bus, control)
-        if config.setup.pace == Pace.REALTIME:
-            bench.take_realtime()
-        control.send("ready")
-        bench.run()
-    except BaseException:  # the hardware falls silent; the controller sees it
-        log.exception("simulated bench failed")
-        raise
-    finally:
-        bus.shutdown()

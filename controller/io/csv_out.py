@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
-from controller.data.rundata import RUN_COLUMNS
+from controller.data.rundata import SIM_COLUMNS
 
 FloatArray = npt.NDArray[np.float64]
 NUMBER_FORMAT = "%.9g"
@@ -75,11 +75,11 @@ class RowWriter:
 
 
 class CsvSink(RowWriter):
-    """The ``ddtv simulate --out`` file: the ``SIM_COLUMNS`` header (``RUN_COLUMNS``), then
+    """The ``ddtv simulate --out`` file: the ``SIM_COLUMNS`` header, then
     every chunk, flushed per chunk."""
 
     def __init__(self, path: Path) -> None:
-        super().__init__(path, RUN_COLUMNS)
+        super().__init__(path, SIM_COLUMNS)
 
     def write(self, rows: FloatArray) -> None:
         super().write(rows)

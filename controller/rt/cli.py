@@ -21,12 +21,13 @@ from typing import Any
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn
 
-from controller.data.builtin import load_bench, load_cycle, load_profile
+from controller.data.builtin import load_bench, load_profile
+from controller.data.course_run import load_run_ground
 from controller.data.errors import InputError
 from controller.hw.interface import BACKENDS, open_backend
 from controller.io.cli_out import dump_json, print_summary
 from controller.rt.engine import ESTOP_FILE, STOP_FILE, Outcome, RunEngine
-from controller.vocabulary import Pace
+from controller.vocabulary import ControlLaw, Pace
 
 
 def add_backend_arguments(p: argparse.ArgumentParser) -> None:
@@ -74,7 +75,16 @@ def add_run_arguments(sub: Any) -> None:
     run = sub.add_parser("run", help="run one test standalone and write DIR")
     add_backend_arguments(run)
     run.add_argument("--profile", required=True, help="built-in name or profile JSON")
-    run.add_argument("--cycle", required=True, help="built-in name or cycle CSV")
+    run.add_argument(
+        "--cycle",
+        required=True,
+        help="built-in cycle or course (sand-hill), or a CSV (a course if its first column is s_m)",
+    )
+    run.add_argument(
+        "--terrain",
+        default=None,
+        help="built-in terrain (hard, dry-sand, ...) or terrain JSON file (default hard)",
+    )
     run.add_argument(
         "--bench-params",
         default="paper",
@@ -82,8 +92,8 @@ def add_run_arguments(sub: Any) -> None:
     )
     run.add_argument(
         "--controller",
-        default="speed-tracking",
-        choices=["speed-tracking", "speed-tracking-paper", "imd"],
+        default=str(ControlLaw.SPEED_TRACKING),
+        choices=[str(law) for law in ControlLaw],
     )
     run.add_argument(
         "--pace",
@@ -106,7 +116,9 @@ def add_run_arguments(sub: Any) -> None:
 def cmd_run(args: argparse.Namespace) -> int:
     profile = load_profile(args.profile)
     bench = load_bench(args.bench_params)
-    cycle = load_cycle(args.cycle, bench.sample_rate_hz)
+    cycle, ground = load_run_ground(
+        args.cycle, args.terrain, profile.drive_wheel_radius_m, bench.sample_rate_hz
+    )
     out = Path(args.out)
     pace = Pace(args.pace)
     try:
@@ -122,6 +134,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         law=args.controller,
         pace=args.pace,
         initial_speed_kmh=args.initial_speed_kmh,
+        terrain=ground.terrains.soils[0] if ground.course is None else None,
+        course=ground.course,
     )
 
     def on_signal(signum: int, _frame: FrameType | None) -> None:

@@ -30,6 +30,7 @@ from typing import NamedTuple, Protocol
 import numpy as np
 import numpy.typing as npt
 
+from controller.control.course import MAX_DEMAND_SLIP, course_lookup
 from controller.control.records import Record
 from controller.control.setup import controller_start
 from controller.control.step import controller_step
@@ -113,18 +114,62 @@ class ControlLaw:
     batch simulator runs) on the sensors' readings, with the tick's ``dt_s`` and the cycle's
     slope (rad) at its sample. ``params``: ``controller_params``'s record. Its state begins
     at the bench's readings (``controller_start``, bumpless): at the run's start (``first``),
-    and again when the loop says so (:meth:`start`: after a spin-up)."""
+    and again when the loop says so (:meth:`start`: after a spin-up).
 
-    def __init__(self, params: Record, slope_rad: Sequence[float], first: Readings) -> None:
+    ``course`` (a course's table, ``controller.data.course_run``; empty: none): every tick
+    the slope, the targets and the terrain are looked up at the hull's distance
+    (:attr:`looked`: left and right target rad/s, slope rad, curvature 1/m, terrain row,
+    target km/h), as the batch simulator does; ``tread_m`` for the curvature."""
+
+    def __init__(
+        self,
+        params: Record,
+        slope_rad: Sequence[float],
+        first: Readings,
+        course: FloatArray | None = None,
+        tread_m: float = 0.0,
+    ) -> None:
         self.params = params
         self.slope_rad = slope_rad
         self.state: Record = None
+        self.course = course if course is not None and course.shape[0] else None
+        self.tread_m = tread_m
+        self.looked = np.zeros(6)
+        self._cursor = 0
         self.start(first)
 
     def start(self, r: Readings) -> None:
         """The emulation's state from the bench's readings ``r`` (bumpless)."""
+        slope0 = self.slope_rad[0] if self.course is None else float(self.course[0, 1])
         self.state = controller_start(
-            self.params, (*r.torque_nm, *r.speed_rad_s), r.drive_torque_nm, self.slope_rad[0]
+            self.params, (*r.torque_nm, *r.speed_rad_s), r.drive_torque_nm, slope0
+        )
+        if self.course is not None:
+            self.look_up()
+
+    def look_up(self) -> None:
+        """The course at the hull's distance into :attr:`looked` (and the terrain's row)."""
+        assert self.course is not None
+        self._cursor = course_lookup(
+            self.course, self.state.s_hull_m, self._cursor, self.tread_m, self.looked
+        )
+        self.state.terrain_index = int(self.looked[4])
+
+    @property
+    def course_end_reached(self) -> bool:
+        """On a course: the hull has reached its last ``s_m``."""
+        return self.course is not None and self.state.s_hull_m >= self.course[-1, 0]
+
+    def hull_targets(self, value: Pair) -> Pair:
+        """The driver's sprocket targets for hull targets ``value`` (rad/s): on soil each
+        divided by (1 - the side's slip), the vehicle's state the controller sends
+        (``VehicleState``); on hard ground ``value`` itself."""
+        if not self.params.soil:
+            return value
+        slip = self.state.slip
+        return (
+            value[0] / (1.0 - min(float(slip[0]), MAX_DEMAND_SLIP)),
+            value[1] / (1.0 - min(float(slip[1]), MAX_DEMAND_SLIP)),
         )
 
     @property
@@ -138,7 +183,11 @@ class ControlLaw:
         if r is None:
             return TORQUE_OFF
         (tl, tr), (wl, wr) = r.torque_nm, r.speed_rad_s
-        slope = self.slope_rad[tick.schedule_index]
+        if self.course is not None:
+            self.look_up()
+            slope = float(self.looked[2])
+        else:
+            slope = self.slope_rad[tick.schedule_index]
         return Command(controller_step(self.state, self.params, tl, tr, wl, wr, slope, tick.dt_s))
 
 

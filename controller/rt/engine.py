@@ -48,10 +48,12 @@ from controller.analysis.load import LoadModel
 from controller.analysis.summary import run_header_fields
 from controller.control.records import LAWS
 from controller.data.bench import BenchConfig
+from controller.data.course_run import CourseRun, Ground
 from controller.data.cycle import Cycle
 from controller.data.profile import VehicleProfile
 from controller.data.rundata import COL, RUN_COLUMNS, RUN_FILE_COLUMNS
 from controller.data.signals import R_COMMAND
+from controller.data.terrain import Terrain
 from controller.hw.interface import BenchBackend, RunSetup
 from controller.procs import process_context
 from controller.rt.canlog import CanLogWriter
@@ -75,7 +77,7 @@ from controller.rt.rundir import (
 from controller.rt.stats import LoopStats
 from controller.rt.status import RunStatus
 from controller.sim.run import BatchSimulator, start_state
-from controller.vocabulary import Pace, Phase, Reason
+from controller.vocabulary import ControlLaw, Pace, Phase, Reason
 
 log = logging.getLogger("ddtv.rt")
 
@@ -126,6 +128,10 @@ class RunEngine(RunStatus):
 
     ``open_loop_nm``: an open-loop experiment's dynamometer commands instead of the control
     law (:class:`~controller.rt.loop.ControlLoop`; the bench identification's).
+
+    ``terrain``: the ground (None: hard); ``course``: a course by distance (``cycle`` is then
+    its clock, ``course.cycle``), ending ``completed`` at its last ``s_m`` or by a limit
+    stop at its time limit.
     """
 
     def __init__(
@@ -136,18 +142,23 @@ class RunEngine(RunStatus):
         cycle: Cycle,
         out_dir: Path,
         *,
-        law: str = "speed-tracking",
+        law: str = ControlLaw.SPEED_TRACKING,
         pace: Pace | str = Pace.REALTIME,
         initial_speed_kmh: float | None = None,
         on_rows: Callable[[FloatArray], None] | None = None,
         on_event: Callable[[str, dict[str, Any]], None] | None = None,
         loop_in: str = "process",
         open_loop_nm: FloatArray | None = None,
+        terrain: Terrain | None = None,
+        course: CourseRun | None = None,
     ) -> None:
         if law not in LAWS:
             raise ValueError(f"unknown controller {law!r}")
         if loop_in not in ("process", "thread"):
             raise ValueError(f"loop_in: 'process' or 'thread', not {loop_in!r}")
+        if course is not None:
+            cycle = course.cycle
+        self.ground = Ground.of(terrain, course)
         self.backend, self.profile, self.bench, self.cycle = backend, profile, bench, cycle
         self.out_dir, self.law, self.pace = out_dir, law, Pace(pace)
         if self.pace not in backend.paces:
@@ -160,7 +171,9 @@ class RunEngine(RunStatus):
             )
         self.open_loop_nm = open_loop_nm
         self.h = bench.sample_time_s
-        self.load = LoadModel.from_profile(profile, steer=cycle.turns)
+        self.load = LoadModel.from_profile(
+            profile, steer=cycle.turns, terrains=self.ground.terrains
+        )
         self.stats = LoopStats()
         super().__init__(on_event)
         self.on_rows = on_rows
@@ -190,7 +203,12 @@ class RunEngine(RunStatus):
         setup = self._setup()
         self._write_meta(Phase.RUNNING, None)
         recorder = Recorder(
-            self.out_dir / "run.csv", self.profile, self.bench, self.load, self.on_rows
+            self.out_dir / "run.csv",
+            self.profile,
+            self.bench,
+            self.load,
+            self.on_rows,
+            self.ground.terrains,
         )
         self._recorder = recorder
         recorder.start()
@@ -259,6 +277,7 @@ class RunEngine(RunStatus):
             str(ring.path),
             str(frames.path) if frames is not None else None,
             self.open_loop_nm,
+            self.ground,
         )
         result: LoopResult | None = None
         failure: str | None = None
@@ -415,6 +434,8 @@ class RunEngine(RunStatus):
             self.law,
             initial_speed_kmh=self.initial_speed_kmh,
             resolution=self.backend.resolution,
+            terrain=self.ground.terrains.soils[0] if self.ground.course is None else None,
+            course=self.ground.course,
         )
         self.startup_s = time.perf_counter() - t0
         omega_ref = (math.nan, math.nan)
@@ -441,8 +462,11 @@ class RunEngine(RunStatus):
                 recorder.put(block)
         if sim.unstable:
             self._fail(Trigger.UNSTABLE, f"unstable at {self.k * self.h:.3f} s")
+        elif self.reason is None and sim.limit_reached:
+            self._on(Trigger.LIMIT_STOP, Reason.LIMIT, sim.limit_detail())
         elif self.reason is None:
-            self._on(Trigger.CYCLE_END, None, "cycle complete")
+            done = "course complete" if self.ground.course is not None else "cycle complete"
+            self._on(Trigger.CYCLE_END, None, done)
         self.k, safe = stop_to_rest(
             sim,
             self.bench,

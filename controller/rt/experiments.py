@@ -3,8 +3,10 @@ engine (docs/physics.md §17.1, §17.4): ``ddtv bench identify|verify --backend 
 (real hardware) and ``--backend sim --pace realtime|lockstep`` (the simulated bench's
 process over its bus).
 
-Each experiment (:data:`~controller.sim.experiments.EXPERIMENTS`) is one run of its own,
-from rest: the 500 Hz loop commands the experiment's dynamometer torque schedule open loop
+The run engine's runners of :mod:`controller.procedures` (:class:`BenchExperiments`, an
+:class:`~controller.procedures.runs.ExperimentRuns`; :class:`BenchRuns`, a
+:class:`~controller.procedures.runs.CheckRuns`). Each experiment is one run of its own, from
+rest: the 500 Hz loop commands the experiment's dynamometer torque schedule open loop
 (:class:`~controller.rt.loop.ControlLoop`'s ``open_loop_nm``) while the test object's drives
 are asked for 0 N m, and records per sample and side the command sent, the torque the
 drives report (``DriveFeedback.ActualTorque``) and the speed sensor's reading. The run has
@@ -33,21 +35,19 @@ from controller.data.cycle import Cycle
 from controller.data.profile import VehicleProfile
 from controller.data.rundata import RUN_FILE_COLUMNS
 from controller.hw.interface import BenchBackend
-from controller.rt.engine import Outcome, RunEngine
-from controller.sim.experiments import (
-    EXPERIMENTS,
+from controller.procedures.experiments import Experiment, ExperimentRecord, experiment_cycle
+from controller.procedures.identification import (
     BenchIdentification,
-    Experiment,
-    ExperimentRecord,
-    experiment_cycle,
-    identify_records,
+    ExperimentProgress,
+    identify,
 )
-from controller.sim.verification import (
+from controller.procedures.runs import (
     DRIVE_SPEED,
     LoopTally,
-    VerificationStoppedError,
+    ProcedureStoppedError,
     cycle_samples,
 )
+from controller.rt.engine import Outcome, RunEngine
 from controller.vocabulary import Pace
 
 FloatArray = npt.NDArray[np.float64]
@@ -56,12 +56,12 @@ BackendFactory = Callable[[Path], BenchBackend]
 """A fresh backend for one experiment, given the experiment's run directory (its CAN log)."""
 
 
-class ExperimentAbortedError(RuntimeError):
+class ExperimentAbortedError(ProcedureStoppedError):
     """An experiment did not give a usable record; ``outcome`` is its run's (its directory
     holds what was measured)."""
 
     def __init__(self, experiment: str, detail: str, outcome: Outcome) -> None:
-        super().__init__(f"experiment {experiment!r}: {detail}")
+        super().__init__(f"experiment {experiment!r}: {detail}", outcome.safe_state)
         self.experiment, self.detail, self.outcome = experiment, detail, outcome
 
 
@@ -106,29 +106,41 @@ def run_experiment_on_bench(
     return record
 
 
+class BenchExperiments:
+    """The identification's experiments on a bench (an
+    :class:`~controller.procedures.runs.ExperimentRuns`), each through the run engine,
+    recorded in ``out_dir/<experiment>/``; one that did not give a usable record:
+    :class:`ExperimentAbortedError`."""
+
+    def __init__(
+        self,
+        make_backend: BackendFactory,
+        bench: BenchConfig,
+        out_dir: Path,
+        pace: Pace = Pace.REALTIME,
+    ) -> None:
+        self.make_backend, self.bench, self.out_dir, self.pace = make_backend, bench, out_dir, pace
+
+    def experiment(self, experiment: Experiment) -> ExperimentRecord:
+        return run_experiment_on_bench(
+            self.make_backend, self.bench, experiment, self.out_dir / experiment.slug, self.pace
+        )
+
+
 def identify_on_bench(
     make_backend: BackendFactory,
     bench: BenchConfig,
     out_dir: Path,
     pace: Pace = Pace.REALTIME,
-    progress: Callable[[int, int, Experiment], None] | None = None,
+    progress: ExperimentProgress | None = None,
 ) -> BenchIdentification:
-    """Every experiment on the bench in turn (``out_dir/<experiment>/`` each), then the fits
-    of :func:`~controller.sim.experiments.identify_records`."""
-    records = []
-    for i, experiment in enumerate(EXPERIMENTS):
-        if progress is not None:
-            progress(i + 1, len(EXPERIMENTS), experiment)
-        records.append(
-            run_experiment_on_bench(
-                make_backend, bench, experiment, out_dir / experiment.slug, pace
-            )
-        )
-    return identify_records(bench, records)
+    """The identification (:func:`~controller.procedures.identification.identify`) with its
+    experiments on the bench (:class:`BenchExperiments`)."""
+    return identify(bench, BenchExperiments(make_backend, bench, out_dir, pace), progress)
 
 
 class BenchRuns:
-    """The verification's runs (:class:`~controller.sim.verification.CheckRuns`) on a bench,
+    """The verification's runs (:class:`~controller.procedures.runs.CheckRuns`) on a bench,
     each through the run engine, recorded in ``out_dir/NN-<label>/`` (run file, CAN log, loop
     statistics); ``runs`` lists the directories in order."""
 
@@ -177,7 +189,7 @@ class BenchRuns:
         outcome = engine.run()
         self._count_loop(out_dir)
         if outcome.reason is not None or outcome.cycle_samples < cycle.n_samples:
-            raise VerificationStoppedError(
+            raise ProcedureStoppedError(
                 f"run {out_dir.name} {outcome.label} after {outcome.cycle_samples} of"
                 f" {cycle.n_samples} samples: {outcome.detail}",
                 outcome.safe_state,
@@ -191,7 +203,7 @@ class BenchRuns:
                 self.make_backend, self.bench, experiment, out_dir, self.pace
             )
         except ExperimentAbortedError as err:
-            raise VerificationStoppedError(
+            raise ProcedureStoppedError(
                 f"run {out_dir.name}: {err.detail}", err.outcome.safe_state
             ) from err
         finally:

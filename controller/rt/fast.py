@@ -16,7 +16,7 @@ import numpy as np
 import numpy.typing as npt
 
 from controller.data.bench import BenchConfig
-from controller.data.rundata import COL, RUN_COLUMNS, RUN_FILE_COLUMNS
+from controller.data.rundata import COL, EXTRA_COLUMNS, RUN_COLUMNS, RUN_FILE_COLUMNS
 from controller.data.signals import DEMAND_ZERO, quantise
 from controller.hw.interface import DRIVE_OFF, DRIVE_RUNNING, Readings
 from controller.physics.plant import DYNO_TORQUE, OMEGA
@@ -34,10 +34,10 @@ FAST_BLOCK_ROWS = 500
 
 
 def bench_rows(raw: FloatArray, k0: int) -> FloatArray:
-    """The batch simulator's rows ``raw`` (``RUN_COLUMNS``, samples ``k0``, ``k0 + 1``, ...)
+    """The batch simulator's rows ``raw`` (``SIM_COLUMNS``, samples ``k0``, ``k0 + 1``, ...)
     as a bench's run file has them (``RUN_FILE_COLUMNS``): the speed and torque columns hold
     the sensors' readings (``raw`` is changed so), then ``k``, ``run_state`` running, both
-    drives running and the speed they report (the true one)."""
+    drives running and the speed they report (the true one), then the vehicle's columns."""
     n_run = len(RUN_COLUMNS)
     rows = np.empty((raw.shape[0], len(RUN_FILE_COLUMNS)))
     rows[:, n_run + 4] = raw[:, COL["omega_act_l_rad_s"]]
@@ -45,10 +45,11 @@ def bench_rows(raw: FloatArray, k0: int) -> FloatArray:
     for side in "lr":
         raw[:, COL[f"omega_act_{side}_rad_s"]] = raw[:, COL[f"omega_meas_{side}_rad_s"]]
         raw[:, COL[f"T_d_{side}_Nm"]] = raw[:, COL[f"T_d_meas_{side}_Nm"]]
-    rows[:, :n_run] = raw
+    rows[:, :n_run] = raw[:, :n_run]
     rows[:, n_run] = np.arange(k0, k0 + raw.shape[0])
     rows[:, n_run + 1] = RunStateCode.RUNNING
     rows[:, n_run + 2 : n_run + 4] = DRIVE_RUNNING
+    rows[:, n_run + len(EXTRA_COLUMNS) :] = raw[:, n_run:]
     return rows
 
 

@@ -42,9 +42,10 @@ import numpy.typing as npt
 from controller.clock.pacer import Tick
 from controller.control.setup import controller_params
 from controller.data.bench import BenchConfig
+from controller.data.course_run import HARD_GROUND, Ground
 from controller.data.cycle import Cycle, check_turns
 from controller.data.profile import VehicleProfile
-from controller.data.signals import DEMAND_ZERO, R_COMMAND, quantise
+from controller.data.signals import DEMAND_SPEED, DEMAND_ZERO, R_COMMAND, quantise
 from controller.hw.interface import BenchBackend, Readings
 from controller.rt.commands import (
     ESTOP_COMMAND,
@@ -73,7 +74,14 @@ from controller.rt.pacing import (
 )
 from controller.rt.phases import ACTION, AT_ONCE, STATE_CODE, Action, Trigger, transition
 from controller.rt.ring import RowRing
-from controller.rt.rows import RING_COLUMNS, RingRow, TickTiming, run_file_row
+from controller.rt.rows import (
+    NO_VEHICLE,
+    RING_COLUMNS,
+    RingRow,
+    TickTiming,
+    run_file_row,
+    vehicle_of,
+)
 from controller.rt.safety import LimitChecker, drives_at_rest, stop_step_nm
 from controller.rt.schedule import CycleSchedule
 from controller.rt.spinup import SpinUp, needed
@@ -105,6 +113,8 @@ Pair = tuple[float, float]
 
 HEARTBEAT_TICKS = 5
 """The controller's heartbeat goes out every this many ticks (10 ms)."""
+VEHICLE_STATE_TICKS = 10
+"""``VehicleState`` (the emulated hull) goes out every this many ticks (20 ms: 50 Hz)."""
 RING_STOP_FILL = 0.75
 """Ring this full (the worker's reader is behind or dead): controlled stop, before any loss."""
 RING_CHECK_TICKS = 25
@@ -169,6 +179,7 @@ class ControlLoop:
         conn: Connection | None,
         open_loop_nm: FloatArray | None = None,
         start_speed_rad_s: float | None = None,
+        ground: Ground = HARD_GROUND,
     ) -> None:
         self.backend, self.profile, self.bench, self.cycle = backend, profile, bench, cycle
         self.pace = pace
@@ -177,7 +188,16 @@ class ControlLoop:
         self._link = WorkerLink(conn)
         self.h = bench.sample_time_s
         check_turns(cycle, profile.steering.tread_m if profile.steering else None)
-        self.cp = controller_params(profile, bench, law, steer=cycle.turns)
+        self.ground = ground
+        terrains = ground.terrains
+        self.cp = controller_params(
+            profile,
+            bench,
+            law,
+            steer=cycle.turns,
+            terrains=terrains.soils if terrains.soft else (),
+            terrain_codes=terrains.codes,
+        )
         self.burst = OverrunBurst(bench.safety.overrun_limit, bench.safety.overrun_window)
         self.phase = Phase.RUNNING
         self.reason: Reason | None = None
@@ -284,7 +304,10 @@ class ControlLoop:
     def _begin(self, first: Readings) -> None:
         """The run's start from the bench's readings ``first``: the control law's state, the
         spin-up if the shafts are off the start speed, each phase's command source."""
-        law = self._law = ControlLaw(self.cp, self._schedule.slope_rad, first)
+        tread = self.profile.steering.tread_m if self.profile.steering is not None else 0.0
+        law = self._law = ControlLaw(
+            self.cp, self._schedule.slope_rad, first, self.ground.table, tread
+        )
         self._prev_cmd = first.drive_torque_nm
         speed = self._start_speed
         start = None if speed is None else self._schedule.start_speeds(speed)
@@ -316,8 +339,7 @@ class ControlLoop:
         k = self.k
         sample = k - self.k0
         self._take_requests()
-        if sample == self._schedule.n:
-            self._on(Trigger.CYCLE_END, None, "cycle complete")
+        self._cycle_end(sample)
         entered = self.phase
         latest = self._read(k)
         law = self._law
@@ -326,6 +348,7 @@ class ControlLoop:
         if sample == 0 and entered == Phase.RUNNING and spun_up and latest is not None:
             law.start(latest)  # after the spin-up the emulation starts where the bench is
         reference = self._reference(k, sample, law)
+        hull = (float(law.state.v_hull_m_s), float(law.state.s_hull_m))  # before the step
         dt = self._pace.dt_s(tick)
         command = self._command(self._context(k, sample, latest, dt))
         if self._ended:
@@ -337,10 +360,46 @@ class ControlLoop:
         cmd = self._send(k, sample, command)
         handing_over = self.phase == Phase.RUNNING and entered != Phase.RUNNING
         state = RunStateCode.SPIN_UP if handing_over else STATE_CODE[self.phase]
-        self._row.put_sample(sample, latest, reference, cmd, state)
+        self._put_row(sample, latest, reference, cmd, state, law, hull)
         self._record(tick, t_work, k, latest)
         self.k += 1
         return True
+
+    def _cycle_end(self, sample: int) -> None:
+        """The cycle's end: its last sample done; on a course the hull at its last ``s_m``
+        (completed) or, at the course's time limit, a limit stop saying where it stuck."""
+        law, course = self._law, self.ground.course
+        if course is not None and law is not None and self.phase == Phase.RUNNING:
+            if law.course_end_reached:
+                self._on(Trigger.CYCLE_END, None, "course complete")
+            elif sample == self._schedule.n:
+                state = law.state
+                detail = course.stuck_detail(state.s_hull_m, state.v_hull_m_s * 3.6)
+                self._on(Trigger.LIMIT_STOP, Reason.LIMIT, detail)
+        elif sample == self._schedule.n:
+            self._on(Trigger.CYCLE_END, None, "cycle complete")
+
+    def _put_row(
+        self,
+        sample: int,
+        latest: Readings | None,
+        reference: Pair,
+        cmd: Pair,
+        state: RunStateCode,
+        law: ControlLaw,
+        hull: Pair,
+    ) -> None:
+        """The tick's run-file row, with the emulated vehicle's columns (the hull's speed
+        and distance ``hull`` at the tick, as ``omega_ref``; the slips and thrusts of its
+        step) and, while running, a course's looked-up slope, target and curvature."""
+        vehicle = NO_VEHICLE
+        if self._open_loop is None:
+            vehicle = (hull[0] * 3.6, hull[1], *vehicle_of(law.state, self.cp)[2:])
+        course = None
+        if law.course is not None and state == RunStateCode.RUNNING:
+            looked = law.looked
+            course = (math.degrees(looked[2]), float(looked[5]), float(looked[3]))
+        self._row.put_sample(sample, latest, reference, cmd, state, vehicle, course)
 
     def _read(self, k: int) -> Readings | None:
         """Tick k's readings (the newest ones if none came); no fresh ones for the pace's
@@ -398,9 +457,21 @@ class ControlLoop:
         commands sent."""
         torque = command.torque_nm
         cmd = (quantise(torque[0], self._step), quantise(torque[1], self._step))
-        mode, value = self._schedule.demand(sample + 1, self.phase == Phase.RUNNING)
+        running = self.phase == Phase.RUNNING
+        mode, value = self._schedule.demand(sample + 1, running)
+        law = self._law
+        if running and law is not None and mode[0] == DEMAND_SPEED:
+            if law.course is not None:
+                value = (float(law.looked[0]), float(law.looked[1]))
+            value = law.hull_targets(value)
         heartbeat = int(STATE_CODE[self.phase]) if k % HEARTBEAT_TICKS == 0 else None
         self.backend.send_tick(k, cmd, command.enable, mode, value, heartbeat, command.estop)
+        if law is not None and self._open_loop is None and k % VEHICLE_STATE_TICKS == 0:
+            st = law.state
+            slip = st.slip
+            self.backend.send_vehicle_state(
+                st.v_hull_m_s * 3.6, (float(slip[0]), float(slip[1])), st.s_hull_m
+            )
         self._prev_cmd = cmd
         return cmd
 

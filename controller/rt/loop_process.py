@@ -28,6 +28,7 @@ import numpy.typing as npt
 
 from controller.clock.sched import lock_memory, restore, try_realtime
 from controller.data.bench import BenchConfig
+from controller.data.course_run import HARD_GROUND, Ground
 from controller.data.cycle import Cycle
 from controller.data.profile import VehicleProfile
 from controller.hw.interface import BenchBackend, RunSetup
@@ -63,6 +64,8 @@ class LoopJob:
     frames_path: str | None
     open_loop_nm: FloatArray | None = None
     """An open-loop experiment's dynamometer commands ((n, 2) N m), or None."""
+    ground: Ground = HARD_GROUND
+    """The terrain, or the course, the run drives on."""
 
 
 def run_job(job: LoopJob, conn: Connection, *, own_process: bool) -> None:
@@ -87,6 +90,7 @@ def run_job(job: LoopJob, conn: Connection, *, own_process: bool) -> None:
                 ring,
                 conn,
                 open_loop_nm=job.open_loop_nm,
+                ground=job.ground,
                 # an open-loop experiment starts where the bench is (it must be at rest)
                 start_speed_rad_s=(
                     job.setup.initial_speed_rad_s if job.open_loop_nm is None else None

@@ -24,7 +24,8 @@ from controller.analysis.load import LoadColumns, LoadModel
 from controller.analysis.summary import RunAnalyser
 from controller.data.bench import BenchConfig
 from controller.data.profile import VehicleProfile
-from controller.data.rundata import COL, RUN_COLUMNS, RUN_FILE_COLUMNS
+from controller.data.run_terrain import RunTerrains
+from controller.data.rundata import FILE_COL, RUN_COLUMNS, RUN_FILE_COLUMNS, analysis_rows
 from controller.io.csv_out import RowWriter
 from controller.vocabulary import MU_EXCLUSION_NM, RunStateCode
 
@@ -47,15 +48,16 @@ class Recorder(threading.Thread):
         bench: BenchConfig,
         load: LoadModel,
         on_rows: Callable[[FloatArray], None] | None = None,
+        terrains: RunTerrains | None = None,
     ) -> None:
         super().__init__(name="recorder", daemon=True)
         path.parent.mkdir(parents=True, exist_ok=True)
         self.path = path
         self._file = RowWriter(path, RUN_FILE_COLUMNS)
-        self._loads = LoadColumns(load, bench.sample_time_s, MU_EXCLUSION_NM)
+        self._loads = LoadColumns(load, bench.sample_time_s, MU_EXCLUSION_NM, FILE_COL)
         # the analysis covers the cycle's samples only, completed as the batch run is
-        self._cycle_loads = LoadColumns(load, bench.sample_time_s, MU_EXCLUSION_NM)
-        self.analyser = RunAnalyser(profile, bench)
+        self._cycle_loads = LoadColumns(load, bench.sample_time_s, MU_EXCLUSION_NM, FILE_COL)
+        self.analyser = RunAnalyser(profile, bench, terrains=terrains)
         self.on_rows = on_rows
         self._queue: queue.Queue[FloatArray | None] = queue.Queue(QUEUE_BLOCKS)
         self.rows_written = 0
@@ -110,9 +112,9 @@ class Recorder(threading.Thread):
 
     def _analyse(self, rows: FloatArray) -> None:
         if rows.shape[0]:
-            self.analyser.add(rows[:, : len(RUN_COLUMNS)])
+            self.analyser.add(analysis_rows(rows))
             self.cycle_rows += rows.shape[0]
-            mu = rows[:, COL["mu_pct"]]
+            mu = rows[:, FILE_COL["mu_pct"]]
             included = mu[np.isfinite(mu)]
             self._mu_counted += included.size
             self._mu_within += int(np.count_nonzero(np.abs(included) <= 2.0))

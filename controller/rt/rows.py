@@ -11,7 +11,7 @@ the columns, in the columns' order (checked when this module loads).
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -71,6 +71,13 @@ class RunFileRow(NamedTuple):
     drive_status_r: float
     omega_drive_l_rad_s: float
     omega_drive_r_rad_s: float
+    v_vehicle_kmh: float
+    s_m: float
+    slip_l: float
+    slip_r: float
+    thrust_l_N: float
+    thrust_r_N: float
+    terrain: float
 
 
 class TickTiming(NamedTuple):
@@ -90,6 +97,25 @@ if RunFileRow._fields + TickTiming._fields != RING_COLUMNS:  # pragma: no cover
 _N_FILE = len(RUN_FILE_COLUMNS)
 _NAN = math.nan
 _NO_SENSORS = (_NAN, _NAN)
+Vehicle = tuple[float, float, float, float, float, float, float]
+"""The emulated vehicle's columns (``VEHICLE_COLUMNS``): hull km/h, m, slip l/r, thrust l/r
+N, terrain code."""
+NO_VEHICLE: Vehicle = (_NAN,) * 7
+"""No emulated vehicle (no control law running): NaN."""
+
+
+def vehicle_of(state: Any, params: Any) -> Vehicle:
+    """The vehicle columns from the controller's state and parameter records."""
+    slip, thrust = state["slip"], state["thrust_n"]
+    return (
+        float(state["v_hull_m_s"]) * 3.6,
+        float(state["s_hull_m"]),
+        float(slip[0]),
+        float(slip[1]),
+        float(thrust[0]),
+        float(thrust[1]),
+        float(params["terrain_code"][int(state["terrain_index"])]),
+    )
 
 
 def run_file_row(
@@ -102,6 +128,7 @@ def run_file_row(
     r: Readings | None,
     cmd_nm: Pair,
     state: int,
+    vehicle: Vehicle = NO_VEHICLE,
 ) -> RunFileRow:
     """Sample k as the run file records it (``RUN_FILE_COLUMNS``; the load columns ``T_ref``,
     ``T_act`` and ``mu`` are the recorder's): on a bench the speed and torque columns hold
@@ -150,6 +177,13 @@ def run_file_row(
         drive_status_r=sr,
         omega_drive_l_rad_s=vl,
         omega_drive_r_rad_s=vr,
+        v_vehicle_kmh=vehicle[0],
+        s_m=vehicle[1],
+        slip_l=vehicle[2],
+        slip_r=vehicle[3],
+        thrust_l_N=vehicle[4],
+        thrust_r_N=vehicle[5],
+        terrain=vehicle[6],
     )
 
 
@@ -164,17 +198,28 @@ class RingRow:
         self.values: FloatArray = np.full(len(RING_COLUMNS), math.nan)
 
     def put_sample(
-        self, k: int, r: Readings | None, omega_ref_rad_s: Pair, cmd_nm: Pair, state: RunStateCode
+        self,
+        k: int,
+        r: Readings | None,
+        omega_ref_rad_s: Pair,
+        cmd_nm: Pair,
+        state: RunStateCode,
+        vehicle: Vehicle = NO_VEHICLE,
+        course: tuple[float, float, float] | None = None,
     ) -> None:
         """Sample ``k`` (negative in the spin-up) with the readings ``r``, each side's
         reference speed, the commands sent and the row's run state; the cycle's target
-        columns only in a running row."""
+        columns only in a running row. ``vehicle``: the emulated vehicle's columns;
+        ``course``: a course's (slope deg, target km/h, curvature) in place of the cycle's."""
         schedule = self.schedule
         i = schedule.index(k)
-        v_target, curvature = schedule.row_targets(i, state == RunStateCode.RUNNING)
-        slope = schedule.slope_deg[i]
+        if course is not None:  # a course's values at the hull's distance
+            slope, v_target, curvature = course
+        else:
+            v_target, curvature = schedule.row_targets(i, state == RunStateCode.RUNNING)
+            slope = schedule.slope_deg[i]
         row = run_file_row(
-            k, k * self.h, slope, v_target, curvature, omega_ref_rad_s, r, cmd_nm, state
+            k, k * self.h, slope, v_target, curvature, omega_ref_rad_s, r, cmd_nm, state, vehicle
         )
         self.values[:_N_FILE] = row
 

@@ -23,8 +23,10 @@ import math
 import numpy as np
 import numpy.typing as npt
 
+from controller.control.course import MAX_DEMAND_SLIP, course_lookup
 from controller.control.records import Record
 from controller.control.step import controller_step
+from controller.data.course_run import K_S
 from controller.data.signals import DEMAND_SPEED, DEMAND_TORQUE, R_COMMAND, R_DEMAND, quantise
 from controller.jit import jit
 from controller.physics.plant import DRIVE_TORQUE, DYNO_TORQUE, OMEGA
@@ -41,9 +43,16 @@ C_TD_MEAS = 10  # +side
 C_TDYN_CMD = 12  # +side
 C_TDYN = 14  # +side
 C_OMEGA_REF_SIDE = 16  # +side
-N_RAW = 18
+C_V_HULL, C_S_HULL = 18, 19
+C_SLIP = 20  # +side
+C_THRUST = 22  # +side
+C_TERRAIN = 24
+C_CURVATURE = 25
+N_RAW = 26
+
 
 STATUS_RUNNING, STATUS_DONE, STATUS_UNSTABLE = 0, 1, 2
+"""Done: the cycle's samples are over, or a course's end is reached."""
 
 # Loop-carried scalars of the divergence monitor
 L_ACTIVITY = 0  # +side: running mean of |T_D*[k] - T_D*[k-1]| (N m)
@@ -79,28 +88,48 @@ def run_samples(
     loop: FloatArray,
     divergence: FloatArray,
     out: FloatArray,
+    course: FloatArray,
+    tread_m: float,
 ) -> tuple[int, int]:
     """Simulate samples ``k0 <= k < k1`` with sample time ``h``; rows go to ``out[k - k0]``.
 
     ``t_s`` is the whole cycle's time; ``slope_rad``, ``target_rad_s`` (n, 2), ``replay_nm`` (n, 2)
     and ``noise_nm`` (n, 2) hold this chunk only (index ``k - k0``). The hardware arrays are
     those of ``hardware.SimHardware``. ``divergence`` = [speed error limit rad/s, activity
-    limit N m, activity time constant s]. Returns (samples done, status).
+    limit N m, activity time constant s]. ``course`` (rows of ``K_*``, or none): a course,
+    looked up at the hull's distance every sample instead of the chunk's slope and target
+    (``tread_m`` for its curvature); the run is done when the hull reaches its last row.
+    Returns (samples done, status).
     """
     mode = np.empty(2, dtype=np.int64)
     value = np.empty(2)
     now = np.empty(4)
     seen = np.empty(4)
+    on_course = course.shape[0] > 0
+    cursor = 0
+    looked = np.empty(6)
     for k in range(k0, k1):
         j = k - k0
         row = out[j]
+        slope = slope_rad[j]
+        if on_course:
+            if cs.s_hull_m >= course[course.shape[0] - 1, K_S]:
+                return j, STATUS_DONE
+            cursor = course_lookup(course, cs.s_hull_m, cursor, tread_m, looked)
+            slope = looked[2]
+            cs.terrain_index = int(looked[4])
+            row[C_VTARGET] = looked[5]
+            row[C_CURVATURE] = looked[3]
         for side in range(2):
             if replay:
                 mode[side] = DEMAND_TORQUE
                 value[side] = quantise(replay_nm[j, side], resolution[R_DEMAND])
             else:
                 mode[side] = DEMAND_SPEED
-                value[side] = quantise(target_rad_s[j, side], resolution[R_DEMAND])
+                target = looked[side] if on_course else target_rad_s[j, side]
+                if cp.soil:  # the driver holds the target on the hull (VehicleState)
+                    target = target / (1.0 - min(cs.slip[side], MAX_DEMAND_SLIP))
+                value[side] = quantise(target, resolution[R_DEMAND])
         hw_sense(
             k,
             mode,
@@ -119,12 +148,15 @@ def run_samples(
             seen,
         )
         row[C_T] = t_s[k]
-        row[C_SLOPE] = slope_rad[j] * 180.0 / math.pi
+        row[C_SLOPE] = slope * 180.0 / math.pi
         row[C_OMEGA_REF] = cs.omega_ref_rad_s
         ref_l, ref_r = cs.omega_ref_side_rad_s[0], cs.omega_ref_side_rad_s[1]
         row[C_OMEGA_REF_SIDE] = ref_l
         row[C_OMEGA_REF_SIDE + 1] = ref_r
-        cmd_l, cmd_r = controller_step(cs, cp, seen[0], seen[1], seen[2], seen[3], slope_rad[j], h)
+        row[C_V_HULL] = cs.v_hull_m_s * 3.6
+        row[C_S_HULL] = cs.s_hull_m
+        row[C_TERRAIN] = cp.terrain_code[cs.terrain_index]
+        cmd_l, cmd_r = controller_step(cs, cp, seen[0], seen[1], seen[2], seen[3], slope, h)
         cmd_l = quantise(cmd_l, resolution[R_COMMAND])
         cmd_r = quantise(cmd_r, resolution[R_COMMAND])
         for side in range(2):
@@ -133,6 +165,8 @@ def run_samples(
             row[C_TD + side] = x[side, DRIVE_TORQUE]
             row[C_TD_MEAS + side] = now[side]
             row[C_TDYN + side] = x[side, DYNO_TORQUE]
+            row[C_SLIP + side] = cs.slip[side]
+            row[C_THRUST + side] = cs.thrust_n[side]
         row[C_TDYN_CMD] = cmd_l
         row[C_TDYN_CMD + 1] = cmd_r
         hw_actuate(

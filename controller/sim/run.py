@@ -20,22 +20,24 @@ from controller.analysis.summary import AnalysisSettings, RunAnalyser
 from controller.control.records import Record
 from controller.control.setup import controller_params, controller_start
 from controller.data.bench import BenchConfig
+from controller.data.course_run import NO_COURSE, CourseRun
 from controller.data.cycle import Cycle, check_turns
 from controller.data.errors import InputError
 from controller.data.profile import VehicleProfile
+from controller.data.run_terrain import RunTerrains, single_terrain
 from controller.data.rundata import COL as COL
-from controller.data.rundata import RUN_COLUMNS
+from controller.data.rundata import RUN_COLUMNS, SIM_COLUMNS, VEHICLE_COLUMNS
 from controller.data.signals import R_COMMAND, quantise
+from controller.data.terrain import Terrain
 from controller.physics.sensors import torque_noise_nm
 from controller.physics.steering import side_target_speeds_rad_s
 from controller.sim import loop as L  # noqa: N812 (short prefix for the loop constants)
 from controller.sim.hardware import build_hardware
-from controller.vocabulary import MU_EXCLUSION_NM
+from controller.vocabulary import MU_EXCLUSION_NM, ControlLaw
 
 FloatArray = npt.NDArray[np.float64]
 
-SIM_COLUMNS = RUN_COLUMNS
-"""Columns of a simulation row (``ddtv simulate --out``); see ``controller.data.rundata``."""
+__all__ = ["COL", "SIM_COLUMNS", "BatchSimulator", "SimRun", "simulate"]
 
 DEFAULT_CHUNK = 10_000
 
@@ -49,12 +51,15 @@ class SimRun:
     cycle: Cycle
     law: str
     load: LoadModel
-    status: str  # "completed" or "unstable"
+    status: str  # "completed", "unstable" or "limit" (a course not completed in time)
     n_samples: int
     settings: AnalysisSettings
     analysis: dict[str, Any] | None
     rows: FloatArray | None = None
     unstable_at_s: float | None = None
+    detail: str = ""
+    """How the run ended, in words (a course's ``limit``: where it stuck)."""
+    terrains: RunTerrains | None = None
 
     @property
     def sample_time_s(self) -> float:
@@ -141,7 +146,7 @@ class BatchSimulator:
         profile: VehicleProfile,
         bench: BenchConfig,
         cycle: Cycle,
-        law: str = "speed-tracking",
+        law: str = ControlLaw.SPEED_TRACKING,
         *,
         initial_speed_kmh: float | None = None,
         paper_literal_eri: bool = False,
@@ -149,7 +154,11 @@ class BatchSimulator:
         mu_exclusion_nm: float = MU_EXCLUSION_NM,
         resolution: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0),
         steer: bool | None = None,
+        terrain: Terrain | None = None,
+        course: CourseRun | None = None,
     ) -> None:
+        if course is not None:
+            cycle = course.cycle
         if abs(cycle.sample_time_s - bench.sample_time_s) > 1e-6:
             raise InputError(cycle.name, "t_s", f"sample rate must be {bench.sample_rate_hz:g} Hz")
         self.profile, self.bench, self.cycle, self.law = profile, bench, cycle, law
@@ -158,10 +167,25 @@ class BatchSimulator:
         check_turns(cycle, profile.steering.tread_m if profile.steering else None)
         # a turning replay (a recorded turn's drive torques) asks for the coupled model itself
         turning = cycle.turns if steer is None else steer
+        if course is not None and course.course.curvature_1_m is not None:
+            turning = turning or bool(np.any(course.course.curvature_1_m != 0.0))
+        self.course = course
+        self.terrains = course.terrains if course is not None else single_terrain(terrain)
+        soils = self.terrains.soils if self.terrains.soft else ()
         self.cp: Record = controller_params(
-            profile, bench, law, paper_literal_eri=paper_literal_eri, steer=turning
+            profile,
+            bench,
+            law,
+            paper_literal_eri=paper_literal_eri,
+            steer=turning,
+            terrains=soils,
+            terrain_codes=self.terrains.codes,
         )
-        self.load = LoadModel.from_profile(profile, paper_literal=paper_literal_eri, steer=turning)
+        self.load = LoadModel.from_profile(
+            profile, paper_literal=paper_literal_eri, steer=turning, terrains=self.terrains
+        )
+        self._table = course.table if course is not None else NO_COURSE
+        self._tread = profile.steering.tread_m if profile.steering is not None else 0.0
         self.h = bench.sample_time_s
         self.n = cycle.n_samples
         self.replay = cycle.drive_torque_nm is not None
@@ -169,6 +193,8 @@ class BatchSimulator:
         self._setup_plant(*start_state(profile, self.load, cycle, initial_speed_kmh))
         self.k = 0
         self.status = L.STATUS_RUNNING
+        self.course_completed = False
+        """A course run: the hull reached the course's last ``s_m``."""
 
     def _setup_plant(self, omega0: float, td0: tuple[float, float]) -> None:
         b = self.bench
@@ -240,10 +266,15 @@ class BatchSimulator:
             self.loop,
             self.divergence,
             out,
+            self._table,
+            self._tread,
         )
         self.k = k0 + done
         if status == L.STATUS_UNSTABLE:
             self.status = L.STATUS_UNSTABLE
+        elif status == L.STATUS_DONE:
+            self.status = L.STATUS_DONE
+            self.course_completed = True
         elif self.k >= self.n:
             self.status = L.STATUS_DONE
         return out[:done]
@@ -252,8 +283,20 @@ class BatchSimulator:
         """The next chunk of rows before the load columns (``T_ref``, ``T_act``, ``mu``:
         ``analysis.load.LoadColumns`` completes them); empty once the run has ended."""
         if self.status != L.STATUS_RUNNING:
-            return np.empty((0, len(RUN_COLUMNS)))
+            return np.empty((0, len(SIM_COLUMNS)))
         return self._full_rows(self._raw_chunk())
+
+    @property
+    def limit_reached(self) -> bool:
+        """A course run whose time limit came before the course's end."""
+        return (
+            self.course is not None and self.status == L.STATUS_DONE and not self.course_completed
+        )
+
+    def limit_detail(self) -> str:
+        """Where a course run stuck (its ``limit`` detail)."""
+        assert self.course is not None
+        return self.course.stuck_detail(float(self.cs.s_hull_m), float(self.cs.v_hull_m_s * 3.6))
 
     @property
     def running(self) -> bool:
@@ -265,7 +308,7 @@ class BatchSimulator:
         return self.status == L.STATUS_UNSTABLE
 
     def chunks(self) -> Iterator[FloatArray]:
-        """Rows of ``RUN_COLUMNS`` until the cycle ends or the run goes unstable."""
+        """Rows of ``SIM_COLUMNS`` until the cycle ends or the run goes unstable."""
         loads = LoadColumns(self.load, self.h, self.mu_exclusion_nm)
         while self.status == L.STATUS_RUNNING:
             done = loads.push(self._full_rows(self._raw_chunk()))
@@ -276,13 +319,18 @@ class BatchSimulator:
             yield last
 
     def _full_rows(self, raw: FloatArray) -> FloatArray:
-        rows = np.empty((raw.shape[0], len(RUN_COLUMNS)))
+        rows = np.empty((raw.shape[0], len(SIM_COLUMNS)))
         rows[:, : L.C_OMEGA_REF_SIDE] = raw[:, : L.C_OMEGA_REF_SIDE]
         rows[:, COL["omega_ref_l_rad_s"]] = raw[:, L.C_OMEGA_REF_SIDE]
         rows[:, COL["omega_ref_r_rad_s"]] = raw[:, L.C_OMEGA_REF_SIDE + 1]
+        first = len(RUN_COLUMNS)
+        rows[:, first : first + len(VEHICLE_COLUMNS)] = raw[:, L.C_V_HULL : L.C_TERRAIN + 1]
         k0 = self.k - raw.shape[0]
         c = self.cycle
-        if c.v_target_kmh is not None:
+        if self.course is not None:
+            rows[:, COL["v_target_kmh"]] = raw[:, L.C_VTARGET]
+            rows[:, COL["curvature_1_m"]] = raw[:, L.C_CURVATURE]
+        elif c.v_target_kmh is not None:
             rows[:, COL["v_target_kmh"]] = c.v_target_kmh[k0 : self.k]
             rows[:, COL["curvature_1_m"]] = (
                 0.0 if c.curvature_1_m is None else c.curvature_1_m[k0 : self.k]
@@ -297,7 +345,7 @@ def simulate(
     profile: VehicleProfile,
     bench: BenchConfig,
     cycle: Cycle,
-    law: str = "speed-tracking",
+    law: str = ControlLaw.SPEED_TRACKING,
     *,
     initial_speed_kmh: float | None = None,
     paper_literal_eri: bool = False,
@@ -307,6 +355,8 @@ def simulate(
     settings: AnalysisSettings | None = None,
     resolution: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0),
     steer: bool | None = None,
+    terrain: Terrain | None = None,
+    course: CourseRun | None = None,
 ) -> SimRun:
     """Run ``cycle`` on the bench and analyse it as it goes.
 
@@ -315,7 +365,9 @@ def simulate(
     ``resolution`` models the CAN signals' steps (torque sensor, speed sensor, command,
     demand); zeros (the default) leave the values exact. ``steer`` overrides whether the
     coupled two-side model runs (default: when the cycle turns); a replay of a recorded turn
-    sets it.
+    sets it. ``terrain``: the ground (None: hard); ``course``: a course by distance instead
+    of ``cycle`` (its clock: the course's time limit), which ends ``completed`` at its last
+    ``s_m`` or ``limit`` at the limit.
     """
     settings = settings or AnalysisSettings(exclusion_nm=MU_EXCLUSION_NM)
     sim = BatchSimulator(
@@ -329,9 +381,12 @@ def simulate(
         mu_exclusion_nm=settings.exclusion_nm,
         resolution=resolution,
         steer=steer,
+        terrain=terrain,
+        course=course,
     )
-    analyser = RunAnalyser(profile, bench, settings)
-    kept: FloatArray | None = np.empty((cycle.n_samples, len(RUN_COLUMNS))) if keep_rows else None
+    cycle = sim.cycle
+    analyser = RunAnalyser(profile, bench, settings, terrains=sim.terrains)
+    kept: FloatArray | None = np.empty((cycle.n_samples, len(SIM_COLUMNS))) if keep_rows else None
     k = 0
     last_t = math.nan
     for rows in sim.chunks():
@@ -344,16 +399,24 @@ def simulate(
         k += m
         last_t = float(rows[-1, COL["t_s"]])
     unstable = sim.status == L.STATUS_UNSTABLE
+    status = "unstable" if unstable else "completed"
+    detail = ""
+    if sim.course is not None and not unstable:
+        status, detail = (
+            ("limit", sim.limit_detail()) if sim.limit_reached else ("completed", "course complete")
+        )
     return SimRun(
         profile=profile,
         bench=bench,
         cycle=cycle,
         law=law,
         load=sim.load,
-        status="unstable" if unstable else "completed",
+        status=status,
         n_samples=k,
         settings=settings,
         analysis=analyser.result(),
         rows=kept[:k] if kept is not None else None,
         unstable_at_s=last_t if unstable else None,
+        detail=detail,
+        terrains=sim.terrains,
     )

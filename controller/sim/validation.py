@@ -22,6 +22,7 @@ from controller.data.cycle import Cycle, validate_cycle
 from controller.data.profile import VehicleProfile
 from controller.data.rundata import COL
 from controller.sim.run import simulate
+from controller.vocabulary import ControlLaw
 
 FloatArray = npt.NDArray[np.float64]
 _SPEED_COLUMNS = [COL["omega_act_l_rad_s"], COL["omega_act_r_rad_s"]]
@@ -70,7 +71,7 @@ def validate_model(
     slope_deg: FloatArray,
     drive_torque_nm: FloatArray,
     omega_recorded_rad_s: FloatArray,
-    law: str = "speed-tracking",
+    law: str = ControlLaw.SPEED_TRACKING,
     source: str = "recorded data",
     turning: bool = False,
 ) -> ModelValidation:
@@ -95,7 +96,7 @@ def replay(
     bench: BenchConfig,
     cycle: Cycle,
     omega_recorded_rad_s: FloatArray,
-    law: str = "speed-tracking",
+    law: str = ControlLaw.SPEED_TRACKING,
     turning: bool = False,
 ) -> ModelValidation:
     """The replay itself: ``cycle`` (a replay: its drive torques ``T_d_l_Nm``,

@@ -14,13 +14,17 @@ from pydantic import ValidationError
 
 from controller.data.bench import BenchConfig
 from controller.data.builtin import cycle_names, load_cycle
+from controller.data.course import is_course, parse_course_csv
+from controller.data.course_run import CourseRun, course_run
 from controller.data.cycle import Cycle, parse_cycle_csv
 from controller.data.errors import InputError, from_validation_error
 from controller.data.profile import VehicleProfile
+from controller.data.run_terrain import terrain_from_spec
+from controller.data.terrain import Terrain
 from controller.hw.interface import BenchBackend
+from controller.procedures.experiments import experiment_named
 from controller.protocol import Start
 from controller.rt.engine import RunEngine
-from controller.sim.experiments import experiment_named
 from controller.vocabulary import Pace
 
 FloatArray = npt.NDArray[np.float64]
@@ -51,6 +55,7 @@ def engine_for(
     except ValidationError as err:
         raise from_validation_error("bench", err) from None
     cycle = _cycle(msg, bench.sample_rate_hz)
+    terrain, course = _ground(msg, cycle, profile, bench.sample_rate_hz)
     if isinstance(paces, list) and msg.pace not in paces:
         raise InputError("start", "pace", f"this bench runs at pace {', '.join(paces)}")
     open_loop = _open_loop(msg, cycle, bench)
@@ -69,6 +74,8 @@ def engine_for(
             on_rows=on_rows,
             on_event=on_event,
             open_loop_nm=open_loop,
+            terrain=terrain,
+            course=course,
         )
     except Exception:
         backend.close()
@@ -95,6 +102,8 @@ def _open_loop(msg: Start, cycle: Cycle, bench: BenchConfig) -> FloatArray | Non
 
 def _cycle(msg: Start, sample_rate_hz: float) -> Cycle:
     spec = msg.cycle
+    if spec.csv is not None and is_course(spec.csv.partition("\n")[0]):
+        return Cycle("course", np.zeros(2), np.zeros(2))  # its clock comes with the course
     if spec.builtin is not None:
         if spec.builtin not in cycle_names():
             raise InputError(
@@ -106,3 +115,24 @@ def _cycle(msg: Start, sample_rate_hz: float) -> Cycle:
     assert spec.csv is not None
     source = spec.name or f"cycle of run {msg.run_id}"
     return parse_cycle_csv(source, spec.csv.encode("utf-8"), sample_rate_hz)
+
+
+def _ground(
+    msg: Start, cycle: Cycle, profile: VehicleProfile, sample_rate_hz: float
+) -> tuple[Terrain | None, CourseRun | None]:
+    """The run's terrain (``start.terrain``) or, for a course CSV, its course with the
+    terrains it names (``start.course_terrains``); bad ones name the field."""
+    terrain = terrain_from_spec(msg.terrain)
+    files: dict[str, Terrain] = {}
+    for i, doc in enumerate(msg.course_terrains):
+        t = terrain_from_spec(doc, f"start.course_terrains.{i}")
+        assert t is not None
+        files[t.name] = t
+    spec = msg.cycle
+    if spec.csv is None or not is_course(spec.csv.partition("\n")[0]):
+        return terrain, None
+    if terrain is not None:
+        raise InputError("start", "terrain", "a course names its terrains row by row")
+    source = spec.name or f"course of run {msg.run_id}"
+    course = parse_course_csv(source, spec.csv.encode("utf-8"), files)
+    return None, course_run(course, profile.drive_wheel_radius_m, sample_rate_hz, files)

@@ -151,11 +151,32 @@ class Cycle(Base):
     """The CSV as uploaded (deferred: a run list must not load every cycle's samples)."""
     sha256: Mapped[str] = mapped_column(String(64))
     kind: Mapped[str] = mapped_column(String(16))
-    """``target`` (target speed) or ``replay`` (drive torques)."""
+    """``target`` (target speed), ``replay`` (drive torques) or ``course`` (by distance:
+    ``controller.data.course``)."""
     n_samples: Mapped[int] = mapped_column(Integer)
+    """Samples of a time cycle; rows of a course."""
     duration_s: Mapped[float] = mapped_column(Float)
+    """A time cycle's duration; a course's nominal duration (at its target speed)."""
+    terrains: Mapped[list[dict[str, Any]] | None] = mapped_column(JSON)
+    """A course's uploaded terrains its ``terrain`` column names (terrain JSON objects, as
+    they were when the course was stored); None for a time cycle."""
     created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
     deleted_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
+
+
+class Terrain(Base):
+    """A terrain an operator uploaded (the public terrain JSON, ``controller.data.terrain``):
+    runs, schedule groups and courses name it."""
+
+    __tablename__ = "terrains"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    name: Mapped[str] = mapped_column(String(64), unique=True)
+    description: Mapped[str] = mapped_column(Text, default="")
+    data: Mapped[dict[str, Any]] = mapped_column(JSON)
+    """The terrain JSON, name included."""
+    created_by: Mapped[str] = mapped_column(String(128), default="")
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
 
 
 class Schedule(Base):
@@ -188,6 +209,8 @@ class ScheduleGroup(Base):
     controller: Mapped[str] = mapped_column(String(32), default="speed-tracking")
     repetitions: Mapped[int] = mapped_column(Integer, default=1)
     criteria: Mapped[list[dict[str, Any]]] = mapped_column(JSON, default=list)
+    terrain: Mapped[str | None] = mapped_column(String(64))
+    """A built-in terrain name or an uploaded terrain's; None: ``hard``."""
 
     schedule: Mapped[Schedule] = relationship(back_populates="groups")
     profile: Mapped[Profile] = relationship()
@@ -233,6 +256,12 @@ class Run(Base):
     """An identification experiment's name: the run is that experiment (its dynamometer
     torque schedule open loop, protocol ``start.open_loop``); None: a run of the control law."""
     seed: Mapped[int] = mapped_column(Integer, default=0)
+    terrain: Mapped[str | None] = mapped_column(String(64))
+    """The terrain's name (a built-in or an uploaded one); None: a run from before terrains
+    (``hard``)."""
+    terrain_data: Mapped[dict[str, Any] | None] = mapped_column(JSON)
+    """An uploaded terrain's JSON as the run used it (protocol ``start.terrain``); None for
+    a built-in."""
     campaign_id: Mapped[int | None] = mapped_column(
         ForeignKey("campaigns.id", ondelete="SET NULL"), index=True
     )

@@ -28,7 +28,7 @@ import numpy as np
 import numpy.typing as npt
 
 from controller.protocol import Ack, Telemetry, rows_to_array
-from controller.vocabulary import Reason
+from controller.vocabulary import QUEUED, Reason
 from server.hub.storage import HubStore, StoredRun
 
 log = logging.getLogger("ddtv.hub")
@@ -65,7 +65,7 @@ class Ingest:
     flush_lock: asyncio.Lock = field(default_factory=asyncio.Lock)
     """One flush at a time (the supervisor's timer and the receive loop both flush)."""
     pending_since: float = 0.0
-    phase: str = "queued"
+    phase: str = QUEUED
     last_message: float = field(default_factory=time.monotonic)
     ended: bool = False
     lost_link: bool = False
@@ -223,7 +223,7 @@ class Ingests:
     def active(self, bench_id: int) -> Ingest | None:
         """The bench's run that has started and not ended."""
         for ingest in self._by_wire.values():
-            if ingest.bench_id == bench_id and not ingest.ended and ingest.phase != "queued":
+            if ingest.bench_id == bench_id and not ingest.ended and ingest.phase != QUEUED:
                 return ingest
         return None
 

@@ -23,7 +23,7 @@ from controller.protocol import (
     RunState,
     Telemetry,
 )
-from controller.vocabulary import EndStatus, Phase, Reason
+from controller.vocabulary import QUEUED, EndStatus, Phase, Reason
 from server.fanout import Fanout
 from server.hub.bench_link import BenchLink
 from server.hub.dispatch import Dispatcher
@@ -123,7 +123,7 @@ class RunMessages:
         if verdict is not Verdict.NEXT:
             return
         ingest.last_message = time.monotonic()
-        if ingest.phase == "queued":
+        if ingest.phase == QUEUED:
             # data before (or without) the run_state: the start's answer was lost with a
             # server restart; the run is evidently running
             ingest.phase = Phase.RUNNING
@@ -259,7 +259,7 @@ class RunMessages:
         for ingest in self.ingests:
             if ingest.pending and now - ingest.pending_since >= s.chunk_flush_s:
                 await self._flush(ingest)
-            if ingest.ended or ingest.phase == "queued" or ingest.lost_link:
+            if ingest.ended or ingest.phase == QUEUED or ingest.lost_link:
                 continue
             bench_id = ingest.bench_id
             link = self.links.get(bench_id) if bench_id is not None else None

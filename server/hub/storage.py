@@ -20,11 +20,12 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from controller import __version__
 from controller.data.errors import first_problem
-from controller.protocol import CycleSpec, Start
-from controller.vocabulary import EndStatus, Pace, Phase, Reason
+from controller.protocol import Start
+from controller.vocabulary import QUEUED, EndStatus, Pace, Phase, Reason
 from server.db.base import transaction
 from server.db.models import Bench, Run, utcnow
 from server.db.runstore import add_event, store_chunk
+from server.terrains import cycle_spec, start_terrain
 
 log = logging.getLogger("ddtv.hub")
 
@@ -121,18 +122,13 @@ class HubStore:
             with transaction(self.sessions) as db:
                 run = db.scalars(
                     select(Run)
-                    .where(Run.bench_id == bench_id, Run.state == "queued")
+                    .where(Run.bench_id == bench_id, Run.state == QUEUED)
                     .order_by(Run.id)
                     .limit(1)
                 ).first()
                 if run is None:
                     return None
-                cycle = run.cycle
-                spec = (
-                    CycleSpec(builtin=cycle.name)
-                    if cycle.builtin
-                    else CycleSpec(csv=cycle.csv.decode("utf-8"), name=cycle.name)
-                )
+                spec = cycle_spec(run.cycle)
                 try:
                     msg = Start(
                         run_id=run.wire_id,
@@ -143,6 +139,7 @@ class HubStore:
                         pace=Pace(run.pace),
                         initial_speed_kmh=run.initial_speed_kmh,
                         open_loop=run.open_loop,
+                        **start_terrain(run),
                     )
                 except ValidationError as err:
                     field, rule = first_problem(err, "(start)")
@@ -176,7 +173,7 @@ class HubStore:
             run = db.get(Run, run_id)
             if run is None:
                 return
-            if run.state == "queued":
+            if run.state == QUEUED:
                 run.state = Phase.RUNNING
             if run.started_at is None:
                 run.started_at = utcnow()

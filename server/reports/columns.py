@@ -1,8 +1,9 @@
 """Columns of a run's chunks: units from names, and reading a few columns chunk by chunk.
 
 Every writer reads the run through its :data:`~server.reports.record.ChunkSource`; the helpers
-here pick columns by name, so a writer never depends on the position of a column in the
-worker's run file.
+here pick columns by name from the run's own stored column list (``runs.columns``), so a
+writer never depends on the position of a column in the worker's run file: a run stored
+before the vehicle columns (34 columns) and one with them (41) read alike.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ from collections.abc import Iterator, Sequence
 
 import numpy as np
 
+from controller.data.rundata import EXTRA_COLUMNS, RUN_COLUMNS, VEHICLE_COLUMNS
 from server.reports.record import ChunkSource, FloatArray
 
 # Longest suffix first: "_rad_s" must win over "_s".
@@ -22,6 +24,8 @@ UNIT_SUFFIXES: tuple[tuple[str, str], ...] = (
     ("_Nm", "Nm"),
     ("_1_m", "1/m"),
     ("_s", "s"),
+    ("_m", "m"),
+    ("_N", "N"),
 )
 
 
@@ -43,6 +47,34 @@ def column_indices(columns: Sequence[str], names: Sequence[str]) -> list[int]:
     if missing:
         raise ValueError(f"the run's data has no column {', '.join(missing)}")
     return [where[name] for name in names]
+
+
+def export_columns(columns: Sequence[str]) -> tuple[str, ...]:
+    """The columns of a run's CSV export (the ``ddtv simulate --out`` format): every
+    ``RUN_COLUMNS`` (NaN where the run was recorded without one); then, for a run recorded
+    with the vehicle columns, every ``VEHICLE_COLUMNS`` (``SIM_COLUMNS`` in all); then any
+    further data column of the run in its stored order. The worker's bookkeeping
+    ``EXTRA_COLUMNS`` are left out. A run stored before the vehicle columns (34 columns)
+    exports ``RUN_COLUMNS`` as it always did."""
+    known = set(RUN_COLUMNS) | set(EXTRA_COLUMNS) | set(VEHICLE_COLUMNS)
+    vehicle = VEHICLE_COLUMNS if any(name in columns for name in VEHICLE_COLUMNS) else ()
+    return (*RUN_COLUMNS, *vehicle, *(name for name in columns if name not in known))
+
+
+def iter_columns_filled(
+    chunks: ChunkSource, columns: Sequence[str], names: Sequence[str]
+) -> Iterator[FloatArray]:
+    """:func:`iter_columns`, a name the run has no column of giving NaN (a run recorded
+    before the column existed, or a recording's few columns)."""
+    present = [name for name in names if name in columns]
+    if len(present) == len(names):
+        yield from iter_columns(chunks, columns, names)
+        return
+    at = [names.index(name) for name in present]
+    for block in iter_columns(chunks, columns, present):
+        full = np.full((block.shape[0], len(names)), np.nan)
+        full[:, at] = block
+        yield full
 
 
 def iter_columns(

@@ -1,7 +1,8 @@
 """CSV downloads: a run's full-rate data, and a campaign's one row per run.
 
 :func:`run_csv` writes the public run-data format of ``ddtv simulate --out`` (README, "File
-formats"): the header line ``",".join(RUN_COLUMNS)``, then one line per sample, 9 significant
+formats"): the header line (``RUN_COLUMNS``, then the vehicle columns of a run that has
+them), then one line per sample, 9 significant
 digits (``%.9g``), ``nan`` for an undefined value: the lines of
 :func:`controller.io.csv_out.format_rows`, as ``ddtv simulate --out`` writes them. It is a
 generator of byte blocks, one per chunk of the run, so an HTTP response can stream a 1 h run
@@ -22,11 +23,8 @@ import re
 from collections.abc import Iterator
 from typing import Any
 
-import numpy as np
-
-from controller.data.rundata import RUN_COLUMNS
 from controller.io.csv_out import NUMBER_FORMAT, format_header, format_rows
-from server.reports.columns import iter_columns
+from server.reports.columns import export_columns, iter_columns_filled
 from server.reports.record import CampaignRecord, RunRecord
 
 CAMPAIGN_COLUMNS: tuple[str, ...] = (
@@ -95,19 +93,16 @@ _META_KEYS: dict[str, str] = {
 def run_csv(record: RunRecord) -> Iterator[bytes]:
     """The run's samples as the ``ddtv simulate --out`` CSV, one byte block per chunk.
 
-    The first block is the header line; each further block holds the ``RUN_COLUMNS`` of one
-    chunk (picked by name from ``record.columns``; the worker's extra columns are left out).
-    A column the run was recorded without (a run from before it existed, such as
-    ``curvature_1_m``) is empty (NaN). A run without samples yields the header only.
+    The first block is the header line; each further block holds the columns of one chunk
+    (:func:`~server.reports.columns.export_columns`: the ``RUN_COLUMNS``, then the run's
+    vehicle columns if it has them; picked by name from ``record.columns``, the worker's
+    extra columns left out). A ``RUN_COLUMNS`` column the run was recorded without (a run
+    from before it existed, such as ``curvature_1_m``) is empty (NaN). A run without
+    samples yields the header only.
     """
-    yield format_header(RUN_COLUMNS)
-    present = [name for name in RUN_COLUMNS if name in record.columns]
-    at = [RUN_COLUMNS.index(name) for name in present]
-    for block in iter_columns(record.chunks, record.columns, present):
-        if len(present) < len(RUN_COLUMNS):
-            full = np.full((block.shape[0], len(RUN_COLUMNS)), np.nan)
-            full[:, at] = block
-            block = full
+    names = export_columns(record.columns)
+    yield format_header(names)
+    for block in iter_columns_filled(record.chunks, record.columns, names):
         yield format_rows(block)
 
 

@@ -237,6 +237,27 @@ def side_mu_figure(series: SteeringSeries, exclusion_nm: float) -> bytes:
     return _png(fig)
 
 
+def vehicle_figure(series: RunSeries) -> bytes:
+    """The emulated hull's speed against the reference (top) and each track's slip
+    (bottom): a run recorded with the vehicle columns (docs/physics.md §18)."""
+    assert series.hull_speed_kmh is not None
+    assert series.slip_l is not None and series.slip_r is not None
+    fig, axes = _figure(4.0, rows=2)
+    axes[0].plot(*series.hull_speed_kmh, label="hull", **_LEFT)
+    if series.speed_unit == "km/h":
+        axes[0].plot(*series.speed_ref, label="track (reference, omega R)", **_REF)
+    axes[0].set_ylabel("Speed (km/h)", fontsize=9)
+    axes[0].set_title("Hull speed", fontsize=9, loc="left")
+    axes[0].legend(fontsize=8, loc="best")
+    axes[1].plot(*series.slip_l, label="left", **_LEFT)
+    axes[1].plot(*series.slip_r, label="right", **_RIGHT)
+    axes[1].set_ylabel("Slip (0..1)", fontsize=9)
+    axes[1].set_title("Track slip", fontsize=9, loc="left")
+    axes[1].legend(fontsize=8, loc="best")
+    _time_axis(axes[1])
+    return _png(fig)
+
+
 def slope_figure(series: RunSeries) -> bytes:
     """The road slope of the run (deg, positive uphill)."""
     fig, (ax,) = _figure(1.9)

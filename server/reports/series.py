@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from controller.analysis.mu import EXCLUSION_NM, FILTER_CUTOFF_HZ, ZeroPhaseLowpass, mu_pct
-from server.reports.columns import iter_columns
+from server.reports.columns import iter_columns_filled
 from server.reports.decimate import MinMaxBuckets
 from server.reports.record import FloatArray, RunRecord
 
@@ -30,6 +30,9 @@ SERIES_COLUMNS = (
     "mu_pct",
     "slope_deg",
 )
+VEHICLE_SERIES = ("t_s", "v_vehicle_kmh", "slip_l", "slip_r")
+"""The emulated hull's speed and each track's slip: a run recorded with the vehicle columns
+has them (docs/physics.md §18)."""
 KMH_PER_M_S = 3.6
 DEFAULT_RATE_HZ = 500.0
 
@@ -55,6 +58,11 @@ class RunSeries:
     mu_filtered_pct: XY
     slope_deg: XY
     exclusion_nm: float
+    hull_speed_kmh: XY | None = None
+    """The emulated hull's speed (km/h); None: the run has no vehicle columns."""
+    slip_l: XY | None = None
+    slip_r: XY | None = None
+    """Track slip per side (0..1); None as ``hull_speed_kmh``."""
 
 
 class FilteredMu:
@@ -103,10 +111,12 @@ def collect_series(record: RunRecord, max_buckets: int = 1000) -> RunSeries:
     exclusion = _number(mu_doc.get("exclusion_nm")) if isinstance(mu_doc, dict) else None
     exclusion = EXCLUSION_NM if exclusion is None else exclusion
     to_speed = radius * KMH_PER_M_S if radius else 1.0
-    main = MinMaxBuckets(len(SERIES_COLUMNS) - 1, max_buckets)
+    vehicle = all(name in record.columns for name in VEHICLE_SERIES)
+    names = SERIES_COLUMNS + VEHICLE_SERIES[1:] if vehicle else SERIES_COLUMNS
+    main = MinMaxBuckets(len(names) - 1, max_buckets)
     filtered = MinMaxBuckets(1, max_buckets)
     lowpass = FilteredMu(rate, exclusion)
-    for block in iter_columns(record.chunks, record.columns, SERIES_COLUMNS):
+    for block in iter_columns_filled(record.chunks, record.columns, names):
         t = block[:, 0]
         values = block[:, 1:].copy()
         values[:, 0:3] *= to_speed
@@ -114,6 +124,7 @@ def collect_series(record: RunRecord, max_buckets: int = 1000) -> RunSeries:
         filtered.add(*lowpass.push(t, block[:, 4], block[:, 5]))
     filtered.add(*lowpass.finish())
     curves = main.result()
+    hull, slip_l, slip_r = curves[7:10] if vehicle else (None, None, None)
     return RunSeries(
         samples=main.samples,
         speed_unit="km/h" if radius else "rad/s",
@@ -126,6 +137,9 @@ def collect_series(record: RunRecord, max_buckets: int = 1000) -> RunSeries:
         mu_filtered_pct=filtered.result()[0],
         slope_deg=curves[6],
         exclusion_nm=exclusion,
+        hull_speed_kmh=hull,
+        slip_l=slip_l,
+        slip_r=slip_r,
     )
 
 

@@ -49,6 +49,8 @@ class RunBrief(Answer):
     pace: str
     open_loop: str | None
     seed: int
+    terrain: str
+    """The terrain's name: built-in (``hard`` for a run from before terrains) or uploaded."""
     campaign_id: int | None
     schedule: str | None
     group: str | None
@@ -81,6 +83,11 @@ class Reproduction(Answer):
     initial_speed_kmh: Number | None
     open_loop: str | None
     seed: int
+    terrain: str | Document | None
+    """As the run's ``start`` gave it: None (hard), a built-in name, or the uploaded
+    terrain's JSON (``ddtv simulate --terrain`` takes it as a file)."""
+    course_terrains: list[Document]
+    """The uploaded terrains the course names (terrain JSON objects)."""
     server_software_version: str
     worker_software_version: str
 

@@ -21,6 +21,8 @@ class ScheduleGroupPublic(Answer):
     controller: str
     repetitions: int
     criteria: list[CriterionSpec]
+    terrain: str
+    """Built-in terrain name (``hard`` by default) or an uploaded terrain's."""
 
 
 class SchedulePublic(Answer):

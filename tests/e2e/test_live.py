@@ -13,7 +13,7 @@ import pytest
 from playwright.sync_api import Page, WebSocketRoute, expect
 from sqlalchemy import select
 
-from controller.sim.experiments import EXPERIMENTS
+from controller.procedures.experiments import EXPERIMENTS
 from controller.vocabulary import Pace
 from server.db.base import transaction
 from server.db.models import Bench, Profile

@@ -18,7 +18,7 @@ import pytest
 from controller.hw.interface import BenchBackend, open_backend
 from controller.hw.unixbus import INTERFACE
 from server.settings import Settings
-from tests.controller.sim.test_experiments import COMBINED_TRUTH, check_identified
+from tests.controller.procedures.test_identification import COMBINED_TRUTH, check_identified
 from tests.server.conftest import Api, LiveServer, WorkerThread, make_api, wait_for
 from tests.server.test_api import register_bench
 

@@ -31,7 +31,7 @@ import numpy.typing as npt
 import pytest
 
 from controller.cli import main as cli_main
-from controller.data.rundata import COL, RUN_COLUMNS, RUN_FILE_COLUMNS
+from controller.data.rundata import COL, RUN_FILE_COLUMNS, SIM_COLUMNS, analysis_rows
 from controller.rt.loop import SETTLE_TICKS
 from server.context import AppContext
 from server.db.base import make_engine, make_sessionmaker
@@ -191,7 +191,7 @@ def worker_rows(runs_dir: Path, wire_id: str) -> FloatArray:
 def report_rows(http: httpx.Client, run_id: int, token: str) -> FloatArray:
     r = http.get(f"/api/runs/{run_id}/report.csv", headers=bearer(token))
     assert r.status_code == 200, r.text
-    assert r.text.splitlines()[0] == ",".join(RUN_COLUMNS)
+    assert r.text.splitlines()[0] == ",".join(SIM_COLUMNS)
     table: FloatArray = np.loadtxt(io.StringIO(r.text), delimiter=",", skiprows=1, ndmin=2)
     return table
 
@@ -201,9 +201,9 @@ def check_stored(db_rows: FloatArray, report: FloatArray, file_rows: FloatArray,
     ``n`` rows of ``run.csv`` value for value."""
     assert db_rows.shape == (n, len(RUN_FILE_COLUMNS))
     np.testing.assert_array_equal(db_rows[:, K], np.arange(n))
-    assert report.shape == (n, len(RUN_COLUMNS))
+    assert report.shape == (n, len(SIM_COLUMNS))
     np.testing.assert_array_equal(np.rint(report[:, COL["t_s"]] / H), np.arange(n))
-    np.testing.assert_array_equal(report, db_rows[:, : len(RUN_COLUMNS)])
+    np.testing.assert_array_equal(report, analysis_rows(db_rows))
     # both are the values rounded to 9 significant digits: equal, NaN where NaN
     m = min(n, file_rows.shape[0])
     np.testing.assert_array_equal(db_rows[:m], file_rows[:m])
@@ -455,7 +455,7 @@ def test_operator_stop_ramps_the_torque_to_zero(live: LiveServer, live_bench: Wo
     assert n < 20.0 / H and done["stored_rows"] == n
     rows = read_rows(live.ctx.sessions, run_id, len(RUN_FILE_COLUMNS))
     report = report_rows(live.http, run_id, viewer)
-    np.testing.assert_array_equal(report, rows[:, : len(RUN_COLUMNS)])
+    np.testing.assert_array_equal(report, analysis_rows(rows))
     np.testing.assert_array_equal(rows[:, K], np.arange(n))
     running = rows[:, STATE] == RUNNING_CODE
     stop_k = int(np.argmin(running))  # the first sample after the stop
@@ -503,7 +503,7 @@ def test_estop_by_a_viewer_takes_the_torque_off_at_once(
     assert done["stored_rows"] == n
     rows = read_rows(live.ctx.sessions, run_id, len(RUN_FILE_COLUMNS))
     report = report_rows(live.http, run_id, viewer)
-    np.testing.assert_array_equal(report, rows[:, : len(RUN_COLUMNS)])
+    np.testing.assert_array_equal(report, analysis_rows(rows))
     np.testing.assert_array_equal(rows[:, K], np.arange(n))
     estop = rows[:, STATE] == ESTOP_CODE
     estop_k = int(np.argmax(estop))

@@ -11,7 +11,7 @@ import httpx
 import numpy as np
 import pytest
 
-from controller.data.rundata import RUN_COLUMNS
+from controller.data.rundata import SIM_COLUMNS
 from server.settings import Settings
 from tests.server.conftest import (
     LiveServer,
@@ -45,9 +45,9 @@ def test_fast_run_completes_with_every_sample_stored(
     csv = live.http.get(f"/api/runs/{run['id']}/report.csv", headers=live.headers("viewer"))
     assert csv.status_code == 200
     lines = csv.text.splitlines()
-    assert lines[0] == ",".join(RUN_COLUMNS)
+    assert lines[0] == ",".join(SIM_COLUMNS)  # the run has the vehicle columns
     table = np.loadtxt(io.StringIO(csv.text), delimiter=",", skiprows=1)
-    assert table.shape == (done["samples"], len(RUN_COLUMNS))
+    assert table.shape == (done["samples"], len(SIM_COLUMNS))
     np.testing.assert_allclose(np.diff(table[:, 0]), 0.002, atol=1e-9)
     wait_for(
         lambda: live.http.get(f"/api/runs/{run['id']}", headers=live.headers("viewer")).json()[
@@ -246,3 +246,55 @@ def test_series_of_a_time_range_is_stepped_by_the_rows_in_it(
     # an open-ended range: from 3 s to the end
     tail = series(columns="t_s", points=100_000, t_from=3.0)["rows"]
     assert [row[0] for row in tail] == [row[0] for row in full if row[0] >= 3.0]
+
+
+def test_a_run_on_snow_reaches_the_worker_and_holds_the_closed_form_slip(
+    live: LiveServer, live_bench: WorkerThread
+) -> None:
+    """The terrain goes to the worker in ``start``: 20 t on snow at 10 deg and 10 km/h,
+    steady, against TERRAIN.md section 4's worked example (slip 2.489 %, T_d 7,615.3 N m per
+    side; the hull at the target speed, the sprocket faster)."""
+    hdr = live.headers()
+    steady = "\n".join(f"{0.002 * k:.3f},10.0,10.0" for k in range(10_001))
+    r = live.http.post(
+        "/api/cycles",
+        headers=hdr,
+        data={"name": "snow-10deg"},
+        files={"file": ("snow.csv", f"t_s,slope_deg,v_target_kmh\n{steady}\n", "text/csv")},
+    )
+    assert r.status_code == 201, r.text
+    body = {"profile": "20t", "cycle": "snow-10deg", "pace": "fast", "terrain": "snow"}
+    r = live.http.post("/api/runs", headers=hdr, json={**body, "initial_speed_kmh": 10.0})
+    assert r.status_code == 201, r.text
+    done = wait_run(live, r.json()["id"], ("completed", "aborted", "failed"))
+    assert done["state"] == "completed", done
+    assert done["terrain"] == "snow"
+    csv = live.http.get(f"/api/runs/{done['id']}/report.csv", headers=live.headers("viewer"))
+    names = csv.text.splitlines()[0].split(",")
+    table = np.loadtxt(io.StringIO(csv.text), delimiter=",", skiprows=1)
+    col = {n: table[:, i] for i, n in enumerate(names)}
+    late = (col["t_s"] > 15.0) & (col["t_s"] <= 20.0)
+    assert np.all(col["terrain"][late] == 5)  # snow's code
+    for side in ("l", "r"):
+        assert abs(100 * np.mean(col[f"slip_{side}"][late]) - 2.489) < 0.05
+        assert np.mean(col[f"T_d_{side}_Nm"][late]) == pytest.approx(7615.3, rel=0.01)
+    assert np.mean(col["v_vehicle_kmh"][late]) == pytest.approx(10.0, abs=0.05)
+    assert done["summary"]["terrain"]["snow"]["samples"] > 0
+
+
+def test_the_builtin_course_runs_by_distance_to_its_end(
+    live: LiveServer, live_bench: WorkerThread
+) -> None:
+    """``sand-hill`` goes to the worker as its CSV (the worker reads a course so): the run
+    ends ``completed`` at the course's last distance, over each of its terrains."""
+    body = {"profile": "20t", "cycle": "sand-hill", "pace": "fast"}
+    r = live.http.post("/api/runs", headers=live.headers(), json=body)
+    assert r.status_code == 201, r.text
+    done = wait_run(live, r.json()["id"], ("completed", "aborted", "failed"), timeout=300)
+    assert done["state"] == "completed", done
+    csv = live.http.get(f"/api/runs/{done['id']}/report.csv", headers=live.headers("viewer"))
+    names = csv.text.splitlines()[0].split(",")
+    table = np.loadtxt(io.StringIO(csv.text), delimiter=",", skiprows=1)
+    s_m, terrain = table[:, names.index("s_m")], table[:, names.index("terrain")]
+    assert np.nanmax(s_m) == pytest.approx(1500.0, abs=5.0)  # then the ramp to rest: NaN
+    assert {0.0, 1.0, 5.0} <= set(np.unique(terrain))  # hard, dry-sand, snow

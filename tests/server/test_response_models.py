@@ -21,7 +21,7 @@ from tests.server.conftest import LiveServer, WorkerThread, fast_run, wait_for, 
 from tests.server.test_api import profile_doc, turn_csv
 
 ENDED = ("completed", "aborted", "failed")
-KNOWN_BROKEN = {("get", "/api/recordings/{recording_id}/report.pdf")}
+KNOWN_BROKEN: set[tuple[str, str]] = set()
 """Operations that fail today for a reason of their own (the exercise says which)."""
 OPEN = {"EStopAnswer", "BenchEStop"}
 """Answer models that are not closed: the e-stop's (``server.api.routes.estop``, on the
@@ -96,6 +96,39 @@ def torque_csv(seconds: float) -> bytes:
     return ("\n".join(lines) + "\n").encode()
 
 
+SOIL = {
+    "name": "my-sand",
+    "n": 1.1,
+    "k_c_kn_m_n1": 0.99,
+    "k_phi_kn_m_n2": 1528.43,
+    "cohesion_kpa": 1.04,
+    "friction_angle_deg": 28.0,
+    "shear_modulus_k_m": 0.025,
+}
+STUDY: dict[str, Any] = {
+    "name": "answers",
+    "base": {"profile": "20t", "cycle": "pivot", "bench": "paper"},
+    "vary": [{"path": "profile.mass_kg", "values": [18000, 20000]}],
+}
+COURSE_CSV = (
+    b"s_m,slope_deg,v_target_kmh,curvature_1_m,terrain\n"
+    b"0,0,10,0,hard\n50,2,10,0,my-sand\n100,0,10,0,hard\n"
+)
+
+
+def gpx_route(n: int = 60, step_deg: float = 5e-5) -> bytes:
+    """A GPX track of ``n`` points about 5.6 m apart going north, climbing 0.1 m a point."""
+    points = "".join(
+        f'<trkpt lat="{48.0 + i * step_deg:.7f}" lon="11.0"><ele>{500 + 0.1 * i:.2f}</ele></trkpt>'
+        for i in range(n)
+    )
+    return (
+        '<?xml version="1.0"?><gpx version="1.1" creator="test"'
+        ' xmlns="http://www.topografix.com/GPX/1/1">'
+        f"<trk><trkseg>{points}</trkseg></trk></gpx>"
+    ).encode()
+
+
 def wait_job(call: Caller, job_id: int) -> dict[str, Any]:
     def ended() -> dict[str, Any] | None:
         job: dict[str, Any] = call.live.http.get(
@@ -163,6 +196,20 @@ def exercise(call: Caller) -> None:
     call("GET", "/api/cycles/{ref}/cycle.csv", role="viewer", ref="turn-1s")
     call("DELETE", "/api/cycles/{ref}", expect=204, ref="torque-1s")
 
+    # --- terrains and courses: an uploaded soil, a course naming it, a GPS route ---------
+    call("GET", "/api/terrains", role="viewer")
+    call("POST", "/api/terrains", expect=201, json={**SOIL, "description": "test soil"})
+    call("POST", "/api/terrains", expect=201, json={**SOIL, "name": "gone-soil"})
+    call("GET", "/api/terrains/{name}", role="viewer", name="my-sand")
+    call("DELETE", "/api/terrains/{name}", expect=204, name="gone-soil")
+    upload = {"file": ("course.csv", COURSE_CSV, "text/csv")}
+    call("POST", "/api/cycles", expect=201, data={"name": "my-course"}, files=upload)
+    upload = {"file": ("route.gpx", gpx_route(), "application/gpx+xml")}
+    gpx = {"name": "route", "smooth_m": "50", "v_kmh": "15", "terrain": "dry-sand"}
+    call("POST", "/api/cycles/gpx", expect=201, data=gpx, files=upload)
+    for ref in ("sand-hill", "my-course"):
+        call("GET", "/api/cycles/{ref}/course", role="viewer", params={"points": 50}, ref=ref)
+
     # --- benches: sim-1 connected (the worker), rig-off registered, never connected -----
     call("POST", "/api/benches", role="admin", expect=201, json={"name": "rig-off"})
     call("POST", "/api/benches", role="admin", expect=201, json={"name": "rig-gone"})
@@ -185,7 +232,13 @@ def exercise(call: Caller) -> None:
         "POST",
         "/api/runs",
         expect=201,
-        json={"profile": "20t", "cycle": "straight", "bench": "rig-off", "criteria": criteria},
+        json={
+            "profile": "20t",
+            "cycle": "straight",
+            "bench": "rig-off",
+            "criteria": criteria,
+            "terrain": "my-sand",
+        },
     )
     call("GET", "/api/runs/{run_id}/series", role="viewer", run_id=queued["id"])
     call("POST", "/api/runs/{run_id}/stop", expect=202, run_id=queued["id"])
@@ -220,17 +273,12 @@ def exercise(call: Caller) -> None:
         params=points,
         recording_id=recording["id"],
     )
-    # a recording's PDF is a 500 today (the run report's series need the run columns, which
-    # a recording has not): left for its own fix, and excused from the coverage below (on a
-    # connection of its own: the server closes the one an error went over)
-    with httpx.Client(base_url=live.url, timeout=30) as once:
-        call(
-            "GET",
-            "/api/recordings/{recording_id}/report.pdf",
-            expect=500,
-            client=once,
-            recording_id=recording["id"],
-        )
+    call(
+        "GET",
+        "/api/recordings/{recording_id}/report.pdf",
+        role="viewer",
+        recording_id=recording["id"],
+    )
 
     # --- schedules and a campaign -----------------------------------------------------
     group = {"name": "g1", "profile": "20t", "cycle": "slopes-1s", "criteria": criteria}
@@ -268,6 +316,21 @@ def exercise(call: Caller) -> None:
     call("GET", "/api/benches/{ref}/verifications", role="viewer", ref="sim-1")
     call("GET", "/api/bench-parameters", role="viewer")
     call("GET", "/api/meta", role="viewer")
+
+    # --- a study of two variants on the server's local cluster --------------------------
+    study = call("POST", "/api/studies", expect=202, json=STUDY)
+    call("GET", "/api/studies", role="viewer")
+
+    def finished() -> dict[str, Any] | None:
+        doc: dict[str, Any] = call.live.http.get(
+            f"/api/studies/{study['id']}", headers=call.live.headers("viewer")
+        ).json()
+        return doc if doc["state"] != "running" else None
+
+    wait_for(finished, f"study {study['id']}", timeout=300)
+    call("GET", "/api/studies/{study_id}", role="viewer", study_id=study["id"])
+    call("GET", "/api/studies/{study_id}/results.parquet", role="viewer", study_id=study["id"])
+    call("GET", "/api/studies/{study_id}/results.csv", role="viewer", study_id=study["id"])
 
     # --- the e-stop, last: a queued run cancelled, the connected bench confirms ---------
     call(

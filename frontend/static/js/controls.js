@@ -61,6 +61,22 @@ export function benchParameters(value, { disabled = false } = {}) {
   return wrap;
 }
 
+/** A terrain picker's options from ``/api/terrains``: each terrain's name, and whether it
+ * has soil (a soft terrain needs the profile's ``tracks`` section). */
+export function terrainOptions(terrains) {
+  return terrains.map((t) => [t.name, t.soft ? `${t.name}${t.builtin ? "" : " (uploaded)"}` : `${t.name} (no soil)`]);
+}
+
+/** A terrain picker (``name="terrain"``); ``hard`` unless ``value`` names another. */
+export function terrainSelect(terrains, value, attrs = {}) {
+  const known = terrains.some((t) => t.name === value);
+  const options = terrainOptions(terrains);
+  if (value && !known) options.push([value, `${value} (no longer uploaded)`]);
+  const el = select(options, value || "hard", { name: "terrain", "data-testid": "terrain-choice", ...attrs });
+  el.title = "Ground under the tracks: hard (no soil) or a soft soil (Bekker / Janosi-Hanamoto)";
+  return el;
+}
+
 export function nameOptions(rows) {
   return rows.map((r) => [r.name, r.name]);
 }

@@ -20,6 +20,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from sqlalchemy import select
 
 from controller.control.records import LAWS
+from controller.vocabulary import ControlLaw
 from server.api.deps import CtxDep, DbDep, Operator, RowId, Viewer
 from server.api.routes.reports import written_file
 from server.db.models import (
@@ -61,7 +62,7 @@ class VerifyIn(BaseModel):
     bench_parameters: Parameters = Field(
         None, description="plant and model (default: combined; an identified set by name)"
     )
-    controller: str = "speed-tracking"
+    controller: str = ControlLaw.SPEED_TRACKING
     daily: bool = False
 
 
@@ -156,7 +157,7 @@ def certificate_pdf(job_id: RowId, _: Viewer, ctx: CtxDep, db: DbDep) -> FileRes
         model_source=str(result.get("model_source") or ""),
         software_version=__version__,
         profile=str(request.get("profile") or ""),
-        controller=str(request.get("controller") or "speed-tracking"),
+        controller=str(request.get("controller") or ControlLaw.SPEED_TRACKING),
         daily=bool(request.get("daily")),
         created_by=job.created_by,
         created_at=iso(job.created_at),

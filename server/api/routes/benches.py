@@ -10,7 +10,7 @@ from sqlalchemy import select, update
 from sqlalchemy.orm import Session
 from starlette.concurrency import run_in_threadpool
 
-from controller.vocabulary import EndStatus, Reason
+from controller.vocabulary import QUEUED, EndStatus, Reason
 from server.api.deps import Admin, CtxDep, DbDep, Viewer
 from server.auth import new_token
 from server.context import AppContext
@@ -52,7 +52,7 @@ def bench_public(ctx: AppContext, db: DbDep, bench: Bench) -> BenchPublic:
         if last is not None and last.reason == Reason.FAULT:
             state = "fault"
     queued = db.scalars(
-        select(Run.id).where(Run.bench_id == bench.id, Run.state == "queued").order_by(Run.id)
+        select(Run.id).where(Run.bench_id == bench.id, Run.state == QUEUED).order_by(Run.id)
     ).all()
     return BenchPublic(
         id=bench.id,

@@ -18,7 +18,7 @@ from fastapi import APIRouter, Request, Response
 from pydantic import BaseModel
 from sqlalchemy import select
 
-from controller.vocabulary import EndStatus, Phase, Reason
+from controller.vocabulary import QUEUED, EndStatus, Phase, Reason
 from server.api.deps import EStopCaller
 from server.context import AppContext
 from server.db.base import transaction
@@ -129,7 +129,7 @@ def _cancel_queue(ctx: AppContext, detail: str, starting: set[str]) -> tuple[lis
     with transaction(ctx.sessions) as db:
         running = [r.id for r in db.scalars(select(Run).where(Run.state == Phase.RUNNING))]
         cancelled = []
-        for run in db.scalars(select(Run).where(Run.state == "queued")):
+        for run in db.scalars(select(Run).where(Run.state == QUEUED)):
             if run.wire_id in starting:
                 continue
             run.state, run.reason, run.detail, run.ended_at = (

@@ -11,7 +11,7 @@ from fastapi import APIRouter, HTTPException, Query
 from sqlalchemy import select
 from sqlalchemy.orm import selectinload
 
-from controller.vocabulary import EndStatus, Reason
+from controller.vocabulary import QUEUED, EndStatus, Reason
 from server.api.deps import MAX_ID, CtxDep, DbDep, Operator, RowId, Viewer
 from server.db.models import (
     ACTIVE_STATES,
@@ -116,7 +116,7 @@ async def stop_run(run_id: RowId, who: Operator, ctx: CtxDep, db: DbDep) -> RunP
         raise HTTPException(409, detail=f"run {run_id} is {run.state}")
     detail = f"operator stop by {who.name}"
     sent = await ctx.hub.stop_run(run.id, run.wire_id, run.bench_id, detail)
-    if run.state == "queued" and ctx.hub.starting.get(run.bench_id or -1) != run.wire_id:
+    if run.state == QUEUED and ctx.hub.starting.get(run.bench_id or -1) != run.wire_id:
         run.state, run.reason, run.detail, run.ended_at = (
             EndStatus.ABORTED,
             Reason.OPERATOR,

@@ -9,7 +9,9 @@ from fastapi.responses import FileResponse, StreamingResponse
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 from sqlalchemy import select
 
-from controller.vocabulary import EndStatus, Pace, Phase
+from controller.data.profile import VehicleProfile
+from controller.data.terrain import HARD
+from controller.vocabulary import QUEUED, ControlLaw, EndStatus, Pace, Phase
 from server.api.deps import MAX_ID, CtxDep, DbDep, Operator, RowId, Viewer
 from server.criteria import Criterion
 from server.db.models import (
@@ -24,7 +26,7 @@ from server.db.models import (
 )
 from server.db.runstore import iso
 from server.errors import conflict, not_found
-from server.resolve import bench_config, by_ref, name_free
+from server.resolve import bench_config, by_ref, current_profile_version, name_free
 from server.runs import (
     PACE_PATTERN,
     campaign_record,
@@ -40,6 +42,7 @@ from server.schemas.schedules import (
     ScheduleGroupPublic,
     SchedulePublic,
 )
+from server.terrains import check_tracks, course_soil, resolve_terrain
 
 router = APIRouter(prefix="/api", tags=["schedules"])
 CampaignQuery = Annotated[
@@ -53,9 +56,16 @@ class GroupIn(BaseModel):
     profile: str | int
     cycle: str | int
     bench_parameters: str | dict[str, Any] = "combined"
-    controller: str = "speed-tracking"
+    controller: str = ControlLaw.SPEED_TRACKING
     repetitions: Annotated[int, Field(ge=1, le=100)] = 1
     criteria: list[Criterion] = Field(default_factory=list)
+    terrain: Annotated[
+        str | None,
+        Field(
+            max_length=64,
+            description="built-in terrain name or an uploaded terrain's (default hard)",
+        ),
+    ] = None
 
 
 class ScheduleIn(BaseModel):
@@ -101,6 +111,7 @@ def group_public(g: ScheduleGroup) -> ScheduleGroupPublic:
         controller=g.controller,
         repetitions=g.repetitions,
         criteria=[CriterionSpec.model_validate(c) for c in g.criteria],
+        terrain=g.terrain or HARD,
     )
 
 
@@ -122,6 +133,14 @@ def _groups(db: DbDep, body: ScheduleIn) -> list[ScheduleGroup]:
         cycle = by_ref(db, Cycle, g.cycle, "cycle", field=f"groups.{i}.cycle")
         bench_config(g.bench_parameters, f"groups.{i}.bench_parameters", db)
         check_controller(g.controller, f"groups.{i}.controller")
+        terrain = resolve_terrain(db, g.terrain, f"groups.{i}.terrain")
+        vehicle = VehicleProfile.model_validate(current_profile_version(db, profile).data)
+        soft = f"terrain {terrain.name!r}" if terrain.soft else None
+        check_tracks(vehicle, soft, f"groups.{i}.terrain")
+        soil = course_soil(cycle)
+        check_tracks(
+            vehicle, f"the course's terrain {soil!r}" if soil else None, f"groups.{i}.cycle"
+        )
         out.append(
             ScheduleGroup(
                 position=i,
@@ -132,6 +151,7 @@ def _groups(db: DbDep, body: ScheduleIn) -> list[ScheduleGroup]:
                 controller=g.controller,
                 repetitions=g.repetitions,
                 criteria=[c.model_dump() for c in g.criteria],
+                terrain=None if terrain.name == HARD else terrain.name,
             )
         )
     return out
@@ -197,7 +217,7 @@ async def start(ref: str, body: StartIn, who: Operator, ctx: CtxDep, db: DbDep) 
     )
     db.commit()
     await ctx.hub.dispatch()
-    return CampaignStarted(campaign_id=campaign.id, run_ids=[r.id for r in runs], state="queued")
+    return CampaignStarted(campaign_id=campaign.id, run_ids=[r.id for r in runs], state=QUEUED)
 
 
 def campaign_public(ctx: CtxDep, db: DbDep, c: Campaign) -> CampaignPublic:

@@ -126,6 +126,16 @@ CASES: list[tuple[str, int, dict[str, float | int], bytes]] = [
         {"DemandValue": -5000.0, "DemandMode": 2, "Counter": 15},
         bytes.fromhex("C0 B4 B3 FF 02 0F"),
     ),
+    # HullSpeed 10 km/h / 0.01 = 1000 = 0x03E8 -> E8 03; SlipL 0.006 -> 6 at bit 16 and
+    # SlipR 0.5 -> 500 at bit 26 (10 bits each): 6 | 500 << 10 = 0x7D006 -> 06 D0, then 7 in
+    # byte 4's low nibble; Distance 1234.5 m / 0.1 = 12345 = 0x3039 at bit 36: 9 in byte 4's
+    # high nibble (97), 03 03; Counter 3 at bit 56 -> 03.
+    (
+        "VehicleState",
+        0x150,
+        {"HullSpeed": 10.0, "SlipL": 0.006, "SlipR": 0.5, "Distance": 1234.5, "Counter": 3},
+        bytes.fromhex("E8 03 06 D0 97 03 03 03"),
+    ),
 ]
 
 # name: (id, DLC, GenMsgCycleTime ms; 0 = event-driven)
@@ -143,6 +153,7 @@ MESSAGE_TABLE: dict[str, tuple[int, int, int]] = {
     "SpeedSensor_R": (0x131, 5, 2),
     "DriverDemand_L": (0x140, 6, 2),
     "DriverDemand_R": (0x141, 6, 2),
+    "VehicleState": (0x150, 8, 20),
 }
 
 WITH_CHECKSUM = [

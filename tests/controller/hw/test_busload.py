@@ -37,13 +37,14 @@ def test_bus_load_by_hand() -> None:
     #   TorqueSensor_L/R                    2 x 105 bits /  2 ms = 105 000 bit/s
     #   SpeedSensor_L/R                     2 x 105 bits /  2 ms = 105 000 bit/s
     #   DriverDemand_L/R                    2 x 115 bits /  2 ms = 115 000 bit/s
-    #                                                       total  622 000 bit/s
+    #   VehicleState                        1 x 135 bits / 20 ms =   6 750 bit/s
+    #                                                       total  628 750 bit/s
     bits = {8: 135, 6: 115, 5: 105}
     total = sum(bits[dlc] * 1000 / cycle for _, dlc, cycle in MESSAGE_TABLE.values() if cycle)
-    assert total == pytest.approx(622_000)
-    assert bus_load(1_000_000) == pytest.approx(0.622)  # below the 0.70 warning
+    assert total == pytest.approx(628_750)
+    assert bus_load(1_000_000) == pytest.approx(0.62875)  # below the 0.70 warning
     assert bus_load(1_000_000) < BUS_LOAD_WARNING
-    assert bus_load(500_000) == pytest.approx(1.244)  # the schedule does not fit
+    assert bus_load(500_000) == pytest.approx(1.2575)  # the schedule does not fit
     assert bus_load(500_000) > 1.0
     assert bus_load(1_000_000, load_database()) == bus_load(1_000_000)
     with pytest.raises(ValueError):

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from controller.data.rundata import RUN_COLUMNS
+from controller.data.rundata import SIM_COLUMNS
 from controller.io.csv_out import CsvSink, RowWriter, format_header, format_rows
 
 
@@ -46,8 +46,8 @@ def test_row_writer_writes_the_header_then_the_blocks(tmp_path: Path) -> None:
 def test_csv_sink_is_the_simulate_out_file_flushed_per_chunk(tmp_path: Path) -> None:
     path = tmp_path / "run.csv"
     sink = CsvSink(path)
-    block = np.arange(2.0 * len(RUN_COLUMNS)).reshape(2, -1) / 3
+    block = np.arange(2.0 * len(SIM_COLUMNS)).reshape(2, -1) / 3
     sink.write(block)
-    assert path.read_bytes() == savetxt_file(RUN_COLUMNS, block)  # flushed, not closed
+    assert path.read_bytes() == savetxt_file(SIM_COLUMNS, block)  # flushed, not closed
     sink.close()
     assert sink.rows == 2

@@ -24,14 +24,15 @@ from controller.hw import codec
 from controller.hw.dbc import can_resolution
 from controller.hw.interface import BenchBackend, open_backend
 from controller.hw.unixbus import INTERFACE
+from controller.procedures.experiments import EXPERIMENTS
 from controller.rt.experiments import (
     ExperimentAbortedError,
     identify_on_bench,
     run_experiment_on_bench,
 )
-from controller.sim.experiments import EXPERIMENTS, run_experiment
+from controller.sim.procedures import run_experiment
 from controller.vocabulary import Pace
-from tests.controller.sim.test_experiments import COMBINED_TRUTH, check_identified
+from tests.controller.procedures.test_identification import COMBINED_TRUTH, check_identified
 
 DDTV = Path(sys.executable).with_name("ddtv")
 

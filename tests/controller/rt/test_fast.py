@@ -6,7 +6,14 @@ import numpy as np
 
 from controller.data.bench import BenchConfig
 from controller.data.profile import VehicleProfile
-from controller.data.rundata import RUN_COLUMNS, RUN_FILE_COLUMNS
+from controller.data.rundata import (
+    COL,
+    EXTRA_COLUMNS,
+    RUN_COLUMNS,
+    RUN_FILE_COLUMNS,
+    SIM_COLUMNS,
+    VEHICLE_COLUMNS,
+)
 from controller.data.signals import R_COMMAND
 from controller.hw.interface import DRIVE_OFF, DRIVE_RUNNING
 from controller.hw.sim_backend import SimBackend
@@ -20,7 +27,7 @@ FILE = {name: i for i, name in enumerate(RUN_FILE_COLUMNS)}
 
 
 def test_bench_rows_hold_the_sensors_readings() -> None:
-    n_run = len(RUN_COLUMNS)
+    n_run = len(SIM_COLUMNS)
     raw = np.arange(3 * n_run, dtype=np.float64).reshape(3, n_run)
     before = raw.copy()
     rows = bench_rows(raw, 7)
@@ -37,6 +44,9 @@ def test_bench_rows_hold_the_sensors_readings() -> None:
     np.testing.assert_array_equal(rows[:, FILE["k"]], [7, 8, 9])
     assert (rows[:, FILE["run_state"]] == RunStateCode.RUNNING).all()
     assert (rows[:, [FILE["drive_status_l"], FILE["drive_status_r"]]] == DRIVE_RUNNING).all()
+    for name in VEHICLE_COLUMNS:  # after every older column, as the simulator has them
+        np.testing.assert_array_equal(rows[:, FILE[name]], before[:, COL[name]])
+    assert RUN_FILE_COLUMNS[: len(RUN_COLUMNS) + 6] == RUN_COLUMNS + EXTRA_COLUMNS
 
 
 def test_stop_to_rest_ends_in_the_safe_state(

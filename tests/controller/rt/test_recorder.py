@@ -10,7 +10,7 @@ import pytest
 
 from controller.analysis.load import LoadModel
 from controller.data.builtin import load_bench, load_profile
-from controller.data.rundata import COL, RUN_COLUMNS, RUN_FILE_COLUMNS
+from controller.data.rundata import COL, RUN_COLUMNS, RUN_FILE_COLUMNS, VEHICLE_COLUMNS
 from controller.rt.recorder import Recorder
 from controller.sim import simulate
 from controller.vocabulary import RunStateCode
@@ -38,8 +38,11 @@ def raw_rows(batch: np.ndarray) -> np.ndarray:
     empty, run state running for the cycle, then stopping rows holding the last state."""
     n = batch.shape[0]
     rows = np.zeros((n + STOP_ROWS, len(RUN_FILE_COLUMNS)))
-    rows[:n, : len(RUN_COLUMNS)] = batch
-    rows[n:, : len(RUN_COLUMNS)] = batch[-1]
+    vehicle = RUN_FILE_COLUMNS.index(VEHICLE_COLUMNS[0])  # after the worker's own columns
+    rows[:n, : len(RUN_COLUMNS)] = batch[:, : len(RUN_COLUMNS)]
+    rows[n:, : len(RUN_COLUMNS)] = batch[-1, : len(RUN_COLUMNS)]
+    rows[:n, vehicle:] = batch[:, len(RUN_COLUMNS) :]
+    rows[n:, vehicle:] = batch[-1, len(RUN_COLUMNS) :]
     rows[n:, COL["t_s"]] = batch[-1, COL["t_s"]] + 0.002 * np.arange(1, STOP_ROWS + 1)
     for name in LOAD_COLUMNS:
         rows[:, COL[name]] = np.nan

@@ -35,10 +35,10 @@ READINGS = Readings(
 
 def test_the_ring_layout_is_the_run_file_then_the_timing() -> None:
     assert (*RUN_FILE_COLUMNS, *TIMING_COLUMNS) == RING_COLUMNS
-    assert len(RING_COLUMNS) == 39
+    assert len(RING_COLUMNS) == 46  # 34 columns, the vehicle's 7 (issue 20), 5 of timing
     assert RunFileRow._fields == RUN_FILE_COLUMNS
     assert TickTiming._fields == TIMING_COLUMNS
-    assert [RING_COL[name] for name in RING_COLUMNS] == list(range(39))
+    assert [RING_COL[name] for name in RING_COLUMNS] == list(range(46))
 
 
 def test_a_sample_goes_into_its_named_columns() -> None:

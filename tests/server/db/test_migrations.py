@@ -17,7 +17,7 @@ def test_migrated_schema_matches_the_models(settings: Settings) -> None:
     try:
         assert current_revision(engine) is None
         upgrade(engine)
-        assert current_revision(engine) == "0003"
+        assert current_revision(engine) == "0004"
         upgrade(engine)  # idempotent: a second start migrates nothing
         with engine.connect() as conn:
             diff = compare_metadata(
@@ -33,8 +33,9 @@ def test_migrated_schema_matches_the_models(settings: Settings) -> None:
 
 def test_a_database_at_0001_upgrades_to_the_head_keeping_its_data(settings: Settings) -> None:
     """A database from before the bench jobs (revision 0001, with a profile in it) gains the bench
-    parameter sets and jobs (0002) and the runs' ``open_loop`` (0003) on the next start, its
-    rows kept."""
+    parameter sets and jobs (0002), the runs' ``open_loop`` (0003) and the terrains (0004:
+    the uploaded terrains, a run's and a schedule group's terrain, a course's terrains) on the
+    next start, its rows kept."""
     from alembic import command
 
     from server.db.migrate import alembic_config
@@ -53,12 +54,17 @@ def test_a_database_at_0001_upgrades_to_the_head_keeping_its_data(settings: Sett
             )
         assert current_revision(engine) == "0001"
         upgrade(engine)
-        assert current_revision(engine) == "0003"
+        assert current_revision(engine) == "0004"
         with engine.connect() as conn:
             names = [r[0] for r in conn.exec_driver_sql("SELECT name FROM profiles")]
         assert names == ["old"]
         assert "bench_jobs" in set(inspect(engine).get_table_names())
         assert "open_loop" in {c["name"] for c in inspect(engine).get_columns("runs")}
+        assert "terrains" in set(inspect(engine).get_table_names())
+        run_columns = {c["name"] for c in inspect(engine).get_columns("runs")}
+        assert {"terrain", "terrain_data"} <= run_columns
+        assert "terrain" in {c["name"] for c in inspect(engine).get_columns("schedule_groups")}
+        assert "terrains" in {c["name"] for c in inspect(engine).get_columns("cycles")}
     finally:
         engine.dispose()
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Iterator
 from typing import Any
 
@@ -11,10 +12,18 @@ from controller.analysis.summary import summarise
 from controller.data.bench import BenchConfig
 from controller.data.cycle import Cycle
 from controller.data.profile import VehicleProfile
-from controller.data.rundata import COL, RUN_FILE_COLUMNS
+from controller.data.rundata import (
+    COL,
+    EXTRA_COLUMNS,
+    FILE_COL,
+    RUN_COLUMNS,
+    RUN_FILE_COLUMNS,
+    file_rows_of,
+)
 from controller.data.synthetic import Segment, build_cycle
 from controller.jsonsafe import json_safe
-from controller.sim.experiments import Experiment, experiment_cycle, run_experiment
+from controller.procedures.experiments import Experiment, experiment_cycle
+from controller.sim.procedures import run_experiment
 from controller.sim.run import simulate
 from server.reports.record import CriterionResult, FloatArray, RunRecord
 
@@ -32,20 +41,34 @@ def short_cycle(name: str = "short") -> Cycle:
 
 
 def run_file_rows(rows: FloatArray) -> FloatArray:
-    """Simulation rows with the worker's extra columns: k, run_state 1, drive statuses 0,
-    drive speeds the true ones."""
+    """Simulation rows (``SIM_COLUMNS``) in the run file's layout (``RUN_FILE_COLUMNS``),
+    with the worker's extra columns: k, run_state 1, drive statuses 0, drive speeds the true
+    ones."""
     n = rows.shape[0]
-    extra = np.column_stack(
-        [
-            np.arange(n, dtype=np.float64),
-            np.ones(n),
-            np.zeros(n),
-            np.zeros(n),
-            rows[:, COL["omega_act_l_rad_s"]],
-            rows[:, COL["omega_act_r_rad_s"]],
-        ]
+    out = file_rows_of(rows)
+    out[:, FILE_COL["k"]] = np.arange(n, dtype=np.float64)
+    out[:, FILE_COL["run_state"]] = 1.0
+    out[:, FILE_COL["drive_status_l"]] = 0.0
+    out[:, FILE_COL["drive_status_r"]] = 0.0
+    out[:, FILE_COL["omega_drive_l_rad_s"]] = rows[:, COL["omega_act_l_rad_s"]]
+    out[:, FILE_COL["omega_drive_r_rad_s"]] = rows[:, COL["omega_act_r_rad_s"]]
+    return out
+
+
+LEGACY_COLUMNS = RUN_FILE_COLUMNS[: len(RUN_COLUMNS) + len(EXTRA_COLUMNS)]
+"""The 34 columns of a run stored before the vehicle columns."""
+
+
+def legacy_record(record: RunRecord, data: FloatArray, block: int = 500) -> RunRecord:
+    """``record`` as a run stored before the vehicle columns: its first 34 columns, and a
+    summary without the terrain statistics."""
+    old = {"terrain", "traction_limited_s"}
+    return dataclasses.replace(
+        record,
+        summary={k: v for k, v in record.summary.items() if k not in old},
+        columns=LEGACY_COLUMNS,
+        chunks=chunk_source(data[:, : len(LEGACY_COLUMNS)], block),
     )
-    return np.hstack([rows, extra])
 
 
 def chunk_source(data: FloatArray, block: int) -> Any:

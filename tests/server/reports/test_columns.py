@@ -20,6 +20,10 @@ from tests.server.reports.builders import chunk_source
         ("slope_deg", "deg"),
         ("mu_pct", "%"),
         ("curvature_1_m", "1/m"),
+        ("s_m", "m"),
+        ("thrust_l_N", "N"),
+        ("v_vehicle_kmh", "km/h"),
+        ("slip_r", ""),
         ("k", ""),
         ("run_state", ""),
         ("drive_status_l", ""),
@@ -30,7 +34,8 @@ def test_unit_from_suffix(name: str, unit: str) -> None:
 
 
 def test_every_run_file_column_with_a_unit_suffix_gets_one() -> None:
-    unitless = {"k", "run_state", "drive_status_l", "drive_status_r"}
+    unitless = {"k", "run_state", "drive_status_l", "drive_status_r", "slip_l", "slip_r"}
+    unitless |= {"terrain"}
     for name in RUN_FILE_COLUMNS:
         assert (unit_of(name) == "") == (name in unitless), name
 

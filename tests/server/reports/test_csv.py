@@ -9,7 +9,7 @@ import io
 import numpy as np
 import pytest
 
-from controller.data.rundata import RUN_COLUMNS
+from controller.data.rundata import RUN_COLUMNS, SIM_COLUMNS, analysis_rows
 from server.reports.csv import CAMPAIGN_COLUMNS, campaign_csv, run_csv
 from server.reports.record import CampaignRecord, FloatArray, RunRecord
 from tests.server.reports.builders import chunk_source
@@ -26,8 +26,8 @@ def test_header_and_values_to_nine_digits(combined_run: tuple[RunRecord, FloatAr
     record, data = combined_run
     blocks = list(run_csv(record))
     header, values = parse(blocks)
-    assert header == list(RUN_COLUMNS)
-    expected = data[:, : len(RUN_COLUMNS)]
+    assert header == list(SIM_COLUMNS)
+    expected = analysis_rows(data)
     assert values.shape == expected.shape
     np.testing.assert_allclose(values, expected, rtol=5e-9, atol=0, equal_nan=True)
     assert not np.allclose(values, expected, rtol=1e-12, atol=0, equal_nan=True)  # %.9g, not repr
@@ -37,7 +37,7 @@ def test_streams_one_block_per_chunk(combined_run: tuple[RunRecord, FloatArray])
     record, data = combined_run
     blocks = list(run_csv(record))
     assert len(blocks) == 1 + -(-data.shape[0] // 500)  # header, then one per 500-row chunk
-    assert blocks[0] == (",".join(RUN_COLUMNS) + "\n").encode()
+    assert blocks[0] == (",".join(SIM_COLUMNS) + "\n").encode()
     assert all(b.endswith(b"\n") for b in blocks)
 
 
@@ -62,7 +62,7 @@ def test_columns_picked_by_name_not_position(combined_run: tuple[RunRecord, Floa
 
 
 def test_run_without_samples_is_the_header(failed_run: RunRecord) -> None:
-    assert list(run_csv(failed_run)) == [(",".join(RUN_COLUMNS) + "\n").encode()]
+    assert list(run_csv(failed_run)) == [(",".join(SIM_COLUMNS) + "\n").encode()]
 
 
 def campaign_rows(campaign: CampaignRecord) -> list[dict[str, str]]:
@@ -118,7 +118,7 @@ def test_a_run_recorded_before_the_steering_columns_has_them_empty(
         chunks=chunk_source(data[:, keep], 500),
     )
     header, values = parse(list(run_csv(old)))
-    assert header == list(RUN_COLUMNS)
+    assert header == list(SIM_COLUMNS)
     for name in new:
         assert np.isnan(values[:, RUN_COLUMNS.index(name)]).all()
     mu = RUN_COLUMNS.index("mu_pct")

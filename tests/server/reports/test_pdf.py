@@ -12,7 +12,7 @@ import pytest
 
 from controller.data.bench import BenchConfig
 from controller.data.profile import PHYSICAL_ROAD_LOAD, VehicleProfile
-from controller.sim.experiments import PARASITIC
+from controller.procedures.experiments import PARASITIC
 from controller.sim.validation import ModelValidation
 from server.reports.pdf import write_campaign_pdf, write_run_pdf
 from server.reports.record import CampaignRecord, FloatArray, RunRecord

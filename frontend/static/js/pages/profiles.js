@@ -55,6 +55,15 @@ const ROAD_LOAD = [
   ["road_load.c_n_s2_m2", "Coastdown C", "N·s²/m²", ""],
 ];
 
+// The tracks' contact patch (docs/physics.md §18): optional, needed on a soft terrain; both
+// empty leaves the section out.
+const TRACKS = [
+  ["tracks.width_m", "Track width b", "m", "each track; needed on a soft terrain"],
+  ["tracks.contact_length_m", "Contact length l", "m", "on the ground; equals the steering contact length L if both are given"],
+];
+// The optional sections: when every field the form shows of one is empty, it is left out.
+const OPTIONAL = { steering: STEERING, road_load: ROAD_LOAD, tracks: TRACKS };
+
 export async function render(main) {
   let profiles = await get("/api/profiles");
   const listEl = h("div", { class: "table-wrap" });
@@ -177,6 +186,15 @@ function profileEditor(profile, profiles, onSaved) {
   fieldsets.push(
     h(
       "fieldset",
+      { class: "tracks", "data-testid": "tracks-fields" },
+      h("legend", {}, "Tracks (optional)"),
+      h("p", { class: "hint" }, "The tracks' contact patch, for runs on a soft terrain (sand, clay, snow). Leave both empty for a vehicle that runs on hard ground only."),
+      h("div", { class: "fields" }, TRACKS.map(([path, label, unit, hint]) => field(label, makeInput(path, false), { path, unit, hint }))),
+    ),
+  );
+  fieldsets.push(
+    h(
+      "fieldset",
       { class: "road-load", "data-testid": "road-load-fields" },
       h("legend", {}, "Road load from a coastdown (optional)"),
       h("p", { class: "hint" }, "Coefficients of a recorded coastdown (ddtv coastdown-fit). Leave all empty to use the rolling resistance and drag above."),
@@ -208,16 +226,20 @@ function profileEditor(profile, profiles, onSaved) {
   );
 
   const doc = () => {
-    const out = {};
+    // what the form does not show (a section or field it has no input for) is kept as the
+    // profile has it, so a save never drops it
+    const out = structuredClone(base);
     for (const [path, input] of Object.entries(inputs)) {
       let value = input.value;
       if (path !== "name") value = value.trim() === "" ? null : Number(value);
       setPath(out, path, value);
     }
-    // no steering value given: no section (an empty yaw inertia alone is the default)
-    if (out.steering && Object.values(out.steering).every((v) => v === null)) delete out.steering;
-    else if (out.steering) out.steering.high_speed_correction = highSpeed.checked;
-    if (out.road_load && Object.values(out.road_load).every((v) => v === null)) delete out.road_load;
+    // an optional section with none of its values given is left out (an empty yaw inertia
+    // alone is the default)
+    for (const [section, rows] of Object.entries(OPTIONAL)) {
+      if (rows.every(([path]) => getPath(out, path) === null)) delete out[section];
+    }
+    if (out.steering) out.steering.high_speed_correction = highSpeed.checked;
     return out;
   };
 

@@ -147,7 +147,7 @@ export async function renderReport(el, run) {
       // an identification experiment is no emulation: none of the load-emulation figures apply
       run.open_loop
         ? [downloads, experimentCard(run), events]
-        : [verdict, downloads, muCard, sideMu, steering, tracking, windows, sideWindows, energy, eriCard, validation, events],
+        : [verdict, downloads, muCard, sideMu, steering, terrainCard(run), tracking, windows, sideWindows, energy, eriCard, validation, events],
     ),
     h("details", { class: "card" }, h("summary", {}, "Reproduction record"), h("pre", {}, JSON.stringify(run.reproduction, null, 2))),
   );
@@ -197,6 +197,27 @@ function perSideMu(mu) {
     h("p", { class: "hint" }, `Each side's μ against its own reference load; samples with |T_ref| below ${num(sides.left?.exclusion_nm ?? mu.exclusion_nm / 2, 0)} N·m on that side excluded.`),
   );
   return card;
+}
+
+/** The summary's terrain statistics (one column per terrain the run drove on) and its time
+ * traction limited; nothing for a run from before terrains. */
+function terrainCard(run) {
+  const s = run.summary || {};
+  if (s.terrain === undefined && s.traction_limited_s === undefined) return null;
+  const flat = (doc, prefix = "") =>
+    Object.entries(doc || {}).flatMap(([k, v]) => (v && typeof v === "object" && !Array.isArray(v) ? flat(v, `${prefix}${k}.`) : [[`${prefix}${k}`, v]]));
+  const entries = Array.isArray(s.terrain)
+    ? s.terrain.filter((t) => t && typeof t === "object").map((t, i) => [String(t.name ?? i), Object.fromEntries(flat(t).filter(([k]) => k !== "name"))])
+    : Object.entries(s.terrain || {}).map(([name, st]) => [name, Object.fromEntries(flat(st))]);
+  const keys = [...new Set(entries.flatMap(([, st]) => Object.keys(st)))];
+  const cell = (v) => (typeof v === "number" ? num(v, Number.isInteger(v) ? 0 : 4) : v ?? "—");
+  return h(
+    "section",
+    { class: "card", "data-testid": "terrain-summary" },
+    h("h2", {}, `Terrain and traction: ${run.terrain || "hard"}`),
+    s.traction_limited_s === undefined ? null : h("p", {}, `Traction limited (a side above 95 % of its ceiling): ${num(s.traction_limited_s, 2)} s`),
+    entries.length ? table(["", ...entries.map(([name]) => name)], keys.map((k) => [k, ...entries.map(([, st]) => cell(st[k]))]), { "data-testid": "terrain-table" }) : null,
+  );
 }
 
 /** The steering summary of a run that turns (nothing for one that does not). */

@@ -6,7 +6,7 @@ import { get, post, runSeries } from "../api.js";
 import { ACTIVE, debounce, duration, h, mount, num, stateBadge, toast, verdictBadge, when } from "../dom.js";
 import { LiveFigures, SERIES } from "../livefig.js";
 import { describeSocket, LiveSocket } from "../live.js";
-import { columnsFrom, draw, EXPERIMENT_COLUMNS, experimentFigure, hasSides, purge, runFigure, SIDE_COLUMNS, sideFigure } from "../plots.js";
+import { COLORS, columnsFrom, draw, EXPERIMENT_COLUMNS, experimentFigure, hasSides, layout, line, plot, purge, runFigure, SIDE_COLUMNS, sideFigure } from "../plots.js";
 import { params, setParams } from "../router.js";
 import { can, markActive, meta } from "../store.js";
 import { renderReport } from "./report.js";
@@ -28,6 +28,9 @@ const LEVELS = ["ok", "warn", "stop", "estop"];
 const BASE_COLUMNS = SERIES.filter((c) => !SIDE_COLUMNS.includes(c) && !EXPERIMENT_COLUMNS.includes(c));
 const EXPERIMENT_ARIA = "The open-loop experiment's run: dynamometer torque command and reported torque per side, shaft speed per side";
 const NOT_RECORDED = "Per-side load torque and μ were not recorded for this run (a run from before they were added).";
+// the emulated hull's speed and each track's slip (docs/physics.md §18): runs recorded
+// with the vehicle columns have them
+const VEHICLE_COLUMNS = ["v_vehicle_kmh", "slip_l", "slip_r"];
 
 export async function render(main, [idText]) {
   const id = Number(idText);
@@ -106,6 +109,7 @@ function skeleton(run) {
   const plots = {
     run: h("div", { class: "plot plot-run", id: "plot-run", "data-testid": "plot-run", role: "img", "aria-label": run.open_loop ? EXPERIMENT_ARIA : "Fig. 11 views of the run: speed per side, total load torque, relative error mu, slope" }),
     sides: h("div", { class: "plot plot-sides", id: "plot-sides", "data-testid": "plot-sides", role: "img", "aria-label": "Per-side views of the run: load torque left and right (reference and actual), relative error mu per side, path curvature" }),
+    vehicle: h("div", { class: "plot plot-vehicle", id: "plot-vehicle", "data-testid": "plot-vehicle", role: "img", "aria-label": "The emulated hull: its speed against the tracks' reference speed, and the slip of each track" }),
   };
   const ui = {
     plots,
@@ -125,6 +129,7 @@ function skeleton(run) {
     ["Cycle", `${run.cycle} (${duration(run.duration_s)})`],
     ["Bench", run.bench || "—"],
     ["Pace", run.pace],
+    ["Terrain", terrainText(run)],
     run.open_loop ? ["Experiment", `${run.open_loop} (the dynamometer torque schedule of an identification experiment or a verification check, open loop)`] : ["Controller", run.controller],
     run.schedule ? ["Schedule", `${run.schedule} · ${run.group} · repetition ${run.repetition}`] : null,
     ["Created", `${when(run.created_at)} by ${run.created_by}`],
@@ -150,6 +155,7 @@ function skeleton(run) {
     ui.mode,
     h("figure", { class: "run-figure" }, plots.run),
     h("figure", { class: "run-figure side-figure", hidden: true }, plots.sides),
+    h("figure", { class: "run-figure vehicle-figure", hidden: true }, plots.vehicle),
     ui.sidesNote,
     h("div", { class: "grid2" }, h("section", { class: "card" }, h("h2", {}, "Limits"), ui.limits), h("section", { class: "card" }, h("h2", {}, "Loop statistics"), ui.loop)),
     ui.report,
@@ -349,8 +355,46 @@ async function showStored(ui, run, radiusM) {
   ui.sidesNote.hidden = sides || Boolean(run.open_loop);
   if (sides) await draw(ui.plots.sides, sideFigure(cols, { stopFrom }));
   else purge(ui.plots.sides);
+  if (!run.open_loop) await showVehicle(ui.plots.vehicle, run, radiusM);
   renderLoop(ui.loop, run.loop_stats || run.summary?.loop_stats);
   renderLimits(ui.limits, run, await alarmsOf(run.id));
+}
+
+function terrainText(run) {
+  const limited = run.summary?.traction_limited_s;
+  const tail = limited === undefined || limited === null ? "" : ` · traction limited ${num(limited, 1)} s`;
+  return `${run.terrain || "hard"}${tail}`;
+}
+
+/** The hull speed and the track slip per side, where the run recorded them. */
+async function showVehicle(el, run, radiusM) {
+  const box = el.closest("figure");
+  let doc;
+  try {
+    doc = await runSeries(run.id, ["t_s", "omega_ref_rad_s"], VEHICLE_COLUMNS, { points: 4000 });
+  } catch {
+    doc = null;
+  }
+  const ix = doc ? Object.fromEntries(doc.columns.map((c, i) => [c, i])) : {};
+  const recorded = VEHICLE_COLUMNS.every((c) => c in ix);
+  box.hidden = !recorded;
+  el.dataset.drawn = "false";
+  if (!recorded) {
+    purge(el);
+    return;
+  }
+  const col = (name, scale = 1) => doc.rows.map((r) => (r[ix[name]] === null ? null : r[ix[name]] * scale));
+  const t = col("t_s");
+  const data = [
+    line("hull speed", t, col("v_vehicle_kmh"), COLORS.actual),
+    line("track reference speed (ω R)", t, col("omega_ref_rad_s", radiusM * 3.6), COLORS.reference, { line: { color: COLORS.reference, width: 1.2, dash: "dot" } }),
+    line("slip left", t, col("slip_l"), COLORS.left, { yaxis: "y2" }),
+    line("slip right", t, col("slip_r"), COLORS.right, { yaxis: "y2" }),
+  ];
+  const lay = layout("Emulated hull: speed and track slip", "v (km/h)", { yaxis: { domain: [0.55, 1] } });
+  lay.yaxis2 = { title: { text: "slip (0..1)" }, domain: [0, 0.42], anchor: "x", range: [0, 1], gridcolor: "#e3e6ea" };
+  await plot(el, data, lay);
+  el.dataset.drawn = "true";
 }
 
 async function alarmsOf(runId) {

@@ -3,7 +3,7 @@
 
 import { get, post, query } from "../api.js";
 import { field, h, mount, stateBadge, verdictBadge, when } from "../dom.js";
-import { benchParameters, CONTROLLERS, nameOptions, select } from "../controls.js";
+import { benchParameters, CONTROLLERS, nameOptions, select, terrainSelect } from "../controls.js";
 import { clearErrors, onSubmit, showErrors } from "../errors.js";
 import { navigate, params, setParams } from "../router.js";
 import { can, meta } from "../store.js";
@@ -15,12 +15,13 @@ const PACE_NOTES = {
 };
 
 export async function render(main) {
-  const [profiles, schedules, cycles, benches, { paces, run_states: runStates }] = await Promise.all([
+  const [profiles, schedules, cycles, benches, { paces, run_states: runStates }, terrains] = await Promise.all([
     get("/api/profiles"),
     get("/api/schedules"),
     get("/api/cycles"),
     get("/api/benches"),
     meta(),
+    get("/api/terrains"),
   ]);
   const p = params();
   const filters = {
@@ -93,7 +94,7 @@ export async function render(main) {
     h("div", { class: "page-head" }, h("h1", {}, "Runs"), h("div", { class: "actions" }, compareButton)),
     filterForm,
     h("section", { class: "card" }, h("h2", {}, "History"), listEl),
-    can("operator") ? newRunForm(profiles, cycles, benches, paces) : null,
+    can("operator") ? newRunForm(profiles, cycles, benches, paces, terrains) : null,
   );
   await load();
   if (location.hash === "#new-run") document.getElementById("new-run")?.scrollIntoView();
@@ -152,13 +153,14 @@ function renderList(el, runs, selected, compareButton) {
   );
 }
 
-function newRunForm(profiles, cycles, benches, paces) {
+function newRunForm(profiles, cycles, benches, paces, terrains) {
   const profile = select(nameOptions(profiles), "20t", { name: "profile", id: "run-profile" });
   const cycle = select(cycles.map((c) => [c.name, `${c.name} (${c.duration_s} s)`]), "straight", { name: "cycle", id: "run-cycle" });
   const bench = select([["", "any free bench"], ...benches.map((b) => [b.name, `${b.name} (${b.state})`])], "", { name: "bench", id: "run-bench" });
   const params_ = benchParameters("combined");
   params_.control.id = "run-bench-parameters";
   const controller = select(CONTROLLERS, "speed-tracking", { name: "controller", id: "run-controller" });
+  const terrain = terrainSelect(terrains, "hard", { id: "run-terrain" });
   // the first pace, realtime, is the server's default
   const paceRadios = paces.map((pace, i) => h("input", { type: "radio", name: "pace", value: pace, id: `pace-${pace}`, checked: i === 0 }));
   const submit = h("button", { type: "submit" }, "Start run");
@@ -174,6 +176,7 @@ function newRunForm(profiles, cycles, benches, paces) {
       field("Bench", bench, { path: "bench" }),
       field("Bench parameters", params_, { path: "bench_parameters" }),
       field("Controller", controller, { path: "controller" }),
+      field("Terrain", terrain, { path: "terrain", hint: "hard for a course: it names its terrains row by row" }),
     ),
     h(
       "fieldset",
@@ -195,6 +198,7 @@ function newRunForm(profiles, cycles, benches, paces) {
       pace: paceRadios.find((radio) => radio.checked).value,
       bench_parameters: params_.value(),
       controller: controller.value,
+      terrain: terrain.value,
     };
     if (bench.value) body.bench = bench.value;
     const run = await post("/api/runs", body);

@@ -3,7 +3,7 @@
 
 import { del, get, post, put } from "../api.js";
 import { duration, field, h, mount, toast } from "../dom.js";
-import { benchParameters, CONTROLLERS, METRICS, nameOptions, OPS, select } from "../controls.js";
+import { benchParameters, CONTROLLERS, METRICS, nameOptions, OPS, select, terrainSelect } from "../controls.js";
 import { onSubmit, showErrors } from "../errors.js";
 import { params, setParams } from "../router.js";
 import { can, meta } from "../store.js";
@@ -12,11 +12,17 @@ import { campaignCard } from "./dashboard.js";
 const POLL_MS = 2000;
 
 export async function render(main) {
-  const [profiles, cycles, benches, { paces }] = await Promise.all([get("/api/profiles"), get("/api/cycles"), get("/api/benches"), meta()]);
+  const [profiles, cycles, benches, { paces }, terrains] = await Promise.all([
+    get("/api/profiles"),
+    get("/api/cycles"),
+    get("/api/benches"),
+    meta(),
+    get("/api/terrains"),
+  ]);
   let schedules = await get("/api/schedules");
   const listEl = h("div", { class: "table-wrap" });
   const editorEl = h("div", {});
-  const ctx = { profiles, cycles, benches, paces };
+  const ctx = { profiles, cycles, benches, paces, terrains };
   let current = null;
 
   const open = (schedule) => {
@@ -174,6 +180,7 @@ function blankGroup(ctx) {
     cycle: ctx.cycles[0]?.name,
     bench_parameters: "combined",
     controller: "speed-tracking",
+    terrain: "hard",
     repetitions: 1,
     criteria: [{ metric: "mu.filtered.within_2pct", op: ">=", threshold: 0.99, label: "filtered mu within +-2 % for at least 99 % of samples" }],
   };
@@ -251,6 +258,7 @@ function groupEditor(g, i, count, ctx, editable, act) {
   const bench = benchParameters(g.bench_parameters, { disabled: !editable });
   bench.control.id = id("bench");
   const controller = select(CONTROLLERS, g.controller, { id: id("controller"), disabled: !editable });
+  const terrain = terrainSelect(ctx.terrains, g.terrain, { id: id("terrain"), disabled: !editable });
   const reps = h("input", { id: id("reps"), type: "number", min: 1, max: 100, step: 1, value: g.repetitions, readonly: !editable });
   const criteria = g.criteria.map((c) => ({ ...c }));
   const critEl = h("div", {});
@@ -305,6 +313,7 @@ function groupEditor(g, i, count, ctx, editable, act) {
       cycle: cycle.value,
       bench_parameters: benchValue,
       controller: controller.value,
+      terrain: terrain.value,
       repetitions: reps.value === "" ? null : Number(reps.value),
       criteria: criteria.map((c) => ({ ...c })),
     };
@@ -334,6 +343,7 @@ function groupEditor(g, i, count, ctx, editable, act) {
       field("Cycle", cycle, { path: `${p}.cycle` }),
       field("Bench parameters", bench, { path: `${p}.bench_parameters` }),
       field("Controller", controller, { path: `${p}.controller` }),
+      field("Terrain", terrain, { path: `${p}.terrain` }),
       field("Repetitions", reps, { path: `${p}.repetitions` }),
     ),
     h("h3", {}, "Acceptance criteria"),

@@ -11,8 +11,9 @@ from controller.data.bench import BenchConfig
 from controller.data.builtin import load_bench, load_profile
 from controller.data.synthetic import demanding_cycle
 from controller.hw.dbc import can_resolution
+from controller.procedures.identification import BenchIdentification
 from controller.sim import simulate
-from controller.sim.experiments import BenchIdentification, identify_bench
+from controller.sim.procedures import identify_bench
 
 # the combined bench's truth, from its JSON: J_t = 491.10 + 42.60 + 7.95 = 541.65 kg m^2,
 # 5 % more in truth; B 27 + 10 N m s/rad; 200 N m Coulomb; 2 samples of delay; tau 1 ms

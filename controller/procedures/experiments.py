@@ -1,10 +1,11 @@
-"""The identification experiments, run open loop on the simulated bench (docs/physics.md §17.1).
+"""The open-loop experiments: the identification's (docs/physics.md §17.1) and the
+verification checks' runs of the dynamometer alone; what each commands, and its record.
 
 Each experiment is a dynamometer-command schedule, the same on both sides, with the drive
 torque off (the test object demands 0 N m): the dynamometer alone accelerates and brakes
-the shafts. Recorded per sample and side: the command sent, the torque the dynamometer
-reports, and the speed-sensor reading, as a bench would put them on CAN (the signals'
-resolution applies).
+the shafts. Recorded per sample and side (:class:`ExperimentRecord`): the command sent, the
+torque the dynamometer reports, and the speed-sensor reading, as a bench puts them on CAN.
+Where an experiment runs is a runner's business (:mod:`controller.procedures.runs`).
 
 * ``torque steps``: steps of known torque from rest, through both directions of rotation:
   the inertia (acceleration under a known torque), the dynamometer's delay and lag (its
@@ -18,21 +19,14 @@ measure one is not run (docs/physics.md §17.1).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import StrEnum
-from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
-from controller.analysis.identify import SideIdentification, identify_side
-from controller.data.bench import BenchConfig
-from controller.data.builtin import load_profile
 from controller.data.cycle import Cycle, parse_cycle_csv
-from controller.data.signals import DEMAND_TORQUE
-from controller.physics.plant import DYNO_TORQUE
-from controller.sim.hardware import build_hardware
 from controller.vocabulary import REST_RAD_S
 
 FloatArray = npt.NDArray[np.float64]
@@ -194,128 +188,3 @@ class ExperimentRecord:
     def started_at_rest(self) -> bool:
         """Both shafts at rest at the first sample (the fits simulate from rest)."""
         return bool(np.all(np.abs(self.speed_rad_s[0]) < REST_RAD_S))
-
-
-def run_experiment(
-    bench: BenchConfig,
-    experiment: Experiment,
-    resolution: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0),
-) -> ExperimentRecord:
-    """The experiment on the simulated bench ``bench`` (its true plant, ``nonideal``
-    included), from rest; ``resolution`` as the CAN signals have it."""
-    # the test object is off: which vehicle it would be does not matter
-    hw = build_hardware(load_profile("20t"), bench, 0.0, (0.0, 0.0), resolution=resolution)
-    commands = experiment.commands_nm(bench.sample_rate_hz)
-    n = commands.shape[0]
-    mode = np.array([DEMAND_TORQUE, DEMAND_TORQUE], dtype=np.int64)
-    off = np.zeros(2)
-    reported = np.empty((n, 2))
-    speed = np.empty((n, 2))
-    step = resolution[2]
-    for k in range(n):
-        seen = hw.sense(k, mode, off)
-        speed[k] = seen[2:4]
-        reported[k] = hw.x[:, DYNO_TORQUE]
-        cmd = float(commands[k]) if step <= 0 else round(float(commands[k]) / step) * step
-        hw.actuate(k, cmd, cmd)
-    return ExperimentRecord(
-        experiment.name,
-        experiment.description,
-        experiment.side_commands_nm(bench.sample_rate_hz),
-        reported,
-        speed,
-        bench.sample_time_s,
-    )
-
-
-def run_experiments(
-    bench: BenchConfig,
-    resolution: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0),
-    progress: Callable[[int, int, Experiment], None] | None = None,
-) -> list[ExperimentRecord]:
-    """Every identification experiment in turn; ``progress(i, n, experiment)`` before each."""
-    out = []
-    for i, experiment in enumerate(EXPERIMENTS):
-        if progress is not None:
-            progress(i + 1, len(EXPERIMENTS), experiment)
-        out.append(run_experiment(bench, experiment, resolution))
-    return out
-
-
-@dataclass(frozen=True)
-class BenchIdentification:
-    """Both sides identified from the experiments' records."""
-
-    left: SideIdentification
-    right: SideIdentification
-    records: list[ExperimentRecord]
-
-    def side(self, index: int) -> SideIdentification:
-        return self.left if index == 0 else self.right
-
-    def as_dict(self) -> dict[str, Any]:
-        """``ddtv bench identify --json``: ``identified`` per side (value and standard error),
-        ``experiments`` (what ran, and each side's fit residuals)."""
-        experiments = [
-            {
-                "name": r.name,
-                "description": r.description,
-                "duration_s": r.duration_s,
-                "samples": int(r.command_nm.shape[0]),
-            }
-            for r in self.records
-        ]
-        experiments.append(
-            {
-                "name": "slow torque reversal",
-                "description": "not run: the bench model has no backlash",
-                "duration_s": 0.0,
-                "samples": 0,
-            }
-        )
-        fits = {
-            name: {
-                "dynamometer_residual_rms_nm": ident.dynamometer.residual_rms_nm,
-                "speed_residual_rms_rad_s": ident.shaft.residual_rms_rad_s,
-                "measurement_delay_samples": ident.shaft.measurement_delay_samples,
-            }
-            for name, ident in (("left", self.left), ("right", self.right))
-        }
-        return {
-            "identified": {"left": self.left.as_dict(), "right": self.right.as_dict()},
-            "fit": fits,
-            "experiments": experiments,
-        }
-
-    def model_section(self, source: str) -> dict[str, Any]:
-        """The bench JSON ``model`` section of the identified values."""
-        return {
-            "left": self.left.model_values(),
-            "right": self.right.model_values(),
-            "source": source,
-        }
-
-
-def identify_records(bench: BenchConfig, records: list[ExperimentRecord]) -> BenchIdentification:
-    """Fit each side from the experiments' records, wherever they ran (here on the simulated
-    plant, or on a bench through the run engine: :mod:`controller.rt.experiments`); the
-    nominal plant values are the fits' start."""
-    start = (bench.inertia.total_kg_m2, bench.damping_nm_s_rad, 0.0)
-    sides = [
-        identify_side(
-            [(r.command_nm[:, i], r.reported_nm[:, i], r.speed_rad_s[:, i]) for r in records],
-            bench.sample_time_s,
-            start,
-        )
-        for i in range(2)
-    ]
-    return BenchIdentification(sides[0], sides[1], records)
-
-
-def identify_bench(
-    bench: BenchConfig,
-    resolution: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0),
-    progress: Callable[[int, int, Experiment], None] | None = None,
-) -> BenchIdentification:
-    """Run the experiments on the simulated bench and fit each side."""
-    return identify_records(bench, run_experiments(bench, resolution, progress))

@@ -1,25 +1,19 @@
-"""The verification checks a lab runs before it trusts a test (40 CFR 1066 subpart
-C as ``shared/spec/VERIFICATION.md`` summarises it; docs/physics.md §17.4).
+"""The verification checks a lab runs before it trusts a test (40 CFR 1066 subpart C;
+docs/physics.md §17.4), each measured from the runs a :class:`~controller.procedures.runs.
+CheckRuns` gives.
 
 Adapted to a sprocket bench, per side: roll speed -> R omega, roll force -> T / R. Each check
-gives ``{"name", "measured", "expected", "tolerance", "unit", "passed", "detail"}``; the
-worse side is the one reported.
-
-The checks are the same wherever their runs go (:class:`CheckRuns`): the batch simulation of
-the simulated bench (:class:`SimulatedRuns`, pace fast), or runs of the 500 Hz loop on a
-bench, real or simulated (:class:`controller.rt.experiments.BenchRuns`; the server's queued
-runs, :mod:`server.experiment_runs`), where the runs that start at speed begin with a spin-up
-(:mod:`controller.rt.spinup`) and the speed check's independent reference is the speed the
-drives report (``omega_drive``: their own encoders).
+gives a :class:`Check`; the worse side is the one reported. On a bench the runs that start at
+speed begin with a spin-up and the speed check's independent reference is the speed the drives
+report (``omega_drive``: their own encoders); in the batch simulation, the true shaft speed.
 """
 
 from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -28,19 +22,12 @@ from scipy.integrate import quad
 from controller.data.bench import BenchConfig
 from controller.data.cycle import Cycle, validate_cycle
 from controller.data.profile import VehicleProfile
-from controller.data.rundata import COL, RUN_COLUMNS
+from controller.data.rundata import COL
 from controller.physics.constants import GRAVITY_M_S2, SIGN_SPEED_M_S
 from controller.physics.eri import eri_breakdown
 from controller.physics.road_load import road_load_force_n, road_terms
-from controller.sim.experiments import (
-    PARASITIC,
-    RESPONSE,
-    Experiment,
-    ExperimentRecord,
-    run_experiment,
-)
-from controller.sim.run import simulate
-from controller.vocabulary import RunStateCode
+from controller.procedures.experiments import PARASITIC, RESPONSE
+from controller.procedures.runs import CheckNotMeasuredError, CheckRuns
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -86,136 +73,12 @@ def _target(name: str, t_s: FloatArray, v_kmh: FloatArray, rate_hz: float) -> Cy
     )
 
 
-class CheckNotMeasuredError(Exception):
-    """A check's run gave nothing to measure (it went unstable; a bench run without the
-    independent speed reference): this check is not measured, the others go on."""
-
-
-class VerificationStoppedError(Exception):
-    """A check's run on a bench did not complete (operator stop, e-stop, limit, fault): the
-    verification stops there, this check and those after it are not measured.
-    ``safe_state``: whether that run ended with the bench in its safe state."""
-
-    def __init__(self, message: str, safe_state: bool = True) -> None:
-        super().__init__(message)
-        self.safe_state = safe_state
-
-
-TRUE_SPEED = "the simulated shaft's true speed"
-DRIVE_SPEED = "the speed each drive reported (its own encoder)"
-
-
-@dataclass
-class LoopTally:
-    """How the real-time loop kept time over a verification's runs so far: its ticks and
-    overruns (ticks that began after their deadline), added from each realtime run's loop
-    statistics; none for batch simulations or lockstep runs, which have no deadlines."""
-
-    ticks: int = 0
-    overruns: int = 0
-
-    def add(self, stats: Mapping[str, Any] | None) -> None:
-        """Add a run's loop statistics (``ticks``, ``overruns``: ``LoopStats.snapshot``)."""
-        if stats:
-            self.ticks += int(stats.get("ticks") or 0)
-            self.overruns += int(stats.get("overruns") or 0)
-
-
-class CheckRuns(Protocol):
-    """Where a verification's runs go."""
-
-    speed_reference: str
-    """What ``omega_act`` of :meth:`cycle` is (:data:`TRUE_SPEED`, :data:`DRIVE_SPEED`): the
-    speed check's detail names it."""
-
-    loop: LoopTally
-    """The realtime loop's ticks and overruns over the runs so far: each check's detail says
-    how its runs kept time."""
-
-    def cycle(self, label: str, cycle: Cycle, initial_speed_kmh: float | None) -> FloatArray:
-        """The cycle's samples of a run of ``cycle`` from ``initial_speed_kmh`` (km/h; None:
-        the cycle's first target speed), ``RUN_COLUMNS`` first, with ``omega_act`` the
-        independent speed reference; ``label`` names the check."""
-        ...
-
-    def experiment(self, experiment: Experiment) -> ExperimentRecord:
-        """``experiment`` (open loop, from rest) on the bench."""
-        ...
-
-
-class SimulatedRuns:
-    """The checks' runs as batch simulations of the simulated bench (pace fast):
-    ``omega_act`` is the simulated shaft's true speed."""
-
-    speed_reference = TRUE_SPEED
-
-    def __init__(
-        self,
-        profile: VehicleProfile,
-        bench: BenchConfig,
-        law: str = "speed-tracking",
-        resolution: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0),
-    ) -> None:
-        self.profile, self.bench, self.law, self.resolution = profile, bench, law, resolution
-        self.loop = LoopTally()  # batch simulations: no deadlines
-
-    def cycle(self, label: str, cycle: Cycle, initial_speed_kmh: float | None) -> FloatArray:
-        chunks: list[FloatArray] = []
-        run = simulate(
-            self.profile,
-            self.bench,
-            cycle,
-            self.law,
-            initial_speed_kmh=initial_speed_kmh,
-            sink=chunks.append,
-            keep_rows=False,
-            resolution=self.resolution,
-        )
-        rows = np.vstack(chunks)
-        if run.status != "completed":
-            raise CheckNotMeasuredError(f"the run went {run.status}")
-        return rows
-
-    def experiment(self, experiment: Experiment) -> ExperimentRecord:
-        return run_experiment(self.bench, experiment, self.resolution)
-
-
-def cycle_samples(rows: FloatArray, columns: list[str] | tuple[str, ...]) -> FloatArray:
-    """A bench run's rows (``columns``: a run file's) as a check reads them: the cycle's
-    samples (``run_state`` running), ``RUN_COLUMNS`` in order, ``omega_act`` the speed each
-    drive reported (``omega_drive``: the independent reference; NaN for a run recorded
-    without it)."""
-    index = {name: i for i, name in enumerate(columns)}
-    running = (
-        rows[:, index["run_state"]] == RunStateCode.RUNNING if "run_state" in index else slice(None)
-    )
-    picked = rows[running]
-    out = np.full((picked.shape[0], len(RUN_COLUMNS)), math.nan)
-    for i, name in enumerate(RUN_COLUMNS):
-        if name in index:
-            out[:, i] = picked[:, index[name]]
-    for side in "lr":
-        reference = f"omega_drive_{side}_rad_s"
-        out[:, COL[f"omega_act_{side}_rad_s"]] = (
-            picked[:, index[reference]] if reference in index else math.nan
-        )
-    return out
-
-
 class Verifier:
-    """The checks of one bench emulating one profile with one control law; their runs go to
-    ``runs`` (default: :class:`SimulatedRuns`)."""
+    """The checks of one bench emulating one profile (with the control law ``runs`` runs
+    it with); their runs go to ``runs``."""
 
-    def __init__(
-        self,
-        profile: VehicleProfile,
-        bench: BenchConfig,
-        law: str = "speed-tracking",
-        resolution: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0),
-        runs: CheckRuns | None = None,
-    ) -> None:
-        self.profile, self.bench, self.law, self.resolution = profile, bench, law, resolution
-        self.runs: CheckRuns = runs or SimulatedRuns(profile, bench, law, resolution)
+    def __init__(self, profile: VehicleProfile, bench: BenchConfig, runs: CheckRuns) -> None:
+        self.profile, self.bench, self.runs = profile, bench, runs
         self.rate = bench.sample_rate_hz
         self.h = bench.sample_time_s
         self.r = profile.drive_wheel_radius_m
@@ -463,67 +326,3 @@ def _crossing(t: FloatArray, v: FloatArray, level: float) -> float:
         return math.nan
     k = int(below[0])
     return float(t[k - 1] + (v[k - 1] - level) / (v[k - 1] - v[k]) * (t[k] - t[k - 1]))
-
-
-CHECKS: tuple[tuple[str, Callable[[Verifier], Check]], ...] = (
-    ("speed accuracy", Verifier.speed),
-    ("response", Verifier.response),
-    ("inertia", Verifier.inertia),
-    ("parasitic loss", Verifier.parasitic),
-    ("acceleration", Verifier.acceleration),
-    ("coastdown", Verifier.coastdown),
-    ("daily", Verifier.daily),
-)
-
-
-def verify_bench(
-    profile: VehicleProfile,
-    bench: BenchConfig,
-    law: str = "speed-tracking",
-    resolution: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0),
-    progress: Callable[[int, int, str], None] | None = None,
-    daily_only: bool = False,
-    runs: CheckRuns | None = None,
-) -> dict[str, Any]:
-    """``ddtv bench verify --json``: every check (or the daily one), and whether all pass;
-    their runs go to ``runs`` (default: the batch simulation, :class:`SimulatedRuns`). A
-    verification that stopped (:class:`VerificationStoppedError`) says why in ``stopped``, and
-    whether its last run left the bench in the safe state in ``safe_state``."""
-    v = Verifier(profile, bench, law, resolution, runs)
-    selected = [c for c in CHECKS if not daily_only or c[0] == "daily"]
-    checks = []
-    stopped: str | None = None
-    safe_state = True
-    for i, (label, run) in enumerate(selected):
-        if progress is not None:
-            progress(i + 1, len(selected), label)
-        if stopped is not None:
-            checks.append(_not_measured(label, f"the verification stopped: {stopped}"))
-            continue
-        ticks_before, overruns_before = v.runs.loop.ticks, v.runs.loop.overruns
-        try:
-            check = run(v).as_dict()
-            ticks = v.runs.loop.ticks - ticks_before  # this check's runs only
-            if ticks:
-                overruns = v.runs.loop.overruns - overruns_before
-                check["detail"] = f"{check['detail']}; {loop_detail(overruns, ticks)}"
-            checks.append(check)
-        except CheckNotMeasuredError as err:
-            checks.append(_not_measured(label, str(err)))
-        except VerificationStoppedError as err:
-            stopped, safe_state = str(err), err.safe_state
-            checks.append(_not_measured(label, stopped))
-    doc: dict[str, Any] = {"checks": checks, "passed": all(c["passed"] for c in checks)}
-    if stopped is not None:
-        doc["stopped"] = stopped
-        doc["safe_state"] = safe_state
-    return doc
-
-
-def loop_detail(overruns: int, ticks: int) -> str:
-    """How a check's realtime runs kept time, as its detail ends."""
-    return f"loop: {overruns} overruns in {ticks} ticks"
-
-
-def _not_measured(label: str, why: str) -> dict[str, Any]:
-    return Check(label, math.nan, 0.0, math.nan, "", False, f"not measured: {why}").as_dict()

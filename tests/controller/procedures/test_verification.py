@@ -13,14 +13,14 @@ from controller.data.bench import BenchConfig
 from controller.data.builtin import load_bench, load_profile
 from controller.data.profile import VehicleProfile
 from controller.hw.dbc import can_resolution
-from controller.protocol import CycleSpec, Start
-from controller.sim.experiments import (
+from controller.procedures.experiments import (
     Experiment,
     ExperimentRecord,
     experiment_cycle_name,
     experiment_named,
 )
-from controller.sim.verification import SimulatedRuns, verify_bench
+from controller.protocol import CycleSpec, Start
+from controller.sim.procedures import SimulatedRuns, verify_bench
 
 
 def bench_with(base: str, **sections: dict[str, object]) -> BenchConfig:

@@ -1,0 +1,76 @@
+"""`make bench`: a study of 1,000 variants on Dask against a serial loop over the same ones.
+
+A grid of vehicle mass (10) x command delay (10) x inertia error (10: the bench's true
+inertia 0.95 to 1.05 of the J_t its controller assumes) on the 100 s ``slopes`` cycle
+(30t, bench ``combined``). Both in this run: first a serial loop in this process over the
+same variants (``controller.studies.variant.run_variant``, the code each task runs), then
+``ddtv study run --workers 2`` (a local cluster of two worker processes, its start
+included in the wall time). Target: >= 1.8x on a 2-core machine (a loaded machine lowers
+both; the load average is printed beside the figures).
+
+``python -m bench.studies [VARIANTS]`` runs a smaller grid (VARIANTS rounded to a cube).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import tempfile
+import time
+from collections import Counter
+from pathlib import Path
+
+from controller.studies.model import study_from_document
+from controller.studies.resolve import variant_runs
+from controller.studies.runner import run_study
+from controller.studies.variant import run_variant
+
+
+def grid_study(per_axis: int) -> dict[str, object]:
+    return {
+        "name": "bench-1000",
+        "base": {"profile": "30t", "cycle": "slopes", "bench": "combined"},
+        "vary": [
+            {"path": "profile.mass_kg", "range": {"from": 25000, "to": 34000, "steps": per_axis}},
+            {
+                "path": "bench.delays.command_samples",
+                "range": {"from": 0, "to": per_axis - 1, "steps": per_axis},
+            },
+            {
+                "path": "bench.nonideal.true_inertia_factor",
+                "range": {"from": 0.95, "to": 1.05, "steps": per_axis},
+            },
+        ],
+    }
+
+
+def main(variants: int = 1000) -> None:
+    per_axis = max(2, round(variants ** (1 / 3)))
+    study = study_from_document("bench", grid_study(per_axis))
+    runs = variant_runs(study, "bench")
+    n = len(runs)
+    load_before = os.getloadavg()[0]
+    t0 = time.perf_counter()
+    serial_rows = [run_variant(r) for r in runs]
+    serial_s = time.perf_counter() - t0
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        outcome = run_study(study, Path(tmp) / "out", workers=2, show_progress=False)
+        dask_s = time.perf_counter() - t0
+    load_after = os.getloadavg()[0]
+    serial = dict(Counter(r["status"] for r in serial_rows))
+    print(
+        f"study of {n:,} variants (mass x command delay x inertia error, 100 s slopes, 30t,"
+        f" combined); statuses serial {serial}, on Dask {outcome.statuses}:"
+    )
+    print(f"  serial loop in one process: {serial_s:.1f} s = {n / serial_s:.2f} variants/s")
+    print(
+        f"  ddtv study run --workers 2: {dask_s:.1f} s = {n / dask_s:.2f} variants/s"
+        f" ({outcome.tasks} tasks of up to {outcome.batch_size_max} variants, cluster start"
+        f" included): {serial_s / dask_s:.2f}x the serial loop (target: >= 1.8x)"
+    )
+    print(f"  load average (1 min) before / after: {load_before:.1f} / {load_after:.1f}")
+
+
+if __name__ == "__main__":
+    main(int(sys.argv[1]) if len(sys.argv) > 1 else 1000)
