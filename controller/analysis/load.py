@@ -324,7 +324,7 @@ class LoadColumns:
         out = np.empty_like(sides)
         soil_side_loads_nm(
             np.ascontiguousarray(sides),
-            np.ascontiguousarray(rows[:, self._col["v_vehicle_kmh"]] / 3.6),
+            self._track_ground_m_s(rows),
             np.ascontiguousarray(slope),
             soil.rows_of(rows[:, self._col["terrain"]]),
             soil.table,
@@ -338,6 +338,24 @@ class LoadColumns:
             out,
         )
         return out + soil.j_side_kg_m2 * accel
+
+    def _track_ground_m_s(self, rows: FloatArray) -> FloatArray:
+        """Each track's ground speed (n, 2; m/s): the hull's speed, or in a turn (curvature
+        not 0) the track's own, v -+ Omega B / 2, from the model's sprocket speed and slip
+        (docs/physics.md §18.11: a driving track w = omega R (1 - s), a braking one, which
+        skids, w = omega R / (1 - s)); the run data has no yaw rate of its own."""
+        c = self._col
+        v = rows[:, c["v_vehicle_kmh"]] / 3.6
+        out = np.repeat(v[:, None], 2, axis=1)
+        turning = np.abs(rows[:, c["curvature_1_m"]]) > 0.0  # NaN: not a turn
+        if not np.any(turning):
+            return out
+        for j, side in enumerate("lr"):
+            u = rows[turning, c[f"omega_ref_{side}_rad_s"]] * self.load.radius_m
+            slip = np.minimum(rows[turning, c[f"slip_{side}"]], 1.0 - 1e-9)
+            braking = rows[turning, c[f"thrust_{side}_N"]] < 0.0
+            out[turning, j] = np.where(braking, u / (1.0 - slip), u * (1.0 - slip))
+        return out
 
 
 def _derivative(

@@ -44,3 +44,16 @@ def course_lookup(
     out[4] = b[K_ROW] if s_m >= b[K_S] else a[K_ROW]
     out[5] = a[K_VKMH] + w * (b[K_VKMH] - a[K_VKMH])
     return i
+
+
+@jit
+def sprocket_target_rad_s(target_rad_s: float, slip: float, thrust_n: float, turning: int) -> float:
+    """The driver's sprocket target on soil for a side whose track should meet the ground at
+    ``target_rad_s`` (as a sprocket speed): divided by (1 - slip), the slip capped at
+    ``MAX_DEMAND_SLIP``. ``turning`` (a turn on soil, docs/physics.md §18.11): a side whose
+    thrust brakes (the inner one) skids, omega R = w (1 - s), so its target is multiplied by
+    (1 - slip) instead."""
+    s = min(slip, MAX_DEMAND_SLIP)
+    if turning != 0 and thrust_n < 0.0:
+        return target_rad_s * (1.0 - s)
+    return target_rad_s / (1.0 - s)

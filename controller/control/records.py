@@ -79,6 +79,8 @@ CONTROLLER_PARAMS_DTYPE = np.dtype(
         # per terrain code in use (row = the state's terrain_index): SOIL_* columns, SI
         ("terrain_table", np.float64, (MAX_TERRAINS, N_SOIL)),
         ("terrain_code", np.int64, (MAX_TERRAINS,)),  # run-data code of each row (column terrain)
+        # a turn on soft soil (docs/physics.md §18.11): the hull's yaw inertia (kg m^2)
+        ("yaw_inertia_soil_kg_m2", np.float64),
     ]
 )
 
@@ -104,6 +106,7 @@ CONTROLLER_STATE_DTYPE = np.dtype(
         ("slip", np.float64, (2,)),
         ("thrust_n", np.float64, (2,)),
         ("terrain_index", np.int64),
+        ("yaw_rate_rad_s", np.float64),  # the hull's on soil in a turn (positive = left)
     ]
 )
 

@@ -115,8 +115,6 @@ def _soil_params(
     :class:`InputError` naming why."""
     if profile.tracks is None:
         raise InputError(profile.name, "tracks", "a soft terrain needs this section")
-    if steer:
-        raise InputError(profile.name, "terrain", "turns on soft soil are not emulated yet")
     if int(p["law"]) == LAW_IMD:
         raise InputError(
             "--controller",
@@ -131,6 +129,12 @@ def _soil_params(
     p["track_width_m"] = profile.tracks.width_m
     p["track_length_m"] = profile.tracks.contact_length_m
     p["terrain_table"][:] = soil_table(terrains, MAX_TERRAINS)
+    if steer:
+        # the hull's yaw inertia on soil: the yaw mode's J_ll - J_lr less the sides' J_s,
+        # I_z + m_track B^2 / 2 (docs/physics.md §18.11)
+        radius, tread = p["radius_m"], p["tread_m"]
+        yaw_mode = p["j_own_kg_m2"] - p["j_cross_kg_m2"] - p["j_side_kg_m2"]
+        p["yaw_inertia_soil_kg_m2"] = yaw_mode * tread * tread / (2.0 * radius * radius)
 
 
 def initial_controller_state(
@@ -186,4 +190,6 @@ def controller_start(
     s = initial_controller_state(p, omega0, (t_l, t_r), dyno_torque_nm, alpha0)
     if p["steer"]:  # in a turn each side's reference starts at its own bench speed
         s["omega_ref_side_rad_s"] = (w_l, w_r)
+        if p["soil"]:  # and the hull at their motion, without slip (docs/physics.md §18.11)
+            s["yaw_rate_rad_s"] = p["radius_m"] * (w_r - w_l) / p["tread_m"]
     return s

@@ -13,7 +13,8 @@ integrated with forward Euler, omega_r[k+1] = omega_r[k] + dt alpha_r[k]; each s
 J_e,side = delta_side J_total and T_R,side = delta_side T_R, so alpha_r is common to both.
 In a turn (``p.steer``, docs/physics.md §16) each side has its own reference speed, from the
 coupled model J [alpha_l, alpha_r] = [T_d^l - T_L,l, T_d^r - T_L,r]; a straight line gives
-the same as above.
+the same as above. On soft soil (``p.soil``, docs/physics.md §18.7) the hull and each side are
+states of their own, in a turn with the hull's yaw rate too (§18.11).
 
 Speed tracking with feedforward compensation (Fig. 6 and 8; docs/physics.md §8.2)::
 
@@ -41,7 +42,7 @@ from __future__ import annotations
 import math
 
 from controller.control.records import LAW_IMD, LAW_SPEED_TRACKING, Record
-from controller.control.soil_model import soil_reference
+from controller.control.soil_model import soil_reference, soil_turn_reference
 from controller.jit import jit
 from controller.physics.plant import COULOMB_SPEED_RAD_S
 from controller.physics.road_load import road_load_torque_nm
@@ -225,7 +226,11 @@ def controller_step(
     the speed-sensor readings (rad/s), ``dt_s`` the true time since the previous step (s).
     """
     _torque_trend(s, p, torque_meas_l_nm, torque_meas_r_nm)
-    if p.soil:
+    if p.soil and p.steer:
+        alpha_l, alpha_r = soil_turn_reference(
+            s, p, torque_meas_l_nm, torque_meas_r_nm, slope_rad, dt_s
+        )
+    elif p.soil:
         alpha_l, alpha_r = soil_reference(s, p, torque_meas_l_nm, torque_meas_r_nm, slope_rad, dt_s)
     elif p.steer:
         alpha_l, alpha_r = _coupled_reference(s, p, torque_meas_l_nm, torque_meas_r_nm, slope_rad)

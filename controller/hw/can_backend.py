@@ -9,8 +9,6 @@ received, written by a thread so the control loop never waits on the disk).
 from __future__ import annotations
 
 import logging
-import queue
-import threading
 import time
 from dataclasses import dataclass
 from functools import cache
@@ -22,6 +20,7 @@ import can
 from controller.data.signals import DEMAND_ZERO
 from controller.hw import codec
 from controller.hw.busload import BUS_LOAD_WARNING, bus_load
+from controller.hw.can_port import CanLog, Frame, FramePort, frame_message
 from controller.hw.counter import AliveCounter
 from controller.hw.dbc import FrameError, can_resolution, frame_id
 from controller.hw.interface import (
@@ -37,7 +36,6 @@ from controller.vocabulary import Pace
 log = logging.getLogger("ddtv.hw")
 
 DEFAULT_BITRATE = 1_000_000
-LOG_QUEUE_FRAMES = 200_000
 SAFE_STATE_PERIOD_S = 0.002
 
 # what a received frame is to the controller (the dispatch on its id, :func:`_receivers`)
@@ -94,84 +92,6 @@ def _transmit() -> _Transmit:
         heartbeat=codec.encoder("Heartbeat_Ctrl", "AliveCounter", "RunState"),
         vehicle=codec.encoder("VehicleState", "HullSpeed", "SlipL", "SlipR", "Distance", "Counter"),
     )
-
-
-Frame = tuple[float, int, bytes]
-"""A received frame: (timestamp s, arbitration id, with bit 31 set for an extended id; data)."""
-EXTENDED_BIT = 1 << 31
-
-
-class FramePort:
-    """Frames in and out of a python-can bus, in batches, without ``Message`` objects where
-    the bus offers that (``ddtv_unix``: one datagram a batch); any other bus frame by frame.
-    """
-
-    def __init__(self, bus: can.BusABC) -> None:
-        self.bus = bus
-        self._send_raw = getattr(bus, "send_raw", None)
-        self._recv_raw = getattr(bus, "recv_raw", None)
-
-    def send(self, frames: list[tuple[int, bytes]], timestamp_s: float) -> None:
-        """Standard-id data frames ``(id, data)``, in order."""
-        if self._send_raw is not None:
-            self._send_raw(frames, timestamp_s)
-            return
-        for fid, data in frames:
-            self.bus.send(
-                can.Message(
-                    arbitration_id=fid, is_extended_id=False, data=data, timestamp=timestamp_s
-                )
-            )
-
-    def recv(self, timeout_s: float) -> list[Frame]:
-        """What has arrived (waiting up to ``timeout_s`` for the first), oldest first."""
-        if self._recv_raw is not None:
-            frames: list[Frame] = self._recv_raw(timeout_s)
-            return frames
-        msg = self.bus.recv(timeout_s)
-        if msg is None:
-            return []
-        fid = msg.arbitration_id | (EXTENDED_BIT if msg.is_extended_id else 0)
-        return [(msg.timestamp, fid, bytes(msg.data))]
-
-
-def frame_message(timestamp_s: float, fid: int, data: bytes, received: bool) -> can.Message:
-    """A python-can ``Message`` of a frame (for the log writers)."""
-    return can.Message(
-        timestamp=timestamp_s,
-        arbitration_id=fid & 0x1FFFFFFF,
-        is_extended_id=bool(fid & EXTENDED_BIT),
-        data=data,
-        is_rx=received,
-    )
-
-
-class CanLog:
-    """Writes frames to a python-can log file from its own thread (bounded queue)."""
-
-    def __init__(self, path: Path) -> None:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        self.path = path
-        self._writer = can.Logger(str(path))
-        self._queue: queue.Queue[can.Message | None] = queue.Queue(LOG_QUEUE_FRAMES)
-        self.dropped = 0
-        self._thread = threading.Thread(target=self._run, name="can-log", daemon=True)
-        self._thread.start()
-
-    def put(self, msg: can.Message) -> None:
-        try:
-            self._queue.put_nowait(msg)
-        except queue.Full:
-            self.dropped += 1
-
-    def _run(self) -> None:
-        while (msg := self._queue.get()) is not None:
-            self._writer.on_message_received(msg)
-
-    def close(self) -> None:
-        self._queue.put(None)
-        self._thread.join(timeout=10)
-        self._writer.stop()
 
 
 class CanBackend(BenchBackend):

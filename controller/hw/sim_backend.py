@@ -22,7 +22,8 @@ from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
 
-from controller.hw.can_backend import CanBackend, CanLog
+from controller.hw.can_backend import CanBackend
+from controller.hw.can_port import CanLog
 from controller.hw.interface import Readings, RunSetup
 from controller.hw.sim_node import SIM_PRIORITY, Faults, NodeConfig, NodeSnapshot
 from controller.hw.sim_process import node_main

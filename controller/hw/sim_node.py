@@ -44,7 +44,7 @@ from controller.clock.pacer import Pacer
 from controller.clock.sched import try_realtime
 from controller.data.signals import DEMAND_ZERO, quantise
 from controller.hw import codec
-from controller.hw.can_backend import FramePort
+from controller.hw.can_port import FramePort
 from controller.hw.counter import AliveCounter
 from controller.hw.dbc import FrameError
 from controller.hw.interface import (

@@ -91,13 +91,14 @@ def soil_side_loads_nm(
     out: FloatArray,
 ) -> None:
     """Each side's load torque R (F + F_int) (N m) into ``out`` (n, 2) at the sides' speeds
-    ``omega_rad_s`` (n, 2) and the hull speed ``v_m_s`` (n): the soft-soil reference model's
-    load on the shaft (docs/physics.md §18.1)."""
+    ``omega_rad_s`` (n, 2) and each track's ground speed ``v_m_s`` (n, 2; the hull's speed
+    on both when it goes straight): the soft-soil reference model's load on the shaft
+    (docs/physics.md §18.1, §18.11)."""
     for k in range(omega_rad_s.shape[0]):
         row = table[row_index[k]]
         load, _, ceiling = track_terms(row, mass_kg, slope_rad[k], gravity_m_s2, width_m, length_m)
         for side in range(2):
             u = omega_rad_s[k, side] * radius_m
-            f = thrust_n(u, v_m_s[k], ceiling, length_m, row[5])
+            f = thrust_n(u, v_m_s[k, side], ceiling, length_m, row[5])
             gear = internal_resistance_n(u, load, rolling_resistance, sign_speed_m_s)
             out[k, side] = radius_m * (f + gear)

@@ -30,7 +30,7 @@ from typing import NamedTuple, Protocol
 import numpy as np
 import numpy.typing as npt
 
-from controller.control.course import MAX_DEMAND_SLIP, course_lookup
+from controller.control.course import course_lookup, sprocket_target_rad_s
 from controller.control.records import Record
 from controller.control.setup import controller_start
 from controller.control.step import controller_step
@@ -162,14 +162,15 @@ class ControlLaw:
 
     def hull_targets(self, value: Pair) -> Pair:
         """The driver's sprocket targets for hull targets ``value`` (rad/s): on soil each
-        divided by (1 - the side's slip), the vehicle's state the controller sends
-        (``VehicleState``); on hard ground ``value`` itself."""
+        side's :func:`~controller.control.course.sprocket_target_rad_s` of its slip and thrust
+        (the vehicle's state the controller sends, ``VehicleState``; the batch simulator's
+        driver the same); on hard ground ``value`` itself."""
         if not self.params.soil:
             return value
-        slip = self.state.slip
+        slip, thrust, turning = self.state.slip, self.state.thrust_n, int(self.params.steer)
         return (
-            value[0] / (1.0 - min(float(slip[0]), MAX_DEMAND_SLIP)),
-            value[1] / (1.0 - min(float(slip[1]), MAX_DEMAND_SLIP)),
+            float(sprocket_target_rad_s(value[0], float(slip[0]), float(thrust[0]), turning)),
+            float(sprocket_target_rad_s(value[1], float(slip[1]), float(thrust[1]), turning)),
         )
 
     @property

@@ -59,7 +59,14 @@ from controller.procs import process_context
 from controller.rt.canlog import CanLogWriter
 from controller.rt.fast import FAST_BLOCK_ROWS, bench_rows, stop_to_rest
 from controller.rt.loop import LoopResult
-from controller.rt.loop_process import LoopJob, loop_main, run_job
+from controller.rt.loop_process import (
+    LoopJob,
+    loop_main,
+    pipe_holds_message,
+    process_death,
+    run_job,
+    send_to_loop,
+)
 from controller.rt.phases import Trigger, end_status
 from controller.rt.recorder import Recorder
 from controller.rt.ring import FrameRing, RowRing
@@ -329,7 +336,7 @@ class RunEngine(RunStatus):
         died after it was up, as the survivors' stop path brought it."""
         if result is None and self._ready:
             # the loop's process died: the survivors bring the bench to its safe state
-            self._fail(Trigger.LOOP_DIED, f"the loop's process died ({_death(proc)})")
+            self._fail(Trigger.LOOP_DIED, f"the loop's process died ({process_death(proc)})")
             safe = self.backend.bring_to_safe_state(SAFE_STATE_TIMEOUT_S)
             self.detail += (
                 "; bench brought to its safe state by the worker"
@@ -353,14 +360,14 @@ class RunEngine(RunStatus):
         while True:
             self._drain(ring, recorder)
             for trigger, reason, detail in self._take_requests():
-                _send(conn, (str(trigger), str(reason), detail))
+                send_to_loop(conn, (str(trigger), str(reason), detail))
             now = time.monotonic()
             if now >= next_files:
                 next_files = now + CONTROL_FILE_PERIOD_S
                 self._check_control_files()
             if not lost_said and (lost := self.backend.bench_lost()) is not None:
                 lost_said = True
-                _send(conn, (str(Trigger.BENCH_LOST), str(Reason.FAULT), lost))
+                send_to_loop(conn, (str(Trigger.BENCH_LOST), str(Reason.FAULT), lost))
             try:
                 message = conn.recv() if conn.poll(READER_PERIOD_S) else None
             except (EOFError, OSError):
@@ -371,7 +378,7 @@ class RunEngine(RunStatus):
                 if not proc.is_alive():
                     # it may have sent its result and ended between the poll and this
                     # look: read what it left before calling it dead
-                    if _left_something(conn):
+                    if pipe_holds_message(conn):
                         continue
                     return None, None
                 if not ready and time.monotonic() - started > LOOP_START_TIMEOUT_S:
@@ -489,25 +496,3 @@ class RunEngine(RunStatus):
         caps = self.backend.capabilities()
         info = RunInfo(self.profile, self.bench, self.cycle, self.law, str(self.pace), caps)
         write_meta(self.out_dir, info, status, outcome, self.startup_s)
-
-
-def _left_something(conn: Connection) -> bool:
-    """Whether a pipe whose other end is gone still holds a message."""
-    try:
-        return conn.poll(0)
-    except (EOFError, OSError):
-        return False
-
-
-def _send(conn: Connection, message: tuple[Any, ...]) -> None:
-    try:
-        conn.send(message)
-    except (OSError, ValueError):
-        log.warning("the loop's pipe is closed: %r not delivered", message[0])
-
-
-def _death(proc: Any) -> str:
-    code = getattr(proc, "exitcode", None)
-    if code is None:
-        return "no result"
-    return f"killed by signal {-code}" if code < 0 else f"exit status {code}"

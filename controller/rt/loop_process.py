@@ -151,3 +151,27 @@ def _estop_self(conn: Connection) -> None:
         str(Reason.ESTOP),
         "SIGTERM to the loop's process",
     )
+
+
+def pipe_holds_message(conn: Connection) -> bool:
+    """Whether a pipe whose other end is gone still holds a message."""
+    try:
+        return conn.poll(0)
+    except (EOFError, OSError):
+        return False
+
+
+def send_to_loop(conn: Connection, message: tuple[Any, ...]) -> None:
+    """A message to the loop's process, logged (not raised) if its pipe is closed."""
+    try:
+        conn.send(message)
+    except (OSError, ValueError):
+        log.warning("the loop's pipe is closed: %r not delivered", message[0])
+
+
+def process_death(proc: Any) -> str:
+    """How the loop's process ended, in words (its exit status or signal)."""
+    code = getattr(proc, "exitcode", None)
+    if code is None:
+        return "no result"
+    return f"killed by signal {-code}" if code < 0 else f"exit status {code}"

@@ -23,7 +23,7 @@ import math
 import numpy as np
 import numpy.typing as npt
 
-from controller.control.course import MAX_DEMAND_SLIP, course_lookup
+from controller.control.course import course_lookup, sprocket_target_rad_s
 from controller.control.records import Record
 from controller.control.step import controller_step
 from controller.data.course_run import K_S
@@ -128,7 +128,9 @@ def run_samples(
                 mode[side] = DEMAND_SPEED
                 target = looked[side] if on_course else target_rad_s[j, side]
                 if cp.soil:  # the driver holds the target on the hull (VehicleState)
-                    target = target / (1.0 - min(cs.slip[side], MAX_DEMAND_SLIP))
+                    target = sprocket_target_rad_s(
+                        target, cs.slip[side], cs.thrust_n[side], cp.steer
+                    )
                 value[side] = quantise(target, resolution[R_DEMAND])
         hw_sense(
             k,

@@ -126,3 +126,31 @@ def test_a_course_past_the_soils_limit_ends_limit_with_the_bench_safe(
     rows = running_rows(tmp_path)[-2500:]
     assert np.mean(rows[:, FILE_COL["v_vehicle_kmh"]]) < 5.0
     assert np.min(rows[:, FILE_COL["slip_l"]]) > 0.5
+
+
+def test_a_turn_on_soil_at_lockstep_drives_as_the_batch_simulation(tmp_path: Path) -> None:
+    """The driver's sprocket targets in a turn on soil (the braking inner track skids,
+    docs/physics.md §18.11) are the batch simulator's: 15 m at 10 km/h on dry sand at
+    lockstep over the bus gives the batch run's thrusts and slips over the last second."""
+    from tests.controller.sim.test_soil_runs import soil_turn_run
+
+    profile, bench = load_profile("20t"), load_bench("paper")
+    batch = soil_turn_run("dry-sand", 15.0, seconds=12.0)
+    backend = SimBackend(pace=Pace.LOCKSTEP)
+    outcome = RunEngine(
+        backend,
+        profile,
+        bench,
+        batch.cycle,
+        tmp_path,
+        pace=Pace.LOCKSTEP,
+        terrain=BUILTIN_TERRAINS["dry-sand"],
+    ).run()
+    assert outcome.status == "completed" and outcome.safe_state
+    rows = running_rows(tmp_path)[-500:]
+    for side in "lr":
+        ours = float(np.mean(rows[:, FILE_COL[f"thrust_{side}_N"]]))
+        theirs = float(np.mean(batch.column(f"thrust_{side}_N")[-500:]))
+        assert ours == pytest.approx(theirs, rel=2e-3)
+        slip = float(np.mean(rows[:, FILE_COL[f"slip_{side}"]]))
+        assert abs(slip - float(np.mean(batch.column(f"slip_{side}")[-500:]))) * 100 < 0.01

@@ -12,6 +12,7 @@ from controller.data.course import parse_course_csv
 from controller.data.course_run import course_run
 from controller.data.terrain import BUILTIN_TERRAIN_CODES
 from controller.sim.run import SimRun, simulate
+from tests.controller.control.test_soil_turn import hand_turn
 
 STEEP = (
     b"s_m,slope_deg,v_target_kmh,terrain\n0,0,10,snow\n20,0,10,snow\n25,25,10,snow\n60,25,10,snow\n"
@@ -71,3 +72,33 @@ def test_a_grade_past_the_soils_limit_ends_limit_where_it_stuck() -> None:
     assert f"slope {float(course.slope_deg_at(s_end)):.2f} deg" in run.detail
     assert run.analysis is not None
     assert run.analysis["traction_limited_s"] > 0.5 * run.duration_s
+
+
+CURVY = (
+    b"s_m,slope_deg,v_target_kmh,curvature_1_m,terrain\n"
+    b"0,0,10,0,hard\n30,0,10,0,dry-sand\n40,0,10,0,dry-sand\n"
+    b"50,0,10,0.0666666666666667,dry-sand\n130,0,10,0.0666666666666667,dry-sand\n"
+    b"140,0,10,0,hard\n150,0,10,-0.05,hard\n190,0,10,-0.05,hard\n200,0,10,0,hard\n"
+)
+"""Hard road, a 15 m left turn on dry sand, a 20 m right turn on hard road."""
+
+
+def test_a_course_turns_on_soft_ground_by_the_steering_model() -> None:
+    """Curvature on soft ground (docs/physics.md §18.11): the course completes; in the sand
+    curve each side's thrust is the hand derivation's (tests/controller/control/
+    test_soil_turn.py) within 0.2 %, the outer track pulling and the inner one braking; in
+    the hard-road curve the tracks hardly slip (below 0.02 %)."""
+    hand = hand_turn("dry-sand", 15.0)
+    run = run_course(CURVY)
+    assert run.status == "completed"
+    s = run.column("s_m")
+    sand = (s > 100.0) & (s < 125.0)
+    for j, side in enumerate("lr"):
+        thrust = float(np.mean(run.column(f"thrust_{side}_N")[sand]))
+        assert thrust == pytest.approx(hand.thrust_n[j], rel=2e-3)
+    road = (s > 175.0) & (s < 190.0)
+    assert np.all(run.column("terrain")[road] == BUILTIN_TERRAIN_CODES["hard"])
+    for side in "lr":
+        assert np.all(run.column(f"slip_{side}")[road] < 2e-4)
+    assert float(np.mean(run.column("thrust_l_N")[road])) > 0.0  # a right turn: left outer
+    assert float(np.mean(run.column("thrust_r_N")[road])) < 0.0
