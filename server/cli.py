@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import logging
+import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -50,6 +51,13 @@ def add_server_commands(sub: Any) -> None:
         default=None,
         help="mark the session cookie Secure: behind HTTPS ($DDTV_SECURE_COOKIES)",
     )
+    serve.add_argument(
+        "--study-scheduler",
+        metavar="ADDRESS",
+        default=None,
+        help="Dask scheduler (tcp://HOST:PORT) the server runs studies on "
+        "($DDTV_STUDY_SCHEDULER; default a local cluster of N-1 workers)",
+    )
     serve.add_argument("--log-level", default="info", choices=["debug", "info", "warning", "error"])
     serve.set_defaults(func=cmd_serve)
 
@@ -90,7 +98,10 @@ def cmd_serve(args: argparse.Namespace) -> int:
     from controller.data.errors import InputError
     from server.local_bench import ensure_bench
     from server.main import create_app
+    from server.studies import SCHEDULER_ENV
 
+    if args.study_scheduler:  # the setting server/studies.py reads
+        os.environ[SCHEDULER_ENV] = args.study_scheduler
     settings = _settings(
         args,
         host=args.host,

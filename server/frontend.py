@@ -22,6 +22,8 @@ PAGES = (
     "benches/{bench_name}",
     "compare",
     "validation",
+    "studies",
+    "studies/{study_id}",
     "signin-form",
 )
 

@@ -20,6 +20,8 @@ route(/^\/benches\/?$/, page("benches"), "Benches");
 route(/^\/benches\/([^/]+)\/?$/, page("benches"), "Bench");
 route(/^\/compare\/?$/, page("compare"), "Compare runs");
 route(/^\/validation\/?$/, page("validation"), "Model validation");
+route(/^\/studies\/?$/, page("studies"), "Studies");
+route(/^\/studies\/([0-9a-f]+)\/?$/, page("studies"), "Study");
 route(/^\/signin-form\/?$/, page("signin"), "Sign in");
 
 setGuard(() => (store.session ? null : SIGNIN));

@@ -64,6 +64,7 @@ def test_a_viewer_cannot_start_a_run(console: Console) -> None:
     nav.get_by_role("link", name="Runs", exact=True).click()
     expect(page.get_by_role("heading", name="History")).to_be_visible()
     assert page.get_by_role("button", name="Start run").count() == 0
+    assert "null" not in page.locator("main").inner_text()  # no form, and nothing in its place
     nav.get_by_role("link", name="Dashboard", exact=True).click()
     expect(page.get_by_role("heading", name="Benches")).to_be_visible()
     assert page.get_by_role("link", name="Start a schedule…").count() == 0

@@ -14,6 +14,7 @@ const NAV = [
   ["/benches", "Benches"],
   ["/compare", "Compare"],
   ["/validation", "Validation"],
+  ["/studies", "Studies"],
 ];
 
 function renderTop() {

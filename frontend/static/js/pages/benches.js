@@ -25,7 +25,7 @@ export async function render(main, [ref] = []) {
     }
     mount(listEl, store.benches.map(benchCard));
   };
-  main.append(h("h1", {}, "Benches"), listEl, can("admin") ? registerForm() : null);
+  main.append(h("h1", {}, "Benches"), listEl, ...(can("admin") ? [registerForm()] : []));
   await refreshBenches();
   draw();
   return subscribe(draw);

@@ -94,7 +94,7 @@ export async function render(main) {
     h("div", { class: "page-head" }, h("h1", {}, "Runs"), h("div", { class: "actions" }, compareButton)),
     filterForm,
     h("section", { class: "card" }, h("h2", {}, "History"), listEl),
-    can("operator") ? newRunForm(profiles, cycles, benches, paces, terrains) : null,
+    ...(can("operator") ? [newRunForm(profiles, cycles, benches, paces, terrains)] : []),
   );
   await load();
   if (location.hash === "#new-run") document.getElementById("new-run")?.scrollIntoView();

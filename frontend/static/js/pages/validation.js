@@ -87,7 +87,7 @@ export async function render(main) {
     h("section", { class: "card" }, h("div", { class: "fields wide" }, field("Run", runPick), field("Recorded data", recPick)), status),
     h("section", { class: "card" }, title, metrics),
     plotsEl,
-    can("operator") ? uploadForm(profiles, (created) => showRecording(String(created.id))) : null,
+    ...(can("operator") ? [uploadForm(profiles, (created) => showRecording(String(created.id)))] : []),
   );
   if (runPick.value) await showRun();
   else if (recPick.value) await showRecording();
