@@ -47,13 +47,14 @@ def course_lookup(
 
 
 @jit
-def sprocket_target_rad_s(target_rad_s: float, slip: float, thrust_n: float, turning: int) -> float:
+def sprocket_target_rad_s(target_rad_s: float, slip: float, thrust_n: float) -> float:
     """The driver's sprocket target on soil for a side whose track should meet the ground at
-    ``target_rad_s`` (as a sprocket speed): divided by (1 - slip), the slip capped at
-    ``MAX_DEMAND_SLIP``. ``turning`` (a turn on soil, docs/physics.md §18.11): a side whose
-    thrust brakes (the inner one) skids, omega R = w (1 - s), so its target is multiplied by
-    (1 - slip) instead."""
+    ``target_rad_s`` (as a sprocket speed), the slip capped at ``MAX_DEMAND_SLIP``: a side
+    that drives (thrust >= 0) slips, w = omega R (1 - s), so its target is divided by
+    (1 - slip); a side whose thrust brakes (a turn's inner track, every track downhill)
+    skids, omega R = w (1 - s), so its target is multiplied by (1 - slip)
+    (docs/physics.md §18.11)."""
     s = min(slip, MAX_DEMAND_SLIP)
-    if turning != 0 and thrust_n < 0.0:
+    if thrust_n < 0.0:
         return target_rad_s * (1.0 - s)
     return target_rad_s / (1.0 - s)

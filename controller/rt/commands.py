@@ -167,10 +167,10 @@ class ControlLaw:
         driver the same); on hard ground ``value`` itself."""
         if not self.params.soil:
             return value
-        slip, thrust, turning = self.state.slip, self.state.thrust_n, int(self.params.steer)
+        slip, thrust = self.state.slip, self.state.thrust_n
         return (
-            float(sprocket_target_rad_s(value[0], float(slip[0]), float(thrust[0]), turning)),
-            float(sprocket_target_rad_s(value[1], float(slip[1]), float(thrust[1]), turning)),
+            float(sprocket_target_rad_s(value[0], float(slip[0]), float(thrust[0]))),
+            float(sprocket_target_rad_s(value[1], float(slip[1]), float(thrust[1]))),
         )
 
     @property

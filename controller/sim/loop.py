@@ -128,9 +128,7 @@ def run_samples(
                 mode[side] = DEMAND_SPEED
                 target = looked[side] if on_course else target_rad_s[j, side]
                 if cp.soil:  # the driver holds the target on the hull (VehicleState)
-                    target = sprocket_target_rad_s(
-                        target, cs.slip[side], cs.thrust_n[side], cp.steer
-                    )
+                    target = sprocket_target_rad_s(target, cs.slip[side], cs.thrust_n[side])
                 value[side] = quantise(target, resolution[R_DEMAND])
         hw_sense(
             k,

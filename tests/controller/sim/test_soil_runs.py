@@ -190,3 +190,17 @@ def test_per_side_mu_in_a_turn_on_soil_compares_each_track_at_its_own_ground_spe
     per_side = summarise(run)["mu"]["per_side"]
     for side in ("left", "right"):
         assert per_side[side]["filtered"]["within_2pct"] >= 0.99, (side, per_side[side])
+
+
+@pytest.mark.parametrize("terrain", ["dry-sand", "snow"])
+def test_downhill_on_soil_the_braking_tracks_skid_and_the_hull_holds_its_target(
+    terrain: str,
+) -> None:
+    """10 deg downhill every track brakes (thrust < 0) and skids, omega R = w (1 - s): the
+    driver multiplies its sprocket target by (1 - s), and the hull holds 10 km/h (dividing,
+    as for a driving track, would put it (1 - s)^-2 too fast: 10.2 km/h on snow)."""
+    run = steady_run(terrain, -10.0)
+    assert run.status == "completed"
+    assert last_second(run, "thrust_l_N") < 0 and last_second(run, "thrust_r_N") < 0
+    assert last_second(run, "slip_l") > 0.001  # a skid the driver has to allow for
+    assert last_second(run, "v_vehicle_kmh") == pytest.approx(V_KMH, abs=0.01)
