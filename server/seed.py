@@ -24,6 +24,7 @@ from controller.data.course import Course as CoreCourse
 from controller.data.cycle import Cycle as CoreCycle
 from controller.data.profile import VehicleProfile
 from controller.physics.eri import eri_breakdown
+from controller.vocabulary import ControlLaw
 from server.criteria import PIVOT_CRITERIA, TABLE2_CRITERIA, TURNS_CRITERIA, Criterion
 from server.db.models import Cycle, Profile, ProfileVersion, Schedule, ScheduleGroup
 from server.terrains import COURSE_KIND, course_terrains
@@ -173,7 +174,7 @@ def _seed_schedule(
                 profile_id=p.id,
                 cycle_id=c.id,
                 bench_parameters="combined",
-                controller="speed-tracking",
+                controller=ControlLaw.SPEED_TRACKING,
                 repetitions=1,
                 criteria=[c_.model_dump() for c_ in criteria],
             )

@@ -27,6 +27,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from controller.data.errors import InputError, first_problem
+from controller.vocabulary import ControlLaw
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 MAX_VARIANTS = 1_000_000
@@ -45,7 +46,7 @@ class Base(_Strict):
     profile: Annotated[str, Field(min_length=1)]
     cycle: Annotated[str, Field(min_length=1)]
     bench: Annotated[str, Field(min_length=1)] = "paper"
-    controller: str = "speed-tracking"
+    controller: str = ControlLaw.SPEED_TRACKING
     initial_speed_kmh: Annotated[float, Field(ge=-MAX_SPEED_KMH, le=MAX_SPEED_KMH)] | None = None
     terrain: Annotated[str, Field(min_length=1)] | None = None
     """As ``ddtv simulate --terrain``: a built-in terrain or a terrain JSON file (None:

@@ -24,13 +24,13 @@ from sqlalchemy import (
 from sqlalchemy.engine import Dialect
 from sqlalchemy.orm import Mapped, mapped_column, relationship
 
-from controller.vocabulary import EndStatus, Phase
+from controller.vocabulary import QUEUED, ControlLaw, EndStatus, Phase
 from server.db.base import Base
 
 ROLES = ("viewer", "operator", "admin")
-RUN_STATES = ("queued", Phase.RUNNING, *EndStatus)
+RUN_STATES = (QUEUED, Phase.RUNNING, *EndStatus)
 """A run's ``state``: queued (the server's), running, then how it ended."""
-ACTIVE_STATES = ("queued", Phase.RUNNING)
+ACTIVE_STATES = (QUEUED, Phase.RUNNING)
 TOKEN_KINDS = ("api", "bench", "session", "signin")
 
 
@@ -206,7 +206,7 @@ class ScheduleGroup(Base):
     profile_id: Mapped[int] = mapped_column(ForeignKey("profiles.id"))
     cycle_id: Mapped[int] = mapped_column(ForeignKey("cycles.id"))
     bench_parameters: Mapped[Any] = mapped_column(JSON)
-    controller: Mapped[str] = mapped_column(String(32), default="speed-tracking")
+    controller: Mapped[str] = mapped_column(String(32), default=ControlLaw.SPEED_TRACKING.value)
     repetitions: Mapped[int] = mapped_column(Integer, default=1)
     criteria: Mapped[list[dict[str, Any]]] = mapped_column(JSON, default=list)
     terrain: Mapped[str | None] = mapped_column(String(64))
@@ -240,7 +240,7 @@ class Run(Base):
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
     wire_id: Mapped[str] = mapped_column(String(128), unique=True)
     """The run's id on the worker (its run directory's name)."""
-    state: Mapped[str] = mapped_column(String(16), default="queued", index=True)
+    state: Mapped[str] = mapped_column(String(16), default=QUEUED, index=True)
     reason: Mapped[str | None] = mapped_column(String(16))
     detail: Mapped[str] = mapped_column(Text, default="")
     bench_id: Mapped[int | None] = mapped_column(ForeignKey("benches.id", ondelete="SET NULL"))

@@ -25,7 +25,7 @@ from controller.data.bench import BenchConfig
 from controller.data.cycle import validate_cycle
 from controller.data.profile import VehicleProfile
 from controller.sim.validation import ModelValidation, replay
-from controller.vocabulary import RunStateCode
+from controller.vocabulary import ControlLaw, RunStateCode
 from server.reports.columns import read_columns
 from server.reports.record import ChunkSource
 
@@ -44,7 +44,7 @@ def validate_run(
     bench: BenchConfig,
     chunks: ChunkSource,
     columns: Sequence[str],
-    law: str = "speed-tracking",
+    law: str = ControlLaw.SPEED_TRACKING,
 ) -> ModelValidation:
     """Replay the run in ``chunks`` (with ``columns``) on the bench model; compare speeds.
 
