@@ -203,6 +203,7 @@ class CanBackend(BenchBackend):
         next_value: tuple[float, float],
         run_state: int | None,
         estop: bool,
+        vehicle: tuple[float, float, float, float] | None = None,
     ) -> None:
         tx = _transmit()
         counter = k % COUNTER_MOD
@@ -217,6 +218,8 @@ class CanBackend(BenchBackend):
         frames.append((tx.demand[1], (next_value[1], next_mode[1], after)))
         if run_state is not None:
             frames.append((tx.heartbeat, (self._alive.next(), run_state)))
+        if vehicle is not None:
+            frames.append((tx.vehicle, self._vehicle_values(*vehicle)))
         self._send(*frames)
         self._sent_ns[counter] = time.perf_counter_ns()
 
@@ -226,14 +229,26 @@ class CanBackend(BenchBackend):
     def send_vehicle_state(
         self, hull_speed_kmh: float, slip: tuple[float, float], distance_m: float
     ) -> None:
-        """``VehicleState``, its values clamped to the signals' ranges (a spinning track's
-        slip can pass 1 for a moment; a hull that rolls back from its start, below 0 m)."""
+        """``VehicleState`` on its own (the loop sends it in its tick's batch)."""
+        values = self._vehicle_values(hull_speed_kmh, *slip, distance_m)
+        self._send((_transmit().vehicle, values))
+
+    def _vehicle_values(
+        self, hull_speed_kmh: float, slip_l: float, slip_r: float, distance_m: float
+    ) -> tuple[float, ...]:
+        """``VehicleState``'s values, clamped to the signals' ranges (a spinning track's slip
+        can pass 1 for a moment; a hull that rolls back from its start, below 0 m), with the
+        next counter."""
         speed = min(max(hull_speed_kmh, -327.68), 327.67)
-        slip_l, slip_r = (min(max(v, 0.0), 1.023) for v in slip)
         distance = min(max(distance_m, 0.0), 104857.5)
         self._vehicle_counter = (self._vehicle_counter + 1) % COUNTER_MOD
-        values = (speed, slip_l, slip_r, distance, self._vehicle_counter)
-        self._send((_transmit().vehicle, values))
+        return (
+            speed,
+            min(max(slip_l, 0.0), 1.023),
+            min(max(slip_r, 0.0), 1.023),
+            distance,
+            self._vehicle_counter,
+        )
 
     def heartbeat(self, run_state: int) -> None:
         self._send((_transmit().heartbeat, (self._alive.next(), run_state)))

@@ -161,16 +161,14 @@ class BenchBackend(ABC):
         next_value: tuple[float, float],
         run_state: int | None,
         estop: bool,
+        vehicle: tuple[float, float, float, float] | None = None,
     ) -> None:
         """What the loop sends at the end of tick k, in this order and in one go where the
         bus allows: ``BenchEStop`` (when ``estop``), the commands of sample k, the drive
-        demand of sample k + 1, a heartbeat (when ``run_state`` is given)."""
-
-    def send_vehicle_state(  # noqa: B027 (a hook: a bench without the message sends nothing)
-        self, hull_speed_kmh: float, slip: tuple[float, float], distance_m: float
-    ) -> None:
-        """``VehicleState``: the emulated hull's speed, each track's slip and the distance
-        travelled, for the test object (the loop sends it every 10th tick: 50 Hz)."""
+        demand of sample k + 1, a heartbeat (when ``run_state`` is given), ``VehicleState``
+        (when ``vehicle`` is given: the emulated hull's speed km/h, each track's slip and the
+        distance travelled m, for the test object; the loop sends it every 10th tick, 50 Hz;
+        a bench without the message ignores it)."""
 
     @abstractmethod
     def latest(self) -> Readings | None:

@@ -36,6 +36,7 @@ from controller.control.setup import controller_start
 from controller.control.step import controller_step
 from controller.data.bench import BenchConfig
 from controller.hw.interface import DRIVE_OFF, Readings
+from controller.rt.hull import HullView
 from controller.rt.phases import Trigger
 from controller.rt.safety import drives_at_rest, slew, stop_command
 from controller.rt.spinup import SpinUp
@@ -136,6 +137,8 @@ class ControlLaw:
         self.tread_m = tread_m
         self.looked = np.zeros(6)
         self._cursor = 0
+        self.hull: HullView
+        """The state's vehicle fields, read fast (made anew with each state)."""
         self.start(first)
 
     def start(self, r: Readings) -> None:
@@ -144,6 +147,7 @@ class ControlLaw:
         self.state = controller_start(
             self.params, (*r.torque_nm, *r.speed_rad_s), r.drive_torque_nm, slope0
         )
+        self.hull = HullView(self.state, self.params)
         if self.course is not None:
             self.look_up()
 
@@ -151,23 +155,23 @@ class ControlLaw:
         """The course at the hull's distance into :attr:`looked` (and the terrain's row)."""
         assert self.course is not None
         self._cursor = course_lookup(
-            self.course, self.state.s_hull_m, self._cursor, self.tread_m, self.looked
+            self.course, self.hull.hull[1], self._cursor, self.tread_m, self.looked
         )
-        self.state.terrain_index = int(self.looked[4])
+        self.hull.terrain_index = int(self.looked[4])
 
     @property
     def course_end_reached(self) -> bool:
         """On a course: the hull has reached its last ``s_m``."""
-        return self.course is not None and self.state.s_hull_m >= self.course[-1, 0]
+        return self.course is not None and self.hull.hull[1] >= self.course[-1, 0]
 
     def hull_targets(self, value: Pair) -> Pair:
         """The driver's sprocket targets for hull targets ``value`` (rad/s): on soil each
         side's :func:`~controller.control.course.sprocket_target_rad_s` of its slip and thrust
         (the vehicle's state the controller sends, ``VehicleState``; the batch simulator's
         driver the same); on hard ground ``value`` itself."""
-        if not self.params.soil:
+        if not self.hull.soil:
             return value
-        slip, thrust = self.state.slip, self.state.thrust_n
+        slip, thrust = self.hull.slip, self.hull.thrust_n
         return (
             float(sprocket_target_rad_s(value[0], float(slip[0]), float(thrust[0]))),
             float(sprocket_target_rad_s(value[1], float(slip[1]), float(thrust[1]))),
@@ -176,8 +180,7 @@ class ControlLaw:
     @property
     def reference_rad_s(self) -> Pair:
         """Each side's reference speed (rad/s) as the state has it (before this tick's step)."""
-        side = self.state["omega_ref_side_rad_s"]
-        return float(side[0]), float(side[1])
+        return self.hull.reference_rad_s
 
     def command(self, tick: TickContext) -> Command:
         r = tick.readings

@@ -63,6 +63,7 @@ from controller.rt.commands import (
     TickContext,
     TorqueOff,
 )
+from controller.rt.hull import NO_VEHICLE
 from controller.rt.limits import Violation
 from controller.rt.link import WorkerLink
 from controller.rt.pacing import (
@@ -74,14 +75,7 @@ from controller.rt.pacing import (
 )
 from controller.rt.phases import ACTION, AT_ONCE, STATE_CODE, Action, Trigger, transition
 from controller.rt.ring import RowRing
-from controller.rt.rows import (
-    NO_VEHICLE,
-    RING_COLUMNS,
-    RingRow,
-    TickTiming,
-    run_file_row,
-    vehicle_of,
-)
+from controller.rt.rows import RING_COLUMNS, RingRow, TickTiming, run_file_row
 from controller.rt.safety import LimitChecker, drives_at_rest, stop_step_nm
 from controller.rt.schedule import CycleSchedule
 from controller.rt.spinup import SpinUp, needed
@@ -348,7 +342,7 @@ class ControlLoop:
         if sample == 0 and entered == Phase.RUNNING and spun_up and latest is not None:
             law.start(latest)  # after the spin-up the emulation starts where the bench is
         reference = self._reference(k, sample, law)
-        hull = (float(law.state.v_hull_m_s), float(law.state.s_hull_m))  # before the step
+        hull = law.hull.hull  # before the step
         dt = self._pace.dt_s(tick)
         command = self._command(self._context(k, sample, latest, dt))
         if self._ended:
@@ -392,9 +386,7 @@ class ControlLoop:
         """The tick's run-file row, with the emulated vehicle's columns (the hull's speed
         and distance ``hull`` at the tick, as ``omega_ref``; the slips and thrusts of its
         step) and, while running, a course's looked-up slope, target and curvature."""
-        vehicle = NO_VEHICLE
-        if self._open_loop is None:
-            vehicle = (hull[0] * 3.6, hull[1], *vehicle_of(law.state, self.cp)[2:])
+        vehicle = NO_VEHICLE if self._open_loop is not None else law.hull.columns(hull)
         course = None
         if law.course is not None and state == RunStateCode.RUNNING:
             looked = law.looked
@@ -453,8 +445,8 @@ class ControlLoop:
 
     def _send(self, k: int, sample: int, command: Command) -> Pair:
         """Tick k's batch: the commands, quantised, and the demand of the next sample (what
-        the vehicle's drive applies at its next sample), the heartbeat every 5th tick; the
-        commands sent."""
+        the vehicle's drive applies at its next sample), the heartbeat every 5th tick,
+        ``VehicleState`` every 10th; the commands sent."""
         torque = command.torque_nm
         cmd = (quantise(torque[0], self._step), quantise(torque[1], self._step))
         running = self.phase == Phase.RUNNING
@@ -465,13 +457,12 @@ class ControlLoop:
                 value = (float(law.looked[0]), float(law.looked[1]))
             value = law.hull_targets(value)
         heartbeat = int(STATE_CODE[self.phase]) if k % HEARTBEAT_TICKS == 0 else None
-        self.backend.send_tick(k, cmd, command.enable, mode, value, heartbeat, command.estop)
+        vehicle = None
         if law is not None and self._open_loop is None and k % VEHICLE_STATE_TICKS == 0:
-            st = law.state
-            slip = st.slip
-            self.backend.send_vehicle_state(
-                st.v_hull_m_s * 3.6, (float(slip[0]), float(slip[1])), st.s_hull_m
-            )
+            vehicle = law.hull.vehicle_state()
+        self.backend.send_tick(
+            k, cmd, command.enable, mode, value, heartbeat, command.estop, vehicle
+        )
         self._prev_cmd = cmd
         return cmd
 

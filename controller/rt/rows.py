@@ -11,13 +11,14 @@ the columns, in the columns' order (checked when this module loads).
 from __future__ import annotations
 
 import math
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt
 
 from controller.data.rundata import RUN_FILE_COLUMNS
 from controller.hw.interface import Readings
+from controller.rt.hull import NO_VEHICLE, Vehicle
 from controller.rt.schedule import CycleSchedule
 from controller.rt.stats import TIMING_COLUMNS
 from controller.vocabulary import RunStateCode
@@ -97,25 +98,6 @@ if RunFileRow._fields + TickTiming._fields != RING_COLUMNS:  # pragma: no cover
 _N_FILE = len(RUN_FILE_COLUMNS)
 _NAN = math.nan
 _NO_SENSORS = (_NAN, _NAN)
-Vehicle = tuple[float, float, float, float, float, float, float]
-"""The emulated vehicle's columns (``VEHICLE_COLUMNS``): hull km/h, m, slip l/r, thrust l/r
-N, terrain code."""
-NO_VEHICLE: Vehicle = (_NAN,) * 7
-"""No emulated vehicle (no control law running): NaN."""
-
-
-def vehicle_of(state: Any, params: Any) -> Vehicle:
-    """The vehicle columns from the controller's state and parameter records."""
-    slip, thrust = state["slip"], state["thrust_n"]
-    return (
-        float(state["v_hull_m_s"]) * 3.6,
-        float(state["s_hull_m"]),
-        float(slip[0]),
-        float(slip[1]),
-        float(thrust[0]),
-        float(thrust[1]),
-        float(params["terrain_code"][int(state["terrain_index"])]),
-    )
 
 
 def run_file_row(

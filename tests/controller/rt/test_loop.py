@@ -94,6 +94,7 @@ class Shafts(BenchBackend):
         next_value: tuple[float, float],
         run_state: int | None,
         estop: bool,
+        vehicle: tuple[float, float, float, float] | None = None,
     ) -> None:
         self.sent.append(("tick", k, torque_nm, enable, run_state, estop))
         self.estop = self.estop or estop
