@@ -18,13 +18,10 @@ Nothing else happens here: the recorder, the analysis, telemetry and the server 
 the worker's, in another process, reading the ring. Requests (stop, e-stop) and events
 (phase changes, alarms) cross on a pipe that the loop only polls.
 
-Phases: [``spin-up``: a run that starts at speed on a bench that is not there yet, the
-dynamometers bring the shafts to it first, :mod:`controller.rt.spinup`] ``running`` ->
-``stopping`` (controlled stop: brake at the bench's
-``safety.stop_deceleration_rad_s2``) or ``estop`` (``BenchEStop``: every drive brakes its
-shaft with its own speed loop) -> ``settling`` (torque off at rest for 50 ms, drives
-confirming off) -> ``safe``. What moves a run between them, and what each phase commands,
-is :mod:`controller.rt.phases`: every phase change here is one of its transitions.
+Phases: [``spin-up``, :mod:`controller.rt.spinup`] ``running`` -> ``stopping`` (controlled
+stop) or ``estop`` (every drive brakes its shaft) -> ``settling`` (torque off at rest) ->
+``safe``. What moves a run between them, and what each phase commands, is
+:mod:`controller.rt.phases`: every phase change here is one of its transitions.
 """
 
 from __future__ import annotations
@@ -45,11 +42,11 @@ from controller.data.bench import BenchConfig
 from controller.data.course_run import HARD_GROUND, Ground
 from controller.data.cycle import Cycle, check_turns
 from controller.data.profile import VehicleProfile
-from controller.data.signals import DEMAND_SPEED, DEMAND_ZERO, R_COMMAND, quantise
+from controller.data.signals import DEMAND_SPEED, R_COMMAND, quantise
 from controller.hw.interface import BenchBackend, Readings
+from controller.rt.alarms import Alarms
 from controller.rt.commands import (
     ESTOP_COMMAND,
-    ESTOP_TIMEOUT_S,
     SETTLE_TICKS,
     Command,
     CommandSource,
@@ -64,40 +61,27 @@ from controller.rt.commands import (
     TorqueOff,
 )
 from controller.rt.hull import NO_VEHICLE
-from controller.rt.limits import Violation
 from controller.rt.link import WorkerLink
-from controller.rt.pacing import (
-    LOCKSTEP_ESTOP_WAIT_S,
-    LOCKSTEP_FEEDBACK_TIMEOUT_S,
-    LOCKSTEP_SHUTDOWN_READ_WAIT_S,
-    SHUTDOWN_READ_WAIT_S,
-    loop_pace,
-)
+from controller.rt.pacing import loop_pace
 from controller.rt.phases import ACTION, AT_ONCE, STATE_CODE, Action, Trigger, transition
 from controller.rt.ring import RowRing
-from controller.rt.rows import RING_COLUMNS, RingRow, TickTiming, run_file_row
-from controller.rt.safety import LimitChecker, drives_at_rest, stop_step_nm
+from controller.rt.rows import RingRow, TickTiming
+from controller.rt.safety import LimitChecker, stop_step_nm
 from controller.rt.schedule import CycleSchedule
+from controller.rt.shutdown import drive_to_rest
 from controller.rt.spinup import SpinUp, needed
 from controller.rt.stats import OverrunBurst
 from controller.vocabulary import Pace, Phase, Reason, RunStateCode
 
 __all__ = [
-    "ALARM_MEMORY",
-    "ESTOP_TIMEOUT_S",
     "HEARTBEAT_TICKS",
-    "LOCKSTEP_ESTOP_WAIT_S",
-    "LOCKSTEP_FEEDBACK_TIMEOUT_S",
-    "LOCKSTEP_SHUTDOWN_READ_WAIT_S",
     "OVERRUN_BURST_DETAIL",
     "RING_CHECK_TICKS",
-    "RING_COLUMNS",
     "RING_STOP_FILL",
     "SETTLE_TICKS",
-    "SHUTDOWN_READ_WAIT_S",
+    "VEHICLE_STATE_TICKS",
     "ControlLoop",
     "LoopResult",
-    "run_file_row",
 ]
 
 log = logging.getLogger("ddtv.rt")
@@ -113,8 +97,6 @@ RING_STOP_FILL = 0.75
 """Ring this full (the worker's reader is behind or dead): controlled stop, before any loss."""
 RING_CHECK_TICKS = 25
 """How often (ticks: 50 ms) the loop looks at the row ring's fill."""
-ALARM_MEMORY = 20
-"""An alarm repeats only when none of the last 20 alarms had its quantity and level."""
 
 OVERRUN_BURST_DETAIL = "loop overrun burst"
 """The stop detail of a run that an overrun burst stopped (its record, log and events)."""
@@ -149,13 +131,10 @@ class ControlLoop:
     speed to track (the ``omega_ref`` columns are NaN, the tracking-error limit is not
     checked). Every other limit, phase and stop path is the same.
 
-    ``start_speed_rad_s`` (rad/s, the shafts' mean; in a turn each side's in the ratio of
-    the cycle's first target speeds): where the cycle starts. When the bench's shafts
-    are elsewhere (a bench at rest, a run that starts at 45 km/h), the run begins with a
-    spin-up (:class:`~controller.rt.spinup.SpinUp`): its rows have negative ``t_s`` and
-    ``k`` and ``run_state`` spin-up, and a spin-up that does not reach the start speed stops
-    the run (controlled stop) before the cycle's first sample. None: no spin-up (the bench
-    starts where it is; an open-loop experiment).
+    ``start_speed_rad_s`` (rad/s, the shafts' mean; None: the bench starts where it is):
+    where the cycle starts. Shafts elsewhere are first brought to it by a spin-up
+    (:class:`~controller.rt.spinup.SpinUp`: rows with negative ``t_s`` and ``k``; one that
+    does not reach the speed stops the run before the cycle's first sample).
     """
 
     pending_signal: ClassVar[tuple[str, str, str] | None] = None
@@ -196,7 +175,7 @@ class ControlLoop:
         self.phase = Phase.RUNNING
         self.reason: Reason | None = None
         self.detail = ""
-        self.alarms: list[dict[str, Any]] = []
+        self.alarms = Alarms(self.h)
         self.k = 0
         """The tick (from 0: frame counters, lockstep's samples)."""
         self.k0 = 0
@@ -266,21 +245,6 @@ class ControlLoop:
             "state",
             {"phase": str(step.phase), "reason": str(reason) if reason else None, "detail": detail},
         )
-
-    def _alarm(self, v: Violation) -> None:
-        key = (v.quantity, v.level)
-        if any((a["quantity"], a["level"]) == key for a in self.alarms[-ALARM_MEMORY:]):
-            return  # one alarm per quantity and level while it lasts
-        alarm = {
-            "k": max(self.sample, 0),
-            "t_s": self.sample * self.h,
-            "quantity": v.quantity,
-            "level": v.level,
-            "value": v.value,
-            "threshold": v.threshold,
-        }
-        self.alarms.append(alarm)
-        self._event("alarm", alarm)
 
     # --- the loop ---------------------------------------------------------------------
 
@@ -496,7 +460,7 @@ class ControlLoop:
             detail=self.detail,
             ticks=self.k,
             safe=self.phase == Phase.SAFE,
-            alarms=self.alarms,
+            alarms=self.alarms.raised,
             ring_lost=self.ring.lost,
         )
 
@@ -512,7 +476,9 @@ class ControlLoop:
         if check.level is None:
             return
         for v in check.violations:
-            self._alarm(v)
+            alarm = self.alarms.of(v, self.sample)
+            if alarm is not None:
+                self._event("alarm", alarm)
         if check.level == "estop":
             self._on(Trigger.LIMIT_ESTOP, Reason.LIMIT, check.detail)
         elif check.level == "stop":
@@ -520,29 +486,13 @@ class ControlLoop:
 
     def emergency_shutdown(self) -> None:
         """After an exception in the loop: e-stop frames, zero demand, torque off, until the
-        drives report rest (bounded in time); lockstep keeps the simulated bench stepping."""
-        deadline = time.monotonic() + ESTOP_TIMEOUT_S
-        settle = -1
-        while time.monotonic() < deadline:
-            try:
-                self.backend.send_estop()
-                self.backend.send_demand(self.k, (DEMAND_ZERO, DEMAND_ZERO), (0.0, 0.0))
-                r = self.backend.read(self.k, self._pace.shutdown_read_wait_s)
-                self.backend.send_command(self.k, (0.0, 0.0), False)
-                latest = r if r is not None else self.backend.latest()
-                state = STATE_CODE[self.phase]
-                self._row.put_sample(self.sample, latest, _NO_REFERENCE, (0.0, 0.0), state)
-                self._row.put_timing(None)
-                self.ring.push(self._row.values)
-                if settle < 0 and latest is not None and drives_at_rest(latest):
-                    settle = 0
-                if settle >= 0:
-                    settle += 1
-                    if settle >= SETTLE_TICKS:
-                        self._on(Trigger.SETTLED, None, "")
-                        return
-                self.k += 1
-                self._pace.shutdown_pause()
-            except Exception:
-                log.exception("emergency shutdown: bus unusable")
-                return
+        drives report rest (bounded in time: :func:`~controller.rt.shutdown.drive_to_rest`),
+        each sample's row kept."""
+        self.k, settled = drive_to_rest(self.backend, self._pace, self.k, self._shutdown_row)
+        if settled:
+            self._on(Trigger.SETTLED, None, "")
+
+    def _shutdown_row(self, k: int, latest: Readings | None) -> None:
+        self._row.put_sample(k - self.k0, latest, _NO_REFERENCE, (0.0, 0.0), STATE_CODE[self.phase])
+        self._row.put_timing(None)
+        self.ring.push(self._row.values)
