@@ -15,13 +15,29 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 ROOT = Path(__file__).resolve().parents[1]
 DDTV = Path(sys.executable).with_name("ddtv")
+
+
+def save_cycle(
+    path: Path, t_s: ArrayLike, slope_deg: ArrayLike, v_target_kmh: ArrayLike, fmt: Sequence[str]
+) -> None:
+    """A time cycle CSV (``t_s, slope_deg, v_target_kmh``), each column written by ``fmt``."""
+    np.savetxt(
+        path,
+        np.column_stack([t_s, slope_deg, v_target_kmh]),
+        fmt=list(fmt),
+        delimiter=",",
+        header="t_s,slope_deg,v_target_kmh",
+        comments="",
+    )
 
 
 def write_cycle(path: Path, seconds: float) -> None:
@@ -30,17 +46,20 @@ def write_cycle(path: Path, seconds: float) -> None:
     c = load_cycle("straight")
     n = round(seconds * 500) + 1
     assert c.v_target_kmh is not None
-    np.savetxt(
-        path,
-        np.column_stack([c.t_s[:n], c.slope_deg[:n], c.v_target_kmh[:n]]),
-        fmt=["%.3f", "%.4f", "%.4f"],
-        delimiter=",",
-        header="t_s,slope_deg,v_target_kmh",
-        comments="",
-    )
+    save_cycle(path, c.t_s[:n], c.slope_deg[:n], c.v_target_kmh[:n], ["%.3f", "%.4f", "%.4f"])
 
 
-def one_run(cycle: Path, out: Path, loaded: bool) -> dict[str, Any]:
+def one_run(
+    cycle: Path,
+    out: Path,
+    loaded: bool = False,
+    profile: str = "30t",
+    options: Sequence[str] = (),
+) -> dict[str, Any]:
+    """``ddtv controller run --bench sim --pace realtime`` of ``profile`` on ``cycle`` (with
+    ``options``, more of its options: ``--terrain dry-sand``), while another process keeps
+    one core busy if ``loaded``: the loop statistics it stored (``loop_stats.json``), the CPU
+    it used (``cpu_pct_of_one_core``) and how it ended (``status``, from ``meta.json``)."""
     load = subprocess.Popen([sys.executable, "-c", "while True: pass"]) if loaded else None
     try:
         before = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -53,9 +72,10 @@ def one_run(cycle: Path, out: Path, loaded: bool) -> dict[str, Any]:
                 "--bench",
                 "sim",
                 "--profile",
-                "30t",
+                profile,
                 "--cycle",
                 str(cycle),
+                *options,
                 "--out",
                 str(out),
                 "--pace",

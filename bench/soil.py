@@ -11,18 +11,15 @@ ground, in the same run (issue 20's budget: growth at most 50 us p99).
 
 from __future__ import annotations
 
-import json
-import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-DDTV = Path(sys.executable).with_name("ddtv")
+from bench.rt_loop import one_run, save_cycle
+
 CALLS = 20_000
 
 
@@ -52,42 +49,7 @@ def step_times_us(terrain: str) -> dict[str, float]:
 
 def write_cycle(path: Path, seconds: float) -> None:
     t = np.arange(round(seconds * 500) + 1) / 500
-    np.savetxt(
-        path,
-        np.column_stack([t, np.zeros_like(t), np.full_like(t, 10.0)]),
-        fmt=["%.3f", "%.1f", "%.1f"],
-        delimiter=",",
-        header="t_s,slope_deg,v_target_kmh",
-        comments="",
-    )
-
-
-def loop_run(cycle: Path, out: Path, terrain: str) -> dict[str, Any]:
-    subprocess.run(
-        [
-            str(DDTV),
-            "controller",
-            "run",
-            "--bench",
-            "sim",
-            "--profile",
-            "20t",
-            "--cycle",
-            str(cycle),
-            "--terrain",
-            terrain,
-            "--pace",
-            "realtime",
-            "--out",
-            str(out),
-        ],
-        check=False,
-        capture_output=True,
-        cwd=ROOT,
-    )
-    stats: dict[str, Any] = json.loads((out / "loop_stats.json").read_text())
-    stats["status"] = json.loads((out / "meta.json").read_text())["status"]
-    return stats
+    save_cycle(path, t, np.zeros_like(t), np.full_like(t, 10.0), ["%.3f", "%.1f", "%.1f"])
 
 
 def main(seconds: float = 20.0) -> None:
@@ -102,7 +64,10 @@ def main(seconds: float = 20.0) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         cycle = Path(tmp) / "cycle.csv"
         write_cycle(cycle, seconds)
-        loops = {t: loop_run(cycle, Path(tmp) / t, t) for t in ("hard", "dry-sand")}
+        loops = {
+            t: one_run(cycle, Path(tmp) / t, profile="20t", options=("--terrain", t))
+            for t in ("hard", "dry-sand")
+        }
     for terrain, s in loops.items():
         print(
             f"soil: 500 Hz loop, {seconds:.0f} s on {terrain:<8} compute p50"

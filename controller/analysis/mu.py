@@ -24,9 +24,12 @@ import numpy as np
 import numpy.typing as npt
 from scipy.signal import butter, sosfiltfilt
 
+from controller.vocabulary import MU_EXCLUSION_NM
+
 FloatArray = npt.NDArray[np.float64]
 
-EXCLUSION_NM = 1000.0
+EXCLUSION_NM = MU_EXCLUSION_NM
+"""Samples with |T_ref| below this (N m) are left out of mu (one definition: the vocabulary)."""
 FILTER_CUTOFF_HZ = 5.0
 FILTER_ORDER = 2
 

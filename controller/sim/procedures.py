@@ -26,7 +26,7 @@ from controller.procedures.identification import (
 from controller.procedures.runs import TRUE_SPEED, CheckNotMeasuredError, CheckRuns, LoopTally
 from controller.procedures.verification import CheckProgress, verify
 from controller.sim.hardware import build_hardware
-from controller.sim.run import simulate
+from controller.sim.summarised import simulate_summary
 from controller.vocabulary import ControlLaw
 
 FloatArray = npt.NDArray[np.float64]
@@ -87,14 +87,13 @@ class SimulatedRuns:
 
     def cycle(self, label: str, cycle: Cycle, initial_speed_kmh: float | None) -> FloatArray:
         chunks: list[FloatArray] = []
-        run = simulate(
+        run, _ = simulate_summary(
             self.profile,
             self.bench,
             cycle,
             self.law,
             initial_speed_kmh=initial_speed_kmh,
             sink=chunks.append,
-            keep_rows=False,
             resolution=self.resolution,
         )
         rows = np.vstack(chunks)

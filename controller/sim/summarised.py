@@ -30,10 +30,13 @@ def simulate_summary(
     paper_literal_eri: bool = False,
     windows: Windows | None = None,
     sink: Callable[[FloatArray], None] | None = None,
+    resolution: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0),
 ) -> tuple[SimRun, dict[str, Any]]:
     """Run ``cycle`` on ``ground`` (``load_run_ground``: a terrain, or a course's) keeping
     no rows (each chunk of rows goes to ``sink``) and summarise it with the Table 3 windows,
-    or ``windows`` (start, end in s) when given."""
+    or ``windows`` (start, end in s) when given; ``resolution``: the CAN signals' steps, as
+    :func:`~controller.sim.run.simulate` takes them (the bench procedures' batch runs,
+    ``controller.sim.procedures``)."""
     settings = AnalysisSettings(windows=windows) if windows else AnalysisSettings()
     run = simulate(
         profile,
@@ -45,6 +48,7 @@ def simulate_summary(
         sink=sink,
         keep_rows=False,
         settings=settings,
+        resolution=resolution,
         terrain=ground.terrains.soils[0] if ground.course is None else None,
         course=ground.course,
     )

@@ -4,7 +4,9 @@ CSVs (the core's rules) and GPS routes (GPX) made courses; the terrains (``terra
 from __future__ import annotations
 
 import io
-from typing import Annotated, Any, BinaryIO
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from typing import Annotated, Any, BinaryIO, TypeVar
 
 import numpy as np
 from fastapi import APIRouter, Query, Request
@@ -30,6 +32,7 @@ from controller.data.gpx import (
 from controller.data.terrain import HARD, terrain_names
 from server.api.deps import CtxDep, DbDep, Operator, Viewer
 from server.api.routes import terrains
+from server.context import AppContext
 from server.courses import course_profile_of
 from server.db.models import Cycle, Run, ScheduleGroup, utcnow
 from server.errors import conflict, from_input_error, not_found, unprocessable
@@ -68,11 +71,18 @@ def cycle_public(c: Cycle) -> CyclePublic:
     )
 
 
-def parse(name: str, data: bytes | BinaryIO) -> CoreCycle:
+@contextmanager
+def file_errors() -> Iterator[None]:
+    """A core :class:`InputError` of the cycle's file as a 422 naming the field ``file``."""
     try:
-        return parse_cycle_stream(name, io.BytesIO(data) if isinstance(data, bytes) else data)
+        yield
     except InputError as err:
         raise from_input_error(err, prefix="file") from None
+
+
+def parse(name: str, data: bytes | BinaryIO) -> CoreCycle:
+    with file_errors():
+        return parse_cycle_stream(name, io.BytesIO(data) if isinstance(data, bytes) else data)
 
 
 @router.get("/cycles")
@@ -81,12 +91,70 @@ def list_cycles(_: Viewer, db: DbDep) -> list[CyclePublic]:
     return [cycle_public(c) for c in rows]
 
 
-class CycleForm(BaseModel):
-    """The upload form (multipart): name, file, description."""
+class UploadForm(BaseModel):
+    """The fields every cycle upload form has, in this order (a form names its file's kind
+    by redeclaring ``file`` with its description, which keeps its place)."""
 
     name: Annotated[
         str, Field(min_length=1, max_length=128, pattern=r"^[A-Za-z0-9][A-Za-z0-9 ._()+-]*$")
     ]
+    file: FilePart
+    description: Annotated[str, Field(max_length=2000)] = ""
+
+
+U = TypeVar("U", bound=UploadForm)
+R = TypeVar("R", bound=Callable[..., Any])
+
+
+def upload_route(path: str, form: type[UploadForm], cap_bytes: int) -> Callable[[R], R]:
+    """``POST path`` (201) of a form of ``form``'s fields, its body up to ``cap_bytes`` (and
+    the form's slack)."""
+    return router.post(
+        path,
+        status_code=201,
+        openapi_extra=form_openapi(form),
+        responses=BODY_RESPONSES,
+        max_body_size=cap_bytes + FORM_SLACK_BYTES,
+    )
+
+
+async def upload(
+    db: Session,
+    ctx: AppContext,
+    request: Request,
+    form: type[U],
+    cap_bytes: int,
+    what: str,
+    make_row: Callable[[Session, U], Cycle],
+) -> CyclePublic:
+    """The body read as a form of ``form`` under ``cap_bytes`` (``what``: the upload, in a
+    413's detail), its files in the data dir's ``tmp``; then, in a worker thread, the name
+    checked free, the row made by ``make_row`` (checked, parsed: 422s naming the field) and
+    stored."""
+    await end_read_transaction(db)
+    tmp = ctx.settings.data_dir / "tmp"
+    async with form_upload(request, form, cap_bytes, what, tmp) as data:
+        return await run_in_threadpool(_store, db, data, make_row)
+
+
+def _store(db: Session, form: U, make_row: Callable[[Session, U], Cycle]) -> CyclePublic:
+    name_free(db, Cycle, form.name, "cycle")
+    row = make_row(db, form)
+    db.add(row)
+    db.flush()
+    return cycle_public(row)
+
+
+def check_file(stream: BinaryIO, what: str = "") -> None:
+    """A cycle CSV the runs cannot take (``cycle_problem``) is a 422 naming ``file``."""
+    problem = cycle_problem(stream)
+    if problem is not None:
+        raise unprocessable("file", what + problem)
+
+
+class CycleForm(UploadForm):
+    """The upload form (multipart): name, file, description."""
+
     file: Annotated[
         FilePart,
         Field(
@@ -95,63 +163,43 @@ class CycleForm(BaseModel):
             "v_target_kmh [, curvature_1_m] [, terrain]"
         ),
     ]
-    description: Annotated[str, Field(max_length=2000)] = ""
 
 
-@router.post(
-    "/cycles",
-    status_code=201,
-    openapi_extra=form_openapi(CycleForm),
-    responses=BODY_RESPONSES,
-    max_body_size=CYCLE_UPLOAD_MAX_BYTES + FORM_SLACK_BYTES,
-)
+@upload_route("/cycles", CycleForm, CYCLE_UPLOAD_MAX_BYTES)
 async def upload_cycle(_: Operator, db: DbDep, ctx: CtxDep, request: Request) -> CyclePublic:
     """A cycle CSV as a form (``CycleForm``); the role is checked before the body is read,
     which may be up to ``CYCLE_UPLOAD_MAX_BYTES`` and ``CYCLE_MAX_ROWS`` rows."""
-    await end_read_transaction(db)
-    tmp = ctx.settings.data_dir / "tmp"
-    async with form_upload(request, CycleForm, CYCLE_UPLOAD_MAX_BYTES, "cycle upload", tmp) as form:
-        return await run_in_threadpool(_store_cycle, db, form)
+    return await upload(
+        db, ctx, request, CycleForm, CYCLE_UPLOAD_MAX_BYTES, "cycle upload", _cycle_row
+    )
 
 
-def _store_cycle(db: Session, form: CycleForm) -> CyclePublic:
-    """Checked, parsed and stored in a worker thread: a CSV whose first column is ``s_m`` is
-    a course (its terrains: built-in or uploaded ones), any other a time cycle."""
-    name_free(db, Cycle, form.name, "cycle")
-    problem = cycle_problem(form.file.stream())
-    if problem is not None:
-        raise unprocessable("file", problem)
+def _cycle_row(db: Session, form: CycleForm) -> Cycle:
+    """Checked and parsed in a worker thread: a CSV whose first column is ``s_m`` is a
+    course (its terrains: built-in or uploaded ones), any other a time cycle."""
+    check_file(form.file.stream())
     if is_course(form.file.stream().readline(4096).decode("utf-8", errors="replace")):
         data = form.file.stream().read()
         available = uploaded(db)
         course = parse_course(form.name, data, available)
         row = course_row(form.name, data, course, available, builtin=False)
         row.description = form.description
-    else:
-        cycle = parse(form.name, form.file.stream())
-        data = form.file.stream().read()
-        row = cycle_row(form.name, data, cycle, builtin=False, description=form.description)
-    db.add(row)
-    db.flush()
-    return cycle_public(row)
+        return row
+    cycle = parse(form.name, form.file.stream())
+    data = form.file.stream().read()
+    return cycle_row(form.name, data, cycle, builtin=False, description=form.description)
 
 
 def parse_course(name: str, data: bytes, terrains: dict[str, Any]) -> CoreCourse:
-    try:
+    with file_errors():
         return parse_course_csv(name, data, terrains)
-    except InputError as err:
-        raise from_input_error(err, prefix="file") from None
 
 
-class GpxForm(BaseModel):
+class GpxForm(UploadForm):
     """The GPX upload form (multipart): name, file, description and the conversion's options
     (``ddtv course from-gpx``'s)."""
 
-    name: Annotated[
-        str, Field(min_length=1, max_length=128, pattern=r"^[A-Za-z0-9][A-Za-z0-9 ._()+-]*$")
-    ]
     file: Annotated[FilePart, Field(description="GPS route (GPX 1.0 or 1.1): tracks, else routes")]
-    description: Annotated[str, Field(max_length=2000)] = ""
     smooth_m: Annotated[
         float,
         Field(
@@ -178,21 +226,12 @@ class GpxForm(BaseModel):
     ] = HARD
 
 
-@router.post(
-    "/cycles/gpx",
-    status_code=201,
-    openapi_extra=form_openapi(GpxForm),
-    responses=BODY_RESPONSES,
-    max_body_size=GPX_UPLOAD_MAX_BYTES + FORM_SLACK_BYTES,
-)
+@upload_route("/cycles/gpx", GpxForm, GPX_UPLOAD_MAX_BYTES)
 async def upload_gpx(_: Operator, db: DbDep, ctx: CtxDep, request: Request) -> CyclePublic:
     """A GPS route as a form (``GpxForm``), made a course as ``ddtv course from-gpx`` makes
     it and stored as one (its CSV is the course's; the GPX is not kept). The body may be up
     to ``GPX_UPLOAD_MAX_BYTES``."""
-    await end_read_transaction(db)
-    tmp = ctx.settings.data_dir / "tmp"
-    async with form_upload(request, GpxForm, GPX_UPLOAD_MAX_BYTES, "GPX upload", tmp) as form:
-        return await run_in_threadpool(_store_gpx, db, form)
+    return await upload(db, ctx, request, GpxForm, GPX_UPLOAD_MAX_BYTES, "GPX upload", _gpx_row)
 
 
 EARTH_RADIUS_M = 6_371_008.8
@@ -218,9 +257,8 @@ def check_route_length(points: RoutePoints) -> None:
         )
 
 
-def _store_gpx(db: Session, form: GpxForm) -> CyclePublic:
-    """Converted, checked and stored in a worker thread."""
-    name_free(db, Cycle, form.name, "cycle")
+def _gpx_row(db: Session, form: GpxForm) -> Cycle:
+    """Converted and checked in a worker thread."""
     if form.speed_from_time and form.v_kmh is not None:
         raise unprocessable("v_kmh", "give a constant speed or speed_from_time, not both")
     available = uploaded(db)
@@ -230,24 +268,19 @@ def _store_gpx(db: Session, form: GpxForm) -> CyclePublic:
     v_kmh = None if form.speed_from_time else (form.v_kmh or DEFAULT_V_KMH)
     source = form.file.filename or form.name
     try:
-        points = read_gpx(source, form.file.stream().read())
-        check_route_length(points)
-        course = course_from_route(
-            form.name, points, form.smooth_m, v_kmh, form.terrain, set(available)
-        )
-    except InputError as err:
-        raise from_input_error(err, prefix="file") from None
+        with file_errors():
+            points = read_gpx(source, form.file.stream().read())
+            check_route_length(points)
+            course = course_from_route(
+                form.name, points, form.smooth_m, v_kmh, form.terrain, set(available)
+            )
     except ValueError as err:  # a route the conversion cannot take (values out of range)
         raise unprocessable("file", f"the route cannot be made a course: {err}") from None
     data = course_csv(course)
-    problem = cycle_problem(io.BytesIO(data))
-    if problem is not None:
-        raise unprocessable("file", f"the course made of it: {problem}")
+    check_file(io.BytesIO(data), "the course made of it: ")
     row = course_row(form.name, data, course, available, builtin=False)
     row.description = form.description or f"from GPX {source}: {points.n_points} points"
-    db.add(row)
-    db.flush()
-    return cycle_public(row)
+    return row
 
 
 @router.get("/cycles/{ref}")
