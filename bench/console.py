@@ -35,7 +35,7 @@ import httpx
 if TYPE_CHECKING:
     from playwright.sync_api import Page
 
-from bench.server import (
+from bench.harness import (
     Server,
     api_token,
     bearer,

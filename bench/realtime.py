@@ -34,7 +34,7 @@ from typing import Any
 import httpx
 
 from bench.console import CHROMIUM, console_page
-from bench.server import Server, api_token, bearer, loop_figures, upload_cycle, wait_end
+from bench.harness import Server, api_token, bearer, loop_figures, upload_cycle, wait_end
 
 RUN_SECONDS = 30.0
 RUNS = 3

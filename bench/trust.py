@@ -33,12 +33,9 @@ from typing import Any
 import httpx
 import numpy as np
 
-from bench.server import (
-    API_CLIENTS,
-    API_SECONDS,
+from bench.harness import (
     ROOT,
     Server,
-    api_load,
     api_token,
     bearer,
     loop_figures,
@@ -47,6 +44,7 @@ from bench.server import (
     upload_cycle,
     wait_end,
 )
+from bench.server import API_CLIENTS, API_SECONDS, api_load
 
 ESTOPS = 20
 SPLIT: list[dict[str, float]] = []

@@ -19,7 +19,7 @@ from pathlib import Path
 import httpx
 import numpy as np
 
-from bench.server import BENCH, Server, api_token, bearer, pct
+from bench.harness import BENCH, Server, api_token, bearer, pct
 
 CYCLE_MB = 120
 ROWS = 2_000_000

@@ -20,7 +20,7 @@ from controller.hw.unixbus import INTERFACE
 from server.settings import Settings
 from tests.controller.procedures.test_identification import COMBINED_TRUTH, check_identified
 from tests.server.conftest import Api, LiveServer, WorkerThread, make_api, wait_for
-from tests.server.test_api import register_bench
+from tests.server.resources import register_bench
 
 DDTV = Path(sys.executable).with_name("ddtv")
 

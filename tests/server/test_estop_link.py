@@ -19,7 +19,7 @@ from server.db.runstore import read_rows
 from server.hub.estop import ESTOP_CONFIRM_TIMEOUT_S, OrderState
 from tests.netcut import NetCut
 from tests.server.conftest import LiveServer, WorkerThread, wait_for
-from tests.server.test_faults import ESTOP_CODE, _start_live_run, wait_ended
+from tests.server.runs import ESTOP_CODE, start_live_run, wait_ended
 
 
 @pytest.fixture
@@ -45,7 +45,7 @@ def cut_bench(live: LiveServer, relay: NetCut, tmp_path: Path) -> Iterator[Worke
 
 
 def _estop_while_cut(live: LiveServer, relay: NetCut) -> tuple[int, dict[str, object]]:
-    run_id = _start_live_run(live, 30.0)
+    run_id = start_live_run(live, 30.0)
     relay.cut()
     started = time.monotonic()
     r = live.http.post("/api/estop", headers=live.headers("viewer"))
@@ -102,7 +102,7 @@ def test_an_estop_during_a_120_mb_upload_stops_the_run_at_once(
     the run ends aborted, e-stop, in its safe state; from the loop's e-stop to the safe
     state the bench's own rows span less than a second."""
     path = big_cycle(tmp_path / "big.csv", 120)
-    run_id = _start_live_run(live, 30.0)
+    run_id = start_live_run(live, 30.0)
     uploaded: list[int] = []
 
     def upload() -> None:

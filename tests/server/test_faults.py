@@ -14,225 +14,40 @@ would); the server of the ``live`` fixture runs in a thread of this process. Wha
 
 from __future__ import annotations
 
-import contextlib
-import io
-import os
-import signal
-import subprocess
-import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
 import httpx
 import numpy as np
-import numpy.typing as npt
 import pytest
 
-from controller.cli import main as cli_main
-from controller.data.rundata import COL, RUN_FILE_COLUMNS, SIM_COLUMNS, analysis_rows
+from controller.data.rundata import COL, RUN_FILE_COLUMNS, analysis_rows
 from controller.rt.loop import SETTLE_TICKS
 from server.context import AppContext
 from server.db.base import make_engine, make_sessionmaker
 from server.db.runstore import read_rows
 from server.hub import HubStore
 from server.settings import Settings
-from tests.server.conftest import (
-    LiveServer,
-    Local,
-    WorkerThread,
-    free_port,
-    upload_cycle,
-    wait_for,
+from tests.server.conftest import LiveServer, WorkerThread, free_port, upload_cycle, wait_for
+from tests.server.procs import ServerProc, bearer, ddtv_token, start_worker
+from tests.server.runs import (
+    ESTOP_CODE,
+    RUNNING_CODE,
+    STATE,
+    FloatArray,
+    H,
+    K,
+    bench_connected,
+    bench_parameters,
+    check_stored,
+    get_run,
+    report_rows,
+    start_live_run,
+    wait_ended,
+    worker_rows,
 )
-
-ROOT = Path(__file__).resolve().parents[2]
-H = 0.002  # s per sample at 500 Hz
-ENDED = ("completed", "aborted", "failed")
-FloatArray = npt.NDArray[np.float64]
-K = RUN_FILE_COLUMNS.index("k")
-STATE = RUN_FILE_COLUMNS.index("run_state")
-RUNNING_CODE, ESTOP_CODE = 1, 3
-
-
-def bench_parameters(**safety: object) -> dict[str, Any]:
-    """The combined bench at its default safety settings, with ``safety`` (the server-link
-    policy of a test) on top."""
-    return {"base": "combined", "safety": dict(safety)} if safety else {"base": "combined"}
-
-
-# --- processes ------------------------------------------------------------------------
-
-
-class Proc:
-    """A ``ddtv`` subprocess with its output in a log file (shown when a test fails)."""
-
-    def __init__(self, args: list[str], log: Path, env: dict[str, str] | None = None) -> None:
-        self.log = log
-        self._out: IO[bytes] = log.open("ab")
-        self.popen = subprocess.Popen(
-            [sys.executable, "-m", "controller.cli", *args],
-            cwd=ROOT,
-            env={**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})},
-            stdout=self._out,
-            stderr=subprocess.STDOUT,
-        )
-
-    @property
-    def alive(self) -> bool:
-        return self.popen.poll() is None
-
-    def kill(self) -> None:
-        """SIGKILL: the process gets no chance to clean up."""
-        if self.alive:
-            self.popen.send_signal(signal.SIGKILL)
-        self.popen.wait(30)
-        self._out.close()
-
-    def stop(self, timeout: float = 20.0) -> None:
-        """SIGTERM (the worker e-stops a run going on), SIGKILL if it does not exit."""
-        if self.alive:
-            self.popen.send_signal(signal.SIGTERM)
-            try:
-                self.popen.wait(timeout)
-            except subprocess.TimeoutExpired:
-                self.popen.kill()
-        self.popen.wait(30)
-        self._out.close()
-
-    def tail(self, lines: int = 40) -> str:
-        with contextlib.suppress(OSError):
-            return "\n".join(self.log.read_text(errors="replace").splitlines()[-lines:])
-        return ""
-
-
-def start_worker(ws_url: str, token: str, name: str, runs_dir: Path, log: Path) -> Proc:
-    return Proc(
-        [
-            "controller",
-            "--server",
-            ws_url,
-            "--bench",
-            "sim",
-            "--name",
-            name,
-            "--runs-dir",
-            str(runs_dir),
-        ],
-        log,
-        env={"DDTV_TOKEN": token},
-    )
-
-
-class ServerProc(Local):
-    """``ddtv serve`` on a fixed port and data directory, killed and restarted at will."""
-
-    def __init__(self, port: int, data_dir: Path, log: Path) -> None:
-        self.port, self.data_dir, self.log = port, data_dir, log
-        self.proc: Proc | None = None
-
-    def start(self, token: str) -> ServerProc:
-        self.proc = Proc(
-            ["serve", "--port", str(self.port), "--data-dir", str(self.data_dir)],
-            self.log,
-            env={"DDTV_LOST_LINK_S": "10"},
-        )
-
-        def up() -> bool:
-            assert self.proc is not None
-            if not self.proc.alive:
-                raise AssertionError(f"the server exited:\n{self.proc.tail()}")
-            try:
-                r = httpx.get(f"{self.url}/api/benches", headers=bearer(token), timeout=2)
-            except httpx.TransportError:
-                return False
-            return r.status_code == 200
-
-        wait_for(up, "the server to answer", timeout=30)
-        return self
-
-    def kill(self) -> None:
-        assert self.proc is not None
-        self.proc.kill()
-
-    def stop(self) -> None:
-        if self.proc is not None:
-            self.proc.stop()
-
-
-def bearer(token: str) -> dict[str, str]:
-    return {"Authorization": f"Bearer {token}"}
-
-
-def ddtv_token(data_dir: Path, role: str) -> str:
-    """``ddtv token create --role ROLE --data-dir DIR`` (in this process: it is quick)."""
-    out = io.StringIO()
-    with contextlib.redirect_stdout(out):
-        assert cli_main(["token", "create", "--role", role, "--data-dir", str(data_dir)]) == 0
-    return out.getvalue().split()[-1]
-
-
-# --- data -----------------------------------------------------------------------------
-
-
-def worker_rows(runs_dir: Path, wire_id: str) -> FloatArray:
-    """The complete lines of the worker's ``run.csv`` (a killed worker may leave half a
-    line at the end)."""
-    text = (runs_dir / wire_id / "run.csv").read_text()
-    lines = text.split("\n")[:-1]  # the last piece has no newline: incomplete or empty
-    assert lines[0] == ",".join(RUN_FILE_COLUMNS)
-    if len(lines) == 1:
-        return np.empty((0, len(RUN_FILE_COLUMNS)))
-    rows: FloatArray = np.loadtxt(lines[1:], delimiter=",", ndmin=2)
-    return rows
-
-
-def report_rows(http: httpx.Client, run_id: int, token: str) -> FloatArray:
-    r = http.get(f"/api/runs/{run_id}/report.csv", headers=bearer(token))
-    assert r.status_code == 200, r.text
-    assert r.text.splitlines()[0] == ",".join(SIM_COLUMNS)
-    table: FloatArray = np.loadtxt(io.StringIO(r.text), delimiter=",", skiprows=1, ndmin=2)
-    return table
-
-
-def check_stored(db_rows: FloatArray, report: FloatArray, file_rows: FloatArray, n: int) -> None:
-    """``n`` rows stored, k = 0..n-1 once each, the report's rows, and the worker's first
-    ``n`` rows of ``run.csv`` value for value."""
-    assert db_rows.shape == (n, len(RUN_FILE_COLUMNS))
-    np.testing.assert_array_equal(db_rows[:, K], np.arange(n))
-    assert report.shape == (n, len(SIM_COLUMNS))
-    np.testing.assert_array_equal(np.rint(report[:, COL["t_s"]] / H), np.arange(n))
-    np.testing.assert_array_equal(report, analysis_rows(db_rows))
-    # both are the values rounded to 9 significant digits: equal, NaN where NaN
-    m = min(n, file_rows.shape[0])
-    np.testing.assert_array_equal(db_rows[:m], file_rows[:m])
-    # the worker's file holds every row the server has: rows leave the worker's process
-    # before they are sent (controller/rt/recorder.py)
-    assert file_rows.shape[0] >= n, (
-        f"server has {n} rows, the killed worker's file {file_rows.shape[0]}"
-    )
-
-
-def get_run(http: httpx.Client, run_id: int, token: str) -> dict[str, Any]:
-    r = http.get(f"/api/runs/{run_id}", headers=bearer(token))
-    assert r.status_code == 200, r.text
-    doc: dict[str, Any] = r.json()
-    return doc
-
-
-def wait_ended(http: httpx.Client, run_id: int, token: str, timeout: float) -> dict[str, Any]:
-    def ended() -> dict[str, Any] | None:
-        doc = get_run(http, run_id, token)
-        return doc if doc["state"] in ENDED else None
-
-    result: dict[str, Any] = wait_for(ended, f"run {run_id} to end", timeout)
-    return result
-
-
-def bench_connected(live: LiveServer, name: str) -> bool:
-    return any(link.name == name for link in list(live.ctx.hub.links.values()))
-
 
 # --- a: the worker killed --------------------------------------------------------------
 
@@ -412,36 +227,13 @@ def test_server_killed_mid_run_stop_policy_stops_and_delivers(
 # --- c: operator stop and e-stop on a live run -------------------------------------------
 
 
-def _start_live_run(live: LiveServer, seconds: float) -> int:
-    def post(url: str, **kw: Any) -> httpx.Response:
-        return live.http.post(url, headers=live.headers(), **kw)
-
-    upload_cycle(post, f"slopes-{seconds:g}s", seconds)
-    r = post(
-        "/api/runs",
-        json={
-            "profile": "30t",
-            "cycle": f"slopes-{seconds:g}s",
-            "bench_parameters": bench_parameters(),
-        },
-    )
-    assert r.status_code == 201, r.text
-    run_id: int = r.json()["id"]
-    wait_for(
-        lambda: get_run(live.http, run_id, live.tokens["viewer"])["stored_rows"] >= 1000,
-        "two seconds of the run to be stored",
-        20,
-    )
-    return run_id
-
-
 def _cmd(rows: FloatArray) -> FloatArray:
     cmd: FloatArray = np.abs(rows[:, [COL["T_D_cmd_l_Nm"], COL["T_D_cmd_r_Nm"]]])
     return cmd
 
 
 def test_operator_stop_ramps_the_torque_to_zero(live: LiveServer, live_bench: WorkerThread) -> None:
-    run_id = _start_live_run(live, 20.0)
+    run_id = start_live_run(live, 20.0)
     viewer = live.tokens["viewer"]
     r = live.http.post(f"/api/runs/{run_id}/stop", headers=live.headers("viewer"))
     assert r.status_code == 403  # viewers may not stop a run (they may e-stop everything)
@@ -482,7 +274,7 @@ def test_estop_by_a_viewer_takes_the_torque_off_at_once(
         headers=live.headers("viewer"),
     )
     assert r.status_code == 403, r.text  # a viewer cannot start runs
-    run_id = _start_live_run(live, 20.0)
+    run_id = start_live_run(live, 20.0)
     viewer = live.tokens["viewer"]
     r = live.http.post("/api/estop", headers=live.headers("viewer"))
     assert r.status_code == 200, r.text

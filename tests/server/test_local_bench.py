@@ -13,7 +13,7 @@ from typing import Any
 import httpx
 
 from tests.server.conftest import free_port, upload_cycle, wait_for
-from tests.server.test_faults import Proc, bearer, ddtv_token
+from tests.server.procs import Proc, bearer, ddtv_token
 
 NAME = "local-1"
 

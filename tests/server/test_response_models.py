@@ -18,7 +18,7 @@ from fastapi.routing import APIRoute, iter_route_contexts
 from server.main import create_app
 from server.settings import Settings
 from tests.server.conftest import LiveServer, WorkerThread, fast_run, wait_for, wait_run
-from tests.server.test_api import profile_doc, turn_csv
+from tests.server.resources import profile_doc, turn_csv
 
 ENDED = ("completed", "aborted", "failed")
 KNOWN_BROKEN: set[tuple[str, str]] = set()

@@ -26,7 +26,7 @@ from server.local_bench import ensure_bench
 from server.main import create_app
 from server.settings import Settings
 from tests.server.conftest import free_port, token_for, wait_for
-from tests.server.test_faults import Proc, bearer
+from tests.server.procs import Proc, bearer
 
 RIG_1 = "rig-1-" + "a" * 40
 RIG_2 = "rig-2-" + "b" * 40

@@ -20,7 +20,7 @@ from server.db.runstore import store_chunk
 from server.terrains import cycle_spec, start_terrain
 from tests.server.conftest import Api
 from tests.server.reports.builders import LEGACY_COLUMNS
-from tests.server.test_api import profile_doc, register_bench
+from tests.server.resources import profile_doc, register_bench
 from tests.server.test_response_models import COURSE_CSV, SOIL, gpx_route
 
 LONG_ROUTE = (

@@ -13,7 +13,7 @@ import pytest
 from server.reports.csv import campaign_csv, spreadsheet_safe
 from server.reports.record import CampaignRecord, RunRecord
 from tests.server.conftest import Api
-from tests.server.test_api import register_bench
+from tests.server.resources import register_bench
 
 HYPERLINK = '=HYPERLINK("http://evil.example/?leak="&A1,"details")'
 
