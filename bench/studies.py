@@ -2,11 +2,13 @@
 
 A grid of vehicle mass (10) x command delay (10) x inertia error (10: the bench's true
 inertia 0.95 to 1.05 of the J_t its controller assumes) on the 100 s ``slopes`` cycle
-(30t, bench ``combined``). Both in this run: first a serial loop in this process over the
-same variants (``controller.studies.variant.run_variant``, the code each task runs), then
+(30t, bench ``combined``). Both in this run: a serial loop in this process over the same
+variants (``controller.studies.variant.run_variant``, the code each task runs), and
 ``ddtv study run --workers 2`` (a local cluster of two worker processes, its start
-included in the wall time). Target: >= 1.8x on a 2-core machine (a loaded machine lowers
-both; the load average is printed beside the figures).
+included in the wall time). The serial loop runs half its variants before the study and
+half after, so a machine whose speed drifts during the run (a shared virtual machine's
+does, by 20-40 % over minutes) weighs on both alike. Target: >= 1.8x on a 2-core machine
+(a loaded machine lowers both; the load average is printed beside the figures).
 
 ``python -m bench.studies [VARIANTS]`` runs a smaller grid (VARIANTS rounded to a cube).
 """
@@ -20,10 +22,18 @@ import time
 from collections import Counter
 from pathlib import Path
 
+import pyarrow.parquet as pq  # type: ignore[import-untyped]
+
 from controller.studies.model import study_from_document
 from controller.studies.resolve import variant_runs
 from controller.studies.runner import run_study
+from controller.studies.store import RESULTS
 from controller.studies.variant import run_variant
+
+
+def _cpu_s() -> float:
+    """This process's CPU time (s), every thread."""
+    return time.process_time()
 
 
 def grid_study(per_axis: int) -> dict[str, object]:
@@ -50,24 +60,38 @@ def main(variants: int = 1000) -> None:
     runs = variant_runs(study, "bench")
     n = len(runs)
     load_before = os.getloadavg()[0]
+    half = n // 2
     t0 = time.perf_counter()
-    serial_rows = [run_variant(r) for r in runs]
+    serial_rows = [run_variant(r) for r in runs[:half]]
     serial_s = time.perf_counter() - t0
     with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.perf_counter()
+        t0, cpu0 = time.perf_counter(), _cpu_s()
         outcome = run_study(study, Path(tmp) / "out", workers=2, show_progress=False)
-        dask_s = time.perf_counter() - t0
+        dask_s, client_cpu_s = time.perf_counter() - t0, _cpu_s() - cpu0
+        in_task = pq.read_table(Path(tmp) / "out" / RESULTS).column("run_time_s").to_pylist()
+    t0 = time.perf_counter()
+    serial_rows += [run_variant(r) for r in runs[half:]]
+    serial_s += time.perf_counter() - t0
     load_after = os.getloadavg()[0]
     serial = dict(Counter(r["status"] for r in serial_rows))
     print(
         f"study of {n:,} variants (mass x command delay x inertia error, 100 s slopes, 30t,"
         f" combined); statuses serial {serial}, on Dask {outcome.statuses}:"
     )
-    print(f"  serial loop in one process: {serial_s:.1f} s = {n / serial_s:.2f} variants/s")
+    print(
+        f"  serial loop in one process (half before the study, half after): {serial_s:.1f} s"
+        f" = {n / serial_s:.2f} variants/s"
+    )
     print(
         f"  ddtv study run --workers 2: {dask_s:.1f} s = {n / dask_s:.2f} variants/s"
         f" ({outcome.tasks} tasks of up to {outcome.batch_size_max} variants, cluster start"
         f" included): {serial_s / dask_s:.2f}x the serial loop (target: >= 1.8x)"
+    )
+    serial_ms = 1000 * sum(float(r["run_time_s"]) for r in serial_rows) / n
+    print(
+        f"  a variant takes {serial_ms:.1f} ms in the serial loop and"
+        f" {1000 * sum(in_task) / n:.1f} ms in a worker; the study's client (the scheduler"
+        f" and storage) used {client_cpu_s:.1f} s of CPU"
     )
     print(f"  load average (1 min) before / after: {load_before:.1f} / {load_after:.1f}")
 

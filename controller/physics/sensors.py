@@ -2,12 +2,26 @@
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
 import numpy.typing as npt
 
 from controller.jit import jit
+
+NOISE_BLOCK_SAMPLES = 65_536
+"""The noise is drawn in blocks of this many samples, each from its own seed ``[seed, b]``."""
+
+
+@functools.lru_cache(maxsize=4)
+def _noise_block(seed: int, b: int) -> npt.NDArray[np.float64]:
+    """Block ``b`` of the unit-variance noise of ``seed``, (NOISE_BLOCK_SAMPLES, 2), read-only
+    (kept: a run streamed in chunks of a few thousand samples draws each block once, not once
+    a chunk)."""
+    block = np.random.default_rng([seed, b]).standard_normal((NOISE_BLOCK_SAMPLES, 2))
+    block.flags.writeable = False
+    return block
 
 
 def torque_noise_nm(
@@ -21,15 +35,14 @@ def torque_noise_nm(
     out = np.zeros((n_samples, 2))
     if sigma_nm <= 0.0 or n_samples == 0:
         return out
-    block = 65_536
+    block = NOISE_BLOCK_SAMPLES
     first, last = offset // block, (offset + n_samples - 1) // block
-    pieces = []
+    done = 0
     for b in range(first, last + 1):
-        rng = np.random.default_rng([seed, b])
-        pieces.append(rng.standard_normal((block, 2)))
-    allv = np.concatenate(pieces)
-    start = offset - first * block
-    out[:] = allv[start : start + n_samples] * sigma_nm
+        lo = max(offset - b * block, 0)
+        hi = min(offset + n_samples - b * block, block)
+        np.multiply(_noise_block(seed, b)[lo:hi], sigma_nm, out=out[done : done + hi - lo])
+        done += hi - lo
     return out
 
 

@@ -4,8 +4,8 @@ Dask does the scheduling (no scheduler of our own): each task is a batch of vari
 (:func:`batches`: about :data:`TASK_S` of work, so the per-task overhead of a few ms stays
 well under 5 %), submitted with ``retries=1``; a task on a worker that is lost is run again
 by the scheduler on another (a local cluster allows it once:
-``distributed.scheduler.allowed-failures``). Finished tasks' rows are stored at once
-(``controller.studies.store``), so ``resume`` skips what is stored.
+``distributed.scheduler.allowed-failures``). Finished tasks' rows are stored every few
+seconds (``controller.studies.store.PartWriter``), so ``resume`` skips what is stored.
 """
 
 from __future__ import annotations
@@ -35,13 +35,17 @@ from controller.studies.progress import StudyProgress
 from controller.studies.resolve import VariantRun, variant_runs
 from controller.studies.variant import run_batch
 
-TASK_S = 1.0
-"""Work per task (s): Dask's few ms a task are then well under 5 % of it."""
-SAMPLES_PER_S = 250_000.0
+TASK_S = 2.0
+"""Work per task (s): Dask's few ms a task (and the client's share of the machine) are then
+well under 5 % of it, and the last tasks still balance across the workers."""
+SAMPLES_PER_S = 500_000.0
 """Batch speed of one core (samples/s), for sizing tasks: measured on this 2-core machine
-(a 100 s cycle in about 0.2 s); a faster core just gets longer tasks."""
+(a 100 s cycle of 50,000 samples in about 0.1 s); a faster core just gets longer tasks."""
 VARIANT_OVERHEAD_S = 0.01
 """Per variant beyond the samples: validation, the analysis' filters."""
+MIN_TASK_S = 0.25
+"""The last batches' work (s) at least: smaller ones would cost more in overhead than they
+save in balance."""
 TASKS_PER_WORKER = 4
 """At least this many tasks a worker, so the last ones balance and the bar moves."""
 
@@ -53,6 +57,9 @@ LOCAL_CLUSTER_CONFIG = {
     # zeroed, and a variant takes 1.7x as long (measured: 0.18 s against 0.105 s). A study's
     # memory is bounded by its chunks anyway.
     "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+    # The worker's statistical profiler takes the GIL every 10 ms to walk the task's stack:
+    # about 50 context switches a variant, and a variant 10-25 % slower (measured).
+    "distributed.worker.profile.enabled": False,
 }
 """Dask settings of the local cluster (docs/studies.md: the same for a cluster of yours)."""
 
@@ -88,18 +95,24 @@ def batches(
 ) -> list[list[VariantRun]]:
     """Consecutive variants, about :data:`TASK_S` of work a batch (or ``batch_size``
     variants), and at least :data:`TASKS_PER_WORKER` batches a worker when there are
-    enough variants."""
+    enough variants. Towards the end the batches shrink (each at most the remaining work
+    over ``2 workers``, down to :data:`MIN_TASK_S`), so the workers finish together."""
     if batch_size is not None:
         return [list(runs[i : i + batch_size]) for i in range(0, len(runs), batch_size)]
-    cap = max(1, math.ceil(len(runs) / (TASKS_PER_WORKER * max(1, workers))))
+    n = max(1, workers)
+    cap = max(1, math.ceil(len(runs) / (TASKS_PER_WORKER * n)))
+    remaining = sum(variant_cost_s(run) for run in runs)
     out: list[list[VariantRun]] = []
     current: list[VariantRun] = []
     cost = 0.0
     for run in runs:
+        if not current:
+            target = min(TASK_S, max(MIN_TASK_S, remaining / (2 * n)))
         current.append(run)
         cost += variant_cost_s(run)
-        if cost >= TASK_S or len(current) >= cap:
+        if cost >= target or len(current) >= cap:
             out.append(current)
+            remaining -= cost
             current, cost = [], 0.0
     if current:
         out.append(current)
@@ -199,7 +212,7 @@ def run_study(
     and nothing runs) and write ``out/results.parquet`` and ``out/study.json``.
 
     ``on_start(cluster, workers, dashboard, notes)`` is called once the cluster is up;
-    ``on_batch(done, total)`` after each stored task (tests use it)."""
+    ``on_batch(done, total)`` after each finished task (tests use it)."""
     runs = variant_runs(study, source)
     doc = study_document(study)
     _prepare(out, doc, resume, source)
@@ -286,10 +299,10 @@ def _run_batches(
         client.submit(run_batch, batch, retries=1, pure=False, key=f"{token}-{batch[0].index}")
         for batch in work
     ]
-    with progress:
+    with progress, store.PartWriter(out, schema) as parts:
         for future in as_completed(futures):
             rows = future.result()
-            store.write_part(out, rows, schema)
+            parts.add(rows)
             progress.advance(len(rows))
             if on_batch is not None:
                 on_batch(progress.done, progress.total)

@@ -1,8 +1,9 @@
 """A study's directory: ``results.parquet``, ``study.json``, and the parts of a running study.
 
-While a study runs, each finished task's rows go to ``parts/part-*.parquet`` (written to a
-temporary name, then renamed: a part is whole or absent), so an interrupted study keeps
-what it computed and ``--resume`` runs only the rest. At the end the rows, sorted by
+While a study runs, finished tasks' rows go to ``parts/part-*.parquet`` (:class:`PartWriter`:
+every :data:`PART_FLUSH_S` and when the study ends or is interrupted; written to a temporary
+name, then renamed: a part is whole or absent), so an interrupted study keeps what it
+computed and ``--resume`` runs only the rest. At the end the rows, sorted by
 variant, become ``results.parquet`` and the parts are removed.
 """
 
@@ -12,9 +13,11 @@ import hashlib
 import json
 import os
 import shutil
+import time
 import uuid
 from collections.abc import Sequence
 from pathlib import Path
+from types import TracebackType
 from typing import Any
 
 import pyarrow as pa  # type: ignore[import-untyped]
@@ -26,6 +29,10 @@ from controller.studies.variant import ROW_COLUMNS
 RESULTS = "results.parquet"
 STUDY_JSON = "study.json"
 PARTS = "parts"
+PART_FLUSH_S = 5.0
+"""Finished rows are written as a part at least this often (s): a study killed outright
+loses at most this much of its work to ``--resume``, and the client, which shares the
+machine with the workers, writes a part a few seconds rather than one a task."""
 
 
 def _value_type(values: Sequence[Any]) -> pa.DataType:
@@ -66,10 +73,44 @@ def _write_atomic(t: pa.Table, path: Path) -> None:
 
 
 def write_part(out: Path, rows: Sequence[dict[str, Any]], schema: pa.Schema) -> None:
-    """One finished task's rows, as a part of the running study."""
+    """Finished tasks' rows, as a part of the running study."""
     parts = out / PARTS
     parts.mkdir(parents=True, exist_ok=True)
-    _write_atomic(table(rows, schema), parts / f"part-{rows[0]['variant']:08d}.parquet")
+    name = f"part-{rows[0]['variant']:08d}-{uuid.uuid4().hex[:8]}.parquet"
+    _write_atomic(table(rows, schema), parts / name)
+
+
+class PartWriter:
+    """Finished tasks' rows into parts: :meth:`add` keeps them and writes a part once
+    :data:`PART_FLUSH_S` has passed since the last; leaving the ``with`` block (the study's
+    end, an error, Ctrl-C) writes what is kept."""
+
+    def __init__(self, out: Path, schema: pa.Schema, flush_s: float = PART_FLUSH_S) -> None:
+        self.out, self.schema, self.flush_s = out, schema, flush_s
+        self._rows: list[dict[str, Any]] = []
+        self._last = time.monotonic()
+
+    def add(self, rows: Sequence[dict[str, Any]]) -> None:
+        self._rows.extend(rows)
+        if time.monotonic() - self._last >= self.flush_s:
+            self.flush()
+
+    def flush(self) -> None:
+        if self._rows:
+            write_part(self.out, self._rows, self.schema)
+            self._rows = []
+        self._last = time.monotonic()
+
+    def __enter__(self) -> PartWriter:
+        return self
+
+    def __exit__(
+        self,
+        kind: type[BaseException] | None,
+        err: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.flush()
 
 
 def stored(out: Path, schema: pa.Schema) -> pa.Table:
