@@ -37,13 +37,15 @@ test: install browser
 screenshots: install browser
 	DDTV_SCREENSHOTS=tests/e2e/screenshots $(BIN)/python -m pytest tests/e2e
 
-## lint: format check, lint, types, the import layers (pyproject.toml, [tool.importlinter]), and
+## lint: format check, lint, types, the import layers (pyproject.toml, [tool.importlinter]),
+## the sizes (tools/check_sizes.py: files <= 500 lines, controller/rt functions <= 60), and
 ## the commit messages since tools/check_commits.py's base (subjects <= 72 characters, a body).
 lint: install
 	$(BIN)/ruff format --check .
 	$(BIN)/ruff check .
 	$(BIN)/mypy
 	$(BIN)/lint-imports
+	$(BIN)/python tools/check_sizes.py
 	$(BIN)/python tools/check_commits.py
 
 ## check: what CI runs: lint, then the tests.

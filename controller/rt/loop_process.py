@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from controller.clock.sched import lock_memory, restore, try_realtime
+from controller.clock.sched import RealtimeReport, lock_memory, restore, try_realtime
 from controller.data.bench import BenchConfig
 from controller.data.course_run import HARD_GROUND, Ground
 from controller.data.cycle import Cycle
@@ -68,6 +68,21 @@ class LoopJob:
     """The terrain, or the course, the run drives on."""
 
 
+def _go_realtime(info: dict[str, Any]) -> RealtimeReport:
+    """This process made ready for the realtime loop (no garbage collection pauses, memory
+    locked, SCHED_FIFO on the last CPU where allowed); what it got goes into ``info``."""
+    gc.collect()
+    gc.freeze()
+    gc.disable()
+    info["messages"] += lock_memory()
+    cpus = sorted(os.sched_getaffinity(0))
+    rt = try_realtime(priority=LOOP_PRIORITY, cpu=cpus[-1])
+    info["messages"] += rt.messages
+    info["fifo"] = rt.fifo
+    info["cpu"] = rt.affinity
+    return rt
+
+
 def run_job(job: LoopJob, conn: Connection, *, own_process: bool) -> None:
     """Open the bench, run the loop, report on ``conn``; always close the bench."""
     ring = RowRing.attach(job.ring_path)
@@ -102,15 +117,7 @@ def run_job(job: LoopJob, conn: Connection, *, own_process: bool) -> None:
             return
         info: dict[str, Any] = {"pid": os.getpid(), "messages": []}
         if job.pace == Pace.REALTIME and own_process:
-            gc.collect()
-            gc.freeze()
-            gc.disable()
-            info["messages"] += lock_memory()
-            cpus = sorted(os.sched_getaffinity(0))
-            rt = try_realtime(priority=LOOP_PRIORITY, cpu=cpus[-1])
-            info["messages"] += rt.messages
-            info["fifo"] = rt.fifo
-            info["cpu"] = rt.affinity
+            rt = _go_realtime(info)
         conn.send(("ready", info))
         failure: str | None = None
         try:

@@ -97,7 +97,17 @@ if RunFileRow._fields + TickTiming._fields != RING_COLUMNS:  # pragma: no cover
 
 _N_FILE = len(RUN_FILE_COLUMNS)
 _NAN = math.nan
-_NO_SENSORS = (_NAN, _NAN)
+
+
+def _readings(r: Readings | None) -> tuple[float, ...]:
+    """What a bench's row holds of its readings ``r`` (NaN: none yet): the torque sensors'
+    T_d l/r and the speed sensors' omega l/r (the speed and torque columns), the drives'
+    reported torque T_D l/r, their reported speed and their status."""
+    if r is None:
+        return (_NAN,) * 10
+    (tl, tr), (wl, wr) = r.torque_nm, r.speed_rad_s
+    (dl, dr), (vl, vr) = r.drive_torque_nm, r.drive_speed_rad_s
+    return tl, tr, wl, wr, dl, dr, vl, vr, float(r.drive_status[0]), float(r.drive_status[1])
 
 
 def run_file_row(
@@ -112,16 +122,9 @@ def run_file_row(
     state: int,
     vehicle: Vehicle = NO_VEHICLE,
 ) -> RunFileRow:
-    """Sample k as the run file records it (``RUN_FILE_COLUMNS``; the load columns ``T_ref``,
-    ``T_act`` and ``mu`` are the recorder's): on a bench the speed and torque columns hold
-    the sensors' readings, ``T_D`` the drives' reported torque; ``omega_ref_rad_s`` is each
-    side's reference speed (the ``omega_ref_rad_s`` column their mean)."""
-    if r is not None:
-        (tl, tr), (wl, wr) = r.torque_nm, r.speed_rad_s
-        (dl, dr), (vl, vr) = r.drive_torque_nm, r.drive_speed_rad_s
-        sl, sr = float(r.drive_status[0]), float(r.drive_status[1])
-    else:
-        (tl, tr) = (wl, wr) = (dl, dr) = (vl, vr) = (sl, sr) = _NO_SENSORS
+    """Sample k as the run file records it (``RUN_FILE_COLUMNS``; the load columns are the
+    recorder's, NaN here; :func:`_readings`); ``omega_ref_rad_s``: each side's reference."""
+    tl, tr, wl, wr, dl, dr, vl, vr, sl, sr = _readings(r)
     ref_l, ref_r = omega_ref_rad_s
     nan = _NAN
     return RunFileRow(
