@@ -3,8 +3,9 @@ in ``<data dir>/studies/<id>/`` (``results.parquet`` and ``study.json``, as ``dd
 run --out`` writes them: the directory is the record, no table is needed).
 
 The cluster: ``DDTV_STUDY_SCHEDULER`` (``tcp://HOST:PORT``), else a local cluster of N-1
-worker processes on an N-core server (one core stays for the server and any local bench's
-loop; at least one worker). docs/studies.md, "On the server".
+worker processes on an N-core server, pinned off the core a local bench's realtime loop
+takes (``controller.cpus.loop_cpu``; one core stays for the loop; at least one
+worker). docs/studies.md, "On the server".
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from controller.cpus import allowed_cpus, loop_cpu
 from controller.studies import store
 from controller.studies.model import Study
 from controller.studies.resolve import variant_runs
@@ -35,9 +37,20 @@ def study_scheduler() -> str | None:
     return value or None
 
 
+def local_worker_cpus() -> list[int] | None:
+    """The CPUs of a local cluster's workers: every CPU this server may use but the loop's;
+    None (no pinning) on a single CPU or where the platform has no affinity."""
+    loop = loop_cpu()
+    if loop is None:
+        return None
+    others = [c for c in allowed_cpus() or [] if c != loop]
+    return others or None
+
+
 def local_workers() -> int:
-    """N-1 worker processes on N cores (at least one)."""
-    return max(1, (os.cpu_count() or 2) - 1)
+    """N-1 worker processes on N cores (at least one): one per CPU off the loop's."""
+    cpus = local_worker_cpus()
+    return len(cpus) if cpus else max(1, (os.cpu_count() or 2) - 1)
 
 
 @dataclass
@@ -84,6 +97,7 @@ class Studies:
                 source="body",
                 scheduler=study_scheduler(),
                 workers=local_workers(),
+                worker_cpus=local_worker_cpus(),
                 show_progress=False,
                 on_batch=progress,
             )

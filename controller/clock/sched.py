@@ -21,6 +21,8 @@ import logging
 import os
 from dataclasses import dataclass, field
 
+from controller.cpus import loop_cpu
+
 __all__ = ["RealtimeReport", "restore", "try_realtime"]
 
 log = logging.getLogger("ddtv.rt")
@@ -93,9 +95,9 @@ def try_realtime(priority: int = 50, cpu: int | None = None) -> RealtimeReport:
         messages.append("CPU affinity not available on this platform (os.sched_setaffinity)")
     else:
         try:
+            target = loop_cpu() if target is None else target
             if target is None:
-                allowed = previous_affinity or list(range(os.cpu_count() or 1))
-                target = allowed[-1]
+                raise OSError("the CPUs this process may use are unknown")
             os.sched_setaffinity(0, {target})
         except Exception as exc:
             messages.append(f"CPU affinity {{{target}}} not set: {exc}")

@@ -27,6 +27,7 @@ import numpy as np
 import numpy.typing as npt
 
 from controller.clock.sched import RealtimeReport, lock_memory, restore, try_realtime
+from controller.cpus import loop_cpu
 from controller.data.bench import BenchConfig
 from controller.data.course_run import HARD_GROUND, Ground
 from controller.data.cycle import Cycle
@@ -75,8 +76,7 @@ def _go_realtime(info: dict[str, Any]) -> RealtimeReport:
     gc.freeze()
     gc.disable()
     info["messages"] += lock_memory()
-    cpus = sorted(os.sched_getaffinity(0))
-    rt = try_realtime(priority=LOOP_PRIORITY, cpu=cpus[-1])
+    rt = try_realtime(priority=LOOP_PRIORITY, cpu=loop_cpu())
     info["messages"] += rt.messages
     info["fifo"] = rt.fifo
     info["cpu"] = rt.affinity

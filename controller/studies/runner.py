@@ -125,9 +125,12 @@ def bokeh_installed() -> bool:
 
 
 @contextmanager
-def open_client(scheduler: str | None, workers: int | None) -> Iterator[tuple[Any, str]]:
+def open_client(
+    scheduler: str | None, workers: int | None, worker_cpus: Sequence[int] | None = None
+) -> Iterator[tuple[Any, str]]:
     """A Dask client: of ``scheduler`` (tcp://HOST:PORT), else of a new local cluster of
-    ``workers`` single-threaded worker processes (default: one per core)."""
+    ``workers`` single-threaded worker processes (default: one per core), each pinned to
+    ``worker_cpus`` when given (:class:`~controller.studies.affinity.PinWorkers`)."""
     import dask
     from distributed import Client, LocalCluster
 
@@ -154,7 +157,13 @@ def open_client(scheduler: str | None, workers: int | None) -> Iterator[tuple[An
         ) as cluster,
         Client(cluster) as client,
     ):
-        yield client, f"local ({n} worker processes)"
+        where = f"local ({n} worker processes)"
+        if worker_cpus is not None:
+            from controller.studies.affinity import PinWorkers
+
+            client.register_plugin(PinWorkers(worker_cpus))
+            where += f" on CPUs {','.join(str(c) for c in sorted(worker_cpus))}"
+        yield client, where
 
 
 def _dashboard(client: Any) -> str | None:
@@ -202,6 +211,7 @@ def run_study(
     source: str = "study",
     scheduler: str | None = None,
     workers: int | None = None,
+    worker_cpus: Sequence[int] | None = None,
     resume: bool = False,
     batch_size: int | None = None,
     show_progress: bool = True,
@@ -211,6 +221,8 @@ def run_study(
     """Run every variant of ``study`` (all checked first: a bad one is an ``InputError``
     and nothing runs) and write ``out/results.parquet`` and ``out/study.json``.
 
+    ``worker_cpus``: a local cluster's workers run on these CPUs only (a bench PC keeps them
+    off its loop's core); a scheduler's workers are its own.
     ``on_start(cluster, workers, dashboard, notes)`` is called once the cluster is up;
     ``on_batch(done, total)`` after each finished task (tests use it)."""
     runs = variant_runs(study, source)
@@ -228,7 +240,7 @@ def run_study(
     if not bokeh_installed():
         outcome.notes.append("no Dask dashboard: it needs bokeh, which is not installed")
     if todo:
-        with open_client(scheduler, workers) as (client, where):
+        with open_client(scheduler, workers, worker_cpus) as (client, where):
             outcome.cluster, outcome.workers = where, _workers(client)
             outcome.dashboard = _dashboard(client)
             if on_start is not None:
