@@ -184,6 +184,25 @@ def test_eri_endpoint_computes_without_saving(api: Api) -> None:
     assert len(api.get("/api/profiles").json()) == count
 
 
+def test_a_profile_whose_inertia_overflows_is_refused_everywhere(api: Api) -> None:
+    """Finite but huge values (a fuzzer's 1e308 kg) give an infinite yaw inertia: a 422
+    naming what came out infinite, on preview, create and update alike; nothing stored."""
+    huge = profile_doc("huge", mass_kg=1e308, tracks=None)
+    count = len(api.get("/api/profiles").json())
+    for send, path in (
+        (api.post, "/api/eri"),
+        (api.post, "/api/profiles"),
+        (api.put, "/api/profiles/20t"),
+    ):
+        r = send(path, json=huge)
+        assert r.status_code == 422, (path, r.text)
+        (error,) = r.json()["detail"]
+        assert error["loc"] == ["body", "profile"] and "infinite yaw_inertia" in error["msg"]
+    assert len(api.get("/api/profiles").json()) == count
+    kept = api.get("/api/profiles/20t").json()
+    assert kept["version"] == 1 and kept["data"]["mass_kg"] == load_profile("20t").mass_kg
+
+
 # --- cycles ------------------------------------------------------------------------------
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 from fastapi import APIRouter, Request
 from sqlalchemy import select
 from sqlalchemy.orm import Session
@@ -12,7 +14,7 @@ from controller.physics.eri import eri_breakdown
 from controller.physics.steering import steering_breakdown
 from server.api.deps import DbDep, Operator, Viewer
 from server.db.models import Profile, ProfileVersion, ScheduleGroup, utcnow
-from server.errors import conflict
+from server.errors import conflict, unprocessable
 from server.resolve import by_ref, name_free
 from server.schemas.base import stamp
 from server.schemas.profiles import Eri, EriAndSteering, ProfilePublic
@@ -57,8 +59,18 @@ PROFILE_OPENAPI = json_openapi(VehicleProfile)
 
 
 async def profile_body(request: Request) -> VehicleProfile:
-    """The profile JSON of the request, read after its role check."""
-    return await json_body(request, VehicleProfile, PROFILE_JSON_MAX_BYTES, "profile JSON")
+    """The profile JSON of the request, read after its role check; one whose inertias come
+    out infinite (finite but huge masses and lengths) is refused, naming them."""
+    body = await json_body(request, VehicleProfile, PROFILE_JSON_MAX_BYTES, "profile JSON")
+    values = {**eri_breakdown(body).as_dict(), **steering_breakdown(body)}
+    infinite = [key for key, value in values.items() if not math.isfinite(value)]
+    if infinite:
+        rule = (
+            f"gives an infinite {', '.join(infinite)} (kg m^2): its masses and lengths are"
+            " too large for the equivalent rotational inertia"
+        )
+        raise unprocessable("profile", rule)
+    return body
 
 
 @router.post("/profiles", status_code=201, openapi_extra=PROFILE_OPENAPI, responses=BODY_RESPONSES)
