@@ -31,11 +31,6 @@ from controller.studies.store import RESULTS
 from controller.studies.variant import run_variant
 
 
-def _cpu_s() -> float:
-    """This process's CPU time (s), every thread."""
-    return time.process_time()
-
-
 def grid_study(per_axis: int) -> dict[str, object]:
     return {
         "name": "bench-1000",
@@ -65,9 +60,9 @@ def main(variants: int = 1000) -> None:
     serial_rows = [run_variant(r) for r in runs[:half]]
     serial_s = time.perf_counter() - t0
     with tempfile.TemporaryDirectory() as tmp:
-        t0, cpu0 = time.perf_counter(), _cpu_s()
+        t0, cpu0 = time.perf_counter(), time.process_time()
         outcome = run_study(study, Path(tmp) / "out", workers=2, show_progress=False)
-        dask_s, client_cpu_s = time.perf_counter() - t0, _cpu_s() - cpu0
+        dask_s, client_cpu_s = time.perf_counter() - t0, time.process_time() - cpu0
         in_task = pq.read_table(Path(tmp) / "out" / RESULTS).column("run_time_s").to_pylist()
     t0 = time.perf_counter()
     serial_rows += [run_variant(r) for r in runs[half:]]
