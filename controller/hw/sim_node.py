@@ -6,8 +6,10 @@ with the controller over a bus that crosses processes (:mod:`controller.hw.unixb
 physics is ``controller.sim.hardware``: the same compiled functions as the batch simulator.
 
 Pace ``realtime``: the hardware ticks at 500 Hz on its own clock, holding the latest command
-and demand, as real hardware does; it holds its initial state until the controller's first
-frame, so the time a run takes to start does not count. Pace ``lockstep``: the hardware
+and demand, as real hardware does (the samples of deadlines its process missed are stepped
+through late, so the bench's time keeps up with the clock, and only the newest sample's
+frames go out); it holds its initial state until the controller's first frame, so the time
+a run takes to start does not count. Pace ``lockstep``: the hardware
 steps when the controller's frames of a sample have arrived, so a run over the bus
 reproduces the batch run.
 
@@ -196,16 +198,21 @@ class SimBench:
         pacer.start()
         ticks = 0
         while self.running:
-            pacer.wait()
+            tick = pacer.wait()
             while frames := self.port.recv(0.0):
                 for _, fid, data in frames:
                     self._handle(fid, data, clocked=True)
-            if self.j > 0:
-                self._actuate()
-            self._sense()
-            ticks += 1
-            if ticks % CONTROL_POLL_TICKS == 0:
-                self._look_after_self()
+            # hardware does not pause while its simulator's process waits for a CPU: the
+            # samples of skipped deadlines are lived too, late, with the commands held
+            for late in range(tick.skipped, -1, -1):
+                if self.j > 0:
+                    self._actuate()
+                self._sense(send=late == 0)
+                ticks += 1
+                if ticks % CONTROL_POLL_TICKS == 0:
+                    self._look_after_self()
+                if not self.running:
+                    break
 
     def _run_lockstep(self) -> None:
         last_hello = time.monotonic()
@@ -342,12 +349,17 @@ class SimBench:
         if lockstep:
             self.j += 1
 
-    def _sense(self) -> None:
+    def _sense(self, send: bool = True) -> None:
+        """The sample's sensing and, if ``send``, its frames (feedback, sensors, every 5th
+        sample the heartbeat)."""
         if self.estop:
             self.mode[:] = DEMAND_ZERO  # the vehicle drive obeys the e-stop too
         self.hardware.sense(self.j, self.mode, self.value)
         if self.faults.freeze_at is not None and self.j >= self.faults.freeze_at:
             self.running = False
+            return
+        if not send:
+            self.j += 1
             return
         silent = self.faults.silence_sensors_at is not None and (
             self.j >= self.faults.silence_sensors_at

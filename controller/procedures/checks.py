@@ -178,7 +178,7 @@ class Verifier:
             for side in "lr":
                 w = rows[window, COL[f"omega_meas_{side}_rad_s"]]
                 net = rows[window, COL[f"T_d_meas_{side}_Nm"]] - self._side_road_load_nm(w)
-                impulse = float(np.sum(net[:-1]) * self.h)
+                impulse = float(np.sum(net[:-1] * np.diff(t[window])))  # the rows' true dt
                 errors.append(impulse / float(w[-1] - w[0]) / self.j_side - 1.0)
         e = np.array(errors) * 100.0
         worst, mean = float(np.max(np.abs(e))), float(np.mean(e))

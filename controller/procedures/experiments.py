@@ -166,19 +166,34 @@ class ExperimentRecord:
     ) -> ExperimentRecord:
         """The record in a run of ``experiment`` on a bench: of its rows (``columns``: the
         run file's names) the schedule's samples, the command sent (``T_D_cmd``), the
-        drives' reported torque (``T_D``) and the speed sensor (``omega_meas``)."""
+        drives' reported torque (``T_D``) and the speed sensor (``omega_meas``), on the
+        bench's own time grid. A realtime run whose loop skipped deadlines has rows more
+        than one period apart (their ``t_s``); the record puts them back on the grid of
+        ``sample_time_s``, as the bench lived them: each command held until the next one
+        was sent (the drives hold the latest command), the measured columns interpolated
+        linearly over the periods that have no row."""
         n = experiment.commands_nm(1.0 / sample_time_s).shape[0]
         if rows.shape[0] < n:
             raise ValueError(f"rows: {rows.shape[0]} of the experiment's {n} samples")
         index = {name: i for i, name in enumerate(columns)}
+        t_s = rows[:n, index["t_s"]]
+        period = np.rint((t_s - t_s[0]) / sample_time_s).astype(np.int64)
+        on_grid = bool(np.all(np.diff(period) == 1))
+        grid = np.arange(int(period[-1]) + 1)
+        held = np.searchsorted(period, grid, side="right") - 1
 
-        def pair(quantity: str, unit: str) -> FloatArray:
-            return rows[:n, [index[f"{quantity}_l_{unit}"], index[f"{quantity}_r_{unit}"]]]
+        def pair(quantity: str, unit: str, hold: bool = False) -> FloatArray:
+            values = rows[:n, [index[f"{quantity}_l_{unit}"], index[f"{quantity}_r_{unit}"]]]
+            if on_grid:
+                return values
+            if hold:
+                return values[held]
+            return np.stack([np.interp(grid, period, values[:, i]) for i in (0, 1)], axis=1)
 
         return cls(
             experiment.name,
             experiment.description,
-            pair("T_D_cmd", "Nm"),
+            pair("T_D_cmd", "Nm", hold=True),
             pair("T_D", "Nm"),
             pair("omega_meas", "rad_s"),
             sample_time_s,

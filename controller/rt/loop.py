@@ -318,6 +318,8 @@ class ControlLoop:
         cmd = self._send(k, sample, command)
         handing_over = self.phase == Phase.RUNNING and entered != Phase.RUNNING
         state = RunStateCode.SPIN_UP if handing_over else STATE_CODE[self.phase]
+        if sample > 0:  # the cycle's clock starts at its first sample
+            self._row.late_ticks += tick.skipped
         self._put_row(sample, latest, reference, cmd, state, law, hull)
         self._record(tick, t_work, k, latest)
         self.k += 1

@@ -175,12 +175,20 @@ def run_file_row(
 class RingRow:
     """The loop's row buffer: a sample of ``schedule``'s cycle (:meth:`put_sample`) and its
     tick's timing (:meth:`put_timing`) into one float64 row of :data:`RING_COLUMNS`
-    (:attr:`values`, what the ring takes); ``h`` the sample time (s)."""
+    (:attr:`values`, what the ring takes); ``h`` the sample time (s).
+
+    A sample's ``t_s`` is its time on the bench's clock: ``(k + late_ticks) h`` from the
+    cycle's first sample, where :attr:`late_ticks` counts the deadlines the realtime pacer
+    skipped since then (none at pace fast or lockstep, so there ``t_s`` is ``k h``). After
+    a skip, a row stands for more than one period of the bench's time, and a fit over time
+    (a coastdown's slope) needs that time, not the row's index."""
 
     def __init__(self, schedule: CycleSchedule, h: float) -> None:
         self.schedule = schedule
         self.h = h
         self.values: FloatArray = np.full(len(RING_COLUMNS), math.nan)
+        self.late_ticks = 0
+        """Deadlines skipped since the cycle's first sample (the loop counts them)."""
 
     def put_sample(
         self,
@@ -203,8 +211,9 @@ class RingRow:
         else:
             v_target, curvature = schedule.row_targets(i, state == RunStateCode.RUNNING)
             slope = schedule.slope_deg[i]
+        t_s = (k + self.late_ticks) * self.h if k > 0 else k * self.h
         row = run_file_row(
-            k, k * self.h, slope, v_target, curvature, omega_ref_rad_s, r, cmd_nm, state, vehicle
+            k, t_s, slope, v_target, curvature, omega_ref_rad_s, r, cmd_nm, state, vehicle
         )
         self.values[:_N_FILE] = row
 

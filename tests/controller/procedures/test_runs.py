@@ -85,3 +85,34 @@ def test_cycle_samples_keeps_the_running_rows_with_the_drive_speeds_as_reference
     assert out[0, COL["omega_act_l_rad_s"]] == 7.0
     assert out[0, COL["omega_act_r_rad_s"]] == 8.0
     assert math.isnan(out[0, COL["omega_meas_l_rad_s"]])
+
+
+def test_a_record_with_skipped_deadlines_is_put_back_on_the_bench_grid() -> None:
+    """Rows at t = 0, h, 3h, 4h, ... (a deadline skipped after the second): the record has
+    a sample per period; in the gap the command sent at h is held and the measured columns
+    are interpolated between their neighbours."""
+    experiment = EXPERIMENTS[0]
+    h = 0.002
+    n = experiment.commands_nm(1.0 / h).shape[0]
+    columns = [
+        "t_s",
+        "T_D_cmd_l_Nm",
+        "T_D_cmd_r_Nm",
+        "T_D_l_Nm",
+        "T_D_r_Nm",
+        "omega_meas_l_rad_s",
+        "omega_meas_r_rad_s",
+    ]
+    i = np.arange(n, dtype=np.float64)
+    period = np.where(i >= 2, i + 1, i)
+    rows = np.stack([period * h, i, -i, 10 * i, -10 * i, 100 * i, -100 * i], axis=1)
+    record = ExperimentRecord.from_run_rows(experiment, rows, columns, h)
+    assert record.command_nm.shape == (n + 1, 2)
+    np.testing.assert_array_equal(record.command_nm[:4, 0], [0.0, 1.0, 1.0, 2.0])
+    np.testing.assert_array_equal(record.reported_nm[:4, 1], [0.0, -10.0, -15.0, -20.0])
+    np.testing.assert_array_equal(record.speed_rad_s[:4, 0], [0.0, 100.0, 150.0, 200.0])
+    np.testing.assert_array_equal(record.speed_rad_s[-1], [100.0 * (n - 1), -100.0 * (n - 1)])
+    on_grid = rows.copy()
+    on_grid[:, 0] = i * h
+    same = ExperimentRecord.from_run_rows(experiment, on_grid, columns, h)
+    np.testing.assert_array_equal(same.command_nm, rows[:, 1:3])

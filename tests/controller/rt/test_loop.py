@@ -11,11 +11,16 @@ from typing import Any
 import numpy as np
 import pytest
 
+from controller.clock.pacer import PacingFast, Tick
 from controller.data.bench import BenchConfig
 from controller.data.profile import VehicleProfile
 from controller.hw.interface import DRIVE_OFF, DRIVE_RUNNING, BenchBackend, Readings, RunSetup
 from controller.rt.loop import ControlLoop, LoopResult
-from controller.rt.pacing import LOCKSTEP_ESTOP_WAIT_S, LOCKSTEP_FEEDBACK_TIMEOUT_S
+from controller.rt.pacing import (
+    LOCKSTEP_ESTOP_WAIT_S,
+    LOCKSTEP_FEEDBACK_TIMEOUT_S,
+    LockstepPace,
+)
 from controller.rt.ring import RowRing
 from controller.rt.rows import RING_COL, RING_COLUMNS
 from controller.vocabulary import Pace, Phase, RunStateCode
@@ -221,3 +226,43 @@ def test_an_estop_brakes_with_the_drives_then_settles(
     assert state[-1] == RunStateCode.IDLE
     # in the e-stop the sensors may be silent: a short wait for them
     assert (302, LOCKSTEP_ESTOP_WAIT_S) in shafts.waits
+
+
+class LateTicks(PacingFast):
+    """Unpaced ticks, except that the deadlines in :attr:`late` (tick index: deadlines
+    skipped before it) were missed, as the realtime pacer reports them."""
+
+    def __init__(self, period_s: float, late: dict[int, int]) -> None:
+        super().__init__(period_s)
+        self.late = late
+        self.index = 0
+
+    def wait(self) -> Tick:
+        tick = super().wait()
+        self.index += 1
+        skipped = self.late.get(self.index, 0)
+        return Tick(tick.index, 0, 0, 0, self.period_s, skipped > 0, skipped)
+
+
+def test_rows_after_skipped_deadlines_keep_the_bench_clock(
+    profile_30t: VehicleProfile, paper_bench: BenchConfig, ring: RowRing
+) -> None:
+    """Deadlines skipped in the cycle push its later rows' ``t_s`` on by a period each
+    (the bench's time went on); a skip at or before the first sample does not: the cycle's
+    clock starts there. ``k`` still counts the rows."""
+    pace = LockstepPace(paper_bench)
+    pacer = LateTicks(H, {1: 4, 101: 2, 301: 3})
+    pace.pacer = lambda: pacer  # type: ignore[method-assign]
+    _ours, theirs = multiprocessing.Pipe()
+    shafts = Shafts(paper_bench)
+    loop = ControlLoop(
+        shafts, profile_30t, paper_bench, part_of("straight", 1.0), "speed-tracking",
+        Pace.LOCKSTEP, ring, theirs,
+    )  # fmt: skip
+    loop._pace = pace
+    loop.run(shafts.open(RunSetup(profile_30t, paper_bench, 0.0, (0.0, 0.0), False, Pace.LOCKSTEP)))
+    rows = ring.take()
+    k, t_s = rows[:, RING_COL["k"]], rows[:, RING_COL["t_s"]]
+    np.testing.assert_array_equal(k, np.arange(rows.shape[0]))
+    late = np.where(k >= 100, 2, 0) + np.where(k >= 300, 3, 0)
+    np.testing.assert_allclose(t_s, (k + late) * H, rtol=0, atol=1e-12)

@@ -89,3 +89,16 @@ def test_the_row_buffer_fills_by_name(profile_30t: VehicleProfile) -> None:
     assert values[RING_COL["curvature_1_m"]] == 0.0
     row.put_timing(None)
     assert np.isnan(values[len(RUN_FILE_COLUMNS) :]).all()
+
+
+def test_a_sample_after_skipped_deadlines_is_timed_on_the_bench_clock(
+    profile_30t: VehicleProfile,
+) -> None:
+    row = RingRow(CycleSchedule(profile_30t, part_of("straight", 1.0)), 0.002)
+    row.late_ticks = 3
+    row.put_sample(10, READINGS, (9.0, 9.0), (1.0, 2.0), RunStateCode.RUNNING)
+    assert row.values[RING_COL["t_s"]] == (10 + 3) * 0.002
+    row.put_sample(0, READINGS, (9.0, 9.0), (1.0, 2.0), RunStateCode.RUNNING)
+    assert row.values[RING_COL["t_s"]] == 0.0  # the cycle's clock starts at its first sample
+    row.put_sample(-2, READINGS, (9.0, 9.0), (1.0, 2.0), RunStateCode.SPIN_UP)
+    assert row.values[RING_COL["t_s"]] == -0.004
