@@ -10,6 +10,12 @@ half after, so a machine whose speed drifts during the run (a shared virtual mac
 does, by 20-40 % over minutes) weighs on both alike. Target: >= 1.8x on a 2-core machine
 (a loaded machine lowers both; the load average is printed beside the figures).
 
+The machine's own ceiling is measured too: the same variants split over two plain
+processes (``concurrent.futures``, no Dask), started and warmed before the clock starts,
+so it is what two cores give this work with no scheduler, no start and no storage. The
+study's ratio can come near it, not above it: a ceiling under 1.8x is the machine's (two
+virtual CPUs whose numeric work slows each other), not the scheduler's.
+
 ``python -m bench.studies [VARIANTS]`` runs a smaller grid (VARIANTS rounded to a cube).
 """
 
@@ -20,15 +26,35 @@ import sys
 import tempfile
 import time
 from collections import Counter
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
 from pathlib import Path
 
 import pyarrow.parquet as pq  # type: ignore[import-untyped]
 
 from controller.studies.model import study_from_document
-from controller.studies.resolve import variant_runs
+from controller.studies.resolve import VariantRun, variant_runs
 from controller.studies.runner import run_study
 from controller.studies.store import RESULTS
 from controller.studies.variant import run_variant
+
+
+def _run_all(runs: list[VariantRun]) -> int:
+    for run in runs:
+        run_variant(run)
+    return len(runs)
+
+
+def two_processes_s(runs: list[VariantRun]) -> float:
+    """Wall time (s) of ``runs`` split in two halves over two warm plain processes."""
+    with ProcessPoolExecutor(2, mp_context=get_context("spawn")) as pool:
+        list(pool.map(_run_all, [runs[:2], runs[2:4]]))  # imports and compiled code loaded
+        t0 = time.perf_counter()
+        half = len(runs) // 2
+        done = sum(pool.map(_run_all, [runs[:half], runs[half:]]))
+        elapsed = time.perf_counter() - t0
+    assert done == len(runs)
+    return elapsed
 
 
 def grid_study(per_axis: int) -> dict[str, object]:
@@ -59,6 +85,7 @@ def main(variants: int = 1000) -> None:
     t0 = time.perf_counter()
     serial_rows = [run_variant(r) for r in runs[:half]]
     serial_s = time.perf_counter() - t0
+    pair_s = two_processes_s(runs)
     with tempfile.TemporaryDirectory() as tmp:
         t0, cpu0 = time.perf_counter(), time.process_time()
         outcome = run_study(study, Path(tmp) / "out", workers=2, show_progress=False)
@@ -81,6 +108,11 @@ def main(variants: int = 1000) -> None:
         f"  ddtv study run --workers 2: {dask_s:.1f} s = {n / dask_s:.2f} variants/s"
         f" ({outcome.tasks} tasks of up to {outcome.batch_size_max} variants, cluster start"
         f" included): {serial_s / dask_s:.2f}x the serial loop (target: >= 1.8x)"
+    )
+    print(
+        f"  the machine's ceiling, two plain warm processes (no Dask, no start): {pair_s:.1f} s"
+        f" = {serial_s / pair_s:.2f}x the serial loop; the study reaches"
+        f" {100 * pair_s / dask_s:.0f} % of it"
     )
     serial_ms = 1000 * sum(float(r["run_time_s"]) for r in serial_rows) / n
     print(
