@@ -14,22 +14,21 @@ ALARM_MEMORY = 20
 
 
 class Alarms:
-    """The run's alarms so far (:attr:`raised`, oldest first), with the sample time ``h_s``
-    (s) that dates them."""
+    """The run's alarms so far (:attr:`raised`, oldest first)."""
 
-    def __init__(self, h_s: float) -> None:
-        self.h_s = h_s
+    def __init__(self) -> None:
         self.raised: list[dict[str, Any]] = []
 
-    def of(self, v: Violation, sample: int) -> dict[str, Any] | None:
-        """The alarm of ``v`` at the cycle's ``sample`` (negative in the spin-up), kept in
-        :attr:`raised`; None when one of its quantity and level is recent."""
+    def of(self, v: Violation, sample: int, t_s: float) -> dict[str, Any] | None:
+        """The alarm of ``v`` at the cycle's ``sample`` (negative in the spin-up), whose row
+        has time ``t_s`` (s), kept in :attr:`raised`; None when one of its quantity and
+        level is recent."""
         key = (v.quantity, v.level)
         if any((a["quantity"], a["level"]) == key for a in self.raised[-ALARM_MEMORY:]):
             return None
         alarm = {
             "k": max(sample, 0),
-            "t_s": sample * self.h_s,
+            "t_s": t_s,
             "quantity": v.quantity,
             "level": v.level,
             "value": v.value,

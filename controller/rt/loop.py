@@ -175,7 +175,7 @@ class ControlLoop:
         self.phase = Phase.RUNNING
         self.reason: Reason | None = None
         self.detail = ""
-        self.alarms = Alarms(self.h)
+        self.alarms = Alarms()
         self.k = 0
         """The tick (from 0: frame counters, lockstep's samples)."""
         self.k0 = 0
@@ -296,6 +296,8 @@ class ControlLoop:
         t_work = time.perf_counter_ns()
         k = self.k
         sample = k - self.k0
+        if sample > 0:  # the cycle's clock starts at its first sample
+            self._row.late_ticks += tick.skipped
         self._take_requests()
         self._cycle_end(sample)
         entered = self.phase
@@ -318,8 +320,6 @@ class ControlLoop:
         cmd = self._send(k, sample, command)
         handing_over = self.phase == Phase.RUNNING and entered != Phase.RUNNING
         state = RunStateCode.SPIN_UP if handing_over else STATE_CODE[self.phase]
-        if sample > 0:  # the cycle's clock starts at its first sample
-            self._row.late_ticks += tick.skipped
         self._put_row(sample, latest, reference, cmd, state, law, hull)
         self._record(tick, t_work, k, latest)
         self.k += 1
@@ -478,7 +478,7 @@ class ControlLoop:
         if check.level is None:
             return
         for v in check.violations:
-            alarm = self.alarms.of(v, self.sample)
+            alarm = self.alarms.of(v, self.sample, self._row.time_s(self.sample))
             if alarm is not None:
                 self._event("alarm", alarm)
         if check.level == "estop":

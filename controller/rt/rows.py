@@ -190,6 +190,11 @@ class RingRow:
         self.late_ticks = 0
         """Deadlines skipped since the cycle's first sample (the loop counts them)."""
 
+    def time_s(self, k: int) -> float:
+        """Sample ``k``'s time (s) on the bench's clock: ``(k + late_ticks) h``, ``k h`` up
+        to the cycle's first sample."""
+        return (k + self.late_ticks) * self.h if k > 0 else k * self.h
+
     def put_sample(
         self,
         k: int,
@@ -211,9 +216,17 @@ class RingRow:
         else:
             v_target, curvature = schedule.row_targets(i, state == RunStateCode.RUNNING)
             slope = schedule.slope_deg[i]
-        t_s = (k + self.late_ticks) * self.h if k > 0 else k * self.h
         row = run_file_row(
-            k, t_s, slope, v_target, curvature, omega_ref_rad_s, r, cmd_nm, state, vehicle
+            k,
+            self.time_s(k),
+            slope,
+            v_target,
+            curvature,
+            omega_ref_rad_s,
+            r,
+            cmd_nm,
+            state,
+            vehicle,
         )
         self.values[:_N_FILE] = row
 

@@ -55,7 +55,10 @@ def check_stored(db_rows: FloatArray, report: FloatArray, file_rows: FloatArray,
     assert db_rows.shape == (n, len(RUN_FILE_COLUMNS))
     np.testing.assert_array_equal(db_rows[:, K], np.arange(n))
     assert report.shape == (n, len(SIM_COLUMNS))
-    np.testing.assert_array_equal(np.rint(report[:, COL["t_s"]] / H), np.arange(n))
+    # t_s on the bench's clock: from 0, a whole number of periods on (more than one after
+    # a deadline the realtime loop skipped)
+    periods = np.rint(report[:, COL["t_s"]] / H)
+    assert periods[0] == 0 and (np.diff(periods) >= 1).all()
     np.testing.assert_array_equal(report, analysis_rows(db_rows))
     # both are the values rounded to 9 significant digits: equal, NaN where NaN
     m = min(n, file_rows.shape[0])

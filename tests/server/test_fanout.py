@@ -140,13 +140,14 @@ class StalledClient:
         self.sock.close()
 
 
-def rows_t(messages: list[dict[str, Any]]) -> np.ndarray:
-    """``t_s`` of every row of telemetry (or history) messages, in order."""
-    t: list[float] = []
+def rows_k(messages: list[dict[str, Any]]) -> np.ndarray:
+    """The sample index ``k`` of every row of telemetry (or history) messages, in order (not
+    ``t_s``: on the bench's clock a skipped deadline adds a period, the rows do not)."""
+    k: list[float] = []
     for m in messages:
-        col = m["columns"].index("t_s")
-        t.extend(row[col] for row in m["rows"])
-    return np.array(t, dtype=float)
+        col = m["columns"].index("k")
+        k.extend(row[col] for row in m["rows"])
+    return np.array(k, dtype=float)
 
 
 def subscriber(live: LiveServer, run_id: int, hz: float) -> Subscriber | None:
@@ -226,9 +227,9 @@ def test_stalled_browser_is_decimated_and_dropped_while_a_reader_keeps_its_rate(
         texts = [json.loads(p) for op, p in frames if op == 0x1]
         closes = [p for op, p in frames if op == 0x8]
         assert closes and struct.unpack(">H", closes[0][:2])[0] == 1013, frames[-3:]
-        t_slow = rows_t([m for m in texts if m["type"] == "telemetry"])
-        assert t_slow.size > 0
-        assert t_slow[-1] < done["samples"] * 0.002 - 2.0  # it never got near the end
+        k_slow = rows_k([m for m in texts if m["type"] == "telemetry"])
+        assert k_slow.size > 0
+        assert k_slow[-1] < done["samples"] - 1000  # it never got near the end (2 s)
         wait_for(lambda: slow not in live.ctx.hub.fanout.subscribers, "the drop to finish")
         wait_for(lambda: reader.of_type("run_end"), "the reader to see the run's end", 10)
     finally:
@@ -238,14 +239,13 @@ def test_stalled_browser_is_decimated_and_dropped_while_a_reader_keeps_its_rate(
     # the reader kept 50 Hz of run time from its first row to the last, no gap, no repeat
     assert fast.slowdown == 1 and fast.dropped == 0
     telemetry = reader.of_type("telemetry")
-    t = rows_t(telemetry)
-    spacing = np.diff(t)
+    k = rows_k(telemetry)
+    spacing = np.diff(k)
     assert spacing.size > 300
-    np.testing.assert_allclose(spacing, 0.02, atol=1e-6)  # the first row of every 20 ms
+    np.testing.assert_array_equal(spacing, 10)  # the first row of every 10 (20 ms)
     arrivals = np.array([at for at, m in reader.messages if m["type"] == "telemetry"])
     assert np.diff(arrivals).max() < 2.0  # never held up while the other one stalled
-    assert abs((t.size - 1) / (t[-1] - t[0]) - 50.0) < 1.0
-    assert t[-1] >= (done["samples"] - 1) * 0.002 - 0.02  # up to the last sample
+    assert k[-1] >= done["samples"] - 1 - 10  # up to the last sample
     # /ws/events: the run's states and its end (no telemetry)
     kinds = [(m.get("type"), m.get("run_id")) for _, m in events.messages]
     assert ("telemetry", run_id) not in kinds
@@ -284,13 +284,13 @@ def test_late_subscriber_gets_history_then_the_live_stream(
     first = reader.messages[0][1]
     assert first["type"] == "history"
     assert first["run_id"] == run_id
-    history = rows_t([first])
-    assert history[0] == 0.0 and history[-1] >= 1.5  # from the start to about now
-    live_rows = rows_t(reader.of_type("telemetry"))
+    history = rows_k([first])
+    assert history[0] == 0 and history[-1] >= 750  # from the start to about now (1.5 s)
+    live_rows = rows_k(reader.of_type("telemetry"))
     assert live_rows[0] > history[-1]
     # history and stream join up at the default 50 Hz: no gap, no repeat
     spacing = np.diff(np.concatenate([history, live_rows]))
-    np.testing.assert_allclose(spacing, 0.02, atol=1e-6)
+    np.testing.assert_array_equal(spacing, 10)
     assert [m["type"] for _, m in reader.messages].count("history") == 1
 
 
