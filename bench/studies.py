@@ -38,6 +38,8 @@ from controller.studies.runner import run_study
 from controller.studies.store import RESULTS
 from controller.studies.variant import run_variant
 
+ONE_THREAD = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
 
 def _run_all(runs: list[VariantRun]) -> int:
     for run in runs:
@@ -46,7 +48,22 @@ def _run_all(runs: list[VariantRun]) -> int:
 
 
 def two_processes_s(runs: list[VariantRun]) -> float:
-    """Wall time (s) of ``runs`` split in two halves over two warm plain processes."""
+    """Wall time (s) of ``runs`` split in two halves over two warm plain processes, each
+    with one BLAS thread as Dask's worker processes have (its nanny sets the same
+    variables): an idle BLAS pool's spinning threads would take the other process' core."""
+    saved = {name: os.environ.get(name) for name in ONE_THREAD}
+    os.environ.update(ONE_THREAD)  # the children import numpy with these
+    try:
+        return _two_processes_s(runs)
+    finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
+
+
+def _two_processes_s(runs: list[VariantRun]) -> float:
     with ProcessPoolExecutor(2, mp_context=get_context("spawn")) as pool:
         list(pool.map(_run_all, [runs[:2], runs[2:4]]))  # imports and compiled code loaded
         t0 = time.perf_counter()

@@ -13,6 +13,7 @@ import pytest
 from playwright.sync_api import Page, WebSocketRoute, expect
 from sqlalchemy import select
 
+from controller.data.builtin import load_cycle
 from controller.procedures.experiments import EXPERIMENTS
 from controller.vocabulary import Pace
 from server.db.base import transaction
@@ -68,6 +69,22 @@ def start_campaign(console: Console, name: str, cycle: str) -> dict[str, Any]:
     return doc
 
 
+def check_slope_now(page: Page) -> None:
+    """The strip's slope is the cycle's (``slopes``) at the strip's cycle time: both come from
+    the newest sample, read together. The cycle moves on while the test runs (4 deg for its
+    first 15 s, then steeper; a loaded machine gets further), and ``t_s`` may be ahead of
+    the cycle's own time by the deadlines the loop skipped."""
+    clock, slope = page.evaluate(
+        """() => ["run-clock", "slope-now"].map(
+            (id) => document.querySelector(`[data-testid=${id}]`).textContent)"""
+    )
+    t = float(clock.split(" / ")[0])
+    shown = float(slope.rstrip("°"))
+    cycle = load_cycle("slopes")
+    near = cycle.slope_deg[(cycle.t_s >= t - 0.5) & (cycle.t_s <= t + 0.1)]
+    assert near.size and any(abs(shown - float(s)) < 0.051 for s in near), (clock, slope)
+
+
 def test_live_run_plots_grow_and_the_estop_button_ends_it(console: Console) -> None:
     console.upload_cycle("e2e-live-90s", 90.0)
     page, _ = console.page("operator")
@@ -102,8 +119,8 @@ def test_live_run_plots_grow_and_the_estop_button_ends_it(console: Console) -> N
     expect(page.get_by_test_id("limit-status")).to_have_text(LIMIT_STATUS)
     expect(page.locator(".limits tbody tr")).to_have_count(5)
     expect(page.get_by_test_id("loop-stats")).to_be_visible()
-    expect(page.get_by_test_id("slope-now")).to_have_text("4.0°")
     expect(page.get_by_test_id("run-clock")).to_contain_text("/ 90.0 s")
+    check_slope_now(page)
     estop = page.get_by_role("button", name="E-STOP")
     expect(estop).to_be_visible()
     expect(estop).to_contain_text("Ctrl+Shift+X")
