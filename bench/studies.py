@@ -32,13 +32,12 @@ from pathlib import Path
 
 import pyarrow.parquet as pq  # type: ignore[import-untyped]
 
+from controller.procs import single_threaded_children
 from controller.studies.model import study_from_document
 from controller.studies.resolve import VariantRun, variant_runs
 from controller.studies.runner import run_study
 from controller.studies.store import RESULTS
 from controller.studies.variant import run_variant
-
-ONE_THREAD = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
 
 def _run_all(runs: list[VariantRun]) -> int:
@@ -51,16 +50,8 @@ def two_processes_s(runs: list[VariantRun]) -> float:
     """Wall time (s) of ``runs`` split in two halves over two warm plain processes, each
     with one BLAS thread as Dask's worker processes have (its nanny sets the same
     variables): an idle BLAS pool's spinning threads would take the other process' core."""
-    saved = {name: os.environ.get(name) for name in ONE_THREAD}
-    os.environ.update(ONE_THREAD)  # the children import numpy with these
-    try:
+    with single_threaded_children():  # the children import numpy with these
         return _two_processes_s(runs)
-    finally:
-        for name, value in saved.items():
-            if value is None:
-                os.environ.pop(name, None)
-            else:
-                os.environ[name] = value
 
 
 def _two_processes_s(runs: list[VariantRun]) -> float:

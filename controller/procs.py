@@ -9,10 +9,12 @@ it is safe even though the worker has threads.
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import multiprocessing.context
 import os
 import time
+from collections.abc import Iterator
 from functools import cache
 from multiprocessing import forkserver
 
@@ -29,17 +31,26 @@ def process_context() -> multiprocessing.context.ForkServerContext:
     """The context every child of the worker comes from (fork server, core preloaded)."""
     ctx = multiprocessing.get_context("forkserver")
     ctx.set_forkserver_preload(PRELOAD)
+    with single_threaded_children():
+        forkserver.ensure_running()  # it takes its environment from here, now
+    return ctx
+
+
+@contextlib.contextmanager
+def single_threaded_children() -> Iterator[None]:
+    """:data:`SINGLE_THREADED` in this process' environment while the block starts child
+    processes (they import their numerical libraries with it), then the environment as it
+    was."""
     saved = {key: os.environ.get(key) for key in SINGLE_THREADED}
     os.environ.update(SINGLE_THREADED)
     try:
-        forkserver.ensure_running()  # it takes its environment from here, now
+        yield
     finally:
         for key, value in saved.items():
             if value is None:
                 os.environ.pop(key, None)
             else:
                 os.environ[key] = value
-    return ctx
 
 
 def start_fork_server() -> float:
