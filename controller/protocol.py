@@ -21,7 +21,7 @@ Messages, worker -> server
     ============  ==============================================================================
     hello         protocol_version, bench (the worker's name), capabilities (the backend's
                   ``BenchBackend.capabilities()``), software_version, active_run_id (the run
-                  going on, if any: after a reconnect the server learns it is still running)
+                  going on, else one whose ``run_end`` this connection has not carried yet)
     run_state     run_id, state (queued, running, stopping, estop, completed, aborted,
                   failed), reason (engine vocabulary, see :data:`REASONS`), detail, k (sample)
     telemetry     run_id, seq (0, 1, 2, ... per run), first_k (index in ``run.csv`` of the
@@ -32,8 +32,8 @@ Messages, worker -> server
     run_end       run_id, status (completed, aborted, failed), reason, detail, samples,
                   safe_state, batches (telemetry batches of the run: seqs 0..batches-1),
                   summary (the run's analysis, ``summary.json``)
-    heartbeat     time (worker's Unix time), active_run_id; about once a second and in answer
-                  to ``ping``
+    heartbeat     time (worker's Unix time), active_run_id (as in ``hello``); about once a
+                  second and in answer to ``ping``
     estop_ack     order_id (the ``estop``'s), run_id (the run it e-stopped, or null),
                   outcome (``estop``: the run's loop is in its e-stop, the drives told to brake;
                   ``at rest``: the run was already bringing its shafts to rest or there;

@@ -180,6 +180,18 @@ class Runs(Mapping[str, Run]):
         self._backend_factory = backend_factory
         self._capabilities = capabilities
 
+    def named(self, conn: int) -> Run | None:
+        """The run a heartbeat or hello on connection ``conn`` names: the one going on, else
+        the oldest whose end has not been sent on ``conn`` yet. The server gives a run its
+        bench no longer names ``rejoin_grace_s`` before it ends it with a lost link, so a run
+        that has ended here is named until its last message is on its way."""
+        if self.active is not None:
+            return self.active
+        for run in self._runs.values():
+            if run.end_sent_on != conn:
+                return run
+        return None
+
     # --- what the server asks ------------------------------------------------------------
 
     def start(self, msg: Start) -> RunState | None:

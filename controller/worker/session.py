@@ -125,6 +125,8 @@ class Worker:
         self._wake: asyncio.Event | None = None
         self._send_lock: asyncio.Lock | None = None
         self._replies: deque[Message] = deque(maxlen=EVENT_QUEUE)
+        self._ping_answer_due = False
+        """A ping came in: a heartbeat goes with the next flush."""
         self._link_down_since: float | None = time.monotonic()
 
     # --- public --------------------------------------------------------------------------
@@ -223,14 +225,13 @@ class Worker:
     async def _session(self, ws: ClientConnection) -> None:
         self.connections += 1
         conn = self.connections
-        active = self.active.run_id if self.active is not None else None
         await self._send(
             ws,
             Hello(
                 bench=self.bench_name,
                 capabilities=self.capabilities,
                 software_version=__version__,
-                active_run_id=active,
+                active_run_id=self._named_run_id(conn),
             ),
         )
         log.info("connected to the server (connection %d)", conn)
@@ -280,14 +281,17 @@ class Worker:
         elif isinstance(msg, Ack):
             self.runs.ack(msg)
         elif isinstance(msg, Ping):
-            self._replies.append(self._heartbeat())
+            self._ping_answer_due = True  # written when sent: it names the run of that moment
         elif isinstance(msg, Refused):
             log.error("the server refused our %s (run %s): %s", msg.message, msg.run_id, msg.rule)
         self._poke()
 
-    def _heartbeat(self) -> Heartbeat:
-        active = self.active.run_id if self.active is not None else None
-        return Heartbeat(time=time.time(), active_run_id=active)
+    def _named_run_id(self, conn: int) -> str | None:
+        named = self.runs.named(conn)
+        return named.run_id if named is not None else None
+
+    def _heartbeat(self, conn: int) -> Heartbeat:
+        return Heartbeat(time=time.time(), active_run_id=self._named_run_id(conn))
 
     def _poke(self) -> None:
         if self._wake is not None:
@@ -301,7 +305,7 @@ class Worker:
             blocked = await self._flush(ws, conn)
             now = time.monotonic()
             if now >= next_tick:
-                await self._send(ws, self._heartbeat())
+                await self._send(ws, self._heartbeat(conn))
                 run = self.active
                 if run is not None and run.engine is not None and not run.done:
                     stats = json_safe(run.engine.stats.snapshot())
@@ -321,6 +325,9 @@ class Worker:
         while self._replies:
             await self._send(ws, self._replies[0])
             self._replies.popleft()
+        if self._ping_answer_due:
+            self._ping_answer_due = False
+            await self._send(ws, self._heartbeat(conn))
         blocked = False
         for run in list(self.runs.values()):
             while run.events:

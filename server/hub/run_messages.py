@@ -114,6 +114,7 @@ class RunMessages:
         ingest = await self._own(link, msg)
         verdict = ingest.check(msg)
         if verdict is Verdict.REPEAT:
+            ingest.last_message = time.monotonic()  # the bench is still delivering the run
             await link.send(ingest.ack())
             return
         if ingest.ended:

@@ -115,6 +115,51 @@ def test_server_gone_with_stop_policy_aborts_with_lost_link(tmp_path: Path) -> N
     assert worker.runs["run-3"].end.reason == "lost link"
 
 
+def test_a_run_that_ended_is_named_until_its_end_is_sent(tmp_path: Path) -> None:
+    """The link drops mid-run and the run ends while the server is away. Coming back, the
+    worker still owes the server the run's rest and end, so its hello and every heartbeat
+    before the end name the run (the server's rejoin grace would otherwise end it with a
+    lost link while it is still being delivered); once the end is sent, they name none."""
+
+    async def hook(server: TestServer, ws: ServerConnection, msg: p.WorkerMessage) -> None:
+        if isinstance(msg, p.Hello) and server.connections == 1:
+            start = start_msg("run-9", on_server_link_lost="finish", server_link_timeout_s=0.1)
+            await ws.send(p.encode(start))
+        if isinstance(msg, p.Telemetry) and server.connections == 1 and msg.seq == 3:
+            server.refuse = True
+            await ws.close()
+
+    server = TestServer(hook, ack=False)
+    worker = Worker(tmp_path / "runs", stats_interval_s=0.02)
+
+    async def body(server: TestServer, worker: Worker) -> None:
+        await server.wait_for(lambda: "run-9" in worker.outcomes)
+        assert worker.active is None  # ended here, not delivered: still named
+        named = worker.runs.named(worker.connections)
+        assert named is not None and named.run_id == "run-9"
+        server.refuse = False
+        await server.wait_for(lambda: "run-9" in server.ends)
+        assert worker.runs.named(worker.connections) is None  # its end is on its way
+        server.ack = True
+        end_at = len(server.messages)
+        await server.wait_for(
+            lambda: any(isinstance(m, p.Heartbeat) for _, m in server.messages[end_at:])
+        )
+
+    scenario(server, worker, body)
+    assert worker.outcomes["run-9"].status == "completed"
+    second = [m for conn, m in server.messages if conn == 2]
+    hello = second[0]
+    assert isinstance(hello, p.Hello) and hello.active_run_id == "run-9"
+    end = next(i for i, m in enumerate(second) if isinstance(m, p.RunEnd))
+    assert any(isinstance(m, p.Telemetry) for m in second[2:end])  # the rest came after
+    before = [m for m in second[:end] if isinstance(m, p.Heartbeat)]
+    after = [m for m in second[end:] if isinstance(m, p.Heartbeat)]
+    assert all(m.active_run_id == "run-9" for m in before)
+    assert after and all(m.active_run_id is None for m in after)
+    assert_delivered_exactly(server, worker, "run-9")
+
+
 def test_outbox_memory_stays_bounded_when_the_server_never_acks(tmp_path: Path) -> None:
     limit = 8
     server = TestServer(start_on_first_hello("run-7"), ack=False)

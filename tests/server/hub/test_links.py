@@ -217,3 +217,51 @@ def test_a_bench_away_too_long_loses_its_run(sqlite_settings: Settings, sqlite_d
             N,
             False,
         )
+
+
+def test_a_bench_back_naming_its_run_keeps_it_past_the_rejoin_grace(
+    sqlite_settings: Settings, sqlite_db: BenchDb
+) -> None:
+    """A bench back from a dropped link whose hello names the run (it ended there and is
+    still to be delivered) keeps the run however long the rest takes; one that names none
+    but resends the run's batches (repeats) keeps it while they come, and loses it
+    ``rejoin_grace_s`` after they stop."""
+    grace_s = 1.0  # ten times the repeats' spacing: a busy machine's late wake-ups fit in
+    settings = sqlite_settings.model_copy(
+        update={"rejoin_grace_s": grace_s, "lost_link_s": 60.0, "chunk_flush_s": 0.05}
+    )
+    run_id, wire = sqlite_db.queue_run()
+    ended: list[int] = []
+
+    async def body(hub: Hub) -> None:
+        first, session = connect(hub, sqlite_db)
+        assert (await started(first)).run_id == wire
+        first.put(RunState(run_id=wire, state="running"), batch(wire, 0))
+        await until(lambda: first.acks(), "the timed flush's ack")
+        first.drop()
+        await session
+
+        second, session = connect(hub, sqlite_db)
+        second.put(hello(active=wire))
+        await asyncio.sleep(2 * grace_s)  # nothing of the run: the bench still names it
+        assert state_of(sqlite_db, run_id) == "running"
+        second.drop()
+        await session
+
+        third, session = connect(hub, sqlite_db)
+        third.put(hello())
+        for _ in range(12):  # more than the grace of repeats of batch 0, then silence
+            third.put(batch(wire, 0))
+            await asyncio.sleep(grace_s / 10)
+            assert state_of(sqlite_db, run_id) == "running"
+        await until(lambda: state_of(sqlite_db, run_id) == "aborted", "the lost link")
+        await until(lambda: ended, "the run handed on as ended")
+        third.drop()
+        await session
+
+    assert run_hub(settings, sqlite_db, body, ended) == [run_id]
+    with sqlite_db.sessions() as s:
+        run = s.get(Run, run_id)
+        assert run is not None
+        assert (run.state, run.reason, run.samples) == ("aborted", "lost link", N)
+        assert "came back without the run" in (run.detail or "")
