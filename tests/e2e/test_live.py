@@ -124,6 +124,15 @@ def test_live_run_plots_grow_and_the_estop_button_ends_it(console: Console) -> N
     estop = page.get_by_role("button", name="E-STOP")
     expect(estop).to_be_visible()
     expect(estop).to_contain_text("Ctrl+Shift+X")
+    # one element all along: a button rebuilt on each update would drop a click pressed
+    # before the update and released after it
+    button = page.locator("#estop-button").element_handle()
+    for _ in range(2):  # two bench polls: the first one's update has been drawn
+        with page.expect_response(lambda r: r.url.endswith("/api/benches")):
+            pass
+    assert page.evaluate(
+        "(b) => b.isConnected && b === document.getElementById('estop-button')", button
+    )
     shoot(page, "run_live")
     # the dashboard shows the bench running it, with the E-STOP on that page too
     dash = page.context.new_page()

@@ -51,34 +51,42 @@ export function estopSummary(doc) {
   return parts.join(" · ");
 }
 
+// The bar's elements are made once and only updated: a button rebuilt on every store change
+// (each bench poll, each run event) could be replaced between an operator's press and
+// release, and the browser would drop that click.
+let parts = null;
+
+function barParts(bar) {
+  if (parts?.bar === bar) return parts;
+  const info = h("span", { class: "estop-info" });
+  const button = h(
+    "button",
+    {
+      type: "button",
+      class: "estop",
+      id: "estop-button",
+      "aria-keyshortcuts": SHORTCUT_ARIA,
+      onclick: estop,
+    },
+    h("span", { class: "estop-label" }, "E-STOP"),
+    h("kbd", {}, SHORTCUT),
+  );
+  mount(bar, info, button);
+  parts = { bar, info, button };
+  return parts;
+}
+
 function render() {
   const bar = document.getElementById("estop-bar");
   if (!bar) return;
   const runs = activeRuns();
   const show = Boolean(store.session) && runs.length > 0;
   bar.hidden = !show;
-  if (!show) {
-    bar.replaceChildren();
-    return;
-  }
+  if (!show) return;
+  const { info, button } = barParts(bar);
   const label = runs.length === 1 ? `Run ${runs[0]} is active` : `Runs ${runs.join(", ")} are active`;
-  mount(
-    bar,
-    h("span", { class: "estop-info" }, label),
-    h(
-      "button",
-      {
-        type: "button",
-        class: "estop",
-        id: "estop-button",
-        "aria-keyshortcuts": SHORTCUT_ARIA,
-        disabled: busy,
-        onclick: estop,
-      },
-      h("span", { class: "estop-label" }, "E-STOP"),
-      h("kbd", {}, SHORTCUT),
-    ),
-  );
+  if (info.textContent !== label) info.textContent = label;
+  button.disabled = busy;
 }
 
 export function installEstop() {
