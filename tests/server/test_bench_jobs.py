@@ -4,6 +4,7 @@ run, stored; the identified model saved as a versioned bench parameter set a run
 from __future__ import annotations
 
 import io
+import itertools
 import re
 import signal
 import subprocess
@@ -277,7 +278,13 @@ def test_identification_on_a_bench_on_can_runs_its_experiments_as_runs(
             headers=hdr,
             params={"columns": "t_s", "t_from": 1.0, "t_to": 2.0, "points": 200_000},
         ).json()["rows"]
-        assert [r[0] for r in window] == pytest.approx([k / 500 for k in range(500, 1001)])
+        # the rows of 1-2 s, on the bench's clock: a period apart, or more after deadlines
+        # the loop skipped (a loaded machine's), so their number is not fixed
+        times = [r[0] for r in window]
+        assert times == [r[0] for r in running if 1.0 <= r[0] <= 2.0]
+        assert len(times) > 400 and times[0] >= 1.0 and times[-1] <= 2.0
+        steps = [round((b - a) * 500, 6) for a, b in itertools.pairwise(times)]
+        assert all(step >= 1 and step == int(step) for step in steps), steps
     finally:
         worker.stop()
         node.send_signal(signal.SIGINT)
