@@ -26,6 +26,8 @@ import pytest
 from websockets.exceptions import ConnectionClosed, InvalidStatus
 from websockets.sync.client import ClientConnection, connect
 
+from controller.data.rundata import COL, RUN_FILE_COLUMNS
+from server.db.runstore import read_rows
 from server.fanout import Subscriber
 from server.settings import Settings
 from tests.server.conftest import (
@@ -36,6 +38,7 @@ from tests.server.conftest import (
     wait_for,
     wait_run,
 )
+from tests.server.runs import H
 
 ENDED = ("completed", "aborted", "failed")
 BENCH_PARAMETERS = {"base": "combined"}
@@ -150,6 +153,16 @@ def rows_k(messages: list[dict[str, Any]]) -> np.ndarray:
     return np.array(k, dtype=float)
 
 
+def first_of_each_bucket(live: LiveServer, run_id: int, hz: float) -> np.ndarray:
+    """``k`` of the stored rows a stream at ``hz`` picks: the first row of every ``1/hz`` s
+    of the bench's time. A row's ``t_s`` is a whole number of periods (a skipped deadline
+    adds one without a row), so the buckets are counted in periods, not floats."""
+    rows = read_rows(live.ctx.sessions, run_id, len(RUN_FILE_COLUMNS))  # row i is sample k=i
+    periods = np.rint(rows[:, COL["t_s"]] / H).astype(np.int64)
+    buckets = periods // round(1 / (hz * H))
+    return np.flatnonzero(np.diff(buckets, prepend=-1) > 0).astype(float)
+
+
 def subscriber(live: LiveServer, run_id: int, hz: float) -> Subscriber | None:
     for sub in list(live.ctx.hub.fanout.subscribers):
         if sub.topic == ("run", run_id) and sub.hz == hz:
@@ -240,9 +253,9 @@ def test_stalled_browser_is_decimated_and_dropped_while_a_reader_keeps_its_rate(
     assert fast.slowdown == 1 and fast.dropped == 0
     telemetry = reader.of_type("telemetry")
     k = rows_k(telemetry)
-    spacing = np.diff(k)
-    assert spacing.size > 300
-    np.testing.assert_array_equal(spacing, 10)  # the first row of every 10 (20 ms)
+    assert k.size > 300
+    picks = first_of_each_bucket(live, run_id, 50.0)  # about every 10th row (20 ms)
+    np.testing.assert_array_equal(k, picks[(picks >= k[0]) & (picks <= k[-1])])
     arrivals = np.array([at for at, m in reader.messages if m["type"] == "telemetry"])
     assert np.diff(arrivals).max() < 2.0  # never held up while the other one stalled
     assert k[-1] >= done["samples"] - 1 - 10  # up to the last sample
@@ -289,8 +302,10 @@ def test_late_subscriber_gets_history_then_the_live_stream(
     live_rows = rows_k(reader.of_type("telemetry"))
     assert live_rows[0] > history[-1]
     # history and stream join up at the default 50 Hz: no gap, no repeat
-    spacing = np.diff(np.concatenate([history, live_rows]))
-    np.testing.assert_array_equal(spacing, 10)
+    picks = first_of_each_bucket(live, run_id, 50.0)
+    np.testing.assert_array_equal(
+        np.concatenate([history, live_rows]), picks[picks <= live_rows[-1]]
+    )
     assert [m["type"] for _, m in reader.messages].count("history") == 1
 
 
