@@ -60,6 +60,16 @@ LOCAL_CLUSTER_CONFIG = {
     # The worker's statistical profiler takes the GIL every 10 ms to walk the task's stack:
     # about 50 context switches a variant, and a variant 10-25 % slower (measured).
     "distributed.worker.profile.enabled": False,
+    # Each worker's and the scheduler's periodic checks take the GIL from the task and a
+    # share of the two cores: at Dask's defaults a busy worker used 47-57 ms of CPU a second
+    # beside its task and the client (scheduler and nannies) 65-71 ms/s; with these, 10 and
+    # 15 ms/s (docs/performance.md, "Studies"). Ticks still catch a blocked loop (3 s limit),
+    # and a study's memory is bounded by its chunks, so a 1 s memory check is enough.
+    "distributed.admin.tick.interval": "1s",
+    "distributed.worker.memory.monitor-interval": "1s",
+    "distributed.admin.system-monitor.interval": "2s",
+    # Tasks are queued on the scheduler and shrink at the end: nothing for stealing to move.
+    "distributed.scheduler.work-stealing": False,
 }
 """Dask settings of the local cluster (docs/studies.md: the same for a cluster of yours)."""
 
