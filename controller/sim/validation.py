@@ -18,7 +18,7 @@ import numpy as np
 import numpy.typing as npt
 
 from controller.data.bench import BenchConfig
-from controller.data.cycle import Cycle, validate_cycle
+from controller.data.cycle import TIME_TOLERANCE_S, Cycle, validate_cycle
 from controller.data.profile import VehicleProfile
 from controller.data.rundata import COL
 from controller.sim.run import simulate
@@ -50,9 +50,17 @@ class ModelValidation:
     t_s: FloatArray
     simulated_rad_s: FloatArray  # (n, 2)
     recorded_rad_s: FloatArray  # (n, 2)
+    held_samples: int = 0
+    """Sample periods the recording has no row for (deadlines the loop skipped): the replay
+    holds the last recorded inputs through them and compares only recorded samples."""
 
     def as_dict(self) -> dict[str, Any]:
-        return {"status": self.status, "left": self.left.as_dict(), "right": self.right.as_dict()}
+        return {
+            "status": self.status,
+            "left": self.left.as_dict(),
+            "right": self.right.as_dict(),
+            "held_samples": self.held_samples,
+        }
 
 
 def speed_fit(simulated: FloatArray, recorded: FloatArray, radius_m: float) -> SpeedFit:
@@ -98,10 +106,15 @@ def replay(
     omega_recorded_rad_s: FloatArray,
     law: str = ControlLaw.SPEED_TRACKING,
     turning: bool = False,
+    recorded_at: npt.NDArray[np.intp] | None = None,
 ) -> ModelValidation:
     """The replay itself: ``cycle`` (a replay: its drive torques ``T_d_l_Nm``,
     ``T_d_r_Nm``) on the bench model, its speeds compared with ``omega_recorded_rad_s``
     (n, 2).
+
+    ``recorded_at``: the cycle samples ``omega_recorded_rad_s`` was recorded at, increasing,
+    when the cycle holds samples the recording has none for (:func:`hold_skipped`); by
+    default every sample is recorded.
 
     The model starts from the recorded speed of the first sample. It streams: only the two
     simulated speeds are kept, filled in place (not every column of every sample), so a 1 h
@@ -131,12 +144,44 @@ def replay(
         keep_rows=False,
         steer=turning and profile.steering is not None,
     )
-    sim, rec = speeds[:filled], omega_recorded_rad_s[:filled]
+    if recorded_at is None:
+        pick: npt.NDArray[np.intp] | slice = slice(0, filled)
+        held = 0
+    else:
+        pick = recorded_at[recorded_at < filled]
+        held = n - recorded_at.shape[0]
+    sim, t_out = speeds[pick], t_sim[pick]
+    rec = omega_recorded_rad_s[: sim.shape[0]]
     return ModelValidation(
         status=run.status,
         left=speed_fit(sim[:, 0], rec[:, 0], R),
         right=speed_fit(sim[:, 1], rec[:, 1], R),
-        t_s=t_sim[:filled],
+        t_s=t_out,
         simulated_rad_s=sim,
         recorded_rad_s=rec,
+        held_samples=held,
     )
+
+
+def hold_skipped(
+    t_s: FloatArray, columns: dict[str, FloatArray], sample_rate_hz: float
+) -> tuple[FloatArray, dict[str, FloatArray], npt.NDArray[np.intp]]:
+    """Put a recording with skipped sample periods back on the regular grid.
+
+    A deadline the realtime loop skipped leaves no row: the time step there is a whole
+    number of periods (``h`` = 1 / ``sample_rate_hz``, s). Each missing sample takes the
+    time ``t_s`` (s) of its place on the grid and holds the previous row's ``columns``, as
+    the bench held its last command. Returns the grid's ``t_s``, the held ``columns`` and
+    the grid indices of the recorded rows. A step that is not a whole number of periods is
+    left as it is, for :func:`~controller.data.cycle.validate_cycle` to refuse.
+    """
+    h = 1.0 / sample_rate_hz
+    steps = np.rint(np.diff(t_s) / h)
+    whole = (steps >= 1) & (np.abs(np.diff(t_s) - steps * h) <= TIME_TOLERANCE_S)
+    at = np.concatenate(([0], np.cumsum(steps, dtype=np.intp))).astype(np.intp)
+    if not whole.all() or at[-1] + 1 == t_s.shape[0]:
+        return t_s, columns, np.arange(t_s.shape[0], dtype=np.intp)
+    grid = np.arange(int(at[-1]) + 1, dtype=np.intp)
+    row = np.searchsorted(at, grid, side="right") - 1  # the row each grid sample holds
+    t_grid = t_s[row] + (grid - at[row]) * h
+    return t_grid, {name: values[row] for name, values in columns.items()}, at

@@ -382,7 +382,14 @@ def validation_section(record: RunRecord, validation: ModelValidation | None) ->
     ]
     radius = record.profile.get("drive_wheel_radius_m")
     if validation is not None:
-        out.append(para(f"Replay status: {validation.status}."))
+        held = validation.held_samples
+        skipped = (
+            f" {held} sample periods have no row (deadlines the loop skipped): the replay"
+            " held the last inputs through them and compared only recorded samples."
+            if held
+            else ""
+        )
+        out.append(para(f"Replay status: {validation.status}.{skipped}"))
         out.append(
             table(
                 _fit_rows(validation.left.as_dict(), validation.right.as_dict()),

@@ -24,7 +24,7 @@ import numpy as np
 from controller.data.bench import BenchConfig
 from controller.data.cycle import validate_cycle
 from controller.data.profile import VehicleProfile
-from controller.sim.validation import ModelValidation, replay
+from controller.sim.validation import ModelValidation, hold_skipped, replay
 from controller.vocabulary import ControlLaw, RunStateCode
 from server.reports.columns import read_columns
 from server.reports.record import ChunkSource
@@ -71,7 +71,8 @@ def validate_run(
     ------
     ValueError
         A column is missing, the run has fewer than 2 samples, or its data is not a valid
-        replay (``InputError``, a ValueError: non-finite values, uneven time steps).
+        replay (``InputError``, a ValueError: non-finite values, time steps that are not
+        whole sample periods). Periods with no row (skipped deadlines) are held through.
     """
     phased = "run_state" in columns
     curved = "curvature_1_m" in columns
@@ -92,17 +93,15 @@ def validate_run(
             f"model validation needs at least 2 samples of the run; it has {n}"
             " (the run recorded no data to replay)"
         )
-    cycle = validate_cycle(
-        "recorded run",
-        {
-            "t_s": data.pop("t_s"),
-            "slope_deg": data.pop("slope_deg"),
-            "T_d_l_Nm": data.pop("T_d_meas_l_Nm"),
-            "T_d_r_Nm": data.pop("T_d_meas_r_Nm"),
-        },
-        bench.sample_rate_hz,
-    )
     recorded = np.column_stack([data.pop("omega_meas_l_rad_s"), data.pop("omega_meas_r_rad_s")])
     # a run that turned is replayed on the coupled two-side model (docs/physics.md §16.5)
     turning = bool(curved and np.any(np.nan_to_num(data.pop("curvature_1_m")) != 0.0))
-    return replay(profile, bench, cycle, recorded, law, turning)
+    inputs = {
+        "slope_deg": data.pop("slope_deg"),
+        "T_d_l_Nm": data.pop("T_d_meas_l_Nm"),
+        "T_d_r_Nm": data.pop("T_d_meas_r_Nm"),
+    }
+    # deadlines the loop skipped left no rows: the replay holds through them
+    t_s, inputs, recorded_at = hold_skipped(data.pop("t_s"), inputs, bench.sample_rate_hz)
+    cycle = validate_cycle("recorded run", {"t_s": t_s, **inputs}, bench.sample_rate_hz)
+    return replay(profile, bench, cycle, recorded, law, turning, recorded_at)

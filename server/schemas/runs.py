@@ -3,6 +3,8 @@ validation."""
 
 from __future__ import annotations
 
+from pydantic import Field
+
 from server.schemas.base import Answer, Document, Measure, MeasuredSamples, Number, Rows
 
 
@@ -144,3 +146,9 @@ class RunValidation(ValidationCurves):
     status: str
     left: SpeedFit
     right: SpeedFit
+    held_samples: int = Field(
+        0,
+        description="sample periods the run has no row for (deadlines its loop skipped): "
+        "the replay held the last recorded inputs through them and compared only "
+        "recorded samples",
+    )

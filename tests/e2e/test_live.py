@@ -174,7 +174,9 @@ def test_live_run_plots_grow_and_the_estop_button_ends_it(console: Console) -> N
 def test_reconnect_catches_up_and_the_shortcut_estops_without_websockets(
     console: Console,
 ) -> None:
-    console.upload_cycle("e2e-link-20s", 20.0)
+    """The cycle is far longer than the test: on a loaded machine a 20 s one ended (cycle
+    complete) before the shortcut was pressed, and the run was rightly not an e-stop."""
+    console.upload_cycle("e2e-link-120s", 120.0)
     page, _ = console.page("operator")
     sockets: list[WebSocketRoute] = []
     link = {"up": True}
@@ -187,7 +189,7 @@ def test_reconnect_catches_up_and_the_shortcut_estops_without_websockets(
         sockets.append(ws)
 
     page.route_web_socket(re.compile(r"/ws/"), through)
-    run = start_campaign(console, "e2e link campaign", "e2e-link-20s")
+    run = start_campaign(console, "e2e link campaign", "e2e-link-120s")
     # the dashboard follows the campaign in progress
     page.goto("/")
     card = page.get_by_test_id("campaigns")

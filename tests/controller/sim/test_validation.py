@@ -188,7 +188,8 @@ def test_replay_of_simulated_run_shape_and_status(
         assert fit.nrmse == pytest.approx(fit.rmse_rad_s / span, rel=1e-12)
         assert fit.rmse_kmh == pytest.approx(fit.rmse_rad_s * R_M * 3.6, rel=1e-12)
     d = baseline.as_dict()
-    assert set(d) == {"status", "left", "right"}
+    assert set(d) == {"status", "left", "right", "held_samples"}
+    assert d["held_samples"] == 0
     assert set(d["left"]) == {"rmse_rad_s", "max_abs_rad_s", "nrmse", "rmse_kmh", "max_abs_kmh"}
 
 

@@ -97,3 +97,33 @@ def test_missing_column(
     )
     with pytest.raises(ValueError, match="no column T_d_meas_r_Nm"):
         validate_run(p30, combined_bench, renamed.chunks, renamed.columns)
+
+
+def test_skipped_deadlines_are_held_through_and_only_recorded_rows_compared(
+    p30: VehicleProfile, ideal_bench: BenchConfig, ideal_run: tuple[RunRecord, FloatArray]
+) -> None:
+    """A deadline the realtime loop skipped leaves no row: its time step is 2 or more whole
+    periods. Here one gap of 1 period and one of 3: 4 samples held, the rest compared."""
+    record, data = ideal_run
+    gone = [100, 1500, 1501, 1502]
+    kept = np.delete(data, gone, axis=0)
+    v = validate_run(p30, ideal_bench, chunk_source(kept, 777), record.columns)
+    assert v.status == "completed"
+    assert v.held_samples == 4
+    assert v.as_dict()["held_samples"] == 4
+    np.testing.assert_array_equal(v.t_s, kept[:, COL["t_s"]])
+    speeds = [COL["omega_meas_l_rad_s"], COL["omega_meas_r_rad_s"]]
+    np.testing.assert_array_equal(v.recorded_rad_s, kept[:, speeds])
+    # holding the drive torque 2-6 ms barely moves a 30 t vehicle's speed
+    for fit in (v.left, v.right):
+        assert fit.rmse_rad_s < 1e-3
+
+
+def test_a_step_that_is_not_whole_periods_is_refused(
+    p30: VehicleProfile, combined_bench: BenchConfig, combined_run: tuple[RunRecord, FloatArray]
+) -> None:
+    record, data = combined_run
+    shifted = data.copy()
+    shifted[500:, COL["t_s"]] += 0.001  # a step of 1.5 periods; row 502 counts the header
+    with pytest.raises(ValueError, match=r"t_s: row 502: irregular time step 0.003 s"):
+        validate_run(p30, combined_bench, chunk_source(shifted, 333), record.columns)
