@@ -14,9 +14,8 @@ Per tick k (the pace's pacer: absolute deadlines; lockstep: no waiting, same cod
 6. the row (run-file columns, then the tick's timing: :mod:`controller.rt.rows`) goes into
    the shared-memory ring.
 
-Nothing else happens here: the recorder, the analysis, telemetry and the server link are
-the worker's, in another process, reading the ring. Requests (stop, e-stop) and events
-(phase changes, alarms) cross on a pipe that the loop only polls.
+Nothing else happens here: the recorder, analysis, telemetry and server link are the
+worker's, reading the ring. Requests and events cross on a pipe the loop only polls.
 
 Phases: [``spin-up``, :mod:`controller.rt.spinup`] ``running`` -> ``stopping`` (controlled
 stop) or ``estop`` (every drive brakes its shaft) -> ``settling`` (torque off at rest) ->
@@ -252,6 +251,7 @@ class ControlLoop:
         self._begin(first)
         pacer = self._pace.pacer()
         self._last_fresh_ns = time.perf_counter_ns()
+        self.backend.latest()  # what queued since open(): a full queue drops the answer
         self.backend.send_demand(0, *self._schedule.demand(-self.k0, self.phase == Phase.RUNNING))
         pacer.start()
         while self.phase != Phase.SAFE:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import time
 from pathlib import Path
 
 import can
@@ -15,6 +16,7 @@ from controller.data.builtin import load_bench, load_profile
 from controller.data.profile import VehicleProfile
 from controller.data.rundata import COL, RUN_FILE_COLUMNS
 from controller.hw import codec
+from controller.hw.interface import Readings, RunSetup
 from controller.hw.sim_backend import SimBackend
 from controller.rt.engine import RunEngine
 from controller.sim import simulate
@@ -139,3 +141,38 @@ def test_a_turn_over_the_bus_equals_the_batch_simulation(tmp_path: Path, pace: P
         assert run[name][k] == pytest.approx(rows[k, COL[name]], rel=1e-6)
     assert run["omega_meas_l_rad_s"][k] / run["omega_meas_r_rad_s"][k] < 0.9
     assert run["T_d_l_Nm"][k] < 0 < run["T_d_r_Nm"][k]  # the inner side brakes
+
+
+class SlowStart(SimBackend):
+    """The simulated bench with a slow machine's timing: the loop's setup between opening
+    the bench and its first tick takes 0.3 s (the waiting bench repeats its readings every
+    10 ms meanwhile, more than the loop's receive queue holds), and the loop's thread
+    loses its CPU for 50 ms right after its first demand."""
+
+    def open(self, setup: RunSetup) -> Readings:
+        first = super().open(setup)
+        time.sleep(0.3)
+        return first
+
+    def send_demand(self, k: int, mode: tuple[int, int], value: tuple[float, float]) -> None:
+        super().send_demand(k, mode, value)
+        if k == 0:
+            time.sleep(0.05)
+
+
+def test_a_slow_start_at_lockstep_does_not_lose_the_first_answer(tmp_path: Path) -> None:
+    """Seen on a loaded machine: 'lost CAN feedback: no sensor frame for 2009 ms' at sample
+    0. The bench's answer to the first demand found the loop's queue full of its repeated
+    readings and was dropped; the loop now empties the queue before its first demand."""
+    profile, bench = load_profile("20t"), load_bench("paper")
+    outcome = RunEngine(
+        SlowStart(pace=Pace.LOCKSTEP),
+        profile,
+        bench,
+        part_of("slopes", 1.0),
+        tmp_path,
+        pace=Pace.LOCKSTEP,
+        loop_in="thread",  # the backend above is the loop's own
+    ).run()
+    assert (outcome.status, outcome.detail) == ("completed", "cycle complete")
+    assert outcome.safe_state
