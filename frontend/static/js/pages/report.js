@@ -133,6 +133,9 @@ export async function renderReport(el, run) {
             ["Side", "RMSE", "max |error|", "NRMSE"],
             ["left", "right"].map((side) => [side, `${num(v[side]?.rmse_kmh, 3)} km/h`, `${num(v[side]?.max_abs_kmh, 3)} km/h`, share(v[side]?.nrmse, 2)]),
           ),
+    v?.held_samples
+      ? h("p", { class: "muted", "data-testid": "validation-held" }, `${v.held_samples} sample periods have no row (deadlines the loop skipped): the replay held the last inputs through them and compared only recorded samples.`)
+      : null,
     h("p", {}, h("a", { href: `/validation?run=${run.id}` }, "Figs. 14–15: simulated vs measured speed")),
   );
   drawValidation(run.validation);
