@@ -181,6 +181,11 @@ def cmd_validate_model(args: argparse.Namespace) -> int:
                 f"  {side:<5} RMSE {f['rmse_kmh']:.4f} km/h   max {f['max_abs_kmh']:.4f} km/h"
                 f"   NRMSE {100 * f['nrmse']:.3f} %"
             )
+        if result.held_samples:
+            print(
+                f"  {result.held_samples} sample periods have no row: held through,"
+                " only recorded samples compared"
+            )
     return EXIT_UNSTABLE if result.status == "unstable" else EXIT_OK
 
 

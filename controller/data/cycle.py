@@ -99,11 +99,14 @@ def validate_cycle(
     sample_rate_hz: float = SAMPLE_RATE_HZ,
     sha256: str = "",
     skipped_lines: list[int] | None = None,
+    held_periods: bool = False,
 ) -> Cycle:
     """Check ``columns`` against the rules above and build a :class:`Cycle`.
 
     Errors name the file line of a bad sample: sample i is line i + 2 (after the header),
-    plus any blank or comment lines before it (``skipped_lines``)."""
+    plus any blank or comment lines before it (``skipped_lines``). ``held_periods``: a
+    time step may be any whole number of periods (a recording of a run whose loop skipped
+    deadlines, :func:`hold_skipped`)."""
     skipped = sorted(skipped_lines or [])
 
     def line(index: int) -> int:
@@ -130,20 +133,23 @@ def validate_cycle(
         row = line(int(np.argmax(dt <= 0)) + 1)
         raise InputError(source, "t_s", f"row {row}: time must increase strictly")
     expected = 1.0 / sample_rate_hz
-    off = np.abs(dt - expected) > TIME_TOLERANCE_S
+    if (np.abs(dt - expected) > TIME_TOLERANCE_S).any() and (
+        np.abs(np.median(dt) - expected) > TIME_TOLERANCE_S
+    ):
+        raise InputError(
+            source,
+            "t_s",
+            f"sample rate is {1.0 / float(np.median(dt)):.6g} Hz, must be {sample_rate_hz:g} Hz",
+        )
+    periods = np.maximum(np.rint(dt / expected), 1.0) if held_periods else 1.0
+    off = np.abs(dt - periods * expected) > TIME_TOLERANCE_S
     if off.any():
-        if np.abs(np.median(dt) - expected) > TIME_TOLERANCE_S:
-            raise InputError(
-                source,
-                "t_s",
-                f"sample rate is {1.0 / float(np.median(dt)):.6g} Hz, "
-                f"must be {sample_rate_hz:g} Hz",
-            )
         row = int(np.argmax(off)) + 3
         raise InputError(
             source,
             "t_s",
-            f"row {row}: irregular time step {dt[row - 3]:.6g} s, must be {expected:g} s",
+            f"row {row}: irregular time step {dt[row - 3]:.6g} s, must be {expected:g} s"
+            + (" or a whole number of periods" if held_periods else ""),
         )
     _check_range(source, "slope_deg", columns["slope_deg"], MAX_SLOPE_DEG, line)
     if names in (TARGET_COLUMNS, TURN_COLUMNS):
@@ -322,3 +328,27 @@ def load_cycle(path: Path, sample_rate_hz: float = SAMPLE_RATE_HZ) -> Cycle:
     """Read and validate the cycle CSV at ``path`` (streamed: a 1 h file is fine)."""
     with path.open("rb") as stream:
         return parse_cycle_stream(str(path), stream, sample_rate_hz)
+
+
+def hold_skipped(
+    t_s: FloatArray, columns: dict[str, FloatArray], sample_rate_hz: float
+) -> tuple[FloatArray, dict[str, FloatArray], npt.NDArray[np.intp]]:
+    """Put a recording with skipped sample periods back on the regular grid.
+
+    A deadline the realtime loop skipped leaves no row: the time step there is a whole
+    number of periods (``h`` = 1 / ``sample_rate_hz``, s). Each missing sample takes the
+    time ``t_s`` (s) of its place on the grid and holds the previous row's ``columns``, as
+    the bench held its last command. Returns the grid's ``t_s``, the held ``columns`` and
+    the grid indices of the recorded rows. A step that is not a whole number of periods is
+    left as it is, for :func:`validate_cycle` to refuse.
+    """
+    h = 1.0 / sample_rate_hz
+    steps = np.rint(np.diff(t_s) / h)
+    whole = (steps >= 1) & (np.abs(np.diff(t_s) - steps * h) <= TIME_TOLERANCE_S)
+    at = np.concatenate(([0], np.cumsum(steps, dtype=np.intp))).astype(np.intp)
+    if not whole.all() or at[-1] + 1 == t_s.shape[0]:
+        return t_s, columns, np.arange(t_s.shape[0], dtype=np.intp)
+    grid = np.arange(int(at[-1]) + 1, dtype=np.intp)
+    row = np.searchsorted(at, grid, side="right") - 1  # the row each grid sample holds
+    t_grid = t_s[row] + (grid - at[row]) * h
+    return t_grid, {name: values[row] for name, values in columns.items()}, at

@@ -8,7 +8,9 @@ per side and bench speed per side. Column names accepted (first match wins):
   ``omega_act_l_rad_s``/``omega_act_r_rad_s``.
 
 So a ``ddtv simulate --out`` file is itself a valid recording. Other columns are ignored.
-The cycle rules apply (time, sample rate, finite values); errors name the file's columns.
+The cycle rules apply (time, sample rate, finite values), except that a time step may be
+a whole number of periods (a run whose loop skipped deadlines: the replay holds through
+them); errors name the file's columns.
 """
 
 from __future__ import annotations
@@ -86,7 +88,9 @@ def recording_from_columns(
         "T_d_r_Nm": columns[torque[1]],
     }
     try:
-        cycle = validate_cycle(source, as_cycle, sample_rate_hz, skipped_lines=skipped)
+        cycle = validate_cycle(
+            source, as_cycle, sample_rate_hz, skipped_lines=skipped, held_periods=True
+        )
     except InputError as err:
         renamed = {"T_d_l_Nm": torque[0], "T_d_r_Nm": torque[1]}
         raise InputError(source, renamed.get(err.field, err.field), err.rule) from None

@@ -18,7 +18,7 @@ import numpy as np
 import numpy.typing as npt
 
 from controller.data.bench import BenchConfig
-from controller.data.cycle import TIME_TOLERANCE_S, Cycle, validate_cycle
+from controller.data.cycle import Cycle, hold_skipped, validate_cycle
 from controller.data.profile import VehicleProfile
 from controller.data.rundata import COL
 from controller.sim.run import simulate
@@ -84,19 +84,19 @@ def validate_model(
     turning: bool = False,
 ) -> ModelValidation:
     """Replay ``drive_torque_nm`` (n, 2) and compare with ``omega_recorded_rad_s`` (n, 2);
-    ``turning``: the recording turned, so the replay runs the coupled two-side model."""
-    cycle = validate_cycle(
-        source,
-        {
-            "t_s": np.ascontiguousarray(t_s, dtype=np.float64),
-            "slope_deg": np.ascontiguousarray(slope_deg, dtype=np.float64),
-            "T_d_l_Nm": np.ascontiguousarray(drive_torque_nm[:, 0], dtype=np.float64),
-            "T_d_r_Nm": np.ascontiguousarray(drive_torque_nm[:, 1], dtype=np.float64),
-        },
-        bench.sample_rate_hz,
+    ``turning``: the recording turned, so the replay runs the coupled two-side model.
+    Sample periods without a row are held through (:func:`hold_skipped`)."""
+    inputs = {
+        "slope_deg": np.ascontiguousarray(slope_deg, dtype=np.float64),
+        "T_d_l_Nm": np.ascontiguousarray(drive_torque_nm[:, 0], dtype=np.float64),
+        "T_d_r_Nm": np.ascontiguousarray(drive_torque_nm[:, 1], dtype=np.float64),
+    }
+    t, inputs, recorded_at = hold_skipped(
+        np.ascontiguousarray(t_s, dtype=np.float64), inputs, bench.sample_rate_hz
     )
+    cycle = validate_cycle(source, {"t_s": t, **inputs}, bench.sample_rate_hz)
     recorded = np.asarray(omega_recorded_rad_s, dtype=np.float64)
-    return replay(profile, bench, cycle, recorded, law, turning)
+    return replay(profile, bench, cycle, recorded, law, turning, recorded_at)
 
 
 def replay(
@@ -161,27 +161,3 @@ def replay(
         recorded_rad_s=rec,
         held_samples=held,
     )
-
-
-def hold_skipped(
-    t_s: FloatArray, columns: dict[str, FloatArray], sample_rate_hz: float
-) -> tuple[FloatArray, dict[str, FloatArray], npt.NDArray[np.intp]]:
-    """Put a recording with skipped sample periods back on the regular grid.
-
-    A deadline the realtime loop skipped leaves no row: the time step there is a whole
-    number of periods (``h`` = 1 / ``sample_rate_hz``, s). Each missing sample takes the
-    time ``t_s`` (s) of its place on the grid and holds the previous row's ``columns``, as
-    the bench held its last command. Returns the grid's ``t_s``, the held ``columns`` and
-    the grid indices of the recorded rows. A step that is not a whole number of periods is
-    left as it is, for :func:`~controller.data.cycle.validate_cycle` to refuse.
-    """
-    h = 1.0 / sample_rate_hz
-    steps = np.rint(np.diff(t_s) / h)
-    whole = (steps >= 1) & (np.abs(np.diff(t_s) - steps * h) <= TIME_TOLERANCE_S)
-    at = np.concatenate(([0], np.cumsum(steps, dtype=np.intp))).astype(np.intp)
-    if not whole.all() or at[-1] + 1 == t_s.shape[0]:
-        return t_s, columns, np.arange(t_s.shape[0], dtype=np.intp)
-    grid = np.arange(int(at[-1]) + 1, dtype=np.intp)
-    row = np.searchsorted(at, grid, side="right") - 1  # the row each grid sample holds
-    t_grid = t_s[row] + (grid - at[row]) * h
-    return t_grid, {name: values[row] for name, values in columns.items()}, at

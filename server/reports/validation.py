@@ -22,9 +22,9 @@ from collections.abc import Sequence
 import numpy as np
 
 from controller.data.bench import BenchConfig
-from controller.data.cycle import validate_cycle
+from controller.data.cycle import hold_skipped, validate_cycle
 from controller.data.profile import VehicleProfile
-from controller.sim.validation import ModelValidation, hold_skipped, replay
+from controller.sim.validation import ModelValidation, replay
 from controller.vocabulary import ControlLaw, RunStateCode
 from server.reports.columns import read_columns
 from server.reports.record import ChunkSource

@@ -26,7 +26,7 @@ def validate(
     )
     assert err == ""
     doc = strict_json(out)
-    assert set(doc) == {"status", "left", "right"}
+    assert set(doc) == {"status", "left", "right", "held_samples"}
     assert set(doc["left"]) == {"rmse_rad_s", "max_abs_rad_s", "nrmse", "rmse_kmh", "max_abs_kmh"}
     return code, doc
 
@@ -37,6 +37,7 @@ def test_validate_model_on_its_own_simulation(
     code, doc = validate(capsys, slopes_run[2])
     assert code == 0
     assert doc["status"] == "completed"
+    assert doc["held_samples"] == 0
     for side in ("left", "right"):
         fit = doc[side]
         assert 0.0 <= fit["rmse_rad_s"] <= fit["max_abs_rad_s"]
@@ -75,6 +76,29 @@ def test_validate_model_reproduces_a_lag_free_simulation_exactly(
     for side in ("left", "right"):
         assert doc[side]["rmse_rad_s"] < 1e-6
         assert doc[side]["max_abs_rad_s"] < 1e-6
+
+
+def test_a_recording_with_skipped_periods_is_held_through(
+    capsys: pytest.CaptureFixture[str],
+    tmp_path: Path,
+    slopes_run: tuple[int, dict[str, Any], Path],
+) -> None:
+    """A run's CSV whose loop skipped deadlines has no rows there (a time step of 2 or more
+    whole periods): 1 + 3 rows taken out, 4 periods held, the fit still close."""
+    lines = slopes_run[2].read_text().splitlines(keepends=True)
+    gone = {1001, 20001, 20002, 20003}  # line numbers; line 0 is the header
+    recorded = tmp_path / "skipped.csv"
+    recorded.write_text("".join(x for i, x in enumerate(lines) if i not in gone))
+    code, doc = validate(capsys, recorded)
+    assert code == 0
+    assert doc["status"] == "completed"
+    assert doc["held_samples"] == 4
+    for side in ("left", "right"):
+        # a held period is off by at most dT h / J_t (docs/physics.md §13)
+        assert doc[side]["rmse_rad_s"] < 1e-3
+    code, out, _ = run(capsys, "validate-model", "--profile", "30t", "--recorded", str(recorded))
+    assert code == 0
+    assert "4 sample periods have no row" in out
 
 
 def test_validate_model_with_another_bench_fits_worse(

@@ -167,6 +167,22 @@ def test_cycle_rules_apply_to_time_and_torque() -> None:
     assert (err.field, err.rule) == ("t_s", "sample rate is 100 Hz, must be 500 Hz")
 
 
+def test_whole_skipped_periods_are_kept_and_other_steps_refused() -> None:
+    """A run's CSV has no rows where its loop skipped deadlines: steps of whole periods are
+    a recording (kept as they are; the replay holds through them), other steps are not."""
+    rows = [r for k, r in enumerate(plain_rows(12)) if k not in (4, 8, 9)]
+    rec = parse_recorded("rec.csv", csv_text(PLAIN, rows).encode())
+    np.testing.assert_array_equal(rec.t_s, [r[0] for r in rows])
+    assert np.diff(rec.t_s)[3] == pytest.approx(2 * H) and rec.t_s.shape[0] == 9
+    odd = plain_rows(6)
+    odd[3][0] += H / 2  # 1.5 periods after row 2
+    err = reject("rec.csv", csv_text(PLAIN, odd))
+    assert (err.field, err.rule) == (
+        "t_s",
+        "row 5: irregular time step 0.003 s, must be 0.002 s or a whole number of periods",
+    )
+
+
 def test_ragged_rows_are_rejected() -> None:
     rows: list[list[float | str]] = [list(r) for r in plain_rows(3)]
     rows[1] = rows[1][:-1]
