@@ -2,7 +2,9 @@
 
 P = T_d omega_t per side (drive torque at the wheel times bench speed); delivered energy is
 the integral of max(P, 0), regenerated the integral of max(-P, 0), rectangle rule over the
-sample time (the inputs are held over each sample).
+sample time (the inputs are held over each sample). Where a realtime loop skipped deadlines
+(no rows there; the row times ``t_s`` step by whole periods), the row before the gap is held
+over the periods it has no row for, as the bench held its last command.
 """
 
 from __future__ import annotations
@@ -20,12 +22,32 @@ class EnergyAccumulator:
     def __init__(self, dt_s: float) -> None:
         self.dt_s = dt_s
         self.joules = np.zeros(4)  # drive_l, drive_r, regen_l, regen_r
+        self._last_t_s: float | None = None
+        self._last_power_w = np.zeros(2)
 
-    def add(self, drive_torque_nm: FloatArray, omega_rad_s: FloatArray) -> None:
-        """``drive_torque_nm`` and ``omega_rad_s`` are (n, 2): left, right."""
+    def add(
+        self, drive_torque_nm: FloatArray, omega_rad_s: FloatArray, t_s: FloatArray | None = None
+    ) -> None:
+        """``drive_torque_nm`` and ``omega_rad_s`` are (n, 2): left, right; ``t_s`` (n,) the
+        rows' times (s), for the periods a skipped deadline left without a row."""
         power_w = drive_torque_nm * omega_rad_s
         self.joules[:2] += np.clip(power_w, 0.0, None).sum(axis=0) * self.dt_s
         self.joules[2:] += np.clip(-power_w, 0.0, None).sum(axis=0) * self.dt_s
+        if t_s is None or t_s.shape[0] == 0:
+            return
+        times = t_s if self._last_t_s is None else np.append(self._last_t_s, t_s)
+        before = (
+            power_w[:-1]
+            if self._last_t_s is None
+            else np.vstack([self._last_power_w, power_w[:-1]])
+        )
+        extra = np.rint(np.diff(times) / self.dt_s) - 1.0  # periods without a row
+        extra = np.where(np.isfinite(extra) & (extra > 0.0), extra, 0.0)[:, None]
+        if extra.any():
+            held = before * extra  # each row before a gap, held through it
+            self.joules[:2] += np.clip(held, 0.0, None).sum(axis=0) * self.dt_s
+            self.joules[2:] += np.clip(-held, 0.0, None).sum(axis=0) * self.dt_s
+        self._last_t_s, self._last_power_w = float(t_s[-1]), power_w[-1].copy()
 
     def result(self) -> dict[str, float]:
         kwh = self.joules / J_PER_KWH

@@ -261,6 +261,7 @@ class LoadColumns:
         self._speeds = [col["omega_meas_l_rad_s"], col["omega_meas_r_rad_s"]]
         self._pending: FloatArray | None = None
         self._last: FloatArray | None = None  # the sides' speeds of the last completed row
+        self._last_t: float | None = None  # and its t_s (s)
 
     def push(self, rows: FloatArray) -> FloatArray:
         """Complete rows (all but the newest one), in order."""
@@ -270,7 +271,7 @@ class LoadColumns:
             rows = np.vstack([self._pending, rows])
         next_sides = rows[-1, self._speeds].astype(np.float64)
         done = rows[:-1]
-        self._fill(done, next_sides)
+        self._fill(done, float(rows[-1, self._col["t_s"]]), next_sides)
         self._pending = rows[-1:].copy()
         return done
 
@@ -279,26 +280,29 @@ class LoadColumns:
         if self._pending is None:
             return np.zeros((0, len(self._col)))
         row, self._pending = self._pending, None
-        self._fill(row, None)
+        self._fill(row, None, None)
         return row
 
-    def _fill(self, rows: FloatArray, next_sides: FloatArray | None) -> None:
+    def _fill(
+        self, rows: FloatArray, next_t_s: float | None, next_sides: FloatArray | None
+    ) -> None:
         n = rows.shape[0]
         if n == 0:
             return
         c = self._col
         sides = rows[:, self._speeds]
         slope = np.radians(rows[:, c["slope_deg"]])
-        last = self._last
-        self._last = sides[-1].copy()
-        accel = _derivative(sides, next_sides, last, self.dt_s)
+        last, last_t = self._last, self._last_t
+        self._last, self._last_t = sides[-1].copy(), float(rows[-1, c["t_s"]])
+        step_s = _steps_s(rows[:, c["t_s"]], next_t_s, last_t, self.dt_s)
+        accel = _derivative(sides, next_sides, last, step_s)
         omega = 0.5 * (sides[:, 0] + sides[:, 1])
         # the vehicle's speed differentiated as such: the totals as before, to the bit
         accel_total = _derivative(
             omega[:, None],
             None if next_sides is None else 0.5 * (next_sides[:1] + next_sides[1:]),
             None if last is None else 0.5 * (last[:1] + last[1:]),
-            self.dt_s,
+            step_s,
         )[:, 0]
         if self.load.soil is not None:
             side_ref = self._soil_side_ref(rows, sides, slope, accel)
@@ -358,19 +362,40 @@ class LoadColumns:
         return out
 
 
-def _derivative(
-    speeds: FloatArray, after: FloatArray | None, before: FloatArray | None, dt_s: float
+def _steps_s(
+    t_s: FloatArray, next_t_s: float | None, before_t_s: float | None, dt_s: float
 ) -> FloatArray:
-    """Forward differences of the (n, m) ``speeds`` (§9.2); the last row uses the speed
-    ``after`` it when known, else the backward difference (from ``before`` for a single row)."""
+    """Each row's step (s) to the next row (n,), in whole periods of ``dt_s``: more than one
+    after deadlines a realtime loop skipped (no rows there, docs/physics.md §9.2). The last
+    row's step is to ``next_t_s`` when known, else the step from the row before (from
+    ``before_t_s`` for a single row). Exactly ``dt_s`` where the rows are regular."""
+    times = t_s if next_t_s is None else np.append(t_s, next_t_s)
+    if next_t_s is None and before_t_s is not None and t_s.shape[0] == 1:
+        times = np.append(before_t_s, t_s)
+    periods = np.rint(np.diff(times) / dt_s)
+    periods = np.where(np.isfinite(periods) & (periods >= 1.0), periods, 1.0)
+    out = np.full(t_s.shape[0], dt_s)
+    m = min(periods.shape[0], out.shape[0])
+    out[:m] = periods[:m] * dt_s
+    if next_t_s is None and t_s.shape[0] > 1:
+        out[-1] = out[-2]
+    return out
+
+
+def _derivative(
+    speeds: FloatArray, after: FloatArray | None, before: FloatArray | None, step_s: FloatArray
+) -> FloatArray:
+    """Forward differences of the (n, m) ``speeds`` over each row's step ``step_s`` (n,;
+    s) (§9.2); the last row uses the speed ``after`` it when known, else the backward
+    difference (from ``before`` for a single row)."""
     n = speeds.shape[0]
     accel = np.empty_like(speeds)
     if n > 1:
-        accel[:-1] = np.diff(speeds, axis=0) / dt_s
+        accel[:-1] = np.diff(speeds, axis=0) / step_s[:-1, None]
     if after is not None:
-        accel[-1] = (after - speeds[-1]) / dt_s
+        accel[-1] = (after - speeds[-1]) / step_s[-1]
     elif n == 1 and before is not None:
-        accel[-1] = (speeds[-1] - before) / dt_s
+        accel[-1] = (speeds[-1] - before) / step_s[-1]
     elif n > 1:
         accel[-1] = accel[-2]
     else:

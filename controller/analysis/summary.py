@@ -172,7 +172,7 @@ class RunAnalyser:
             windows.add(
                 t_s, slope, rows[:, COL[f"T_ref_{name}_Nm"]], rows[:, COL[f"T_act_{name}_Nm"]]
             )
-        self._energy.add(rows[:, [COL["T_d_l_Nm"], COL["T_d_r_Nm"]]], omega_act)
+        self._energy.add(rows[:, [COL["T_d_l_Nm"], COL["T_d_r_Nm"]]], omega_act, t_s)
         self._steering.add(rows)
         self._terrain.add(rows)
 

@@ -261,3 +261,24 @@ def test_a_turning_run_needs_the_steering_section() -> None:
     straight_only = load_profile("20t").model_copy(update={"steering": None})
     with pytest.raises(ValueError, match="needs a steering section"):
         LoadModel.from_profile(straight_only, steer=True)
+
+
+def test_rows_after_skipped_deadlines_are_differentiated_over_their_time(
+    model: LoadModel,
+) -> None:
+    """A realtime loop that skipped deadlines left no rows there: t_s steps by 2 and 3
+    periods. On a speed ramp of 2 rad/s^2 every row's J d(omega)/dt is J 2 rad/s^2 (a
+    forward difference of a line over its own step); over the nominal period the rows
+    before the gaps would read 2x and 3x that. One gap falls between the two pushes."""
+    k = np.array([0, 1, 2, 4, 5, 8, 9])
+    t_s = k * DT
+    omega = 10.0 + 2.0 * t_s
+    rows = _rows(omega, omega, np.full(7, 5000.0), np.full(7, 5000.0))
+    rows[:, COL["t_s"]] = t_s
+    got = _filled(model, rows, 4)  # rows 0-3 first: the step from k = 5 to 8 crosses pushes
+    j_side = model.j_total_kg_m2 / 2
+    expect = [hand_road_load_nm(w, 0.0) / 2 + j_side * 2.0 for w in omega]
+    for side in "lr":
+        np.testing.assert_allclose(got[:, COL[f"T_ref_{side}_Nm"]], expect, rtol=1e-9)
+    total = [hand_road_load_nm(w, 0.0) + model.j_total_kg_m2 * 2.0 for w in omega]
+    np.testing.assert_allclose(got[:, COL["T_ref_total_Nm"]], total, rtol=1e-9)
