@@ -30,7 +30,7 @@ def test_regular_rows_give_the_rectangle_rule_to_the_bit() -> None:
     rng = np.random.default_rng(3)
     torque, omega = rng.normal(0, 3000, (50, 2)), rng.normal(5, 2, (50, 2))
     timed, plain = EnergyAccumulator(H), EnergyAccumulator(H)
-    timed.add(torque, omega, np.arange(50) * H)
+    timed.add(torque, omega, np.arange(50, dtype=np.float64) * H)
     plain.add(torque, omega)
     assert timed.result() == plain.result()
     p = torque * omega
