@@ -230,13 +230,14 @@ def test_a_lost_history_is_filled_from_stored_data_and_stop_ends_the_run(
 ) -> None:
     """A server that restarts during a run keeps no history of it (the 60 s a subscriber
     gets first live in memory): the page fills its window from the stored rows. Then the
-    operator's (non-emergency) Stop ends the running run."""
-    console.upload_cycle("e2e-backfill-60s", 60.0)
+    operator's (non-emergency) Stop ends the running run. The cycle is far longer than the
+    test: on a loaded machine the Stop came 50 s into a 60 s one."""
+    console.upload_cycle("e2e-backfill-300s", 300.0)
     call = console.api()
     r = call(
         "POST",
         "/api/runs",
-        json={"profile": "20t", "cycle": "e2e-backfill-60s", "bench_parameters": COMBINED_BENCH},
+        json={"profile": "20t", "cycle": "e2e-backfill-300s", "bench_parameters": COMBINED_BENCH},
     )
     assert r.status_code == 201, r.text
     run_id = r.json()["id"]

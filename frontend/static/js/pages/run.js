@@ -60,8 +60,11 @@ export async function render(main, [idText]) {
     markActive(id, false);
     run = await get(`/api/runs/${id}`);
     showHeader();
+    // the report first: it needs only the run's record, the stored plots fetch and draw
+    // every row (seconds on a busy bench PC)
+    const report = renderReport(ui.report, run);
     await showStored(ui, run, radiusM);
-    if (!gone) await renderReport(ui.report, run);
+    await report;
   };
 
   const refresh = async () => {
