@@ -176,7 +176,7 @@ def test_reconnect_catches_up_and_the_shortcut_estops_without_websockets(
 ) -> None:
     """The cycle is far longer than the test: on a loaded machine a 20 s one ended (cycle
     complete) before the shortcut was pressed, and the run was rightly not an e-stop."""
-    console.upload_cycle("e2e-link-120s", 120.0)
+    console.upload_cycle("e2e-link-100s", 100.0)
     page, _ = console.page("operator")
     sockets: list[WebSocketRoute] = []
     link = {"up": True}
@@ -189,7 +189,7 @@ def test_reconnect_catches_up_and_the_shortcut_estops_without_websockets(
         sockets.append(ws)
 
     page.route_web_socket(re.compile(r"/ws/"), through)
-    run = start_campaign(console, "e2e link campaign", "e2e-link-120s")
+    run = start_campaign(console, "e2e link campaign", "e2e-link-100s")
     # the dashboard follows the campaign in progress
     page.goto("/")
     card = page.get_by_test_id("campaigns")
@@ -232,12 +232,12 @@ def test_a_lost_history_is_filled_from_stored_data_and_stop_ends_the_run(
     gets first live in memory): the page fills its window from the stored rows. Then the
     operator's (non-emergency) Stop ends the running run. The cycle is far longer than the
     test: on a loaded machine the Stop came 50 s into a 60 s one."""
-    console.upload_cycle("e2e-backfill-300s", 300.0)
+    console.upload_cycle("e2e-backfill-100s", 100.0)
     call = console.api()
     r = call(
         "POST",
         "/api/runs",
-        json={"profile": "20t", "cycle": "e2e-backfill-300s", "bench_parameters": COMBINED_BENCH},
+        json={"profile": "20t", "cycle": "e2e-backfill-100s", "bench_parameters": COMBINED_BENCH},
     )
     assert r.status_code == 201, r.text
     run_id = r.json()["id"]
