@@ -12,6 +12,8 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
+from controller.data.cycle import whole_periods
+
 FloatArray = npt.NDArray[np.float64]
 J_PER_KWH = 3.6e6
 
@@ -41,8 +43,7 @@ class EnergyAccumulator:
             if self._last_t_s is None
             else np.vstack([self._last_power_w, power_w[:-1]])
         )
-        extra = np.rint(np.diff(times) / self.dt_s) - 1.0  # periods without a row
-        extra = np.where(np.isfinite(extra) & (extra > 0.0), extra, 0.0)[:, None]
+        extra = (whole_periods(times, self.dt_s) - 1.0)[:, None]  # periods without a row
         if extra.any():
             held = before * extra  # each row before a gap, held through it
             self.joules[:2] += np.clip(held, 0.0, None).sum(axis=0) * self.dt_s

@@ -35,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from controller.data.cycle import whole_periods
 from controller.data.profile import VehicleProfile
 from controller.data.run_terrain import RunTerrains
 from controller.physics.constants import GRAVITY_M_S2, SIGN_SPEED_M_S
@@ -372,8 +373,7 @@ def _steps_s(
     times = t_s if next_t_s is None else np.append(t_s, next_t_s)
     if next_t_s is None and before_t_s is not None and t_s.shape[0] == 1:
         times = np.append(before_t_s, t_s)
-    periods = np.rint(np.diff(times) / dt_s)
-    periods = np.where(np.isfinite(periods) & (periods >= 1.0), periods, 1.0)
+    periods = whole_periods(times, dt_s)
     out = np.full(t_s.shape[0], dt_s)
     m = min(periods.shape[0], out.shape[0])
     out[:m] = periods[:m] * dt_s

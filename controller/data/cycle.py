@@ -330,6 +330,14 @@ def load_cycle(path: Path, sample_rate_hz: float = SAMPLE_RATE_HZ) -> Cycle:
         return parse_cycle_stream(str(path), stream, sample_rate_hz)
 
 
+def whole_periods(t_s: FloatArray, h: float) -> FloatArray:
+    """The steps between consecutive row times ``t_s`` (s) in whole periods of ``h`` (s):
+    1 for regular rows, more after skipped deadlines; 1 where a step is not finite or is
+    under one period."""
+    periods = np.rint(np.diff(t_s) / h)
+    return np.where(np.isfinite(periods) & (periods >= 1.0), periods, 1.0)
+
+
 def hold_skipped(
     t_s: FloatArray, columns: dict[str, FloatArray], sample_rate_hz: float
 ) -> tuple[FloatArray, dict[str, FloatArray], npt.NDArray[np.intp]]:
