@@ -6,10 +6,11 @@ keeps the runs' states, sends ``start``, ``stop`` and ``estop`` down, and fans a
 stream out to browsers (:mod:`server.fanout`). It never runs the control loop.
 
 Lost links. A bench that drops its connection during a run gets ``lost_link_s`` to come
-back; a bench that comes back without the run gets ``rejoin_grace_s`` to deliver the
-run's end. After that the run ends ``aborted`` with reason ``lost link``, keeping every
-sample stored until then. If the worker later delivers the rest (it kept its run file),
-the run's data are completed and its end is the worker's.
+back; a bench that comes back without the run (a hello or heartbeat after the run's last
+``run_state`` that does not name it) gets ``rejoin_grace_s`` to deliver the run's end.
+After that the run ends ``aborted`` with reason ``lost link``, keeping every sample stored
+until then. If the worker later delivers the rest (it kept its run file), the run's data
+are completed and its end is the worker's.
 
 The parts, each depending only on those below it:
 

@@ -38,6 +38,8 @@ class BenchLink:
     connected_at: float = field(default_factory=time.monotonic)
     last_heard: float = field(default_factory=time.monotonic)
     """When the worker last said anything (monotonic s)."""
+    named_at: float = field(default_factory=time.monotonic)
+    """When the hub last heard ``active_wire`` (the hello, then each heartbeat; monotonic s)."""
     send_lock: asyncio.Lock = field(default_factory=asyncio.Lock)
     closed: bool = False
     refused: int = 0

@@ -67,6 +67,10 @@ class Ingest:
     pending_since: float = 0.0
     phase: str = QUEUED
     last_message: float = field(default_factory=time.monotonic)
+    confirmed_at: float = field(default_factory=time.monotonic)
+    """When the bench last said it runs the run (its ``run_state``, or data before one;
+    else when the ingest was made; monotonic s): a heartbeat heard before that may predate
+    the start."""
     ended: bool = False
     lost_link: bool = False
     store_failures: int = 0

@@ -342,6 +342,7 @@ class Hub(RunMessages):
             await self._loop_stats(link, msg)
         elif isinstance(msg, Heartbeat):
             link.active_wire = msg.active_run_id
+            link.named_at = time.monotonic()
             await self._db(self.store.heartbeat, bench_id=link.bench_id)
         elif isinstance(msg, EStopAck):
             order = self.orders.confirm(link.bench_id, msg)

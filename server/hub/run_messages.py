@@ -128,6 +128,7 @@ class RunMessages:
             # data before (or without) the run_state: the start's answer was lost with a
             # server restart; the run is evidently running
             ingest.phase = Phase.RUNNING
+            ingest.confirmed_at = ingest.last_message
             self.dispatcher.confirmed(link.bench_id, msg.run_id)
             doc = {
                 "type": "run_state",
@@ -164,7 +165,7 @@ class RunMessages:
         ingest = await self._own(link, msg)
         if ingest.ended:
             raise RefusedError(msg, f"run {msg.run_id} has ended")
-        ingest.last_message = time.monotonic()
+        ingest.last_message = ingest.confirmed_at = time.monotonic()
         doc = msg.model_dump()
         self.dispatcher.confirmed(link.bench_id, msg.run_id)
         if msg.state == EndStatus.FAILED.value and not ingest.ended:
@@ -274,6 +275,9 @@ class RunMessages:
                     await self._lost_link(ingest, f"bench away for {now - since:.1f} s")
             elif (
                 link.active_wire != ingest.wire_id
+                # heard after the bench took the run on: a heartbeat sent before the start
+                # reached it, then a starved process, must not read as a bench come back
+                and link.named_at > ingest.confirmed_at
                 and now - max(link.connected_at, ingest.last_message) >= s.rejoin_grace_s
             ):
                 await self._lost_link(ingest, "the bench came back without the run")

@@ -312,6 +312,10 @@ RUN_FIGURE = "#plot-run"
 """The run page's figure: Fig. 11's three views and the slope on one time axis."""
 
 
+FIG11 = ("speed reference", "actual left", "actual right", "load reference", "actual load", "μ")
+"""The run figure's traces of the paper's Fig. 11."""
+
+
 def trace_points(page: Page, name: str, selector: str = RUN_FIGURE) -> int:
     """Points in the trace called ``name`` of a plotly figure (-1: no such trace)."""
     count: int = page.evaluate(
@@ -323,6 +327,20 @@ def trace_points(page: Page, name: str, selector: str = RUN_FIGURE) -> int:
         [selector, name],
     )
     return count
+
+
+def wait_points(page: Page, name: str, at_least: int, selector: str = RUN_FIGURE) -> int:
+    """Wait until the trace called ``name`` has ``at_least`` points, then its points: after a
+    run ends the page shows the report first and draws the stored plots after it."""
+    page.wait_for_function(
+        """([sel, name, n]) => {
+            const el = document.querySelector(sel);
+            const trace = el && el.data ? el.data.find((t) => t.name === name) : null;
+            return trace && trace.x.length >= n;
+        }""",
+        arg=[selector, name, at_least],
+    )
+    return trace_points(page, name, selector)
 
 
 def window_samples(page: Page) -> int:

@@ -10,7 +10,7 @@ from asammdf import MDF
 from playwright.sync_api import expect
 from pypdf import PdfReader
 
-from tests.e2e.conftest import Console, shoot, trace_points
+from tests.e2e.conftest import FIG11, Console, shoot, wait_points
 
 
 def test_build_a_schedule_start_it_fast_and_download_the_report(console: Console) -> None:
@@ -47,11 +47,8 @@ def test_build_a_schedule_start_it_fast_and_download_the_report(console: Console
     expect(page.get_by_test_id("mu-table")).to_contain_text("within ±2 %")
     expect(page.locator(".run-state .badge.pass")).to_have_text("PASS")
     # the whole run from stored data: at least the cycle's 1001 samples (500 Hz, 2 s)
-    for trace in ("speed reference", "actual left", "actual right", "load reference"):
-        assert trace_points(page, trace) >= 1001, trace
-    assert trace_points(page, "actual load") >= 1001
-    assert trace_points(page, "μ") >= 1001
-    assert trace_points(page, "slope") >= 1001
+    for trace in (*FIG11, "slope"):
+        assert wait_points(page, trace, 1001) >= 1001, trace
     shoot(page, "run_report")
     with page.expect_download() as info:
         page.get_by_role("link", name="Report (PDF)").click()
@@ -93,7 +90,7 @@ def test_table2_group1_fast_its_report_and_every_download(console: Console) -> N
     verdict = "PASS" if run["passed"] else "FAIL"
     expect(page.locator(".run-state .badge")).to_contain_text(["completed", verdict])
     # the stored view: the whole 100 s, decimated to at most 4000 points a trace
-    assert 3000 <= trace_points(page, "actual left") <= 4000
+    assert 3000 <= wait_points(page, "actual left", 3000) <= 4000
     # the ramp to the safe state after the cycle's 100 s is shaded: it is no emulation
     stop_from = float(page.locator("#plot-run").get_attribute("data-stop-from") or "nan")
     assert 99.9 <= stop_from <= 100.0

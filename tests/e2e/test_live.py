@@ -21,14 +21,13 @@ from server.db.models import Bench, Profile
 from server.experiment_runs import experiment_cycle
 from server.resolve import bench_config
 from server.runs import new_run
-from tests.e2e.conftest import Console, shoot, trace_points, window_samples
+from tests.e2e.conftest import FIG11, Console, shoot, trace_points, window_samples
 from tests.server.conftest import wait_for
 
 # The combined bench at its default safety settings. A late tick can still raise a
 # tracking error warning, which the page shows.
 COMBINED_BENCH = {"base": "combined"}
 LIMIT_STATUS = re.compile(r"^(All limits OK|Limit warn raised)$")
-FIG11 = ("speed reference", "actual left", "actual right", "load reference", "actual load", "μ")
 SIDE_TRACES = (
     "load reference left",
     "actual load left",

@@ -12,7 +12,7 @@ from playwright.sync_api import Page, expect
 
 from server.db.base import transaction
 from server.db.models import Run
-from tests.e2e.conftest import Console, shoot, trace_points
+from tests.e2e.conftest import FIG11, Console, shoot, trace_points
 from tests.server.conftest import wait_run
 
 SIDES = "#plot-sides"
@@ -34,7 +34,6 @@ SIDE_COLUMNS = (
     "mu_l_pct",
     "mu_r_pct",
 )
-FIG11 = ("speed reference", "actual left", "actual right", "load reference", "actual load", "μ")
 
 
 def kgm2(value: float) -> str:

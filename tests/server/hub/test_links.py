@@ -13,6 +13,7 @@ from fastapi import WebSocketDisconnect
 from controller import __version__
 from controller.protocol import (
     Ack,
+    Heartbeat,
     Hello,
     Message,
     RunEnd,
@@ -264,4 +265,43 @@ def test_a_bench_back_naming_its_run_keeps_it_past_the_rejoin_grace(
         run = s.get(Run, run_id)
         assert run is not None
         assert (run.state, run.reason, run.samples) == ("aborted", "lost link", N)
+        assert "came back without the run" in (run.detail or "")
+
+
+def test_a_heartbeat_from_before_the_start_does_not_lose_the_run(
+    sqlite_settings: Settings, sqlite_db: BenchDb
+) -> None:
+    """A heartbeat the worker sent before the start reached it names no run. Heard before
+    the run's ``run_state``, it says nothing about the run: a silent bench after that (a
+    starved process, seen in CI) keeps it past the grace. A heartbeat heard after the
+    ``run_state`` that names no run ends it ``rejoin_grace_s`` after the run's last
+    message."""
+    grace_s = 0.5
+    settings = sqlite_settings.model_copy(
+        update={"rejoin_grace_s": grace_s, "lost_link_s": 60.0, "chunk_flush_s": 0.05}
+    )
+    run_id, wire = sqlite_db.queue_run()
+    ended: list[int] = []
+
+    async def body(hub: Hub) -> None:
+        ws, session = connect(hub, sqlite_db)
+        assert (await started(ws)).run_id == wire
+        ws.put(Heartbeat(time=0.0, active_run_id=None), RunState(run_id=wire, state="running"))
+        await until(lambda: state_of(sqlite_db, run_id) == "running", "the run running")
+        await asyncio.sleep(4 * grace_s)
+        assert state_of(sqlite_db, run_id) == "running"
+        ws.put(Heartbeat(time=0.0, active_run_id=wire))
+        await asyncio.sleep(2 * grace_s)
+        assert state_of(sqlite_db, run_id) == "running"
+        ws.put(Heartbeat(time=0.0, active_run_id=None))  # it lost the run
+        await until(lambda: state_of(sqlite_db, run_id) == "aborted", "the lost link")
+        await until(lambda: ended, "the run handed on as ended")
+        ws.drop()
+        await session
+
+    assert run_hub(settings, sqlite_db, body, ended) == [run_id]
+    with sqlite_db.sessions() as s:
+        run = s.get(Run, run_id)
+        assert run is not None
+        assert (run.state, run.reason) == ("aborted", "lost link")
         assert "came back without the run" in (run.detail or "")
