@@ -316,16 +316,17 @@ FIG11 = ("speed reference", "actual left", "actual right", "load reference", "ac
 """The run figure's traces of the paper's Fig. 11."""
 
 
+TRACE_POINTS_JS = """([sel, name]) => {
+    const el = document.querySelector(sel);
+    const trace = el && el.data ? el.data.find((t) => t.name === name) : null;
+    return trace ? trace.x.length : -1;
+}"""
+"""Points in a plotly figure's named trace, -1 when there is no such trace (in the page)."""
+
+
 def trace_points(page: Page, name: str, selector: str = RUN_FIGURE) -> int:
     """Points in the trace called ``name`` of a plotly figure (-1: no such trace)."""
-    count: int = page.evaluate(
-        """([sel, name]) => {
-            const el = document.querySelector(sel);
-            const trace = el && el.data ? el.data.find((t) => t.name === name) : null;
-            return trace ? trace.x.length : -1;
-        }""",
-        [selector, name],
-    )
+    count: int = page.evaluate(TRACE_POINTS_JS, [selector, name])
     return count
 
 
@@ -333,11 +334,7 @@ def wait_points(page: Page, name: str, at_least: int, selector: str = RUN_FIGURE
     """Wait until the trace called ``name`` has ``at_least`` points, then its points: after a
     run ends the page shows the report first and draws the stored plots after it."""
     page.wait_for_function(
-        """([sel, name, n]) => {
-            const el = document.querySelector(sel);
-            const trace = el && el.data ? el.data.find((t) => t.name === name) : null;
-            return trace && trace.x.length >= n;
-        }""",
+        f"([sel, name, n]) => ({TRACE_POINTS_JS})([sel, name]) >= n",
         arg=[selector, name, at_least],
     )
     return trace_points(page, name, selector)

@@ -190,6 +190,14 @@ def test_a_hello_of_another_protocol_is_refused(
     run_hub(sqlite_settings, sqlite_db, body)
 
 
+def rejoin_settings(settings: Settings, grace_s: float) -> Settings:
+    """``settings`` with a rejoin grace of ``grace_s`` (s), a lost link far off and quick
+    timed flushes: for the tests of a bench that is connected but does not name its run."""
+    return settings.model_copy(
+        update={"rejoin_grace_s": grace_s, "lost_link_s": 60.0, "chunk_flush_s": 0.05}
+    )
+
+
 def test_a_bench_away_too_long_loses_its_run(sqlite_settings: Settings, sqlite_db: BenchDb) -> None:
     settings = sqlite_settings.model_copy(update={"lost_link_s": 0.3, "chunk_flush_s": 0.1})
     run_id, wire = sqlite_db.queue_run()
@@ -228,9 +236,7 @@ def test_a_bench_back_naming_its_run_keeps_it_past_the_rejoin_grace(
     but resends the run's batches (repeats) keeps it while they come, and loses it
     ``rejoin_grace_s`` after they stop."""
     grace_s = 1.0  # ten times the repeats' spacing: a busy machine's late wake-ups fit in
-    settings = sqlite_settings.model_copy(
-        update={"rejoin_grace_s": grace_s, "lost_link_s": 60.0, "chunk_flush_s": 0.05}
-    )
+    settings = rejoin_settings(sqlite_settings, grace_s)
     run_id, wire = sqlite_db.queue_run()
     ended: list[int] = []
 
@@ -277,9 +283,7 @@ def test_a_heartbeat_from_before_the_start_does_not_lose_the_run(
     ``run_state`` that names no run ends it ``rejoin_grace_s`` after the run's last
     message."""
     grace_s = 0.5
-    settings = sqlite_settings.model_copy(
-        update={"rejoin_grace_s": grace_s, "lost_link_s": 60.0, "chunk_flush_s": 0.05}
-    )
+    settings = rejoin_settings(sqlite_settings, grace_s)
     run_id, wire = sqlite_db.queue_run()
     ended: list[int] = []
 
